@@ -1,0 +1,10 @@
+//! phevlab's domain library: the PHEV vehicle model (thesis ch. 2), its forward simulator and
+//! baseline controller, drive cycles and routes, and the optimal-control solver (ch. 3).
+//!
+//! It does no IO beyond reading and writing the files it is handed, never touches the network or
+//! a database, and returns errors rather than panicking on bad input.
+
+pub mod grid;
+pub mod protocol;
+pub mod units;
+pub mod vehicle;

@@ -1,0 +1,4 @@
+//! Every type that crosses a process boundary (files read or written, JSON printed for scripts):
+//! the wire and file formats are visible here and nowhere else.
+
+pub mod vehicle_file;

@@ -1,0 +1,90 @@
+//! The battery pack: zeroth-order equivalent circuit (Eqs. 2.2-2.4) and the calibrated discharge
+//! power limits (Eqs. 2.25-2.27).
+//!
+//! Sign convention: positive power and current discharge the pack.
+
+use crate::grid::Table1;
+
+#[derive(Debug, Clone)]
+pub struct Battery {
+    /// V_oc(SoC), V.
+    pub open_circuit_voltage: Table1,
+    /// R_0(SoC), Ω.
+    pub internal_resistance: Table1,
+    /// C_nom, coulombs.
+    pub capacity_c: f64,
+    pub nominal_energy_j: f64,
+    pub v_min: f64,
+    pub v_max: f64,
+    pub soc_min: f64,
+    pub soc_max: f64,
+    pub max_charge_current_a: f64,
+    pub max_discharge_current_a: f64,
+}
+
+impl Battery {
+    pub fn voc_v(&self, soc: f64) -> f64 {
+        self.open_circuit_voltage.eval(soc)
+    }
+    pub fn r0_ohm(&self, soc: f64) -> f64 {
+        self.internal_resistance.eval(soc)
+    }
+
+    /// I_BATT for a terminal power demand, Eq. (2.2); None when the circuit cannot deliver it
+    /// (V_oc² < 4·P·R_0).
+    #[inline]
+    pub fn current_a(&self, soc: f64, power_w: f64) -> Option<f64> {
+        current_from(self.voc_v(soc), self.r0_ohm(soc), power_w)
+    }
+
+    /// V_BATT = V_oc − I·R_0, Eq. (2.4).
+    #[inline]
+    pub fn terminal_voltage_v(&self, soc: f64, current_a: f64) -> f64 {
+        self.voc_v(soc) - current_a * self.r0_ohm(soc)
+    }
+
+    /// dSoC/dt = −I/C_nom, Eq. (2.3).
+    #[inline]
+    pub fn soc_rate_per_s(&self, current_a: f64) -> f64 {
+        -current_a / self.capacity_c
+    }
+
+    /// The discharge power limits of Eqs. (2.25)-(2.26), from the previous step's SoC and terminal
+    /// voltage; Eq. (2.27) takes the least of them and the demand.
+    pub fn discharge_limits_w(&self, soc_prev: f64, v_batt_prev: f64, dt_s: f64) -> DischargeLimits {
+        let soc_w = (soc_prev - self.soc_min) / (dt_s / self.capacity_c) * v_batt_prev;
+        let ocv_w = (self.voc_v(soc_prev) - self.v_min) / self.r0_ohm(soc_prev) * v_batt_prev;
+        DischargeLimits { soc_w, ocv_w }
+    }
+
+    /// Largest charging power (negative) the current limit allows at this SoC.
+    pub fn max_charge_power_w(&self, soc: f64) -> f64 {
+        let i = -self.max_charge_current_a;
+        let v = (self.voc_v(soc) - i * self.r0_ohm(soc)).min(self.v_max);
+        i * v
+    }
+}
+
+/// Eq. (2.2) on given circuit values.
+#[inline]
+pub fn current_from(voc_v: f64, r0_ohm: f64, power_w: f64) -> Option<f64> {
+    let disc = voc_v * voc_v - 4.0 * power_w * r0_ohm;
+    if disc < 0.0 {
+        return None;
+    }
+    Some((voc_v - disc.sqrt()) / (2.0 * r0_ohm))
+}
+
+/// P^SoC_disc and P^OCV_disc of Eqs. (2.25)-(2.26), W.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DischargeLimits {
+    pub soc_w: f64,
+    pub ocv_w: f64,
+}
+
+impl DischargeLimits {
+    /// Eq. (2.27): P_BATT,new = min(P^SoC, P^OCV, P_BATT).
+    pub fn apply(self, demand_w: f64) -> f64 {
+        demand_w.min(self.soc_w).min(self.ocv_w)
+    }
+}
