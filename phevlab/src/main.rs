@@ -1,0 +1,31 @@
+//! `phevlab`: the one user-facing binary. Each subcommand lives in its own module and turns
+//! command-line arguments into calls of the `shared` library; errors carry context and exit 1.
+
+use clap::{Parser, Subcommand};
+
+mod vehicle_cmd;
+
+#[derive(Debug, Parser)]
+#[command(name = "phevlab", version, about = "Energy studies of plug-in hybrid electric vehicles")]
+struct Cli {
+    #[command(subcommand)]
+    command: Command,
+}
+
+#[derive(Debug, Subcommand)]
+enum Command {
+    /// Inspect or export a vehicle.
+    #[command(subcommand)]
+    Vehicle(vehicle_cmd::VehicleCommand),
+}
+
+fn main() {
+    let cli = Cli::parse();
+    let result = match cli.command {
+        Command::Vehicle(cmd) => vehicle_cmd::run(cmd),
+    };
+    if let Err(err) = result {
+        eprintln!("error: {err:#}");
+        std::process::exit(1);
+    }
+}
