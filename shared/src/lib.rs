@@ -6,5 +6,6 @@
 
 pub mod grid;
 pub mod protocol;
+pub mod route;
 pub mod units;
 pub mod vehicle;

@@ -1,4 +1,5 @@
 //! Every type that crosses a process boundary (files read or written, JSON printed for scripts):
 //! the wire and file formats are visible here and nowhere else.
 
+pub mod route_file;
 pub mod vehicle_file;
