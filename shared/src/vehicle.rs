@@ -79,7 +79,7 @@ impl Vehicle {
 
     pub fn from_yaml_str(text: &str, file: &str, base_dir: &Path) -> Result<Vehicle, VehicleError> {
         let parsed: VehicleFile =
-            serde_saphyr::from_str(text).map_err(|e| VehicleError::Parse { file: file.to_owned(), message: e.to_string() })?;
+            serde_saphyr::from_str(text).map_err(|e| VehicleError::Parse { file: file.to_owned(), message: read::with_yaml_path(text, e.to_string()) })?;
         Vehicle::from_parsed(parsed, file, base_dir)
     }
 
@@ -101,7 +101,13 @@ impl Vehicle {
         let idle = r.scalar("engine.idle_speed", &e.idle_speed, D::AngularSpeed, Range::positive(2_000.0))?;
         let max = r.scalar("engine.max_speed", &e.max_speed, D::AngularSpeed, Range::positive(2_000.0))?;
         if max <= idle {
-            return Err(r.error("engine.max_speed", format!("must exceed engine.idle_speed ({idle} rad/s), got {max} rad/s")));
+            return Err(r.error(
+                "engine.max_speed",
+                format!(
+                    "must exceed engine.idle_speed ({} {} = {idle:.2} rad/s), got {} {} = {max:.2} rad/s",
+                    e.idle_speed.value, e.idle_speed.unit, e.max_speed.value, e.max_speed.unit
+                ),
+            ));
         }
         let displacement = r.scalar("engine.displacement", &e.displacement, D::Volume, Range::positive(0.02))?;
         let lhv = r.scalar("engine.fuel_lhv", &e.fuel_lhv, D::SpecificEnergy, Range::closed(10_000.0, 150_000.0))?;
@@ -136,7 +142,11 @@ impl Vehicle {
             }
             FuelMapFile::Csv(rel) => Table2::read_csv(&r.path(rel), engine::FUEL_MAP_CORNER).map_err(|e| r.error("engine.fuel_map.csv", e.to_string()))?,
         };
-        check_fuel_map(&r, &fuel_map)?;
+        let fuel_map_csv = match &e.fuel_map {
+            FuelMapFile::Csv(rel) => Some(r.path(rel)),
+            FuelMapFile::Willans(_) => None,
+        };
+        check_fuel_map(&r, &fuel_map, fuel_map_csv.as_deref())?;
         let engine = Engine::new(
             fuel_map,
             max_torque,
@@ -166,7 +176,20 @@ impl Vehicle {
             (D::Fraction, "soc"),
             (D::Voltage, "voltage_v", Range::positive(2_000.0)),
         )?;
-        ocv.check_non_decreasing("battery.open_circuit_voltage").map_err(|m| r.error("battery.open_circuit_voltage", m))?;
+        if let Some(i) = (1..ocv.values().len()).find(|&i| ocv.values()[i] < ocv.values()[i - 1]) {
+            let (soc, v) = (ocv.axis().values(), ocv.values());
+            return Err(r.error(
+                "battery.open_circuit_voltage",
+                format!(
+                    "V_oc must not decrease as SoC rises, but falls from {} V at SoC {} % (point {}) to {} V at SoC {} % (point {i})",
+                    v[i - 1],
+                    soc[i - 1] * 100.0,
+                    i - 1,
+                    v[i],
+                    soc[i] * 100.0
+                ),
+            ));
+        }
         check_covers_unit_interval(&r, "battery.open_circuit_voltage", &ocv)?;
         let r0 = r.curve(
             "battery.internal_resistance",
@@ -343,8 +366,17 @@ fn read_controller(r: &FieldReader<'_>, c: &ControllerFile, soc_min: f64) -> Res
 }
 
 /// Fuel must not fall as torque rises at a fixed speed; a map that does is mis-built or mis-read.
-fn check_fuel_map(r: &FieldReader<'_>, map: &Table2) -> Result<(), VehicleError> {
+/// When the map came from `csv`, the error gives its line and column (row ix is line ix + 2).
+fn check_fuel_map(r: &FieldReader<'_>, map: &Table2, csv: Option<&Path>) -> Result<(), VehicleError> {
     let ny = map.y_axis().len();
+    let place = |ix: usize, iy: usize| match csv {
+        Some(path) => format!(" ({}, line {}, column {})", path.display(), ix + 2, iy + 2),
+        None => String::new(),
+    };
+    if let Some(i) = map.values().iter().position(|v| *v < 0.0) {
+        let (ix, iy) = (i / ny, i % ny);
+        return Err(r.error("engine.fuel_map", format!("fuel rates must be ≥ 0 g/s, found {} g/s{}", map.values()[i], place(ix, iy))));
+    }
     for (ix, w) in map.x_axis().values().iter().enumerate() {
         for iy in 1..ny {
             let (a, b) = (map.at(ix, iy - 1), map.at(ix, iy));
@@ -352,16 +384,14 @@ fn check_fuel_map(r: &FieldReader<'_>, map: &Table2) -> Result<(), VehicleError>
                 return Err(r.error(
                     "engine.fuel_map",
                     format!(
-                        "fuel rate must not decrease with torque, but at {w} rad/s it falls from {a} g/s at {} N·m to {b} g/s at {} N·m",
+                        "fuel rate must not decrease with torque, but at {w} rad/s it falls from {a} g/s at {} N·m to {b} g/s at {} N·m{}",
                         map.y_axis().values()[iy - 1],
-                        map.y_axis().values()[iy]
+                        map.y_axis().values()[iy],
+                        place(ix, iy)
                     ),
                 ));
             }
         }
-    }
-    if let Some(v) = map.values().iter().find(|v| **v < 0.0) {
-        return Err(r.error("engine.fuel_map", format!("fuel rates must be ≥ 0 g/s, found {v}")));
     }
     Ok(())
 }

@@ -45,7 +45,9 @@ impl Range {
     }
     fn describe(self, unit: &str) -> String {
         let open = if self.min_exclusive { "(" } else { "[" };
-        format!("{open}{}, {}] {unit}", self.min, self.max)
+        // A dimensionless range reads "[0.5, 2]", not "[0.5, 2] 1".
+        let unit = if unit == "1" { String::new() } else { format!(" {unit}") };
+        format!("{open}{}, {}]{unit}", self.min, self.max)
     }
 }
 
@@ -67,9 +69,11 @@ impl FieldReader<'_> {
         }
         let si = dim.to_si(q.value, &q.unit).map_err(|m| self.error(field, m))?;
         if !range.contains(si) {
+            // Show the SI value only when the file used another unit.
+            let converted = if q.unit.trim() == dim.si_unit() { String::new() } else { format!(" (= {si} {})", dim.si_unit()) };
             return Err(self.error(
                 field,
-                format!("value {} {} (= {si} {}) is out of range; allowed {}", q.value, q.unit, dim.si_unit(), range.describe(dim.si_unit())),
+                format!("value {} {}{converted} is out of range; allowed {}", q.value, q.unit, range.describe(dim.si_unit())),
             ));
         }
         Ok(si)
@@ -130,4 +134,58 @@ impl FieldReader<'_> {
         }
         Ok(table)
     }
+}
+
+/// Adds the enclosing field path to a YAML parse error that gives `line L column C`, e.g.
+/// "line 10 column 3: missing field `mass`" becomes "line 10 column 3 (in `body`): missing field
+/// `mass`", so a user knows which section lacks the field. Messages without a position are
+/// returned unchanged.
+pub(crate) fn with_yaml_path(text: &str, message: String) -> String {
+    let Some((line, column, end)) = yaml_position(&message) else {
+        return message;
+    };
+    let path = yaml_path_at(text, line, column);
+    if path.is_empty() {
+        message
+    } else {
+        format!("{} (in `{path}`){}", &message[..end], &message[end..])
+    }
+}
+
+/// (line, column, byte offset just after the column number) of the first `line L column C`.
+fn yaml_position(message: &str) -> Option<(usize, usize, usize)> {
+    let start = message.find("line ")? + 5;
+    let rest = &message[start..];
+    let line_len = rest.chars().take_while(char::is_ascii_digit).count();
+    let after_line = rest[line_len..].strip_prefix(" column ")?;
+    let column_len = after_line.chars().take_while(char::is_ascii_digit).count();
+    let end = start + line_len + " column ".len() + column_len;
+    Some((rest[..line_len].parse().ok()?, after_line[..column_len].parse().ok()?, end))
+}
+
+/// The block-mapping keys enclosing 1-based (line, column), found by indentation: walking up from
+/// the line, each key less indented than the last one kept is a parent.
+fn yaml_path_at(text: &str, line: usize, column: usize) -> String {
+    let lines: Vec<&str> = text.lines().collect();
+    let mut limit = column.saturating_sub(1);
+    let mut keys = Vec::new();
+    for l in lines[..line.min(lines.len())].iter().rev() {
+        let trimmed = l.trim_start();
+        if trimmed.is_empty() || trimmed.starts_with('#') {
+            continue;
+        }
+        let indent = l.len() - trimmed.len();
+        if indent < limit {
+            match trimmed.split_once(':') {
+                Some((key, _)) if !key.contains(['{', '[', '-', ' ']) => keys.push(key),
+                _ => break,
+            }
+            limit = indent;
+            if indent == 0 {
+                break;
+            }
+        }
+    }
+    keys.reverse();
+    keys.join(".")
 }
