@@ -3,6 +3,7 @@
 
 use clap::{Parser, Subcommand};
 
+mod solve;
 mod vehicle_cmd;
 
 #[derive(Debug, Parser)]
@@ -17,12 +18,15 @@ enum Command {
     /// Inspect or export a vehicle.
     #[command(subcommand)]
     Vehicle(vehicle_cmd::VehicleCommand),
+    /// Co-optimise speed and power split over a route by dynamic programming (thesis ch. 3).
+    Solve(solve::SolveArgs),
 }
 
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Vehicle(cmd) => vehicle_cmd::run(cmd),
+        Command::Solve(args) => solve::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -1,0 +1,137 @@
+//! `phevlab solve`: co-optimise speed and power split over a route (thesis ch. 3).
+
+use std::path::{Path, PathBuf};
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use shared::dp::problem::{CostSettings, GridSpec};
+use shared::dp::{self, Course, Problem, Storage};
+use shared::route::Route;
+
+use crate::vehicle_cmd::load_vehicle;
+
+#[derive(Debug, clap::Args)]
+pub struct SolveArgs {
+    /// Route file (.yaml or .csv): distance-indexed speed limits, stops, optional grade.
+    #[arg(long)]
+    pub route: PathBuf,
+    /// γ of Eq. (3.4): weight of energy against travel time, in [0, 1].
+    #[arg(long)]
+    pub gamma: f64,
+    /// Initial SoC, 0..1.
+    #[arg(long)]
+    pub soc0: f64,
+    /// Grid file (default: the thesis grid, campaigns/grids/thesis.yaml).
+    #[arg(long)]
+    pub grid: Option<PathBuf>,
+    #[command(flatten)]
+    pub common: CommonArgs,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the per-stage trajectory (.csv or .json by extension).
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Write the discretised problem (grids and per-condition transition tables) to this folder.
+    #[arg(long)]
+    pub export_problem: Option<PathBuf>,
+}
+
+/// Options shared by the solver commands.
+#[derive(Debug, Clone, clap::Args)]
+pub struct CommonArgs {
+    /// Vehicle file (default: the built-in 2017 Pacifica Hybrid).
+    #[arg(long)]
+    pub vehicle: Option<PathBuf>,
+    /// Terminal SoC constraint SoC_T of Eq. (3.6), 0..1.
+    #[arg(long, default_value_t = dp::problem::DEFAULT_SOC_TERMINAL)]
+    pub soc_terminal: f64,
+    /// ṁ_norm of Eq. (3.4), g/s.
+    #[arg(long, default_value_t = dp::problem::DEFAULT_FUEL_NORM_GPS)]
+    pub fuel_norm_gps: f64,
+    /// Auxiliary power P_aux, W.
+    #[arg(long, default_value_t = dp::problem::DEFAULT_AUX_POWER_W)]
+    pub aux_w: f64,
+    /// Memory for stored cost-to-go tables, MiB; beyond it the forward pass recomputes from checkpoints.
+    #[arg(long, default_value_t = 1024)]
+    pub memory_mib: usize,
+}
+
+impl CommonArgs {
+    pub fn cost(&self, gamma: f64) -> CostSettings {
+        CostSettings { gamma, fuel_norm_gps: self.fuel_norm_gps, soc_terminal: self.soc_terminal, aux_power_w: self.aux_w }
+    }
+}
+
+pub fn load_grid(path: Option<&Path>) -> anyhow::Result<GridSpec> {
+    match path {
+        Some(p) => GridSpec::from_file(p).with_context(|| format!("loading grid {}", p.display())),
+        None => Ok(GridSpec::thesis()),
+    }
+}
+
+pub fn load_problem(route: &Path, grid: Option<&Path>, common: &CommonArgs, gamma: f64) -> anyhow::Result<Problem> {
+    let vehicle = load_vehicle(common.vehicle.as_deref())?;
+    let route = Route::from_file(route).with_context(|| format!("loading route {}", route.display()))?;
+    let spec = load_grid(grid)?;
+    let course = Course::from_route(&route, spec.ds_m)?;
+    Ok(Problem::new(vehicle, course, spec.grid, common.cost(gamma))?)
+}
+
+pub fn run(args: SolveArgs) -> anyhow::Result<()> {
+    if !(0.0..=1.0).contains(&args.soc0) {
+        bail!("--soc0 must be in [0, 1], got {}", args.soc0);
+    }
+    let problem = load_problem(&args.route, args.grid.as_deref(), &args.common, args.gamma)?;
+    if let Some(dir) = &args.export_problem {
+        let files = dp::export::export(&problem, dir).with_context(|| format!("exporting the problem to {}", dir.display()))?;
+        eprintln!("exported the discretised problem to {} ({} files)", dir.display(), files);
+    }
+    let storage = Storage::within(&problem, args.common.memory_mib << 20);
+    let started = Instant::now();
+    let (ctg, trajectory) = dp::solve(&problem, args.soc0, storage)?;
+    let solve_s = started.elapsed().as_secs_f64();
+    let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
+    if let Some(out) = &args.out {
+        let text = if out.extension().is_some_and(|e| e == "json") {
+            serde_json::to_string_pretty(&trajectory.points)?
+        } else {
+            trajectory.to_csv()
+        };
+        std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
+    }
+    let summary = serde_json::json!({
+        "route": problem.course.name,
+        "gamma": problem.cost.gamma,
+        "fuel_g": totals.fuel_g,
+        "battery_kwh": totals.battery_kwh,
+        "total_mj": totals.total_mj,
+        "travel_time_s": totals.travel_time_s,
+        "distance_m": totals.distance_m,
+        "soc_initial": totals.soc_initial,
+        "soc_final": totals.soc_final,
+        "cost": trajectory.cost,
+        "backward_value": trajectory.backward_value,
+        "stages": problem.course.n_stages(),
+        "engine_on_stages": totals.engine_on_stages,
+        "distinct_conditions": ctg.stats.distinct_conditions,
+        "backward_s": ctg.stats.wall_s,
+        "forward_s": trajectory.forward_wall_s,
+        "solve_s": solve_s,
+        "cost_to_go_mib": ctg.bytes() as f64 / (1u64 << 20) as f64,
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        println!("route            {}  ({} stages of {:.2} m)", problem.course.name, problem.course.n_stages(), problem.course.ds_m);
+        println!("gamma            {}", problem.cost.gamma);
+        println!("fuel             {:.1} g", totals.fuel_g);
+        println!("battery energy   {:.3} kWh", totals.battery_kwh);
+        println!("total energy     {:.2} MJ", totals.total_mj);
+        println!("travel time      {:.1} s", totals.travel_time_s);
+        println!("SoC              {:.2} % -> {:.2} %", 100.0 * totals.soc_initial, 100.0 * totals.soc_final);
+        println!("cost J           {:.3} s (backward value at the start {:.3} s)", trajectory.cost, trajectory.backward_value);
+        println!("solve            {:.2} s (backward {:.2} s, forward {:.2} s)", solve_s, ctg.stats.wall_s, trajectory.forward_wall_s);
+    }
+    Ok(())
+}

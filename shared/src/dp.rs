@@ -1,0 +1,47 @@
+//! Speed and power-split co-optimisation by deterministic dynamic programming (thesis ch. 3).
+//!
+//! The problem ([`problem`]) is §3.1 exactly: stages every ds along the route, state (SoC, v),
+//! control (P_ICE, a), the stage model of Eqs. (3.13)-(3.30) ([`model`]), the cost of
+//! Eqs. (3.4)-(3.5) and the constraints of Eq. (3.6). [`solver`] is the fast exact solver,
+//! [`naive`] the plain reference it is tested against, [`export`] writes the discretised
+//! problem for other DP tools, and [`studies`] holds the studies of ch. 3 (γ sweeps, CD/CS
+//! tables, γ bisection to a target travel time).
+//!
+//! Boundary: pure computation on in-memory inputs; no IO except `export`, which writes the files
+//! it is handed.
+
+pub mod export;
+pub mod model;
+pub mod naive;
+pub mod problem;
+pub mod solver;
+mod table;
+
+pub use crate::protocol::trajectory::{Totals, Trajectory, TrajectoryPoint};
+pub use problem::{Course, CostSettings, DpGrid, Problem};
+pub use solver::{backward, forward, CostToGo, Storage, Terminal};
+
+/// What can go wrong setting up or solving a problem.
+#[derive(Debug, thiserror::Error)]
+pub enum SolveError {
+    #[error("grid: {0}")]
+    Grid(String),
+    #[error("route: {0}")]
+    Route(String),
+    #[error("settings: {0}")]
+    Settings(String),
+    #[error("infeasible: {0}")]
+    Infeasible(String),
+}
+
+/// Backward pass, then forward reconstruction from (SoC0, v = 0), with the terminal SoC of the
+/// problem's cost settings.
+pub fn solve(problem: &Problem, soc0: f64, storage: Storage) -> Result<(CostToGo, Trajectory), SolveError> {
+    let g = &problem.grid.soc;
+    if !(soc0 >= g.min && soc0 <= g.max()) {
+        return Err(SolveError::Settings(format!("initial SoC {soc0} lies outside the SoC grid [{}, {}]", g.min, g.max())));
+    }
+    let ctg = backward(problem, Terminal::SocAtLeast(problem.cost.soc_terminal), storage)?;
+    let trajectory = forward(problem, &ctg, soc0)?;
+    Ok((ctg, trajectory))
+}

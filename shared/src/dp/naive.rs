@@ -1,0 +1,89 @@
+//! The naive reference solver: the backward recursion written the obvious way — for every stage,
+//! every state node and every control, evaluate the stage model from scratch and interpolate the
+//! next cost-to-go in 2-D — as dpm.m does. No tables, no pruning, no threads.
+//!
+//! It exists to be obviously right: the fast solver must reproduce its cost-to-go, and the
+//! benchmark reports the fast solver's speed as a ratio to it.
+
+use std::collections::HashMap;
+use std::time::Instant;
+
+use super::problem::Problem;
+use super::solver::{
+    arcs_boundary, clamp_boundary, interp_table, slice_boundary, stage_model, table_len, terminal_table, BackwardStats, CostToGo, SocNodes,
+    Storage, Terminal,
+};
+use super::table::locate_speed;
+use super::table::accel_of_slot;
+use super::SolveError;
+
+/// Backward pass over stages `k_start..N` with the terminal rule SoC_N ≥ SoC_T; every table kept.
+pub fn backward(problem: &Problem, k_start: usize) -> Result<CostToGo, SolveError> {
+    let started = Instant::now();
+    let grid = &problem.grid;
+    let n = problem.course.n_stages();
+    let (n_soc, n_v) = (grid.soc.n, grid.speed_mps.len());
+    let soc_terminal = problem.cost.soc_terminal;
+    let model = stage_model(problem);
+    let nodes = SocNodes::new(problem);
+    let mut tables: HashMap<usize, Vec<f64>> = HashMap::new();
+    let mut stats = BackwardStats::default();
+    let n_q = grid.accel_mps2.len() + 1;
+    tables.insert(n, terminal_table(problem, soc_terminal));
+    let n_states = n_v * n_soc;
+    for k in (k_start..n).rev() {
+        let next = tables.get(&(k + 1)).cloned().expect("stage k + 1 was computed");
+        let mut current = vec![f64::INFINITY; table_len(problem)];
+        let (limit, next_limit, grade) = (problem.course.limit_mps[k], problem.course.limit_mps[k + 1], problem.course.grade_rad[k]);
+        for (j, &v) in grid.speed_mps.values().iter().enumerate() {
+            if v > limit + 1e-9 {
+                continue;
+            }
+            for i in 0..n_soc {
+                let mut best = f64::INFINITY;
+                for q in 0..n_q {
+                    let Some(a) = accel_of_slot(problem, &model, q, v, next_limit) else { continue };
+                    for &power in &grid.engine_power_w {
+                        stats.inner_evaluations += 1;
+                        let Some(v_next) = model.next_speed_mps(v, a) else { continue };
+                        if v_next > next_limit + 1e-9 || v_next > grid.speed_mps.last() + 1e-9 {
+                            continue;
+                        }
+                        let Ok(tr) = model.transition(v, a, power, grade) else { continue };
+                        let Some(soc_next) = nodes.next_soc(i, tr.p_batt_w, tr.dt_s / problem.vehicle.battery.capacity_c) else { continue };
+                        let value = interp_table(problem, &next, soc_next, v_next);
+                        let total = problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s) + value;
+                        if total < best {
+                            best = total;
+                        }
+                    }
+                }
+                current[j * n_soc + i] = best;
+            }
+            // The row's feasibility boundary, from the same arcs in the same order as the fast solver.
+            let mut b = f64::INFINITY;
+            for q in 0..n_q {
+                let Some(a) = accel_of_slot(problem, &model, q, v, next_limit) else { continue };
+                let Some(v_next) = model.next_speed_mps(v, a) else { continue };
+                if v_next > next_limit + 1e-9 || v_next > grid.speed_mps.last() + 1e-9 {
+                    continue;
+                }
+                let (lo, w) = locate_speed(problem, v_next);
+                let boundary = slice_boundary(&next[n_states..], lo, w);
+                let arcs: Vec<(f64, f64)> = grid
+                    .engine_power_w
+                    .iter()
+                    .filter_map(|&power| model.transition(v, a, power, grade).ok())
+                    .map(|tr| (tr.p_batt_w, tr.dt_s / problem.vehicle.battery.capacity_c))
+                    .collect();
+                b = b.min(arcs_boundary(&problem.vehicle.battery, boundary, arcs.into_iter()));
+            }
+            current[n_states + j] = clamp_boundary(problem, b);
+        }
+        stats.stages += 1;
+        stats.grid_evaluations += (n_v * n_soc * grid.n_controls()) as u64;
+        tables.insert(k, current);
+    }
+    stats.wall_s = started.elapsed().as_secs_f64();
+    Ok(CostToGo::from_tables(Storage::All, Terminal::SocAtLeast(soc_terminal), tables, stats))
+}
