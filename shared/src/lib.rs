@@ -4,6 +4,7 @@
 //! It does no IO beyond reading and writing the files it is handed, never touches the network or
 //! a database, and returns errors rather than panicking on bad input.
 
+pub mod advisor;
 pub mod dp;
 pub mod grid;
 pub mod protocol;
