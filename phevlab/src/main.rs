@@ -3,6 +3,8 @@
 
 use clap::{Parser, Subcommand};
 
+mod bench;
+mod simulate;
 mod solve;
 mod vehicle_cmd;
 
@@ -15,6 +17,11 @@ struct Cli {
 
 #[derive(Debug, Subcommand)]
 enum Command {
+    /// Drive a cycle or a route through the forward simulator with the CD-CS baseline.
+    Simulate(simulate::SimulateArgs),
+    /// Timing commands (not tests).
+    #[command(subcommand)]
+    Bench(bench::BenchCommand),
     /// Inspect or export a vehicle.
     #[command(subcommand)]
     Vehicle(vehicle_cmd::VehicleCommand),
@@ -25,6 +32,8 @@ enum Command {
 fn main() {
     let cli = Cli::parse();
     let result = match cli.command {
+        Command::Simulate(args) => simulate::run(args),
+        Command::Bench(cmd) => bench::run(cmd),
         Command::Vehicle(cmd) => vehicle_cmd::run(cmd),
         Command::Solve(args) => solve::run(args),
     };

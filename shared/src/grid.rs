@@ -34,6 +34,9 @@ pub enum GridError {
 #[derive(Debug, Clone, PartialEq)]
 pub struct Axis {
     values: Vec<f64>,
+    /// 1/step when the points are evenly spaced (to 1e-12 of the span), else 0: lets
+    /// [`Axis::locate`] find the cell in O(1) instead of by binary search.
+    inv_step: f64,
 }
 
 impl Axis {
@@ -53,7 +56,11 @@ impl Axis {
                 });
             }
         }
-        Ok(Axis { values })
+        let n = values.len();
+        let span = values[n - 1] - values[0];
+        let step = span / (n - 1) as f64;
+        let uniform = (0..n).all(|i| (values[i] - (values[0] + step * i as f64)).abs() <= 1e-12 * span);
+        Ok(Axis { inv_step: if uniform { 1.0 / step } else { 0.0 }, values })
     }
 
     /// `n` evenly spaced points from `first` to `last` inclusive.
@@ -92,6 +99,17 @@ impl Axis {
         }
         if x >= v[n - 1] {
             return (n - 2, 1.0);
+        }
+        if self.inv_step > 0.0 {
+            // Evenly spaced: the cell from the step, then nudged so that v[i] <= x < v[i + 1]
+            // exactly as the binary search below would give (keeps the table exact at its points).
+            let mut i = (((x - v[0]) * self.inv_step) as usize).min(n - 2);
+            if x < v[i] {
+                i -= 1;
+            } else if i + 2 < n && x >= v[i + 1] {
+                i += 1;
+            }
+            return (i, (x - v[i]) / (v[i + 1] - v[i]));
         }
         // partition_point: first index with v[idx] > x; x > v[0] so idx >= 1.
         let upper = v.partition_point(|&p| p <= x);
@@ -337,6 +355,27 @@ mod tests {
 
     fn axis(v: &[f64]) -> Axis {
         Axis::new("test", v.to_vec()).unwrap()
+    }
+
+    #[test]
+    fn evenly_spaced_axes_locate_the_same_cell_as_a_binary_search() {
+        let uniform = Axis::linspace("u", -3.0, 7.0, 41).unwrap();
+        assert!(uniform.inv_step > 0.0);
+        let values = uniform.values().to_vec();
+        let n = values.len();
+        for k in 0..=4000 {
+            let x = -3.5 + 11.0 * k as f64 / 4000.0;
+            let (i, w) = uniform.locate(x);
+            if x > values[0] && x < values[n - 1] {
+                let j = values.partition_point(|&p| p <= x) - 1;
+                assert_eq!(i, j, "x = {x}");
+                assert_eq!(w, (x - values[j]) / (values[j + 1] - values[j]));
+            }
+        }
+        for (k, &x) in values.iter().enumerate().take(n - 1).skip(1) {
+            assert_eq!(uniform.locate(x), (k, 0.0));
+        }
+        assert_eq!(axis(&[0.0, 1.0, 3.0]).inv_step, 0.0);
     }
 
     #[test]

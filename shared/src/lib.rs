@@ -5,9 +5,11 @@
 //! a database, and returns errors rather than panicking on bad input.
 
 pub mod advisor;
+pub mod cycle;
 pub mod dp;
 pub mod grid;
 pub mod protocol;
 pub mod route;
+pub mod sim;
 pub mod units;
 pub mod vehicle;

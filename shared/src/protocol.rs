@@ -3,5 +3,6 @@
 
 pub mod grid_file;
 pub mod route_file;
+pub mod sim_summary;
 pub mod trajectory;
 pub mod vehicle_file;

@@ -2,5 +2,6 @@
 //! library end to end. Tests that compare against `../shared/data` skip, saying so, when it is absent.
 
 mod advisor_maps;
+mod simulate;
 mod support;
 mod vehicle_export;

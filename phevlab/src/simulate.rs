@@ -1,0 +1,161 @@
+//! `phevlab simulate`: drive a cycle or a route through the forward simulator with the CD-CS
+//! baseline, print the energy summary (table or one JSON object), optionally the time series.
+
+use std::path::PathBuf;
+
+use anyhow::{bail, Context};
+use shared::cycle::Cycle;
+use shared::protocol::sim_summary::{RunLabels, SimSummary};
+use shared::route::Route;
+use shared::sim::{simulate_cycle, simulate_route, DriverStyle, SimConfig, Strategy};
+
+use crate::vehicle_cmd::load_vehicle;
+
+/// Default folder of the named cycles, relative to the working directory (the repository root).
+pub const DEFAULT_CYCLES_DIR: &str = "../shared/data/cycles";
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DriverArg {
+    Aggressive,
+    Normal,
+    Relaxed,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum StrategyArg {
+    /// Production-like charge depleting, then charge sustaining.
+    CdCs,
+    /// Never start the engine (power-limit studies).
+    ElectricOnly,
+}
+
+#[derive(Debug, clap::Args)]
+pub struct SimulateArgs {
+    /// Drive cycle: a CSV path, or ftp75, mct, udds, hwfet, us06 (resolved in --cycles-dir).
+    #[arg(long, conflicts_with = "route", required_unless_present = "route")]
+    pub cycle: Option<String>,
+    /// Folder holding udds.csv, hwfet.csv, us06.csv.
+    #[arg(long, default_value = DEFAULT_CYCLES_DIR)]
+    pub cycles_dir: PathBuf,
+    /// Route file (.yaml or .csv); the route driver makes the speed profile.
+    #[arg(long)]
+    pub route: Option<PathBuf>,
+    /// Initial state of charge, a fraction in [0, 1].
+    #[arg(long)]
+    pub soc0: f64,
+    /// Route driver style.
+    #[arg(long, value_enum, default_value_t = DriverArg::Normal)]
+    pub driver: DriverArg,
+    #[arg(long, value_enum, default_value_t = StrategyArg::CdCs)]
+    pub strategy: StrategyArg,
+    /// Vehicle file (default: the built-in 2017 Pacifica Hybrid).
+    #[arg(long)]
+    pub vehicle: Option<PathBuf>,
+    /// Test mass, kg (default: the vehicle file's, 2,599 kg = 5,730 lb).
+    #[arg(long)]
+    pub mass_kg: Option<f64>,
+    /// Auxiliary electrical load, W (default: the vehicle file's).
+    #[arg(long)]
+    pub aux_w: Option<f64>,
+    /// Time step, s.
+    #[arg(long, default_value_t = 1.0)]
+    pub dt_s: f64,
+    /// Print one JSON object instead of a table.
+    #[arg(long)]
+    pub json: bool,
+    /// Write the per-step signals as CSV.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+}
+
+pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
+    if !(0.0..=1.0).contains(&args.soc0) {
+        bail!("--soc0 {} is out of range; give a fraction in [0, 1] (e.g. 0.85 for 85 %)", args.soc0);
+    }
+    if let Some(aux) = args.aux_w {
+        if !(0.0..=20_000.0).contains(&aux) {
+            bail!("--aux-w {aux} is out of range; allowed [0, 20000] W");
+        }
+    }
+    if !(args.dt_s > 0.0 && args.dt_s <= 10.0) {
+        bail!("--dt-s {} is out of range; allowed (0, 10] s", args.dt_s);
+    }
+    let mut vehicle = load_vehicle(args.vehicle.as_deref())?;
+    if let Some(mass) = args.mass_kg {
+        vehicle = vehicle.with_mass_kg(mass).context("--mass-kg")?;
+    }
+    let config = SimConfig {
+        dt_s: args.dt_s,
+        aux_w: args.aux_w.unwrap_or(vehicle.aux_power_w),
+        strategy: match args.strategy {
+            StrategyArg::CdCs => Strategy::CdCs,
+            StrategyArg::ElectricOnly => Strategy::ElectricOnly,
+        },
+        driver: match args.driver {
+            DriverArg::Aggressive => DriverStyle::Aggressive,
+            DriverArg::Normal => DriverStyle::Normal,
+            DriverArg::Relaxed => DriverStyle::Relaxed,
+        },
+    };
+    let (result, trace, trace_kind, driver, key_off_s) = match (&args.cycle, &args.route) {
+        (Some(spec), None) => {
+            let cycle = Cycle::resolve(spec, &args.cycles_dir).with_context(|| format!("reading cycle `{spec}`"))?;
+            let result = simulate_cycle(&vehicle, &cycle, args.soc0, &config)?;
+            let key_off = cycle.key_off_pauses.iter().fold(0.0, |acc, p| acc + p.duration_s);
+            (result, cycle.name.clone(), "cycle", "trace".to_owned(), key_off)
+        }
+        (None, Some(path)) => {
+            let route = Route::from_file(path).with_context(|| format!("reading route {}", path.display()))?;
+            let result = simulate_route(&vehicle, &route, args.soc0, &config)?;
+            (result, route.name.clone(), "route", config.driver.name().to_owned(), 0.0)
+        }
+        _ => bail!("give exactly one of --cycle or --route"),
+    };
+    if let Some(out) = &args.out {
+        result.series.write_csv(out).with_context(|| format!("writing {}", out.display()))?;
+    }
+    let summary = SimSummary::new(
+        RunLabels {
+            trace,
+            trace_kind: trace_kind.to_owned(),
+            vehicle: vehicle.name.clone(),
+            strategy: config.strategy.name().to_owned(),
+            driver,
+            mass_kg: vehicle.body.mass_kg,
+            aux_w: config.aux_w,
+            dt_s: config.dt_s,
+            key_off_s,
+        },
+        &result.metrics,
+    );
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&summary)?);
+    } else {
+        print_table(&summary);
+    }
+    Ok(())
+}
+
+fn print_table(s: &SimSummary) {
+    let opt = |x: Option<f64>, digits: usize| x.map_or_else(|| "—".to_owned(), |v| format!("{v:.digits$}"));
+    println!("{} `{}` — {} ({}), driver {}, {:.0} kg, aux {:.0} W, Δt {} s", s.trace_kind, s.trace, s.vehicle, s.strategy, s.driver, s.mass_kg, s.aux_w, s.dt_s);
+    let rows: [(&str, String); 14] = [
+        ("SoC initial / final", format!("{:.2} % / {:.2} %", 100.0 * s.soc_initial, 100.0 * s.soc_final)),
+        ("fuel (Eq. 2.34)", format!("{:.1} g ({:.3} gal)", s.fuel_g, s.fuel_gallons)),
+        ("net battery energy (Eq. 2.36)", format!("{:.3} kWh", s.battery_kwh)),
+        ("total energy (Eq. 2.37)", format!("{:.2} MJ", s.total_mj)),
+        ("distance", format!("{:.0} m ({:.2} mi)", s.distance_m, s.distance_m / shared::units::M_PER_MILE)),
+        ("travel time", format!("{:.0} s (+{:.0} s key-off)", s.travel_time_s, s.key_off_s)),
+        ("fuel economy", format!("{} mpg", opt(s.mpg, 1))),
+        ("energy economy", format!("{} MPGe", opt(s.mpge, 1))),
+        ("tracking error max / rms", format!("{} / {} m/s", opt(s.tracking_error_max_mps, 3), opt(s.tracking_error_rms_mps, 3))),
+        ("engine on time", format!("{:.0} s", s.engine_on_time_s)),
+        ("engine starts", s.engine_starts.to_string()),
+        ("discharge-limit steps", s.discharge_limit_steps.to_string()),
+        ("charge-limit steps", s.charge_limit_steps.to_string()),
+        ("friction braking", format!("{:.3} kWh", s.friction_brake_kwh)),
+    ];
+    for (name, value) in rows {
+        println!("  {name:<30} {value}");
+    }
+}
