@@ -114,6 +114,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         "backward_value": trajectory.backward_value,
         "stages": problem.course.n_stages(),
         "engine_on_stages": totals.engine_on_stages,
+        "forward_backtracks": trajectory.backtracks,
         "distinct_conditions": ctg.stats.distinct_conditions,
         "backward_s": ctg.stats.wall_s,
         "forward_s": trajectory.forward_wall_s,

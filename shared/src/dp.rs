@@ -10,6 +10,7 @@
 //! Boundary: pure computation on in-memory inputs; no IO except `export`, which writes the files
 //! it is handed.
 
+mod costfn;
 pub mod export;
 pub mod model;
 pub mod naive;

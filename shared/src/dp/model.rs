@@ -81,12 +81,22 @@ pub struct StageModel<'v> {
     /// Most negative battery power regeneration may reach (charge-current limit at the lowest
     /// grid SoC, where it is tightest): beyond it the friction brake takes over.
     charge_limit_w: f64,
+    /// Optimal-operating-line points of the engine-power grid, computed once.
+    ool_cache: Vec<(f64, Option<crate::vehicle::engine::EnginePoint>)>,
 }
 
 impl<'v> StageModel<'v> {
-    pub fn new(vehicle: &'v Vehicle, ds_m: f64, aux_power_w: f64, soc_low: f64) -> StageModel<'v> {
+    pub fn new(vehicle: &'v Vehicle, ds_m: f64, aux_power_w: f64, soc_low: f64, engine_powers_w: &[f64]) -> StageModel<'v> {
         let charge_limit_w = vehicle.battery.max_charge_power_w(soc_low);
-        StageModel { vehicle, ds_m, aux_power_w, equivalent_mass_kg: vehicle.equivalent_mass_kg(), charge_limit_w }
+        let ool_cache = engine_powers_w.iter().map(|&p| (p, vehicle.engine.ool_point(p))).collect();
+        StageModel { vehicle, ds_m, aux_power_w, equivalent_mass_kg: vehicle.equivalent_mass_kg(), charge_limit_w, ool_cache }
+    }
+
+    fn engine_point(&self, power_w: f64) -> Option<crate::vehicle::engine::EnginePoint> {
+        match self.ool_cache.iter().find(|(p, _)| *p == power_w) {
+            Some((_, point)) => *point,
+            None => self.vehicle.engine.ool_point(power_w),
+        }
     }
 
     pub fn charge_limit_w(&self) -> f64 {
@@ -123,7 +133,7 @@ impl<'v> StageModel<'v> {
         let wheel_torque_nm = traction_n * r_wheel;
 
         let (mode, engine_speed_radps, engine_torque_nm, fuel_gps) = if engine_power_w > 0.0 {
-            let p = veh.engine.ool_point(engine_power_w).ok_or(Infeasible::EnginePower)?;
+            let p = self.engine_point(engine_power_w).ok_or(Infeasible::EnginePower)?;
             (Mode::Hev, p.speed_radps, p.torque_nm, p.fuel_gps)
         } else {
             (Mode::Ev, 0.0, 0.0, 0.0)
@@ -192,7 +202,8 @@ impl<'v> StageModel<'v> {
         if mgb.electric_power_w(mgb_speed_radps, hi) <= target {
             return hi;
         }
-        for _ in 0..60 {
+        // 48 halvings of a torque below 1000 N·m: below 1e-11 N·m.
+        for _ in 0..48 {
             let mid = 0.5 * (lo + hi);
             if mgb.electric_power_w(mgb_speed_radps, mid) < target {
                 lo = mid;

@@ -9,10 +9,8 @@ use std::collections::HashMap;
 use std::time::Instant;
 
 use super::problem::Problem;
-use super::solver::{
-    arcs_boundary, clamp_boundary, interp_table, slice_boundary, stage_model, table_len, terminal_table, BackwardStats, CostToGo, SocNodes,
-    Storage, Terminal,
-};
+use super::costfn::{arcs_boundary, finish_boundary, fold_boundary, interp_table, slice_knot, split_table, table_len, terminal_table};
+use super::solver::{stage_model, BackwardStats, CostToGo, SocNodes, Storage, Terminal};
 use super::table::locate_speed;
 use super::table::accel_of_slot;
 use super::SolveError;
@@ -60,8 +58,9 @@ pub fn backward(problem: &Problem, k_start: usize) -> Result<CostToGo, SolveErro
                 }
                 current[j * n_soc + i] = best;
             }
-            // The row's feasibility boundary, from the same arcs in the same order as the fast solver.
-            let mut b = f64::INFINITY;
+            // The row's boundary knot, from the same arcs in the same order as the fast solver.
+            let (next_rows, next_bounds, next_knots) = split_table(problem, &next);
+            let mut least: Option<(f64, f64)> = None;
             for q in 0..n_q {
                 let Some(a) = accel_of_slot(problem, &model, q, v, next_limit) else { continue };
                 let Some(v_next) = model.next_speed_mps(v, a) else { continue };
@@ -69,16 +68,22 @@ pub fn backward(problem: &Problem, k_start: usize) -> Result<CostToGo, SolveErro
                     continue;
                 }
                 let (lo, w) = locate_speed(problem, v_next);
-                let boundary = slice_boundary(&next[n_states..], lo, w);
-                let arcs: Vec<(f64, f64)> = grid
+                let knot = slice_knot(problem, next_rows, next_bounds, next_knots, lo, w);
+                if knot.x == f64::INFINITY {
+                    continue;
+                }
+                let arcs: Vec<(f64, f64, f64)> = grid
                     .engine_power_w
                     .iter()
                     .filter_map(|&power| model.transition(v, a, power, grade).ok())
-                    .map(|tr| (tr.p_batt_w, tr.dt_s / problem.vehicle.battery.capacity_c))
+                    .map(|tr| (problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s), tr.p_batt_w, tr.dt_s / problem.vehicle.battery.capacity_c))
                     .collect();
-                b = b.min(arcs_boundary(&problem.vehicle.battery, boundary, arcs.into_iter()));
+                let soc_b = grid.soc.min + knot.x * grid.soc.step;
+                fold_boundary(&mut least, arcs_boundary(&problem.vehicle.battery, soc_b, arcs.into_iter()).map(|(s, c)| (s, c + knot.value)));
             }
-            current[n_states + j] = clamp_boundary(problem, b);
+            let (b, value) = finish_boundary(problem, least, &current[j * n_soc..(j + 1) * n_soc]);
+            current[n_states + j] = b;
+            current[n_states + n_v + j] = value;
         }
         stats.stages += 1;
         stats.grid_evaluations += (n_v * n_soc * grid.n_controls()) as u64;

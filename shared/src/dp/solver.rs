@@ -27,9 +27,14 @@ use rayon::prelude::*;
 
 use super::model::StageModel;
 use super::problem::Problem;
-use super::table::{accel_of_slot, locate_speed, Condition, Entry, StageTable, SNAP};
+use super::table::{accel_of_slot, Condition, Entry, StageTable, SNAP};
+use super::costfn::{
+    arcs_boundary, combine_rows, finish_boundary, fold_boundary, interp_slice, slice_knot, split_table, table_len, terminal_table, Knot,
+    BOUNDARY_TOLERANCE_INDEX,
+};
+pub(crate) use super::costfn::interp_table;
 use super::{SolveError, Trajectory, TrajectoryPoint};
-use crate::vehicle::battery::{current_from, Battery};
+use crate::vehicle::battery::current_from;
 
 /// What the last stage's cost-to-go is.
 #[derive(Debug, Clone, PartialEq)]
@@ -79,6 +84,20 @@ pub(crate) struct SocNodes {
     pub i_min: Vec<f64>,
     pub min: f64,
     pub inv_step: f64,
+    /// The same values node by node, for the inner loop.
+    pub circuit: Vec<NodeCircuit>,
+}
+
+/// One SoC node's circuit values; `index` is the node index as a float.
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct NodeCircuit {
+    pub voc: f64,
+    pub voc2: f64,
+    pub r0x4: f64,
+    pub inv_2r0: f64,
+    pub i_max: f64,
+    pub i_min: f64,
+    pub index: f64,
 }
 
 impl SocNodes {
@@ -88,7 +107,8 @@ impl SocNodes {
         let soc: Vec<f64> = (0..g.n).map(|i| g.value(i)).collect();
         let voc: Vec<f64> = soc.iter().map(|&s| b.voc_v(s)).collect();
         let r0: Vec<f64> = soc.iter().map(|&s| b.r0_ohm(s)).collect();
-        SocNodes {
+        let mut nodes = SocNodes {
+            circuit: Vec::new(),
             voc2: voc.iter().map(|v| v * v).collect(),
             r0x4: r0.iter().map(|r| 4.0 * r).collect(),
             inv_2r0: r0.iter().map(|r| 1.0 / (2.0 * r)).collect(),
@@ -98,7 +118,19 @@ impl SocNodes {
             soc,
             min: g.min,
             inv_step: 1.0 / g.step,
-        }
+        };
+        nodes.circuit = (0..g.n)
+            .map(|i| NodeCircuit {
+                voc: nodes.voc[i],
+                voc2: nodes.voc2[i],
+                r0x4: nodes.r0x4[i],
+                inv_2r0: nodes.inv_2r0[i],
+                i_max: nodes.i_max[i],
+                i_min: nodes.i_min[i],
+                index: i as f64,
+            })
+            .collect();
+        nodes
     }
 
     /// SoC_{k+1} from node i under battery power p over dt (Eqs. 2.2-2.3), or None when the
@@ -117,171 +149,60 @@ impl SocNodes {
     }
 }
 
-/// Layout of a stored cost-to-go table: `n_v·n_soc` values J (SoC contiguous per speed node)
-/// followed by `n_v` feasibility boundaries b[j] — the least SoC from which the end can be reached
-/// at speed node j (infinite when none can).
-#[inline]
-pub(crate) fn table_len(problem: &Problem) -> usize {
-    problem.grid.n_states() + problem.grid.speed_mps.len()
-}
-
-/// J_N for the terminal rule of Eq. (3.6): 0 at rest with SoC ≥ SoC_T, infinite elsewhere, with
-/// boundary SoC_T on the rest row so that SoC_N ≥ SoC_T is checked exactly, not interpolated.
-pub(crate) fn terminal_table(problem: &Problem, soc_terminal: f64) -> Vec<f64> {
-    let g = &problem.grid.soc;
-    let n_v = problem.grid.speed_mps.len();
-    let mut t = vec![f64::INFINITY; table_len(problem)];
-    for i in 0..g.n {
-        if g.value(i) >= soc_terminal - 1e-12 {
-            t[i] = 0.0;
-        }
-    }
-    t[n_v * g.n] = soc_terminal;
-    t
-}
-
-/// The boundary of the 1-D slice between speed rows lo and lo + 1 at weight w.
-#[inline(always)]
-pub(crate) fn slice_boundary(bounds: &[f64], lo: usize, w: f64) -> f64 {
-    if w == 0.0 {
-        bounds[lo]
-    } else {
-        bounds[lo].max(bounds[lo + 1])
-    }
-}
-
-/// The slice's value at SoC `soc` (fractional index x ∈ [0, n−1]) given its feasibility
-/// boundary: infinite below the boundary; between finite nodes linear; in the cell that holds the
-/// boundary, the line through the two nearest finite nodes extended down to it (never a penalty
-/// value); infinite where a node with non-zero weight (beyond [`SNAP`]) is infinite otherwise.
-#[inline(always)]
-pub(crate) fn interp_slice(slice: &[f64], x: f64, soc: f64, boundary: f64) -> f64 {
-    if soc < boundary - 1e-12 {
-        return f64::INFINITY;
-    }
-    let n = slice.len();
-    let i0 = x as usize;
-    let w = x - i0 as f64;
-    let a = slice[i0];
-    if i0 + 1 >= n {
-        return a;
-    }
-    let b = slice[i0 + 1];
-    match (a != f64::INFINITY, b != f64::INFINITY) {
-        (true, true) => a + w * (b - a),
-        (true, false) if w < SNAP => a,
-        (false, true) if w > 1.0 - SNAP => b,
-        (false, true) => {
-            // Boundary cell: extend the feasible side's line down to the boundary.
-            let c = if i0 + 2 < n { slice[i0 + 2] } else { f64::INFINITY };
-            if c == f64::INFINITY {
-                b
-            } else {
-                b + (w - 1.0) * (c - b)
-            }
-        }
-        _ => f64::INFINITY,
-    }
-}
-
-/// Combines two speed rows of a cost-to-go into the 1-D SoC slice at weight w of the upper row.
-#[inline]
-pub(crate) fn combine_rows(out: &mut [f64], lo: &[f64], hi: &[f64], w: f64) {
-    for ((o, &a), &b) in out.iter_mut().zip(lo).zip(hi) {
-        *o = if a == f64::INFINITY || b == f64::INFINITY { f64::INFINITY } else { a + w * (b - a) };
-    }
-}
-
-/// The least SoC at this stage from which one of `arcs` (battery power, dt/C_nom) lands at or
-/// above `boundary` at the next stage: SoC = B + I(SoC)·dt/C_nom solved by one fixed-point step
-/// from I at B (the correction of a second step is below 1e-9 SoC).
-pub(crate) fn arcs_boundary(battery: &Battery, boundary: f64, arcs: impl Iterator<Item = (f64, f64)>) -> f64 {
-    if boundary == f64::INFINITY {
-        return f64::INFINITY;
-    }
-    let (voc, r0) = (battery.voc_v(boundary), battery.r0_ohm(boundary));
-    let i_max = battery.max_discharge_current_a.min((voc - battery.v_min) / r0);
-    let i_min = (-battery.max_charge_current_a).max((voc - battery.v_max) / r0);
-    let mut best: Option<(f64, f64, f64)> = None;
-    for (p_batt_w, dt_over_c) in arcs {
-        let Some(i) = current_from(voc, r0, p_batt_w) else { continue };
-        if i > i_max || i < i_min {
-            continue;
-        }
-        let s = boundary + i * dt_over_c;
-        if best.is_none_or(|b| s < b.0) {
-            best = Some((s, p_batt_w, dt_over_c));
-        }
-    }
-    let Some((s, p_batt_w, dt_over_c)) = best else { return f64::INFINITY };
-    match current_from(battery.voc_v(s), battery.r0_ohm(s), p_batt_w) {
-        Some(i) => boundary + i * dt_over_c,
-        None => f64::INFINITY,
-    }
-}
-
-/// Clamps a row boundary to the SoC grid: below the grid's floor it is the floor; above its top
-/// the row is infeasible.
-#[inline]
-pub(crate) fn clamp_boundary(problem: &Problem, b: f64) -> f64 {
-    let g = &problem.grid.soc;
-    if b > g.max() + 1e-12 {
-        f64::INFINITY
-    } else {
-        b.max(g.min)
-    }
-}
-
 /// The inner loop: relaxes one speed node's SoC row with the feasible arcs of one (j, q).
 ///
-/// Exact pruning: an arc whose stage cost plus the slice's least value cannot beat the row's
-/// worst current value improves no node and is skipped. The common case (both interpolation
-/// nodes finite) runs without data-dependent branches; the rest goes through [`interp_slice`].
+/// SoC is handled in grid-index units: the next state's fractional index is
+/// x = i − I·dt/(C_nom·ΔSoC). Exact pruning: an arc whose stage cost plus the slice's least value
+/// cannot beat the worst finite value of the row improves no finite node and is skipped for them;
+/// nodes still infinite after all arcs are then relaxed with every arc (`relax_nodes`), so the
+/// result is the full minimum. The common case (both interpolation nodes finite) runs without
+/// data-dependent branches; the rest goes through [`interp_slice`].
 #[inline(always)]
-fn relax(row: &mut [f64], nodes: &SocNodes, entries: &[Entry], slice: &[f64], boundary: f64) {
-    let n = row.len();
-    let top = (n - 1) as f64;
-    // Least value the slice can take at or above the boundary: its finite nodes, or the
-    // boundary cell's extension evaluated at the boundary (a line's minimum is at an end).
-    let mut slice_min = slice.iter().copied().fold(f64::INFINITY, f64::min);
-    let xb = (boundary - nodes.min) * nodes.inv_step;
-    if xb > 0.0 && xb < top {
-        slice_min = slice_min.min(interp_slice(slice, xb, boundary, boundary));
-    }
+fn relax(row: &mut [f64], nodes: &SocNodes, entries: &[Entry], slice: &[f64], knot: Knot, pruned: &mut bool) {
+    // Least value the slice takes at or above its boundary: a node or the knot (linear between).
+    let slice_min = slice.iter().copied().fold(knot.value, f64::min);
     if slice_min == f64::INFINITY {
         return;
     }
-    let row_max = row.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+    let row_max = row.iter().copied().filter(|v| *v != f64::INFINITY).fold(f64::NEG_INFINITY, f64::max);
     for e in entries {
-        if e.cost + slice_min >= row_max {
+        if row_max != f64::NEG_INFINITY && e.cost + slice_min >= row_max {
+            *pruned = true;
             continue;
         }
-        for i in 0..n {
-            let disc = nodes.voc2[i] - nodes.r0x4[i] * e.p_batt_w;
-            let current = (nodes.voc[i] - disc.sqrt()) * nodes.inv_2r0[i]; // NaN when disc < 0
-            let soc_next = nodes.soc[i] - current * e.dt_over_c;
-            let x = (soc_next - nodes.min) * nodes.inv_step;
-            let ok = current <= nodes.i_max[i]
-                && current >= nodes.i_min[i]
-                && x >= -SNAP
-                && x <= top + SNAP
-                && soc_next >= boundary - 1e-12;
-            if !ok {
-                continue;
-            }
-            let xc = x.clamp(0.0, top);
-            let i0 = xc as usize;
-            let i1 = (i0 + 1).min(n - 1);
-            let w = xc - i0 as f64;
-            let (a, b) = (slice[i0], slice[i1]);
-            let mut value = a + w * (b - a);
-            if !value.is_finite() {
-                value = interp_slice(slice, xc, soc_next, boundary);
-            }
-            let total = e.cost + value;
-            if total < row[i] {
-                row[i] = total;
-            }
+        relax_nodes(row, 0..row.len(), nodes, e, slice, knot);
+    }
+}
+
+/// Relaxes nodes `range` of a row with one arc.
+#[inline(always)]
+fn relax_nodes(row: &mut [f64], range: std::ops::Range<usize>, nodes: &SocNodes, e: &Entry, slice: &[f64], knot: Knot) {
+    let n = row.len();
+    let top = (n - 1) as f64;
+    let x_low = knot.x.max(0.0) - BOUNDARY_TOLERANCE_INDEX.max(SNAP);
+    let x_high = top + SNAP;
+    let p = e.p_batt_w;
+    let di = e.dt_over_c * nodes.inv_step;
+    for (c, best) in nodes.circuit[range.clone()].iter().zip(row[range].iter_mut()) {
+        let disc = c.voc2 - c.r0x4 * p;
+        let current = (c.voc - disc.sqrt()) * c.inv_2r0; // NaN when disc < 0
+        let x = c.index - current * di;
+        let ok = current <= c.i_max && current >= c.i_min && x >= x_low && x <= x_high;
+        if !ok {
+            continue;
+        }
+        let xc = x.clamp(0.0, top);
+        let i0 = xc as usize;
+        let i1 = (i0 + 1).min(n - 1);
+        let w = xc - i0 as f64;
+        let (a, b) = (slice[i0], slice[i1]);
+        let mut value = a + w * (b - a);
+        if !value.is_finite() {
+            value = interp_slice(slice, xc, knot);
+        }
+        let total = e.cost + value;
+        if total < *best {
+            *best = total;
         }
     }
 }
@@ -315,6 +236,11 @@ impl CostToGo {
     /// J_k on the grid when stored.
     pub fn table(&self, k: usize) -> Option<&[f64]> {
         self.tables.get(&k).map(Vec::as_slice)
+    }
+    /// The cost-to-go at stage k interpolated at the continuous state (soc, v), when stage k is
+    /// stored; infinite where infeasible.
+    pub fn value(&self, problem: &Problem, k: usize, soc: f64, v: f64) -> Option<f64> {
+        self.table(k).map(|t| interp_table(problem, t, soc, v))
     }
     /// J_0: the cost-to-go at the route's start, to chain into the route before it.
     pub fn initial(&self) -> &[f64] {
@@ -352,7 +278,19 @@ impl TableCache<'_, '_> {
 }
 
 pub(crate) fn stage_model(problem: &Problem) -> StageModel<'_> {
-    StageModel::new(&problem.vehicle, problem.course.ds_m, problem.cost.aux_power_w, problem.grid.soc.min)
+    StageModel::new(&problem.vehicle, problem.course.ds_m, problem.cost.aux_power_w, problem.grid.soc.min, &problem.grid.engine_power_w)
+}
+
+/// The 1-D slice of the next cost-to-go between speed rows lo and lo+1 at weight w: row lo
+/// itself when w = 0, else combined into `buf`.
+#[inline]
+fn slice_of<'a>(buf: &'a mut [f64], rows: &'a [f64], n_soc: usize, lo: usize, w: f64) -> &'a [f64] {
+    if w == 0.0 {
+        &rows[lo * n_soc..(lo + 1) * n_soc]
+    } else {
+        combine_rows(buf, &rows[lo * n_soc..(lo + 1) * n_soc], &rows[(lo + 1) * n_soc..(lo + 2) * n_soc], w);
+        buf
+    }
 }
 
 /// Runs the recursion for stages `k_end−1` down to `k_start` from `j_end` (the table at
@@ -378,44 +316,90 @@ fn backward_range(
     for k in (k_start..k_end).rev() {
         let table = cache.get(k);
         let t = &*table;
-        let (next_rows, next_bounds) = next.split_at(n_states);
-        let (rows, bounds) = current.split_at_mut(n_states);
+        let (next_rows, next_bounds, next_knots) = split_table(problem, &next);
+        let (rows, rest) = current.split_at_mut(n_states);
+        let (bounds, knots) = rest.split_at_mut(n_v);
         let inner: u64 = rows
             .par_chunks_mut(n_soc)
-            .zip(bounds.par_iter_mut())
+            .zip(bounds.par_iter_mut().zip(knots.par_iter_mut()))
             .zip(scratch.par_chunks_mut(n_soc))
             .enumerate()
-            .map(|(j, ((row, bound), slice_buf))| {
+            .map(|(j, ((row, (bound, knot_value)), slice_buf))| {
                 row.fill(f64::INFINITY);
                 *bound = f64::INFINITY;
+                *knot_value = f64::INFINITY;
                 if j >= t.n_speed_ok {
                     return 0;
                 }
-                let mut count = 0u64;
-                let mut b = f64::INFINITY;
+                // First the row's feasibility boundary and its value (the boundary-line knot),
+                // so that the pruning bound ignores the nodes below it.
+                let mut least: Option<(f64, f64)> = None;
                 for q in 0..t.n_q {
+                    let jq = j * t.n_q + q;
+                    if !t.next_ok[jq] {
+                        continue;
+                    }
+                    let knot = slice_knot(problem, next_rows, next_bounds, next_knots, t.next_lo[jq] as usize, t.next_w[jq]);
+                    if knot.x == f64::INFINITY {
+                        continue;
+                    }
+                    let soc_b = problem.grid.soc.min + knot.x * problem.grid.soc.step;
+                    let arc = arcs_boundary(battery, soc_b, t.entries(jq).iter().map(|e| (e.cost, e.p_batt_w, e.dt_over_c)));
+                    fold_boundary(&mut least, arc.map(|(s, cost)| (s, cost + knot.value)));
+                }
+                if least.is_none() {
+                    return 0;
+                }
+                // Then the arcs, mildest acceleration first (they tend to be optimal, which
+                // tightens the pruning bound early).
+                let mut count = 0u64;
+                let mut pruned = false;
+                for &q in &t.q_order {
                     let jq = j * t.n_q + q;
                     if !t.next_ok[jq] {
                         continue;
                     }
                     let lo = t.next_lo[jq] as usize;
                     let w = t.next_w[jq];
-                    let boundary = slice_boundary(next_bounds, lo, w);
-                    if boundary == f64::INFINITY {
+                    let knot = slice_knot(problem, next_rows, next_bounds, next_knots, lo, w);
+                    if knot.x == f64::INFINITY {
                         continue;
                     }
                     let entries = t.entries(jq);
                     count += entries.len() as u64;
-                    let slice: &[f64] = if w == 0.0 {
-                        &next_rows[lo * n_soc..(lo + 1) * n_soc]
-                    } else {
-                        combine_rows(slice_buf, &next_rows[lo * n_soc..(lo + 1) * n_soc], &next_rows[(lo + 1) * n_soc..(lo + 2) * n_soc], w);
-                        slice_buf
-                    };
-                    relax(row, &nodes, entries, slice, boundary);
-                    b = b.min(arcs_boundary(battery, boundary, entries.iter().map(|e| (e.p_batt_w, e.dt_over_c))));
+                    let slice = slice_of(slice_buf, next_rows, n_soc, lo, w);
+                    relax(row, &nodes, entries, slice, knot, &mut pruned);
                 }
-                *bound = clamp_boundary(problem, b);
+                if pruned {
+                    // Nodes still infinite may have been reachable only by pruned arcs: try them all.
+                    let first_inf = |row: &[f64], from: usize| (from..n_soc).find(|&i| row[i] == f64::INFINITY);
+                    let b_soc = least.map_or(f64::INFINITY, |l| l.0);
+                    let i_start = (((b_soc - nodes.min) * nodes.inv_step - 1e-9).ceil().max(0.0) as usize).min(n_soc);
+                    if first_inf(row, i_start).is_some() {
+                        for &q in &t.q_order {
+                            let jq = j * t.n_q + q;
+                            if !t.next_ok[jq] {
+                                continue;
+                            }
+                            let (lo, w) = (t.next_lo[jq] as usize, t.next_w[jq]);
+                            let knot = slice_knot(problem, next_rows, next_bounds, next_knots, lo, w);
+                            if knot.x == f64::INFINITY {
+                                continue;
+                            }
+                            let slice = slice_of(slice_buf, next_rows, n_soc, lo, w);
+                            let mut i = i_start;
+                            while let Some(at) = first_inf(row, i) {
+                                for e in t.entries(jq) {
+                                    relax_nodes(row, at..at + 1, &nodes, e, slice, knot);
+                                }
+                                i = at + 1;
+                            }
+                        }
+                    }
+                }
+                let (b, value) = finish_boundary(problem, least, row);
+                *bound = b;
+                *knot_value = value;
                 count * n_soc as u64
             })
             .sum();
@@ -483,44 +467,64 @@ pub fn backward(problem: &Problem, terminal: Terminal, storage: Storage) -> Resu
     Ok(CostToGo { storage, terminal, tables, stats })
 }
 
-/// Bilinear interpolation of a cost-to-go table at (soc, v) under the boundary rule — the same
-/// arithmetic as the backward pass (combine speed rows, then SoC); infinite outside the grid.
-pub(crate) fn interp_table(problem: &Problem, table: &[f64], soc: f64, v: f64) -> f64 {
-    let g = &problem.grid.soc;
-    let n = g.n;
-    let top = (n - 1) as f64;
-    let x = (soc - g.min) * (1.0 / g.step);
-    if !(x >= -SNAP && x <= top + SNAP) || v > problem.grid.speed_mps.last() + 1e-9 || v < 0.0 {
-        return f64::INFINITY;
-    }
-    let x = x.clamp(0.0, top);
-    let (lo, w) = locate_speed(problem, v);
-    let n_states = problem.grid.n_states();
-    let (rows, bounds) = table.split_at(n_states);
-    let boundary = slice_boundary(bounds, lo, w);
-    let row = |j: usize| &rows[j * n..(j + 1) * n];
-    if w == 0.0 {
-        return interp_slice(row(lo), x, soc, boundary);
-    }
-    // Only three slice values around x are needed.
-    let i0 = x as usize;
-    let mut slice = [f64::INFINITY; 3];
-    for (slot, i) in (i0..(i0 + 3).min(n)).enumerate() {
-        let (a, b) = (row(lo)[i], row(lo + 1)[i]);
-        slice[slot] = if a == f64::INFINITY || b == f64::INFINITY { f64::INFINITY } else { a + w * (b - a) };
-    }
-    let len = (n - i0).min(3);
-    interp_slice(&slice[..len], x - i0 as f64, soc, boundary)
+/// One candidate control of the forward pass.
+#[derive(Debug, Clone, Copy)]
+struct Candidate {
+    total: f64,
+    stage_cost: f64,
+    accel_mps2: f64,
+    engine_power_w: f64,
+    transition: super::model::Transition,
+    soc_next: f64,
 }
+
+/// Every feasible control from the continuous state (soc, v) at stage k with a finite value,
+/// best first (ties: first control index).
+fn candidates(problem: &Problem, model: &StageModel<'_>, k: usize, soc: f64, v: f64, j_next: &[f64], out: &mut Vec<Candidate>) {
+    let battery = &problem.vehicle.battery;
+    let grid = &problem.grid;
+    let next_limit = problem.course.limit_mps[k + 1];
+    let grade = problem.course.grade_rad[k];
+    let (voc, r0) = (battery.voc_v(soc), battery.r0_ohm(soc));
+    let i_max = battery.max_discharge_current_a.min((voc - battery.v_min) / r0);
+    let i_min = (-battery.max_charge_current_a).max((voc - battery.v_max) / r0);
+    out.clear();
+    out.par_extend((0..=grid.accel_mps2.len()).into_par_iter().flat_map_iter(|q| {
+        let a = accel_of_slot(problem, model, q, v, next_limit);
+        let v_ok = a.and_then(|a| model.next_speed_mps(v, a)).is_some_and(|vn| vn <= next_limit + 1e-9 && vn <= grid.speed_mps.last() + 1e-9);
+        grid.engine_power_w.iter().filter(move |_| v_ok).filter_map(move |&power| {
+            let a = a?;
+            let tr = model.transition(v, a, power, grade).ok()?;
+            let current = current_from(voc, r0, tr.p_batt_w)?;
+            if current > i_max || current < i_min {
+                return None;
+            }
+            let soc_next = soc - current * tr.dt_s / battery.capacity_c;
+            let value = interp_table(problem, j_next, soc_next, tr.next_speed_mps);
+            let stage_cost = problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s);
+            let total = stage_cost + value;
+            (total < f64::INFINITY).then_some(Candidate { total, stage_cost, accel_mps2: a, engine_power_w: power, transition: tr, soc_next })
+        })
+    }));
+    // Stable: equal totals keep the control order.
+    out.sort_by(|x, y| x.total.total_cmp(&y.total));
+}
+
+/// Most dead ends the forward pass backs out of before giving up.
+const MAX_BACKTRACKS: usize = 100_000;
 
 /// Forward reconstruction from (SoC0, v = 0): at each stage, the grid control (plus the exact
 /// stop) minimising stage cost + interpolated cost-to-go at the actual continuous state.
+///
+/// The cost-to-go is known on the speed nodes; between them a continuous state can, rarely, turn
+/// out to have no feasible continuation although the nodes around it do. The pass then backs up
+/// one stage and takes the next-best control there (depth-first, at most [`MAX_BACKTRACKS`]
+/// times), so that the trajectory it returns obeys the exact continuous dynamics and every
+/// constraint. The count is reported.
 pub fn forward(problem: &Problem, ctg: &CostToGo, soc0: f64) -> Result<Trajectory, SolveError> {
     let started = Instant::now();
     let n = problem.course.n_stages();
     let model = stage_model(problem);
-    let battery = &problem.vehicle.battery;
-    let grid = &problem.grid;
     let j0 = ctg.initial();
     let backward_value = interp_table(problem, j0, soc0, 0.0);
     if backward_value == f64::INFINITY {
@@ -535,65 +539,64 @@ pub fn forward(problem: &Problem, ctg: &CostToGo, soc0: f64) -> Result<Trajector
     let mut segment: HashMap<usize, Vec<f64>> = HashMap::new();
     let mut cache = TableCache { problem, model: &model, tables: HashMap::new() };
     let mut recompute_stats = BackwardStats::default();
-
-    let mut points = Vec::with_capacity(n + 1);
-    let (mut soc, mut v) = (soc0, 0.0);
-    let mut total_cost = 0.0;
-    let n_p = grid.engine_power_w.len();
-    for k in 0..n {
-        let s_m = k as f64 * problem.course.ds_m;
-        let j_next: &[f64] = match ctg.table(k + 1) {
-            Some(t) => t,
-            None => {
-                if !segment.contains_key(&(k + 1)) {
-                    let Storage::Checkpoints { every } = ctg.storage else { unreachable!("Storage::All keeps every table") };
-                    let end = (((k + 1) / every + 1) * every).min(n);
-                    segment.clear();
-                    let j_end = ctg.table(end).expect("checkpoints and the terminal table are stored").to_vec();
-                    backward_range(problem, &mut cache, k + 1, end, &j_end, &mut recompute_stats, |kk, jk| {
-                        segment.insert(kk, jk.to_vec());
-                    });
-                }
-                segment.get(&(k + 1)).expect("the segment holds every stage up to its end")
-            }
-        };
-        let next_limit = problem.course.limit_mps[k + 1];
-        let grade = problem.course.grade_rad[k];
-        let (voc, r0) = (battery.voc_v(soc), battery.r0_ohm(soc));
-        let i_max = battery.max_discharge_current_a.min((voc - battery.v_min) / r0);
-        let i_min = (-battery.max_charge_current_a).max((voc - battery.v_max) / r0);
-        let mut best: Option<(f64, f64, usize, f64, super::model::Transition, f64)> = None;
-        for q in 0..=grid.accel_mps2.len() {
-            let Some(a) = accel_of_slot(problem, &model, q, v, next_limit) else { continue };
-            let Some(v_next) = model.next_speed_mps(v, a) else { continue };
-            if v_next > next_limit + 1e-9 || v_next > grid.speed_mps.last() + 1e-9 {
-                continue;
-            }
-            for (p, &power) in grid.engine_power_w.iter().enumerate() {
-                let Ok(tr) = model.transition(v, a, power, grade) else { continue };
-                let Some(current) = current_from(voc, r0, tr.p_batt_w) else { continue };
-                if current > i_max || current < i_min {
-                    continue;
-                }
-                let soc_next = soc - current * tr.dt_s / battery.capacity_c;
-                let value = interp_table(problem, j_next, soc_next, tr.next_speed_mps);
-                let g = problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s);
-                let total = g + value;
-                if total < f64::INFINITY && best.as_ref().is_none_or(|b| total < b.0) {
-                    best = Some((total, g, q * n_p + p, a, tr, soc_next));
-                }
-            }
+    let mut next_table = |k: usize, segment: &mut HashMap<usize, Vec<f64>>| -> Vec<f64> {
+        if let Some(t) = ctg.table(k + 1) {
+            return t.to_vec();
         }
-        let Some((_, g, control, a, tr, soc_next)) = best else {
+        if !segment.contains_key(&(k + 1)) {
+            let Storage::Checkpoints { every } = ctg.storage else { unreachable!("Storage::All keeps every table") };
+            let end = (((k + 1) / every + 1) * every).min(n);
+            segment.clear();
+            let j_end = ctg.table(end).expect("checkpoints and the terminal table are stored").to_vec();
+            backward_range(problem, &mut cache, k + 1, end, &j_end, &mut recompute_stats, |kk, jk| {
+                segment.insert(kk, jk.to_vec());
+            });
+        }
+        segment.get(&(k + 1)).expect("the segment holds every stage up to its end").clone()
+    };
+
+    // The path: per stage, the state and the rank of the candidate taken.
+    let mut states: Vec<(f64, f64)> = Vec::with_capacity(n + 1);
+    let mut ranks: Vec<usize> = Vec::with_capacity(n);
+    let mut chosen: Vec<Candidate> = Vec::with_capacity(n);
+    let mut buf = Vec::new();
+    let mut backtracks = 0usize;
+    states.push((soc0, 0.0));
+    let mut k = 0;
+    let mut rank = 0;
+    while k < n {
+        let (soc, v) = states[k];
+        let table = next_table(k, &mut segment);
+        candidates(problem, &model, k, soc, v, &table, &mut buf);
+        if let Some(c) = buf.get(rank) {
+            chosen.push(*c);
+            ranks.push(rank);
+            states.push((c.soc_next, c.transition.next_speed_mps));
+            k += 1;
+            rank = 0;
+            continue;
+        }
+        // Dead end at stage k: back out to stage k − 1 and take its next candidate.
+        backtracks += 1;
+        if k == 0 || backtracks > MAX_BACKTRACKS {
             return Err(SolveError::Infeasible(format!(
-                "forward pass: no feasible control at {s_m:.0} m (stage {k}) from SoC {soc:.5}, v {v:.3} m/s"
+                "forward pass: no feasible continuation at {:.0} m (stage {k}) from SoC {soc:.5}, v {v:.3} m/s after {backtracks} backtracks",
+                k as f64 * problem.course.ds_m
             )));
-        };
-        points.push(TrajectoryPoint::new(s_m, soc, v, a, grid.engine_power_w[control % n_p], &tr, g));
-        total_cost += g;
-        soc = soc_next;
-        v = tr.next_speed_mps;
+        }
+        k -= 1;
+        states.truncate(k + 1);
+        chosen.truncate(k);
+        rank = ranks.pop().expect("a rank per taken stage") + 1;
     }
+    let mut points = Vec::with_capacity(n + 1);
+    let mut total_cost = 0.0;
+    for (k, c) in chosen.iter().enumerate() {
+        let (soc, v) = states[k];
+        points.push(TrajectoryPoint::new(k as f64 * problem.course.ds_m, soc, v, c.accel_mps2, c.engine_power_w, &c.transition, c.stage_cost));
+        total_cost += c.stage_cost;
+    }
+    let (soc, v) = states[n];
     points.push(TrajectoryPoint::terminal(problem.course.length_m(), soc, v));
     Ok(Trajectory {
         points,
@@ -601,5 +604,6 @@ pub fn forward(problem: &Problem, ctg: &CostToGo, soc0: f64) -> Result<Trajector
         backward_value,
         forward_wall_s: started.elapsed().as_secs_f64(),
         recomputed_stages: recompute_stats.stages,
+        backtracks,
     })
 }

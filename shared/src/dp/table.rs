@@ -41,6 +41,8 @@ impl Condition {
 #[derive(Debug)]
 pub(crate) struct StageTable {
     pub n_q: usize,
+    /// Control slots in the order the solver tries them: mildest acceleration first.
+    pub q_order: Vec<usize>,
     pub next_lo: Vec<u32>,
     pub next_w: Vec<f64>,
     pub next_ok: Vec<bool>,
@@ -94,8 +96,14 @@ impl StageTable {
         let c_nom = problem.vehicle.battery.capacity_c;
         let v_top = grid.speed_mps.last();
         let n_speed_ok = speeds.iter().take_while(|&&v| v <= limit + 1e-9).count();
+        let mut q_order: Vec<usize> = (0..n_q).collect();
+        q_order.sort_by(|&x, &y| {
+            let key = |q: usize| if q < n_a { grid.accel_mps2[q].abs() } else { f64::INFINITY };
+            key(x).total_cmp(&key(y))
+        });
         let mut t = StageTable {
             n_q,
+            q_order,
             next_lo: vec![0; n_v * n_q],
             next_w: vec![0.0; n_v * n_q],
             next_ok: vec![false; n_v * n_q],

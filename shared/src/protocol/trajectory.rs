@@ -89,6 +89,8 @@ pub struct Trajectory {
     pub forward_wall_s: f64,
     /// Stages whose cost-to-go was recomputed from checkpoints.
     pub recomputed_stages: usize,
+    /// Dead ends the forward pass backed out of (see `dp::solver::forward`).
+    pub backtracks: usize,
 }
 
 /// Totals of a trajectory in the units of Table 3.1.
