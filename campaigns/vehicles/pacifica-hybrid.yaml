@@ -29,10 +29,10 @@ engine:
       assumption: true
   fuel_map:
     willans:
-      peak_indicated_efficiency: {value: 0.455, unit: "1", source: "Atkinson cycle, 12.5:1 compression; gives a brake peak near 39-40 % (Field notes)", assumption: true}
+      peak_indicated_efficiency: {value: 0.472, unit: "1", source: "Atkinson cycle, 12.5:1 compression; gives a raw brake peak of 41.0 % (top of the 38-41 % Atkinson range), calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
       best_efficiency_speed: {value: 2300, unit: rpm, source: "typical of Atkinson V6 maps", assumption: true}
       efficiency_speed_curvature: {value: 0.06, unit: "1", source: "mild speed dependence of indicated efficiency", assumption: true}
-      fmep_0: {value: 0.85, unit: bar, source: "Chen-Flynn-type friction for a modern DOHC V6", assumption: true}
+      fmep_0: {value: 1.0, unit: bar, source: "Chen-Flynn-type friction for a modern DOHC V6, intercept raised from 0.85 bar to carry part-load pumping and accessory-drive losses (lower low-load efficiency); calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
       fmep_1: {value: 0.12, unit: bar, source: "per 1000 rpm", assumption: true}
       fmep_2: {value: 0.035, unit: bar, source: "per (1000 rpm)^2", assumption: true}
       enrichment_onset: {value: 0.92, unit: "1", source: "fraction of max torque above which the mixture is enriched", assumption: true}
@@ -70,10 +70,10 @@ mga:
   inertia: {value: 0.025, unit: kg*m^2, source: "rotor of a 67 kW PMSM", assumption: true}
   loss_map:
     physical:
-      copper: {value: 0.10, unit: "1", source: "W per (N·m)^2", assumption: true}
-      iron: {value: 0.09, unit: "1", source: "W per (rad/s)^1.5", assumption: true}
+      copper: {value: 0.15, unit: "1", source: "W per (N·m)^2 (winding plus inverter conduction), ~3.8 kW at 160 N·m; peak efficiency ~94 %; calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
+      iron: {value: 0.10, unit: "1", source: "W per (rad/s)^1.5: MGA spins at up to 15,000 rpm against the stopped engine in EV driving, magnet-induced core loss ~1.6 kW at 6,000 rpm; calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
       mechanical: {value: 0.0006, unit: "1", source: "W per (rad/s)^2", assumption: true}
-      constant: {value: 80, unit: W, source: "inverter switching and gate drive", assumption: true}
+      constant: {value: 300, unit: W, source: "inverter switching, gate drive, controller and HV-system electronics; calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
       speed_points: 41
       torque_points: 41
 
@@ -84,10 +84,10 @@ mgb:
   inertia: {value: 0.045, unit: kg*m^2, source: "rotor of an 85 kW PMSM", assumption: true}
   loss_map:
     physical:
-      copper: {value: 0.055, unit: "1", source: "W per (N·m)^2; peak efficiency near 95 %", assumption: true}
-      iron: {value: 0.14, unit: "1", source: "W per (rad/s)^1.5", assumption: true}
-      mechanical: {value: 0.0008, unit: "1", source: "W per (rad/s)^2", assumption: true}
-      constant: {value: 100, unit: W, source: "inverter switching and gate drive", assumption: true}
+      copper: {value: 0.14, unit: "1", source: "W per (N·m)^2 (winding plus inverter conduction), ~14 kW at 315 N·m; peak efficiency ~96.7 %; calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
+      iron: {value: 0.035, unit: "1", source: "W per (rad/s)^1.5, ~0.44 kW at 5,150 rpm (48 mph): MGB cannot be declutched, so its magnet drag is already inside the EPA coast-down road-load coefficients; only the part above that is modelled here; calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
+      mechanical: {value: 0.0004, unit: "1", source: "W per (rad/s)^2, bearing and windage (~0.12 kW at 5,150 rpm) beyond what the coast-down already contains; calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
+      constant: {value: 500, unit: W, source: "inverter switching, gate drive, controller and HV-system electronics of the traction inverter; calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
       speed_points: 41
       torque_points: 41
 
@@ -107,8 +107,8 @@ transmission:
       max_wheel_speed: {value: 160, unit: rad/s, source: "map range (56 m/s)"}
   spin_loss:
     model:
-      wheel_drag_torque: {value: 1.8, unit: N*m, source: "oil churning and seal drag at the output", assumption: true}
-      wheel_viscous: {value: 0.012, unit: "1", source: "N·m per rad/s", assumption: true}
+      wheel_drag_torque: {value: 0.9, unit: N*m, source: "oil churning and seal drag at the output, halved: the EPA coast-down (gears turning) already contains part of it; calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
+      wheel_viscous: {value: 0.006, unit: "1", source: "N·m per rad/s, halved for the same coast-down reason; calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
       carrier_drag_torque: {value: 0.6, unit: N*m, source: "carrier lubrication pump effect", assumption: true}
       carrier_viscous: {value: 0.0015, unit: "1", source: "N·m per rad/s", assumption: true}
       max_wheel_speed: {value: 160, unit: rad/s, source: "map range"}
@@ -119,8 +119,8 @@ auxiliary_power: {value: 600, unit: W, source: "thesis §3.1.2 (35 W in the inst
 controller:
   cs_soc_target: {value: 26.0, unit: "%", source: "thesis §2.3.4: CD runs end at 24-27 % SoC"}
   cs_soc_band: {value: 1.0, unit: "%", source: "hysteresis above the set point", assumption: true}
-  cs_engine_on_power: {value: 18, unit: kW, source: "production-like engine start threshold", assumption: true}
+  cs_engine_on_power: {value: 10, unit: kW, source: "production-like CS engine start threshold for a 2.4 t van (engine runs in most city accelerations); calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
   cs_engine_off_power: {value: 8, unit: kW, source: "production-like engine stop threshold", assumption: true}
   cs_charge_gain: {value: 1500, unit: kW, source: "engine power added per unit SoC below the set point (15 kW per 1 %)", assumption: true}
   engine_min_power: {value: 8, unit: kW, source: "least engine power while running", assumption: true}
-  engine_min_on_time: {value: 5, unit: s, source: "anti-chatter minimum on time", assumption: true}
+  engine_min_on_time: {value: 15, unit: s, source: "minimum run time once started (catalyst/NVH, production-like 10-30 s); calibrated (with the other assumed loss/EMS values) so CS FTP/HWFET/US06 at 5,250 lb fall within ±10 % of EPA unadjusted", assumption: true}
