@@ -19,6 +19,34 @@ use crate::vehicle_cmd::load_vehicle;
 pub enum BenchCommand {
     /// Time a full modified MCT (2,149 steps of 1 s) through driver, CD-CS EMS and plant.
     Sim(SimBenchArgs),
+    /// Time the DP solver on the thesis grid over a week-long route, against the naive reference
+    /// solver run in the same process.
+    Dp(DpBenchArgs),
+}
+
+#[derive(Debug, clap::Args)]
+pub struct DpBenchArgs {
+    /// Stages of the benchmark route (39,300 ≈ the thesis's week of driving at ds = 10 m).
+    #[arg(long, default_value_t = 39_300)]
+    pub stages: usize,
+    /// Stages the naive reference solver runs (it is about two orders of magnitude slower).
+    #[arg(long, default_value_t = 4)]
+    pub naive_stages: usize,
+    /// γ of the benchmark problem.
+    #[arg(long, default_value_t = 0.5)]
+    pub gamma: f64,
+    /// Initial SoC of the forward pass.
+    #[arg(long, default_value_t = 0.9)]
+    pub soc0: f64,
+    /// Folder of the shipped routes the week is built from.
+    #[arg(long, default_value = "campaigns/routes")]
+    pub routes_dir: PathBuf,
+    /// Memory for stored cost-to-go tables, MiB (beyond it: checkpoints).
+    #[arg(long, default_value_t = 1024)]
+    pub memory_mib: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
 }
 
 #[derive(Debug, clap::Args)]
@@ -42,6 +70,7 @@ pub struct SimBenchArgs {
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Sim(args) => bench_sim(args),
+        BenchCommand::Dp(args) => crate::bench_dp::run(args),
     }
 }
 

@@ -46,3 +46,6 @@ pub fn solve(problem: &Problem, soc0: f64, storage: Storage) -> Result<(CostToGo
     let trajectory = forward(problem, &ctg, soc0)?;
     Ok((ctg, trajectory))
 }
+
+#[cfg(test)]
+mod tests;

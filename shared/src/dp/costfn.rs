@@ -179,14 +179,20 @@ pub(crate) fn fold_boundary(best: &mut Option<(f64, f64)>, candidate: Option<(f6
     }
 }
 
-/// The row's stored boundary and knot value from its least boundary: below the SoC grid's floor
-/// the floor (with the row's value there); above its top, infeasible.
+/// The row's stored boundary and knot value from its least boundary: above the SoC grid's top,
+/// infeasible; at or below its floor, the first finite node (the row's own value there), so that
+/// a knot is finite whenever its boundary is (the invariant [`interp_slice`] relies on).
 pub(crate) fn finish_boundary(problem: &Problem, best: Option<(f64, f64)>, row: &[f64]) -> (f64, f64) {
     let g = &problem.grid.soc;
+    let first_finite = || row.iter().position(|v| *v != f64::INFINITY).map_or((f64::INFINITY, f64::INFINITY), |i| (g.value(i), row[i]));
     match best {
         None => (f64::INFINITY, f64::INFINITY),
         Some((b, _)) if b > g.max() + 1e-12 => (f64::INFINITY, f64::INFINITY),
-        Some((b, _)) if b <= g.min => (g.min, row[0]),
+        Some((b, _)) if b <= g.min => first_finite(),
+        Some((b, v)) if v == f64::INFINITY || v.is_nan() => {
+            let (fb, fv) = first_finite();
+            if fb >= b { (fb, fv) } else { (f64::INFINITY, f64::INFINITY) }
+        }
         Some(bv) => bv,
     }
 }

@@ -194,21 +194,40 @@ impl<'v> StageModel<'v> {
     }
 
     /// The regenerative MGB torque in [t_regen, 0] at which the battery power meets the charge
-    /// limit (P_MGB rises with torque at positive speed), by bisection.
+    /// limit (P_MGB rises with torque at positive speed): bracketed secant (Illinois), to 1 mW.
     fn regen_torque_for_limit(&self, mgb_speed_radps: f64, t_regen_nm: f64, p_mga_w: f64) -> f64 {
         let target = self.charge_limit_w - p_mga_w - self.aux_power_w;
         let mgb = &self.vehicle.mgb;
+        let f = |t: f64| mgb.electric_power_w(mgb_speed_radps, t) - target;
         let (mut lo, mut hi) = (t_regen_nm, 0.0);
-        if mgb.electric_power_w(mgb_speed_radps, hi) <= target {
+        let (mut f_lo, mut f_hi) = (f(lo), f(hi));
+        if f_hi <= 0.0 {
             return hi;
         }
-        // 48 halvings of a torque below 1000 N·m: below 1e-11 N·m.
-        for _ in 0..48 {
-            let mid = 0.5 * (lo + hi);
-            if mgb.electric_power_w(mgb_speed_radps, mid) < target {
-                lo = mid;
+        if f_lo >= 0.0 {
+            return lo;
+        }
+        let mut side = 0i8;
+        for _ in 0..60 {
+            let t = (lo * f_hi - hi * f_lo) / (f_hi - f_lo);
+            let ft = f(t);
+            if ft.abs() < 1e-3 || (hi - lo) < 1e-12 {
+                return t.max(t_regen_nm).min(0.0);
+            }
+            if ft < 0.0 {
+                lo = t;
+                f_lo = ft;
+                if side == -1 {
+                    f_hi *= 0.5;
+                }
+                side = -1;
             } else {
-                hi = mid;
+                hi = t;
+                f_hi = ft;
+                if side == 1 {
+                    f_lo *= 0.5;
+                }
+                side = 1;
             }
         }
         hi

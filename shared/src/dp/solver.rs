@@ -86,6 +86,9 @@ pub(crate) struct SocNodes {
     pub inv_step: f64,
     /// The same values node by node, for the inner loop.
     pub circuit: Vec<NodeCircuit>,
+    /// Extremes of V_oc and R_0 over the nodes, to bound an arc's current over the whole row.
+    pub voc_range: (f64, f64),
+    pub r0_range: (f64, f64),
 }
 
 /// One SoC node's circuit values; `index` is the node index as a float.
@@ -107,7 +110,10 @@ impl SocNodes {
         let soc: Vec<f64> = (0..g.n).map(|i| g.value(i)).collect();
         let voc: Vec<f64> = soc.iter().map(|&s| b.voc_v(s)).collect();
         let r0: Vec<f64> = soc.iter().map(|&s| b.r0_ohm(s)).collect();
+        let extremes = |v: &[f64]| v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| (lo.min(x), hi.max(x)));
         let mut nodes = SocNodes {
+            voc_range: extremes(&voc),
+            r0_range: extremes(&r0),
             circuit: Vec::new(),
             voc2: voc.iter().map(|v| v * v).collect(),
             r0x4: r0.iter().map(|r| 4.0 * r).collect(),
@@ -152,58 +158,117 @@ impl SocNodes {
 /// The inner loop: relaxes one speed node's SoC row with the feasible arcs of one (j, q).
 ///
 /// SoC is handled in grid-index units: the next state's fractional index is
-/// x = i − I·dt/(C_nom·ΔSoC). Exact pruning: an arc whose stage cost plus the slice's least value
-/// cannot beat the worst finite value of the row improves no finite node and is skipped for them;
-/// nodes still infinite after all arcs are then relaxed with every arc (`relax_nodes`), so the
-/// result is the full minimum. The common case (both interpolation nodes finite) runs without
-/// data-dependent branches; the rest goes through [`interp_slice`].
+/// x = i − I·dt/(C_nom·ΔSoC).
 #[inline(always)]
-fn relax(row: &mut [f64], nodes: &SocNodes, entries: &[Entry], slice: &[f64], knot: Knot, pruned: &mut bool) {
-    // Least value the slice takes at or above its boundary: a node or the knot (linear between).
-    let slice_min = slice.iter().copied().fold(knot.value, f64::min);
-    if slice_min == f64::INFINITY {
+fn relax(row: &mut [f64], nodes: &SocNodes, entries: &[Entry], slice: &[f64], knot: Knot) {
+    if slice.iter().all(|v| *v == f64::INFINITY) && knot.value == f64::INFINITY {
         return;
     }
-    let row_max = row.iter().copied().filter(|v| *v != f64::INFINITY).fold(f64::NEG_INFINITY, f64::max);
     for e in entries {
-        if row_max != f64::NEG_INFINITY && e.cost + slice_min >= row_max {
-            *pruned = true;
-            continue;
-        }
         relax_nodes(row, 0..row.len(), nodes, e, slice, knot);
     }
 }
 
+/// Bounds on the current an arc draws at any node of the row (Eq. 2.2 is monotone in V_oc and
+/// R_0: it rises with R_0, and falls with V_oc when discharging, rises when charging).
+#[inline]
+fn current_bounds(nodes: &SocNodes, p_batt_w: f64) -> Option<(f64, f64)> {
+    let (v_lo, v_hi) = nodes.voc_range;
+    let (r_lo, r_hi) = nodes.r0_range;
+    let (lo, hi) = if p_batt_w >= 0.0 { ((v_hi, r_lo), (v_lo, r_hi)) } else { ((v_lo, r_lo), (v_hi, r_hi)) };
+    Some((current_from(lo.0, lo.1, p_batt_w)?, current_from(hi.0, hi.1, p_batt_w)?))
+}
+
+/// Per-task buffers of the inner loop, sized once per solve.
+#[derive(Debug)]
+pub(crate) struct Scratch {
+    /// The combined slice of two speed rows.
+    pub slice: Vec<f64>,
+}
+
+impl Scratch {
+    pub fn new(n_soc: usize) -> Scratch {
+        Scratch { slice: vec![0.0; n_soc] }
+    }
+}
+
 /// Relaxes nodes `range` of a row with one arc.
+///
+/// The next state of node i lies at x = i − d with d within [d_lo, d_hi] for every node (from
+/// [`current_bounds`]). When that spans at most one cell, every node's next state falls in the
+/// cell [i − m − 1, i − m] with the same m: the interpolation needs no gather and the loop over the
+/// nodes is straight-line arithmetic the compiler vectorises (square roots included). Nodes
+/// whose cell touches an infeasible node, nodes whose cell would leave the grid, and arcs whose
+/// shift spans more than one cell take the scalar path with the full boundary rule.
 #[inline(always)]
 fn relax_nodes(row: &mut [f64], range: std::ops::Range<usize>, nodes: &SocNodes, e: &Entry, slice: &[f64], knot: Knot) {
     let n = row.len();
-    let top = (n - 1) as f64;
-    let x_low = knot.x.max(0.0) - BOUNDARY_TOLERANCE_INDEX.max(SNAP);
-    let x_high = top + SNAP;
     let p = e.p_batt_w;
     let di = e.dt_over_c * nodes.inv_step;
-    for (c, best) in nodes.circuit[range.clone()].iter().zip(row[range].iter_mut()) {
-        let disc = c.voc2 - c.r0x4 * p;
-        let current = (c.voc - disc.sqrt()) * c.inv_2r0; // NaN when disc < 0
-        let x = c.index - current * di;
-        let ok = current <= c.i_max && current >= c.i_min && x >= x_low && x <= x_high;
-        if !ok {
-            continue;
+    let window = current_bounds(nodes, p).and_then(|(i_lo, i_hi)| {
+        let (m_lo, m_hi) = ((i_lo * di).floor(), (i_hi * di).ceil());
+        (m_hi - m_lo <= 1.0 && m_lo.abs() < n as f64).then_some(m_lo as i64)
+    });
+    let Some(m) = window else {
+        for i in range {
+            relax_node_scalar(row, i, nodes, e, slice, knot);
         }
-        let xc = x.clamp(0.0, top);
-        let i0 = xc as usize;
-        let i1 = (i0 + 1).min(n - 1);
-        let w = xc - i0 as f64;
-        let (a, b) = (slice[i0], slice[i1]);
-        let mut value = a + w * (b - a);
-        if !value.is_finite() {
-            value = interp_slice(slice, xc, knot);
+        return;
+    };
+    // Nodes whose cell [i − m − 1, i − m] lies on the grid.
+    let first = ((m + 1).max(range.start as i64) as usize).min(range.end);
+    let last_excl = ((n as i64 + m).min(range.end as i64).max(first as i64)) as usize;
+    for i in range.start..first {
+        relax_node_scalar(row, i, nodes, e, slice, knot);
+    }
+    if last_excl > first {
+        let len = last_excl - first;
+        let lo_start = (first as i64 - m - 1) as usize;
+        let x_low = knot.x.max(0.0) - BOUNDARY_TOLERANCE_INDEX.max(SNAP);
+        let x_high = (n - 1) as f64 + SNAP;
+        let cell_offset = (m + 1) as f64;
+        let cost = e.cost;
+        let lows = &slice[lo_start..lo_start + len];
+        let highs = &slice[lo_start + 1..lo_start + 1 + len];
+        for (((c, best), &a), &b) in nodes.circuit[first..last_excl].iter().zip(row[first..last_excl].iter_mut()).zip(lows).zip(highs) {
+            let disc = c.voc2 - c.r0x4 * p;
+            let current = (c.voc - disc.sqrt()) * c.inv_2r0; // NaN when disc < 0
+            let x = c.index - current * di;
+            let ok = current <= c.i_max && current >= c.i_min && x >= x_low && x <= x_high;
+            let w = x - (c.index - cell_offset);
+            // Infinite or NaN when a node is infeasible: never an update here (min ignores NaN).
+            let total = cost + (a + w * (b - a));
+            let candidate = if ok { total } else { f64::INFINITY };
+            *best = best.min(candidate);
         }
-        let total = e.cost + value;
-        if total < *best {
-            *best = total;
+        // The cells that touch an infeasible node get the full boundary rule.
+        for k in 0..len {
+            if lows[k] == f64::INFINITY || highs[k] == f64::INFINITY {
+                relax_node_scalar(row, first + k, nodes, e, slice, knot);
+            }
         }
+    }
+    for i in last_excl.max(first)..range.end {
+        relax_node_scalar(row, i, nodes, e, slice, knot);
+    }
+}
+
+/// One node, one arc, with the full boundary rule of [`interp_slice`].
+#[inline]
+fn relax_node_scalar(row: &mut [f64], i: usize, nodes: &SocNodes, e: &Entry, slice: &[f64], knot: Knot) {
+    let n = row.len();
+    let top = (n - 1) as f64;
+    let c = &nodes.circuit[i];
+    let disc = c.voc2 - c.r0x4 * e.p_batt_w;
+    let current = (c.voc - disc.sqrt()) * c.inv_2r0;
+    let x = c.index - current * e.dt_over_c * nodes.inv_step;
+    let x_low = knot.x.max(0.0) - BOUNDARY_TOLERANCE_INDEX.max(SNAP);
+    if !(current <= c.i_max && current >= c.i_min && x >= x_low && x <= top + SNAP) {
+        return;
+    }
+    let total = e.cost + interp_slice(slice, x.clamp(0.0, top), knot);
+    if total < row[i] {
+        row[i] = total;
     }
 }
 
@@ -311,7 +376,7 @@ fn backward_range(
     let nodes = SocNodes::new(problem);
     let mut next = j_end.to_vec();
     let mut current = vec![f64::INFINITY; table_len(problem)];
-    let mut scratch = vec![0.0; n_states];
+    let mut scratch: Vec<Scratch> = (0..n_v).map(|_| Scratch::new(n_soc)).collect();
     let n_controls = problem.grid.n_controls() as u64;
     for k in (k_start..k_end).rev() {
         let table = cache.get(k);
@@ -322,9 +387,10 @@ fn backward_range(
         let inner: u64 = rows
             .par_chunks_mut(n_soc)
             .zip(bounds.par_iter_mut().zip(knots.par_iter_mut()))
-            .zip(scratch.par_chunks_mut(n_soc))
+            .zip(scratch.par_iter_mut())
             .enumerate()
-            .map(|(j, ((row, (bound, knot_value)), slice_buf))| {
+            .map(|(j, ((row, (bound, knot_value)), scratch))| {
+                let Scratch { slice: slice_buf } = scratch;
                 row.fill(f64::INFINITY);
                 *bound = f64::INFINITY;
                 *knot_value = f64::INFINITY;
@@ -353,7 +419,6 @@ fn backward_range(
                 // Then the arcs, mildest acceleration first (they tend to be optimal, which
                 // tightens the pruning bound early).
                 let mut count = 0u64;
-                let mut pruned = false;
                 for &q in &t.q_order {
                     let jq = j * t.n_q + q;
                     if !t.next_ok[jq] {
@@ -368,34 +433,7 @@ fn backward_range(
                     let entries = t.entries(jq);
                     count += entries.len() as u64;
                     let slice = slice_of(slice_buf, next_rows, n_soc, lo, w);
-                    relax(row, &nodes, entries, slice, knot, &mut pruned);
-                }
-                if pruned {
-                    // Nodes still infinite may have been reachable only by pruned arcs: try them all.
-                    let first_inf = |row: &[f64], from: usize| (from..n_soc).find(|&i| row[i] == f64::INFINITY);
-                    let b_soc = least.map_or(f64::INFINITY, |l| l.0);
-                    let i_start = (((b_soc - nodes.min) * nodes.inv_step - 1e-9).ceil().max(0.0) as usize).min(n_soc);
-                    if first_inf(row, i_start).is_some() {
-                        for &q in &t.q_order {
-                            let jq = j * t.n_q + q;
-                            if !t.next_ok[jq] {
-                                continue;
-                            }
-                            let (lo, w) = (t.next_lo[jq] as usize, t.next_w[jq]);
-                            let knot = slice_knot(problem, next_rows, next_bounds, next_knots, lo, w);
-                            if knot.x == f64::INFINITY {
-                                continue;
-                            }
-                            let slice = slice_of(slice_buf, next_rows, n_soc, lo, w);
-                            let mut i = i_start;
-                            while let Some(at) = first_inf(row, i) {
-                                for e in t.entries(jq) {
-                                    relax_nodes(row, at..at + 1, &nodes, e, slice, knot);
-                                }
-                                i = at + 1;
-                            }
-                        }
-                    }
+                    relax(row, &nodes, entries, slice, knot);
                 }
                 let (b, value) = finish_boundary(problem, least, row);
                 *bound = b;

@@ -132,6 +132,9 @@ impl StageTable {
                                         });
                                     }
                                 }
+                                // Cheapest stage first: good arcs early tighten the pruning bound.
+                                let from = *t.offsets.last().expect("offsets start with 0") as usize;
+                                t.entries[from..].sort_by(|x, y| x.cost.total_cmp(&y.cost));
                                 if t.entries.len() as u32 == *t.offsets.last().expect("offsets start with 0") {
                                     t.next_ok[jq] = false;
                                 }

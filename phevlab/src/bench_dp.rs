@@ -1,0 +1,120 @@
+//! `phevlab bench dp`: the DP solver on the thesis grid over a week-long route built from the
+//! shipped routes, timed against the naive reference solver in the same process.
+//!
+//! The week: Route 19, the short urban route and the mixed highway route in turn (urban,
+//! suburban and 65-mph driving, stops every few hundred metres), concatenated until the requested
+//! number of stages and cut there (the cut is an end at rest).
+
+use std::time::Instant;
+
+use anyhow::{bail, Context};
+use shared::dp::problem::{CostSettings, DpGrid};
+use shared::dp::{self, naive, Course, Problem, Storage, Terminal};
+use shared::route::Route;
+
+use crate::bench::DpBenchArgs;
+use crate::vehicle_cmd::load_vehicle;
+
+/// The benchmark week: shipped routes in turn until `stages` stages of 10 m.
+pub fn week_course(dir: &std::path::Path, stages: usize) -> anyhow::Result<Course> {
+    let names = ["route19.yaml", "short-urban.yaml", "mixed-highway.yaml", "short-urban.yaml"];
+    let parts: Vec<Route> = names
+        .iter()
+        .map(|n| Route::from_file(&dir.join(n)).with_context(|| format!("loading {}", dir.join(n).display())))
+        .collect::<Result<_, _>>()?;
+    let mut week = Vec::new();
+    let mut length = 0.0;
+    while length < stages as f64 * 10.0 {
+        let part = &parts[week.len() % parts.len()];
+        length += part.length_m;
+        week.push(part.clone());
+    }
+    let route = Route::concat("benchmark week", &week);
+    let full = Course::from_route(&route, 10.0)?;
+    let mut course = full.slice(0, stages.min(full.n_stages()));
+    *course.limit_mps.last_mut().expect("a course has nodes") = 0.0;
+    course.name = format!("benchmark week ({stages} stages, {:.0} km)", course.length_m() / 1e3);
+    Ok(course)
+}
+
+/// Peak resident memory of this process, MiB (Linux), if known.
+fn peak_rss_mib() -> Option<f64> {
+    let status = std::fs::read_to_string("/proc/self/status").ok()?;
+    let line = status.lines().find(|l| l.starts_with("VmHWM:"))?;
+    let kb: f64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb / 1024.0)
+}
+
+pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
+    if args.stages < 10 || args.naive_stages == 0 || args.naive_stages > args.stages {
+        bail!("need --stages ≥ 10 and 1 ≤ --naive-stages ≤ --stages");
+    }
+    let vehicle = load_vehicle(None)?;
+    let course = week_course(&args.routes_dir, args.stages)?;
+    let problem = Problem::new(vehicle, course, DpGrid::thesis(), CostSettings::new(args.gamma))?;
+    let threads = rayon::current_num_threads();
+    let storage = Storage::within(&problem, args.memory_mib << 20);
+
+    let started = Instant::now();
+    let ctg = dp::backward(&problem, Terminal::SocAtLeast(problem.cost.soc_terminal), storage)?;
+    let backward_s = started.elapsed().as_secs_f64();
+    let trajectory = dp::forward(&problem, &ctg, args.soc0)?;
+    let wall_s = started.elapsed().as_secs_f64();
+    let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
+
+    // The naive reference over the last stages of the same course (same conditions mix near the end).
+    let n = problem.course.n_stages();
+    let tail = Problem::new(problem.vehicle.clone(), problem.course.slice(n - args.naive_stages, n), problem.grid.clone(), problem.cost)?;
+    let tail_fast = {
+        let t = Instant::now();
+        dp::backward(&tail, Terminal::SocAtLeast(tail.cost.soc_terminal), Storage::All)?;
+        t.elapsed().as_secs_f64()
+    };
+    let naive_started = Instant::now();
+    let naive_ctg = naive::backward(&tail, 0)?;
+    let naive_s = naive_started.elapsed().as_secs_f64();
+    let _ = naive_ctg;
+
+    let grid_evals = ctg.stats.grid_evaluations as f64;
+    let fast_per_stage = ctg.stats.wall_s / ctg.stats.stages as f64;
+    let naive_per_stage = naive_s / args.naive_stages as f64;
+    let out = serde_json::json!({
+        "route": problem.course.name,
+        "stages": n,
+        "threads": threads,
+        "grid": "thesis (§3.2): 57 SoC × 31 speed states, 28 accelerations (+ exact stop) × 20 engine powers",
+        "wall_s": wall_s,
+        "backward_s": backward_s,
+        "forward_s": trajectory.forward_wall_s,
+        "forward_backtracks": trajectory.backtracks,
+        "recomputed_stages": trajectory.recomputed_stages,
+        "distinct_conditions": ctg.stats.distinct_conditions,
+        "ns_per_eval": ctg.stats.wall_s * 1e9 / grid_evals,
+        "ns_per_inner_eval": ctg.stats.wall_s * 1e9 / ctg.stats.inner_evaluations as f64,
+        "inner_fraction": ctg.stats.inner_evaluations as f64 / grid_evals,
+        "fast_s_per_stage": fast_per_stage,
+        "naive_stages": args.naive_stages,
+        "naive_s_per_stage": naive_per_stage,
+        "fast_tail_s_per_stage": tail_fast / args.naive_stages as f64,
+        "ratio_to_naive": naive_per_stage / fast_per_stage,
+        "cost_to_go_mib": ctg.bytes() as f64 / (1u64 << 20) as f64,
+        "peak_rss_mib": peak_rss_mib(),
+        "fuel_g": totals.fuel_g,
+        "battery_kwh": totals.battery_kwh,
+        "travel_time_s": totals.travel_time_s,
+        "cost": trajectory.cost,
+        "backward_value": trajectory.backward_value,
+    });
+    if args.json {
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!("{}", problem.course.name);
+        println!("  threads                {threads}");
+        println!("  wall                   {wall_s:.2} s (backward {backward_s:.2} s, forward {:.2} s)", trajectory.forward_wall_s);
+        println!("  per stage              {:.3} ms fast, {:.1} ms naive ({} stages): ratio {:.0}×", fast_per_stage * 1e3, naive_per_stage * 1e3, args.naive_stages, naive_per_stage / fast_per_stage);
+        println!("  ns per grid evaluation {:.2} (dpm.m evaluates {} a stage)", ctg.stats.wall_s * 1e9 / grid_evals, problem.grid.n_states() * problem.grid.n_controls());
+        println!("  cost-to-go stored      {:.0} MiB; peak RSS {:.0} MiB", ctg.bytes() as f64 / (1u64 << 20) as f64, peak_rss_mib().unwrap_or(f64::NAN));
+        println!("  trajectory             {:.0} g fuel, {:.2} kWh, {:.0} s", totals.fuel_g, totals.battery_kwh, totals.travel_time_s);
+    }
+    Ok(())
+}
