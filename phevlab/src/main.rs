@@ -4,6 +4,7 @@
 use clap::{Parser, Subcommand};
 
 mod bench;
+mod bench_dp;
 mod simulate;
 mod solve;
 mod vehicle_cmd;
