@@ -4,11 +4,19 @@
 //! Guarantees: the step never allocates and never panics; the battery power it returns is the
 //! one that moves the SoC (I·V_BATT = P_BATT,new exactly, Eqs. 2.2-2.4), so energy bookkeeping
 //! closes to rounding; v never becomes negative; machine torques stay within their limits
-//! (Eq. 2.30 / 3.29); while any machine spins, P_BATT,new respects the discharge limits of
-//! Eqs. (2.25)-(2.27) and the charge limit; a machine at standstill that the limit would cut is
-//! switched off (zero torque and power). P_AUX alone is never cut: at standstill with the engine
-//! off no machine can cover it, and it then draws the pack regardless (the EMS starts the engine
-//! in CS long before).
+//! (Eq. 2.30 / 3.29); P_BATT,new respects the discharge limits of Eqs. (2.25)-(2.27) and the
+//! charge limit, so that with P_AUX = 0 the SoC never falls below SoC_min (to rounding, ~1e-15).
+//! Eq. (2.25) is applied in its exact form for the circuit of Eq. (2.2) (see [`soc_discharge_limit_w`]),
+//! and the corrected torques of Eq. (2.29) are solved exactly, not by a few fixed-point passes.
+//! A machine whose torque cannot bring P_BATT within the limit (at standstill, or so slow that its
+//! constant inverter loss exceeds what it can regenerate) is switched off: zero torque and power,
+//! its inverter disabled, as a BMS does at the pack's limit.
+//!
+//! P_AUX is never cut by the plant. It is an input (12 V DC/DC, climate): a production vehicle
+//! does not switch it off at the pack's limit, it starts the engine instead, which is the EMS's
+//! job (CD-CS starts it at cs_soc_target, above SoC_min). With no machine left to cut, P_AUX then
+//! draws the pack below SoC_min; only an EMS that never starts the engine (`ElectricOnly`, a test
+//! strategy) can get there, and tests of the SoC guarantee run it with P_AUX = 0.
 
 use crate::vehicle::motor::Motor;
 use crate::vehicle::Vehicle;
@@ -147,8 +155,13 @@ impl<'a> Plant<'a> {
         let voc_v = bat.voc_v(soc);
         let r0_ohm = bat.r0_ohm(soc);
 
-        // Discharge limits, Eqs. (2.25)-(2.27), from the previous step's SoC and V_BATT.
-        let soc_limit_w = (soc - bat.soc_min) / (dt_s / bat.capacity_c) * state.v_batt_prev_v;
+        // Discharge limits, Eqs. (2.25)-(2.27), from the previous step's SoC.
+        // Eq. (2.25), P_disc^SoC, in its exact form for the circuit of Eq. (2.2): the SoC headroom
+        // as a current, then the terminal power of that current (not × V_BATT(t−1), which is
+        // Eq. 2.25's approximation of the terminal voltage and lets the SoC overshoot SoC_min
+        // whenever this step's current exceeds the previous one's).
+        let soc_limit_w = soc_discharge_limit_w(voc_v, r0_ohm, soc - bat.soc_min, bat.capacity_c, dt_s);
+        // Eq. (2.26), P_disc^OCV, as printed (V_BATT(t−1)).
         let ocv_limit_w = (voc_v - bat.v_min) / r0_ohm * state.v_batt_prev_v;
         let limit_w = soc_limit_w.min(ocv_limit_w);
         let mut discharge_limited = false;
@@ -156,27 +169,27 @@ impl<'a> Plant<'a> {
             discharge_limited = true;
             // Eqs. (2.28)-(2.30): the corrected MGA torque, then everything downstream recomputed.
             if mga_radps.abs() > MIN_CORRECTION_SPEED_RADPS {
-                let t_new = torque_for_power(mga, mga_radps, mga_torque_nm, limit_w - mgb_power_w - u.aux_w);
-                mga_torque_nm = t_new.clamp(mga_floor_nm, mga_max_nm);
+                mga_torque_nm = torque_at_most_power(mga, mga_radps, mga_torque_nm, mga_floor_nm, mga_max_nm, limit_w - mgb_power_w - u.aux_w);
                 mga_power_w = mga.electric_power_w(mga_radps, mga_torque_nm);
                 battery_power_w = mga_power_w + mgb_power_w + u.aux_w;
             }
             // Beyond the thesis: when MGA alone cannot (it stands still or saturates), MGB's
             // traction is cut the same way, so the limit holds whenever a machine spins.
             if battery_power_w > limit_w && mgb_radps.abs() > MIN_CORRECTION_SPEED_RADPS {
-                let t_new = torque_for_power(mgb, mgb_radps, mgb_torque_nm, limit_w - mga_power_w - u.aux_w);
-                mgb_torque_nm = t_new.clamp(-mgb_max_nm, mgb_max_nm);
+                mgb_torque_nm = torque_at_most_power(mgb, mgb_radps, mgb_torque_nm, -mgb_max_nm, mgb_max_nm, limit_w - mga_power_w - u.aux_w);
                 mgb_power_w = mgb.electric_power_w(mgb_radps, mgb_torque_nm);
                 battery_power_w = mga_power_w + mgb_power_w + u.aux_w;
             }
-            // At standstill Eq. (2.29) cannot correct anything: a machine there is switched off
-            // (no torque, its inverter disabled), as a BMS does at the pack's limit.
-            if battery_power_w > limit_w && mga_radps.abs() <= MIN_CORRECTION_SPEED_RADPS {
+            // Where no torque helps (standstill, where Eq. 2.29 divides by ω ≈ 0, or a speed so
+            // low that the machine's constant inverter loss exceeds all it can regenerate), a
+            // machine that still draws power is switched off (no torque, its inverter disabled),
+            // as a BMS does at the pack's limit. With P_AUX = 0 this leaves P_BATT ≤ 0 ≤ the limit.
+            if battery_power_w > limit_w && mga_power_w > 0.0 {
                 mga_torque_nm = 0.0;
                 mga_power_w = 0.0;
                 battery_power_w = mga_power_w + mgb_power_w + u.aux_w;
             }
-            if battery_power_w > limit_w && mgb_radps.abs() <= MIN_CORRECTION_SPEED_RADPS {
+            if battery_power_w > limit_w && mgb_power_w > 0.0 {
                 mgb_torque_nm = 0.0;
                 mgb_power_w = 0.0;
                 battery_power_w = mga_power_w + mgb_power_w + u.aux_w;
@@ -192,15 +205,13 @@ impl<'a> Plant<'a> {
             charge_limited = true;
             let before_nm = tr.output_torque_nm(mga_torque_nm, mgb_torque_nm, wheel_radps, engine_radps);
             if mgb_radps.abs() > MIN_CORRECTION_SPEED_RADPS && mgb_torque_nm * mgb_radps < 0.0 {
-                let t_new = torque_for_power(mgb, mgb_radps, mgb_torque_nm, charge_limit_w - mga_power_w - u.aux_w);
                 // Only less regeneration: towards zero torque, never past it.
-                mgb_torque_nm = if mgb_torque_nm < 0.0 { t_new.clamp(mgb_torque_nm, 0.0) } else { t_new.clamp(0.0, mgb_torque_nm) };
+                mgb_torque_nm = torque_at_least_power(mgb, mgb_radps, mgb_torque_nm, charge_limit_w - mga_power_w - u.aux_w);
                 mgb_power_w = mgb.electric_power_w(mgb_radps, mgb_torque_nm);
                 battery_power_w = mga_power_w + mgb_power_w + u.aux_w;
             }
             if battery_power_w < charge_limit_w && mga_radps.abs() > MIN_CORRECTION_SPEED_RADPS && mga_torque_nm * mga_radps < 0.0 {
-                let t_new = torque_for_power(mga, mga_radps, mga_torque_nm, charge_limit_w - mgb_power_w - u.aux_w);
-                mga_torque_nm = if mga_torque_nm < 0.0 { t_new.clamp(mga_torque_nm, 0.0) } else { t_new.clamp(0.0, mga_torque_nm) };
+                mga_torque_nm = torque_at_least_power(mga, mga_radps, mga_torque_nm, charge_limit_w - mgb_power_w - u.aux_w);
                 mga_power_w = mga.electric_power_w(mga_radps, mga_torque_nm);
                 battery_power_w = mga_power_w + mgb_power_w + u.aux_w;
             }
@@ -264,13 +275,124 @@ impl<'a> Plant<'a> {
     }
 }
 
-/// The torque at which a machine draws `target_w` at `speed_radps`: Eq. (2.29),
-/// T = (P − Ploss(ω, T))/ω, iterated from `torque_nm` so the loss is taken at the new torque.
+/// P_disc^SoC of Eq. (2.25) in its exact form for the zeroth-order circuit of Eq. (2.2).
+///
+/// Eq. (2.25) as printed is P = (SoC − SoC_min)·C_nom/Δt · V_BATT(t−1): the SoC headroom over the
+/// step as a current, times the previous step's terminal voltage as an estimate of this step's.
+/// The SoC step (Eq. 2.3) moves by the current that Eq. (2.2) draws at the new power, and
+/// V_BATT falls as that current rises, so the printed form lets the SoC end below SoC_min
+/// whenever this step's current exceeds the previous step's. The exact form takes the headroom
+/// current I_max = (SoC − SoC_min)·C_nom/Δt and the terminal power the circuit delivers at it,
+/// P = V_oc·I_max − R_0·I_max²; since I of Eq. (2.2) rises monotonically with P up to the
+/// circuit's maximum power V_oc²/(4R_0) (at I = V_oc/(2R_0)), P_BATT ≤ P gives I ≤ I_max and
+/// SoC(t) ≥ SoC_min. Beyond that current every deliverable power is within the headroom.
 #[inline]
-fn torque_for_power(motor: &Motor, speed_radps: f64, torque_nm: f64, target_w: f64) -> f64 {
-    let mut t = torque_nm;
-    for _ in 0..3 {
-        t = (target_w - motor.loss_w(speed_radps, t)) / speed_radps;
+fn soc_discharge_limit_w(voc_v: f64, r0_ohm: f64, soc_headroom: f64, capacity_c: f64, dt_s: f64) -> f64 {
+    let max_current_a = soc_headroom * capacity_c / dt_s;
+    let peak_current_a = voc_v / (2.0 * r0_ohm);
+    let i = max_current_a.min(peak_current_a);
+    voc_v * i - r0_ohm * i * i
+}
+
+/// Bisection steps of the torque solvers: halves a bracket of at most 2·T_peak each time, far
+/// below 1e-9 N·m after 64.
+const SOLVER_ITERATIONS: usize = 64;
+
+/// Eq. (2.29) solved exactly for a discharge limit: the torque in [lo, hi] nearest to
+/// `torque_nm` at which the machine draws at most `target_w`, P = ω·T + Ploss(ω, T) ≤ target_w.
+///
+/// The thesis writes Eq. (2.29) as T = (P − Ploss(ω, T))/ω; iterated as a fixed point it only
+/// converges where |∂Ploss/∂T| < |ω|, which fails at low speed and high torque (copper loss
+/// 2·k_cu·T against ω), and the limit then does not hold. P(T) is convex in T (a linear term
+/// plus an interpolated convex loss), so the feasible torques form one interval: its end on the
+/// side of `torque_nm` is found by bisection between `torque_nm` and the torque of least power.
+/// Where even that power exceeds `target_w`, the torque of least power is returned (the most this
+/// machine can do; the caller then switches it off if it still draws power).
+#[inline]
+fn torque_at_most_power(motor: &Motor, speed_radps: f64, torque_nm: f64, lo: f64, hi: f64, target_w: f64) -> f64 {
+    let power = |t: f64| motor.electric_power_w(speed_radps, t);
+    let t0 = torque_nm.clamp(lo, hi);
+    if power(t0) <= target_w {
+        return t0;
     }
-    t
+    // Least power on [lo, hi] (golden section on the convex P), searched only on the side of
+    // t0 where P falls.
+    let (mut a, mut b) = (lo, hi);
+    let step = 1e-6 * (hi - lo).abs().max(1.0);
+    if power((t0 - step).max(lo)) < power(t0) {
+        b = t0;
+    } else {
+        a = t0;
+    }
+    const INV_PHI: f64 = 0.618_033_988_749_894_9;
+    let mut c = b - INV_PHI * (b - a);
+    let mut d = a + INV_PHI * (b - a);
+    let (mut pc, mut pd) = (power(c), power(d));
+    for _ in 0..SOLVER_ITERATIONS {
+        if pc <= pd {
+            b = d;
+            d = c;
+            pd = pc;
+            c = b - INV_PHI * (b - a);
+            pc = power(c);
+        } else {
+            a = c;
+            c = d;
+            pc = pd;
+            d = a + INV_PHI * (b - a);
+            pd = power(d);
+        }
+    }
+    let mut best = if pc <= pd { c } else { d };
+    for t in [a, b] {
+        if power(t) < power(best) {
+            best = t;
+        }
+    }
+    if power(best) > target_w {
+        return best;
+    }
+    // P(t0) > target ≥ P(best): one crossing in between; keep the feasible end.
+    let (mut feasible, mut infeasible) = (best, t0);
+    for _ in 0..SOLVER_ITERATIONS {
+        let mid = 0.5 * (feasible + infeasible);
+        if mid == feasible || mid == infeasible {
+            break;
+        }
+        if power(mid) <= target_w {
+            feasible = mid;
+        } else {
+            infeasible = mid;
+        }
+    }
+    feasible
+}
+
+/// Eq. (2.29) solved exactly for the charge limit: the regenerating `torque_nm` moved towards
+/// zero (never past it) until the machine returns no more than the limit allows,
+/// P = ω·T + Ploss(ω, T) ≥ target_w; zero torque where even that is not enough. P is convex in T
+/// (see [`torque_at_most_power`]), P(torque_nm) < target_w ≤ P(0): one crossing in between, found
+/// by bisection (replacing the fixed-point form of Eq. 2.29, which need not converge).
+#[inline]
+fn torque_at_least_power(motor: &Motor, speed_radps: f64, torque_nm: f64, target_w: f64) -> f64 {
+    let power = |t: f64| motor.electric_power_w(speed_radps, t);
+    if power(torque_nm) >= target_w {
+        return torque_nm;
+    }
+    if power(0.0) < target_w {
+        return 0.0;
+    }
+    let (mut feasible, mut infeasible) = (0.0, torque_nm);
+    for _ in 0..SOLVER_ITERATIONS {
+        let mid = 0.5 * (feasible + infeasible);
+        if mid == feasible || mid == infeasible {
+            break;
+        }
+        if power(mid) >= target_w {
+            feasible = mid;
+        } else {
+            infeasible = mid;
+        }
+    }
+    feasible
 }
