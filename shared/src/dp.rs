@@ -16,11 +16,12 @@ pub mod model;
 pub mod naive;
 pub mod problem;
 pub mod solver;
+pub mod studies;
 mod table;
 
 pub use crate::protocol::trajectory::{Totals, Trajectory, TrajectoryPoint};
 pub use problem::{Course, CostSettings, DpGrid, Problem};
-pub use solver::{backward, forward, CostToGo, Storage, Terminal};
+pub use solver::{backward, forward, forward_from, Control, CostToGo, Storage, Terminal};
 
 /// What can go wrong setting up or solving a problem.
 #[derive(Debug, thiserror::Error)]

@@ -82,7 +82,6 @@ pub(crate) struct SocNodes {
     pub i_max: Vec<f64>,
     /// Largest charge current (negative): the current limit and V_BATT ≤ V_max.
     pub i_min: Vec<f64>,
-    pub min: f64,
     pub inv_step: f64,
     /// The same values node by node, for the inner loop.
     pub circuit: Vec<NodeCircuit>,
@@ -122,7 +121,6 @@ impl SocNodes {
             i_min: voc.iter().zip(&r0).map(|(v, r)| (-b.max_charge_current_a).max((v - b.v_max) / r)).collect(),
             voc,
             soc,
-            min: g.min,
             inv_step: 1.0 / g.step,
         };
         nodes.circuit = (0..g.n)
@@ -560,12 +558,32 @@ const MAX_BACKTRACKS: usize = 100_000;
 /// times), so that the trajectory it returns obeys the exact continuous dynamics and every
 /// constraint. The count is reported.
 pub fn forward(problem: &Problem, ctg: &CostToGo, soc0: f64) -> Result<Trajectory, SolveError> {
+    forward_from(problem, ctg, 0, (soc0, 0.0), &[])
+}
+
+/// A control (acceleration, engine power) imposed on a stage.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Control {
+    pub accel_mps2: f64,
+    pub engine_power_w: f64,
+}
+
+/// The forward pass from state (soc, v) at stage `k0`, applying `prefix` on the first stages and
+/// the optimal policy after them (a rollout). `forward` is `forward_from(.., 0, (soc0, 0), &[])`.
+/// Stage k0's cost-to-go table must be stored (always true for `Storage::All` and for k0 = 0).
+pub fn forward_from(problem: &Problem, ctg: &CostToGo, k0: usize, state: (f64, f64), prefix: &[Control]) -> Result<Trajectory, SolveError> {
     let started = Instant::now();
     let n = problem.course.n_stages();
+    let (soc0, v0) = state;
+    if k0 >= n || k0 + prefix.len() > n {
+        return Err(SolveError::Settings(format!("rollout from stage {k0} with {} imposed controls exceeds the {n} stages", prefix.len())));
+    }
     let model = stage_model(problem);
-    let j0 = ctg.initial();
-    let backward_value = interp_table(problem, j0, soc0, 0.0);
-    if backward_value == f64::INFINITY {
+    let Some(j0) = ctg.table(k0) else {
+        return Err(SolveError::Settings(format!("stage {k0}'s cost-to-go is not stored (use Storage::All for rollouts)")));
+    };
+    let backward_value = interp_table(problem, j0, soc0, v0);
+    if backward_value == f64::INFINITY && prefix.is_empty() {
         let lowest = j0[problem.grid.n_states()];
         return Err(SolveError::Infeasible(if lowest.is_finite() {
             format!("no feasible trajectory of {} from SoC0 = {soc0}: the least initial SoC from which one exists is {lowest:.5}", problem.course.name)
@@ -599,13 +617,23 @@ pub fn forward(problem: &Problem, ctg: &CostToGo, soc0: f64) -> Result<Trajector
     let mut chosen: Vec<Candidate> = Vec::with_capacity(n);
     let mut buf = Vec::new();
     let mut backtracks = 0usize;
-    states.push((soc0, 0.0));
-    let mut k = 0;
+    states.push((soc0, v0));
+    let mut k = k0;
     let mut rank = 0;
     while k < n {
-        let (soc, v) = states[k];
+        let (soc, v) = states[k - k0];
         let table = next_table(k, &mut segment);
         candidates(problem, &model, k, soc, v, &table, &mut buf);
+        if let Some(forced) = prefix.get(k - k0) {
+            // Imposed control: keep only that candidate (no backtracking into the prefix).
+            buf.retain(|c| c.accel_mps2 == forced.accel_mps2 && c.engine_power_w == forced.engine_power_w);
+            if buf.is_empty() {
+                return Err(SolveError::Infeasible(format!(
+                    "imposed control a = {} m/s², P_ICE = {} W is infeasible at stage {k} from SoC {soc:.5}, v {v:.3} m/s",
+                    forced.accel_mps2, forced.engine_power_w
+                )));
+            }
+        }
         if let Some(c) = buf.get(rank) {
             chosen.push(*c);
             ranks.push(rank);
@@ -616,25 +644,25 @@ pub fn forward(problem: &Problem, ctg: &CostToGo, soc0: f64) -> Result<Trajector
         }
         // Dead end at stage k: back out to stage k − 1 and take its next candidate.
         backtracks += 1;
-        if k == 0 || backtracks > MAX_BACKTRACKS {
+        if k <= k0 + prefix.len() || backtracks > MAX_BACKTRACKS {
             return Err(SolveError::Infeasible(format!(
                 "forward pass: no feasible continuation at {:.0} m (stage {k}) from SoC {soc:.5}, v {v:.3} m/s after {backtracks} backtracks",
                 k as f64 * problem.course.ds_m
             )));
         }
         k -= 1;
-        states.truncate(k + 1);
-        chosen.truncate(k);
+        states.truncate(k - k0 + 1);
+        chosen.truncate(k - k0);
         rank = ranks.pop().expect("a rank per taken stage") + 1;
     }
     let mut points = Vec::with_capacity(n + 1);
     let mut total_cost = 0.0;
-    for (k, c) in chosen.iter().enumerate() {
-        let (soc, v) = states[k];
-        points.push(TrajectoryPoint::new(k as f64 * problem.course.ds_m, soc, v, c.accel_mps2, c.engine_power_w, &c.transition, c.stage_cost));
+    for (idx, c) in chosen.iter().enumerate() {
+        let (soc, v) = states[idx];
+        points.push(TrajectoryPoint::new((k0 + idx) as f64 * problem.course.ds_m, soc, v, c.accel_mps2, c.engine_power_w, &c.transition, c.stage_cost));
         total_cost += c.stage_cost;
     }
-    let (soc, v) = states[n];
+    let (soc, v) = states[n - k0];
     points.push(TrajectoryPoint::terminal(problem.course.length_m(), soc, v));
     Ok(Trajectory {
         points,
