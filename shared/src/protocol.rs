@@ -4,5 +4,6 @@
 pub mod grid_file;
 pub mod route_file;
 pub mod sim_summary;
+pub mod study;
 pub mod trajectory;
 pub mod vehicle_file;
