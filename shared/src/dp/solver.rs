@@ -83,7 +83,9 @@ pub(crate) struct SocNodes {
     /// Largest charge current (negative): the current limit and V_BATT ≤ V_max.
     pub i_min: Vec<f64>,
     pub inv_step: f64,
-    /// The same values node by node, for the inner loop.
+    /// Node indices as floats (the inner loop's SoC coordinate).
+    pub index: Vec<f64>,
+    /// The same values node by node, for the scalar path.
     pub circuit: Vec<NodeCircuit>,
     /// Extremes of V_oc and R_0 over the nodes, to bound an arc's current over the whole row.
     pub voc_range: (f64, f64),
@@ -111,6 +113,7 @@ impl SocNodes {
         let r0: Vec<f64> = soc.iter().map(|&s| b.r0_ohm(s)).collect();
         let extremes = |v: &[f64]| v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| (lo.min(x), hi.max(x)));
         let mut nodes = SocNodes {
+            index: (0..g.n).map(|i| i as f64).collect(),
             voc_range: extremes(&voc),
             r0_range: extremes(&r0),
             circuit: Vec::new(),
@@ -228,16 +231,22 @@ fn relax_nodes(row: &mut [f64], range: std::ops::Range<usize>, nodes: &SocNodes,
         let cost = e.cost;
         let lows = &slice[lo_start..lo_start + len];
         let highs = &slice[lo_start + 1..lo_start + 1 + len];
-        for (((c, best), &a), &b) in nodes.circuit[first..last_excl].iter().zip(row[first..last_excl].iter_mut()).zip(lows).zip(highs) {
-            let disc = c.voc2 - c.r0x4 * p;
-            let current = (c.voc - disc.sqrt()) * c.inv_2r0; // NaN when disc < 0
-            let x = c.index - current * di;
-            let ok = current <= c.i_max && current >= c.i_min && x >= x_low && x <= x_high;
-            let w = x - (c.index - cell_offset);
+        // Equal-length slices so the loop carries no bounds checks and vectorises.
+        let range_v = first..last_excl;
+        let (voc, voc2, r0x4) = (&nodes.voc[range_v.clone()], &nodes.voc2[range_v.clone()], &nodes.r0x4[range_v.clone()]);
+        let (inv_2r0, i_max, i_min) = (&nodes.inv_2r0[range_v.clone()], &nodes.i_max[range_v.clone()], &nodes.i_min[range_v.clone()]);
+        let index = &nodes.index[range_v.clone()];
+        let best = &mut row[range_v];
+        for k in 0..len {
+            let disc = voc2[k] - r0x4[k] * p;
+            let current = (voc[k] - disc.sqrt()) * inv_2r0[k]; // NaN when disc < 0
+            let x = index[k] - current * di;
+            let ok = (current <= i_max[k]) & (current >= i_min[k]) & (x >= x_low) & (x <= x_high);
+            let w = x - (index[k] - cell_offset);
             // Infinite or NaN when a node is infeasible: never an update here (min ignores NaN).
-            let total = cost + (a + w * (b - a));
+            let total = cost + (lows[k] + w * (highs[k] - lows[k]));
             let candidate = if ok { total } else { f64::INFINITY };
-            *best = best.min(candidate);
+            best[k] = best[k].min(candidate);
         }
         // The cells that touch an infeasible node get the full boundary rule.
         for k in 0..len {
