@@ -525,7 +525,8 @@ struct Candidate {
 
 /// Every feasible control from the continuous state (soc, v) at stage k with a finite value,
 /// best first (ties: first control index).
-fn candidates(problem: &Problem, model: &StageModel<'_>, k: usize, soc: f64, v: f64, j_next: &[f64], out: &mut Vec<Candidate>) {
+#[allow(clippy::too_many_arguments)]
+fn candidates(problem: &Problem, model: &StageModel<'_>, k: usize, soc: f64, v: f64, j_next: &[f64], out: &mut Vec<Candidate>, all_sorted: bool) {
     let battery = &problem.vehicle.battery;
     let grid = &problem.grid;
     let next_limit = problem.course.limit_mps[k + 1];
@@ -551,8 +552,15 @@ fn candidates(problem: &Problem, model: &StageModel<'_>, k: usize, soc: f64, v: 
             (total < f64::INFINITY).then_some(Candidate { total, stage_cost, accel_mps2: a, engine_power_w: power, transition: tr, soc_next })
         })
     }));
-    // Stable: equal totals keep the control order.
-    out.sort_by(|x, y| x.total.total_cmp(&y.total));
+    if all_sorted {
+        // Stable: equal totals keep the control order.
+        out.sort_by(|x, y| x.total.total_cmp(&y.total));
+    } else if let Some(best) = (0..out.len()).min_by(|&x, &y| out[x].total.total_cmp(&out[y].total)) {
+        // Only the best is needed unless the pass is backing out of a dead end: the first of
+        // equal totals, as the stable sort would give.
+        out.swap(0, best);
+        out.truncate(1);
+    }
 }
 
 /// Most dead ends the forward pass backs out of before giving up.
@@ -604,9 +612,9 @@ pub fn forward_from(problem: &Problem, ctg: &CostToGo, k0: usize, state: (f64, f
     let mut segment: HashMap<usize, Vec<f64>> = HashMap::new();
     let mut cache = TableCache { problem, model: &model, tables: HashMap::new() };
     let mut recompute_stats = BackwardStats::default();
-    let mut next_table = |k: usize, segment: &mut HashMap<usize, Vec<f64>>| -> Vec<f64> {
-        if let Some(t) = ctg.table(k + 1) {
-            return t.to_vec();
+    let mut next_table = |k: usize, segment: &mut HashMap<usize, Vec<f64>>| {
+        if ctg.table(k + 1).is_some() {
+            return;
         }
         if !segment.contains_key(&(k + 1)) {
             let Storage::Checkpoints { every } = ctg.storage else { unreachable!("Storage::All keeps every table") };
@@ -617,7 +625,6 @@ pub fn forward_from(problem: &Problem, ctg: &CostToGo, k0: usize, state: (f64, f
                 segment.insert(kk, jk.to_vec());
             });
         }
-        segment.get(&(k + 1)).expect("the segment holds every stage up to its end").clone()
     };
 
     // The path: per stage, the state and the rank of the candidate taken.
@@ -631,9 +638,11 @@ pub fn forward_from(problem: &Problem, ctg: &CostToGo, k0: usize, state: (f64, f
     let mut rank = 0;
     while k < n {
         let (soc, v) = states[k - k0];
-        let table = next_table(k, &mut segment);
-        candidates(problem, &model, k, soc, v, &table, &mut buf);
-        if let Some(forced) = prefix.get(k - k0) {
+        next_table(k, &mut segment);
+        let table = ctg.table(k + 1).or_else(|| segment.get(&(k + 1)).map(Vec::as_slice)).expect("stored or recomputed");
+        let forced = prefix.get(k - k0);
+        candidates(problem, &model, k, soc, v, table, &mut buf, rank > 0 || forced.is_some());
+        if let Some(forced) = forced {
             // Imposed control: keep only that candidate (no backtracking into the prefix).
             buf.retain(|c| c.accel_mps2 == forced.accel_mps2 && c.engine_power_w == forced.engine_power_w);
             if buf.is_empty() {
