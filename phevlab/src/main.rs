@@ -7,6 +7,7 @@ mod bench;
 mod bench_dp;
 mod simulate;
 mod solve;
+mod study;
 mod vehicle_cmd;
 
 #[derive(Debug, Parser)]
@@ -28,6 +29,13 @@ enum Command {
     Vehicle(vehicle_cmd::VehicleCommand),
     /// Co-optimise speed and power split over a route by dynamic programming (thesis ch. 3).
     Solve(solve::SolveArgs),
+    /// Pareto fronts of travel time vs energy over γ (thesis Figs. 3.7/3.12/3.17).
+    Pareto(study::ParetoArgs),
+    /// Tables of thesis §3.3.
+    #[command(subcommand)]
+    Study(study::StudyCommand),
+    /// The DP against the simulated CD-CS baseline at the γ matching its travel time (Table 3.2).
+    Compare(study::CompareArgs),
 }
 
 fn main() {
@@ -37,6 +45,9 @@ fn main() {
         Command::Bench(cmd) => bench::run(cmd),
         Command::Vehicle(cmd) => vehicle_cmd::run(cmd),
         Command::Solve(args) => solve::run(args),
+        Command::Pareto(args) => study::run_pareto(args),
+        Command::Study(cmd) => study::run_study(cmd),
+        Command::Compare(args) => study::run_compare(args),
     };
     if let Err(err) = result {
         eprintln!("error: {err:#}");

@@ -3,5 +3,6 @@
 
 mod advisor_maps;
 mod simulate;
+mod studies;
 mod support;
 mod vehicle_export;

@@ -269,18 +269,88 @@ fn change_pct(baseline: f64, dp: f64) -> Option<f64> {
     (baseline > 1e-9).then(|| 100.0 * (dp - baseline) / baseline)
 }
 
+/// Default Δt of the baseline drive, s. The simulator's explicit-Euler step at 1 s reports 5-11 %
+/// less energy on Route 19 than at 0.1 s (it smooths the driver's acceleration peaks), while the
+/// DP's stage model agrees with the 0.1 s simulation of its own speed profile to about 1.5 %; so
+/// the baseline is driven at 0.1 s to be costed by the same physics as the DP.
+pub const DEFAULT_BASELINE_DT_S: f64 = 0.1;
+
 /// The baseline drive of a comparison: the simulator with the production-like CD-CS strategy and
-/// the IDM route driver of `driver`, 1 s steps, with the template's vehicle and P_aux.
-pub fn baseline_drive(template: &Problem, route: &Route, soc0: f64, driver: DriverStyle) -> Result<SimResult, StudyError> {
-    let config = SimConfig { dt_s: 1.0, aux_w: template.cost.aux_power_w, strategy: Strategy::CdCs, driver };
+/// the IDM route driver of `driver`, steps of `dt_s`, with the template's vehicle and P_aux.
+pub fn baseline_drive(template: &Problem, route: &Route, soc0: f64, driver: DriverStyle, dt_s: f64) -> Result<SimResult, StudyError> {
+    let config = SimConfig { dt_s, aux_w: template.cost.aux_power_w, strategy: Strategy::CdCs, driver };
     Ok(simulate_route(&template.vehicle, route, soc0, &config)?)
 }
 
+/// Which speed limits the DP obeys in a comparison.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum DpLimits {
+    /// The route's limits, as the thesis's DP (the default).
+    Route,
+    /// The route's limits scaled by the baseline driver's desired-speed factor (aggressive 1.08,
+    /// relaxed 0.92): the DP may drive as fast as the baseline's driver means to, so that a
+    /// driver faster than the legal limits allow can still be matched in travel time.
+    DriverDesired,
+}
+
+impl DpLimits {
+    pub fn name(self) -> &'static str {
+        match self {
+            DpLimits::Route => "route",
+            DpLimits::DriverDesired => "driver_desired",
+        }
+    }
+}
+
+/// The template with its course's speed limits multiplied by `factor` (stops stay at 0).
+pub fn with_limits_scaled(template: &Problem, factor: f64) -> Result<Problem, StudyError> {
+    let v_max = template.grid.speed_mps.last();
+    if !(factor > 0.0 && factor.is_finite()) {
+        return Err(StudyError::Settings(format!("speed-limit factor must be positive, got {factor}")));
+    }
+    let mut problem = template.clone();
+    for v in &mut problem.course.limit_mps {
+        *v *= factor;
+    }
+    if let Some(v) = problem.course.limit_mps.iter().find(|v| **v > v_max + 1e-9) {
+        return Err(StudyError::Settings(format!("scaled speed limit {v:.2} m/s exceeds the grid's top speed {v_max} m/s")));
+    }
+    Ok(problem)
+}
+
+/// How a Table 3.2 comparison is made.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CompareSettings {
+    pub driver: DriverStyle,
+    pub basis: TimeBasis,
+    pub limits: DpLimits,
+    /// Δt of the baseline drive, s.
+    pub baseline_dt_s: f64,
+    /// Travel-time tolerance of the γ search, s.
+    pub tol_s: f64,
+}
+
+impl CompareSettings {
+    /// Moving time, the route's limits, Δt = [`DEFAULT_BASELINE_DT_S`], 1 s tolerance.
+    pub fn new(driver: DriverStyle) -> CompareSettings {
+        CompareSettings { driver, basis: TimeBasis::Moving, limits: DpLimits::Route, baseline_dt_s: DEFAULT_BASELINE_DT_S, tol_s: 1.0 }
+    }
+}
+
 /// One row of Table 3.2: drives `route` with the baseline, finds the γ at which the DP's travel
-/// time matches the baseline's (on `basis`, within `tol_s`), and costs both under that γ.
-/// `template` must be the problem of the same route.
-pub fn compare_with_baseline(template: &Problem, route: &Route, soc0: f64, driver: DriverStyle, basis: TimeBasis, tol_s: f64) -> Result<Comparison, StudyError> {
-    let run = baseline_drive(template, route, soc0, driver)?;
+/// time matches the baseline's (on `settings.basis`, within `settings.tol_s`), and costs both
+/// under that γ. `template` must be the problem of the same route.
+pub fn compare_with_baseline(template: &Problem, route: &Route, soc0: f64, settings: &CompareSettings) -> Result<Comparison, StudyError> {
+    let CompareSettings { driver, basis, limits, baseline_dt_s, tol_s } = *settings;
+    let scaled;
+    let template = match limits {
+        DpLimits::Route => template,
+        DpLimits::DriverDesired => {
+            scaled = with_limits_scaled(template, driver.parameters().desired_speed_factor)?;
+            &scaled
+        }
+    };
+    let run = baseline_drive(template, route, soc0, driver, baseline_dt_s)?;
     let baseline = run_totals(&run);
     let target_s = match basis {
         TimeBasis::Moving => baseline.moving_time_s,
@@ -294,6 +364,8 @@ pub fn compare_with_baseline(template: &Problem, route: &Route, soc0: f64, drive
         driver: driver.name().to_owned(),
         soc0,
         time_basis: basis.name().to_owned(),
+        dp_limits: limits.name().to_owned(),
+        baseline_dt_s,
         target_travel_time_s: target_s,
         baseline,
         dp,

@@ -99,6 +99,10 @@ pub struct Comparison {
     pub soc0: f64,
     /// `moving` or `total`: which baseline time the DP is matched to and J is summed over.
     pub time_basis: String,
+    /// `route` (the route's limits) or `driver_desired` (scaled by the driver's desired-speed factor).
+    pub dp_limits: String,
+    /// Δt of the simulated baseline drive, s.
+    pub baseline_dt_s: f64,
     pub target_travel_time_s: f64,
     pub baseline: RunTotals,
     pub dp: RunTotals,

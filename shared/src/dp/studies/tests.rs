@@ -45,7 +45,7 @@ fn a_gamma_sweep_trades_travel_time_for_energy() {
 fn the_baseline_cost_counts_time_and_equivalent_fuel_of_every_step() {
     let route = short_urban();
     let template = problem(&route);
-    let run = baseline_drive(&template, &route, 0.5, DriverStyle::Normal).unwrap();
+    let run = baseline_drive(&template, &route, 0.5, DriverStyle::Normal, DEFAULT_BASELINE_DT_S).unwrap();
     // γ = 0: J is the time alone.
     let time_only = with_gamma(&template, 0.0).unwrap();
     assert!((baseline_cost(&time_only, &run, TimeBasis::Total) - run.metrics.travel_time_s).abs() < 1e-9);
@@ -64,7 +64,7 @@ fn the_optimum_never_costs_more_than_the_baseline_controller() {
     let route = short_urban();
     let template = problem(&route);
     for soc0 in [0.26, 0.70] {
-        let run = baseline_drive(&template, &route, soc0, DriverStyle::Normal).unwrap();
+        let run = baseline_drive(&template, &route, soc0, DriverStyle::Normal, DEFAULT_BASELINE_DT_S).unwrap();
         for gamma in [0.3, 0.7] {
             let problem = with_gamma(&template, gamma).unwrap();
             let trajectory = solve_at(&template, soc0, gamma).unwrap();
@@ -94,3 +94,15 @@ fn the_bisection_finds_the_gamma_of_a_target_travel_time() {
     assert_eq!((too_fast.reach, too_fast.gamma, too_fast.solves), (Reach::ClampedFastest, 0.0, 1));
 }
 
+
+
+#[test]
+fn the_comparison_matches_the_baseline_time_and_beats_its_cost() {
+    let route = short_urban();
+    let template = problem(&route);
+    let c = compare_with_baseline(&template, &route, 0.26, &CompareSettings::new(DriverStyle::Normal)).unwrap();
+    assert_eq!(c.reach, Reach::Matched);
+    assert!(c.travel_time_miss_s.abs() <= 1.0 && (c.dp.travel_time_s - c.baseline.moving_time_s).abs() <= 1.0, "{c:?}");
+    assert!(c.dp_cost <= c.baseline_cost, "DP J {} above the baseline's {}", c.dp_cost, c.baseline_cost);
+    assert!(c.savings.total_pct.is_some_and(|p| p < 0.0), "{:?}", c.savings);
+}
