@@ -269,7 +269,7 @@ pub fn run_compare(args: CompareArgs) -> anyhow::Result<()> {
 
 fn print_comparison(c: &Comparison, problem: &Problem) {
     let (b, d) = (&c.baseline, &c.dp);
-    println!("Table 3.2 layout — {} , driver {}, SoC0 {:.2} %, P_aux {:.0} W, ṁ_norm {} g/s, SoC_T {:.1} %", c.route, c.driver, 100.0 * c.soc0, problem.cost.aux_power_w, problem.cost.fuel_norm_gps, 100.0 * problem.cost.soc_terminal);
+    println!("Table 3.2 layout — {}, driver {}, SoC0 {:.2} %, P_aux {:.0} W, ṁ_norm {} g/s, SoC_T {:.1} %", c.route, c.driver, 100.0 * c.soc0, problem.cost.aux_power_w, problem.cost.fuel_norm_gps, 100.0 * problem.cost.soc_terminal);
     println!("  baseline: simulator + production-like CD-CS + IDM {} driver; Δt {} s; DP: γ matched to the baseline's {} time, {} speed limits", c.driver, c.baseline_dt_s, c.time_basis, c.dp_limits);
     println!("  {:<22} {:>14} {:>14} {:>10}", "", "baseline", "DP", "change");
     println!("  {:<22} {:>14.1} {:>14.1}", "travel time [s]", b.travel_time_s, d.travel_time_s);
