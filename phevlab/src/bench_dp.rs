@@ -62,19 +62,29 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
     let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
 
-    // The naive reference over the last stages of the same course (same conditions mix near the end).
+    // The naive reference over a window in the middle of the week, started from the fast
+    // solver's table at the window's end: same problem, same inputs, so its tables must agree.
     let n = problem.course.n_stages();
-    let tail = Problem::new(problem.vehicle.clone(), problem.course.slice(n - args.naive_stages, n), problem.grid.clone(), problem.cost)?;
-    let tail_fast = {
-        let t = Instant::now();
-        dp::backward(&tail, Terminal::SocAtLeast(tail.cost.soc_terminal), Storage::All)?;
-        t.elapsed().as_secs_f64()
+    let k_end = n / 2 + args.naive_stages;
+    let k_start = n / 2;
+    let (naive_s, max_rel_diff) = match ctg.table(k_end) {
+        Some(at_end) => {
+            let t = Instant::now();
+            let naive_ctg = naive::backward_window(&problem, k_start, k_end, at_end.to_vec())?;
+            let secs = t.elapsed().as_secs_f64();
+            let mut worst: f64 = 0.0;
+            for k in k_start..k_end {
+                let (a, b) = (naive_ctg.table(k).expect("naive keeps all"), ctg.table(k).expect("stored"));
+                for (x, y) in a.iter().zip(b) {
+                    if x.is_finite() || y.is_finite() {
+                        worst = worst.max((x - y).abs() / x.abs().max(1.0));
+                    }
+                }
+            }
+            (secs, worst)
+        }
+        None => bail!("the benchmark needs every table stored: raise --memory-mib"),
     };
-    let naive_started = Instant::now();
-    let naive_ctg = naive::backward(&tail, 0)?;
-    let naive_s = naive_started.elapsed().as_secs_f64();
-    let _ = naive_ctg;
-
     let grid_evals = ctg.stats.grid_evaluations as f64;
     let fast_per_stage = ctg.stats.wall_s / ctg.stats.stages as f64;
     let naive_per_stage = naive_s / args.naive_stages as f64;
@@ -94,8 +104,9 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
         "inner_fraction": ctg.stats.inner_evaluations as f64 / grid_evals,
         "fast_s_per_stage": fast_per_stage,
         "naive_stages": args.naive_stages,
+        "naive_window": [k_start, k_end],
+        "naive_max_relative_difference": max_rel_diff,
         "naive_s_per_stage": naive_per_stage,
-        "fast_tail_s_per_stage": tail_fast / args.naive_stages as f64,
         "ratio_to_naive": naive_per_stage / fast_per_stage,
         "cost_to_go_mib": ctg.bytes() as f64 / (1u64 << 20) as f64,
         "peak_rss_mib": peak_rss_mib(),
@@ -111,7 +122,13 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
         println!("{}", problem.course.name);
         println!("  threads                {threads}");
         println!("  wall                   {wall_s:.2} s (backward {backward_s:.2} s, forward {:.2} s)", trajectory.forward_wall_s);
-        println!("  per stage              {:.3} ms fast, {:.1} ms naive ({} stages): ratio {:.0}×", fast_per_stage * 1e3, naive_per_stage * 1e3, args.naive_stages, naive_per_stage / fast_per_stage);
+        println!(
+            "  per stage              {:.3} ms fast, {:.1} ms naive (stages {k_start}..{k_end}): ratio {:.0}×; tables agree to {:.1e}",
+            fast_per_stage * 1e3,
+            naive_per_stage * 1e3,
+            naive_per_stage / fast_per_stage,
+            max_rel_diff
+        );
         println!("  ns per grid evaluation {:.2} (dpm.m evaluates {} a stage)", ctg.stats.wall_s * 1e9 / grid_evals, problem.grid.n_states() * problem.grid.n_controls());
         println!("  cost-to-go stored      {:.0} MiB; peak RSS {:.0} MiB", ctg.bytes() as f64 / (1u64 << 20) as f64, peak_rss_mib().unwrap_or(f64::NAN));
         println!("  trajectory             {:.0} g fuel, {:.2} kWh, {:.0} s", totals.fuel_g, totals.battery_kwh, totals.travel_time_s);

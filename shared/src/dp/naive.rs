@@ -17,9 +17,20 @@ use super::SolveError;
 
 /// Backward pass over stages `k_start..N` with the terminal rule SoC_N ≥ SoC_T; every table kept.
 pub fn backward(problem: &Problem, k_start: usize) -> Result<CostToGo, SolveError> {
+    let n = problem.course.n_stages();
+    let terminal = terminal_table(problem, problem.cost.soc_terminal);
+    backward_window(problem, k_start, n, terminal)
+}
+
+/// Backward pass over stages `k_start..k_end` from the table `at_end` of stage `k_end` (for
+/// instance the fast solver's), every table kept: the reference over any window of a route.
+pub fn backward_window(problem: &Problem, k_start: usize, k_end: usize, at_end: Vec<f64>) -> Result<CostToGo, SolveError> {
     let started = Instant::now();
     let grid = &problem.grid;
-    let n = problem.course.n_stages();
+    let n = k_end;
+    if at_end.len() != table_len(problem) || k_start >= k_end || k_end > problem.course.n_stages() {
+        return Err(SolveError::Settings(format!("naive window {k_start}..{k_end}: bad window or table size")));
+    }
     let (n_soc, n_v) = (grid.soc.n, grid.speed_mps.len());
     let soc_terminal = problem.cost.soc_terminal;
     let model = stage_model(problem);
@@ -27,7 +38,7 @@ pub fn backward(problem: &Problem, k_start: usize) -> Result<CostToGo, SolveErro
     let mut tables: HashMap<usize, Vec<f64>> = HashMap::new();
     let mut stats = BackwardStats::default();
     let n_q = grid.accel_mps2.len() + 1;
-    tables.insert(n, terminal_table(problem, soc_terminal));
+    tables.insert(n, at_end);
     let n_states = n_v * n_soc;
     for k in (k_start..n).rev() {
         let next = tables.get(&(k + 1)).cloned().expect("stage k + 1 was computed");
