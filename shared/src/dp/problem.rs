@@ -211,8 +211,8 @@ pub struct CostSettings {
 /// ṁ_norm: the equivalent fuel rate, g/s, that costs as much as one second of travel at γ = 0.5.
 /// 1 g/s (43 kW of fuel power) is about what the engine burns holding 25 m/s; with it γ from 0.1
 /// to 0.9 moves the Route-19 optimum from near the fastest feasible driving to clearly
-/// energy-saving driving (travel times 587 s at γ = 0.1 to 645 s at γ = 0.7 from 35 % SoC, measured
-/// with `phevlab solve`; the thesis's Table 3.1 spans 582-643 s).
+/// energy-saving driving (from 35 % SoC: 587.8 s and 9.20 MJ at γ = 0.1, 665.9 s at 0.7, 773.8 s
+/// and 4.68 MJ at 0.9, measured with `phevlab pareto`; the thesis's Table 3.1 spans 582-643 s).
 pub const DEFAULT_FUEL_NORM_GPS: f64 = 1.0;
 /// SoC_T of Table 3.1: "the minimum terminal state of charge" (26 %).
 pub const DEFAULT_SOC_TERMINAL: f64 = 0.26;
