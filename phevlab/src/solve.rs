@@ -16,10 +16,10 @@ pub struct SolveArgs {
     #[arg(long)]
     pub route: PathBuf,
     /// γ of Eq. (3.4): weight of energy against travel time, in [0, 1].
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub gamma: f64,
     /// Initial SoC, 0..1.
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub soc0: f64,
     /// Grid file (default: the thesis grid, campaigns/grids/thesis.yaml).
     #[arg(long)]

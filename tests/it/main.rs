@@ -3,6 +3,7 @@
 
 mod advisor_maps;
 mod simulate;
+mod solve;
 mod studies;
 mod support;
 mod vehicle_export;
