@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod bench_dp;
+mod plot;
 mod simulate;
 mod solve;
 mod study;

@@ -35,6 +35,9 @@ pub struct SolveArgs {
     /// Write the discretised problem (grids and per-condition transition tables) to this folder.
     #[arg(long)]
     pub export_problem: Option<PathBuf>,
+    /// Draw the trajectory (speed against the limit, SoC, engine and battery power) as SVG.
+    #[arg(long)]
+    pub svg: Option<PathBuf>,
 }
 
 /// Options shared by the solver commands.
@@ -99,6 +102,11 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             trajectory.to_csv()
         };
         std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
+    }
+    if let Some(svg) = &args.svg {
+        let title = format!("{}: γ = {}, SoC0 = {:.1} %", problem.course.name, problem.cost.gamma, 100.0 * args.soc0);
+        std::fs::write(svg, crate::plot::trajectory_svg(&title, &trajectory.points, &problem.course.limit_mps))
+            .with_context(|| format!("writing {}", svg.display()))?;
     }
     let summary = serde_json::json!({
         "route": problem.course.name,

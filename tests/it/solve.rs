@@ -99,3 +99,15 @@ fn bad_inputs_are_refused_with_what_and_where() {
         }
     }
 }
+
+#[test]
+fn the_trajectory_picture_is_a_standalone_svg_with_four_panels_and_the_limit() {
+    let dir = temp_dir("solve-svg");
+    let svg = dir.join("t.svg");
+    let out = phevlab(&["solve", "--route", "campaigns/routes/short-urban.yaml", "--gamma", "0.4", "--soc0", "0.3", "--svg", svg.to_str().unwrap()]);
+    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let text = std::fs::read_to_string(&svg).unwrap();
+    assert!(text.starts_with("<svg") && text.trim_end().ends_with("</svg>"));
+    assert_eq!(text.matches(r#"class="series""#).count(), 4);
+    assert_eq!(text.matches(r#"class="limit""#).count(), 1);
+}

@@ -9,6 +9,8 @@ use std::fmt::Write as _;
 
 use shared::dp::studies::{Front, ParetoPoint};
 
+use crate::plot::Ticks;
+
 const PANEL_W: f64 = 500.0;
 const PANEL_H: f64 = 440.0;
 const MARGIN_LEFT: f64 = 70.0;
@@ -32,47 +34,6 @@ const PANELS: [Panel; 3] = [
     Panel { id: "fuel", title: "Fuel (Fig. 3.17)", y_label: "fuel [g]", value: |p| p.fuel_g },
     Panel { id: "battery", title: "Battery energy (Figs. 3.7, 3.12)", y_label: "battery energy [kWh]", value: |p| p.battery_kwh },
 ];
-
-/// Axis range and ticks: "nice" steps of 1, 2, 2.5 or 5 × 10^k, about five of them.
-#[derive(Debug, Clone, PartialEq)]
-struct Ticks {
-    lo: f64,
-    hi: f64,
-    step: f64,
-}
-
-impl Ticks {
-    fn new(min: f64, max: f64) -> Ticks {
-        let (mut min, mut max) = (min, max);
-        let spans = max - min > 1e-9 * max.abs().max(min.abs()).max(1e-12);
-        if !spans {
-            let pad = if min.abs() > 1e-9 { 0.1 * min.abs() } else { 1.0 };
-            min -= pad;
-            max += pad;
-        }
-        let raw = (max - min) / 5.0;
-        let mag = 10f64.powf(raw.log10().floor());
-        let step = [1.0, 2.0, 2.5, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
-        let lo = (min / step).floor() * step;
-        let hi = (max / step).ceil() * step;
-        Ticks { lo, hi, step }
-    }
-    fn values(&self) -> Vec<f64> {
-        let n = ((self.hi - self.lo) / self.step).round() as usize;
-        (0..=n).map(|i| self.lo + self.step * i as f64).collect()
-    }
-    fn label(&self, v: f64) -> String {
-        let exponent = self.step.log10().floor();
-        let mantissa = self.step / 10f64.powf(exponent);
-        let digits = (-exponent).max(0.0) as usize + usize::from((mantissa - mantissa.round()).abs() > 1e-6);
-        let v = if v.abs() < 1e-12 * self.step.max(1.0) { 0.0 } else { v };
-        format!("{v:.digits$}")
-    }
-    /// 0 at lo, 1 at hi.
-    fn frac(&self, v: f64) -> f64 {
-        (v - self.lo) / (self.hi - self.lo)
-    }
-}
 
 fn escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
