@@ -40,8 +40,8 @@ pub struct SimulateArgs {
     /// Route file (.yaml or .csv); the route driver makes the speed profile.
     #[arg(long)]
     pub route: Option<PathBuf>,
-    /// Initial state of charge, a fraction in [0, 1].
-    #[arg(long)]
+    /// Initial state of charge, a fraction within the battery's window [SoC_min, SoC_max].
+    #[arg(long, allow_negative_numbers = true)]
     pub soc0: f64,
     /// Route driver style.
     #[arg(long, value_enum, default_value_t = DriverArg::Normal)]
@@ -52,13 +52,14 @@ pub struct SimulateArgs {
     #[arg(long)]
     pub vehicle: Option<PathBuf>,
     /// Test mass, kg (default: the vehicle file's, 2,599 kg = 5,730 lb).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub mass_kg: Option<f64>,
     /// Auxiliary electrical load, W (default: the vehicle file's).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true)]
     pub aux_w: Option<f64>,
-    /// Time step, s.
-    #[arg(long, default_value_t = 1.0)]
+    /// Time step, s (at most 2 s: the driver and the explicit Euler steps of Eqs. 2.3 and 2.19
+    /// stop tracking the trace beyond that).
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
     pub dt_s: f64,
     /// Print one JSON object instead of a table.
     #[arg(long)]
@@ -77,12 +78,21 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             bail!("--aux-w {aux} is out of range; allowed [0, 20000] W");
         }
     }
-    if !(args.dt_s > 0.0 && args.dt_s <= 10.0) {
-        bail!("--dt-s {} is out of range; allowed (0, 10] s", args.dt_s);
+    if !(args.dt_s > 0.0 && args.dt_s <= 2.0) {
+        bail!("--dt-s {} is out of range; allowed (0, 2] s", args.dt_s);
     }
     let mut vehicle = load_vehicle(args.vehicle.as_deref())?;
+    let (soc_min, soc_max) = (vehicle.battery.soc_min, vehicle.battery.soc_max);
+    if !(soc_min..=soc_max).contains(&args.soc0) {
+        bail!(
+            "--soc0 {} lies outside the battery's window [{:.4}, {:.4}] (SoC_min of Eq. 2.25 and soc_max of the vehicle file)",
+            args.soc0,
+            soc_min,
+            soc_max
+        );
+    }
     if let Some(mass) = args.mass_kg {
-        vehicle = vehicle.with_mass_kg(mass).context("--mass-kg")?;
+        vehicle = vehicle.with_mass_kg(mass)?;
     }
     let config = SimConfig {
         dt_s: args.dt_s,
