@@ -1,12 +1,16 @@
 //! One forward step of the open-loop vehicle model of Fig. 2.31: inputs ω_ICE, T_MGA, T_MGB,
-//! P_AUX, α, F_brake; states SoC and v; every intermediate signal returned.
+//! P_AUX, α, F_brake; states SoC and v; every intermediate signal returned. The speed follows
+//! Eq. (2.19) by explicit Euler with the forces at v(t−1); the electrical powers take the machine
+//! speeds at the step's mean speed, so the energy drawn pays for exactly the work done over the
+//! step's distance (see [`Plant::step`]).
 //!
 //! Guarantees: the step never allocates and never panics; the battery power it returns is the
 //! one that moves the SoC (I·V_BATT = P_BATT,new exactly, Eqs. 2.2-2.4), so energy bookkeeping
 //! closes to rounding; v never becomes negative; machine torques stay within their limits
 //! (Eq. 2.30 / 3.29); P_BATT,new respects the discharge limits of Eqs. (2.25)-(2.27) and the
-//! charge limit, so that with P_AUX = 0 the SoC never falls below SoC_min (to rounding, ~1e-15).
-//! Eq. (2.25) is applied in its exact form for the circuit of Eq. (2.2) (see [`soc_discharge_limit_w`]),
+//! charge limit, so that with P_AUX = 0 the SoC never falls below SoC_min (to rounding, ~1e-15)
+//! nor V_BATT below V_min. Eqs. (2.25) and (2.26) are applied in their exact form for the circuit
+//! of Eq. (2.2) (see [`soc_discharge_limit_w`], [`terminal_power_at_current_w`]),
 //! and the corrected torques of Eq. (2.29) are solved exactly, not by a few fixed-point passes.
 //! A machine whose torque cannot bring P_BATT within the limit (at standstill, or so slow that its
 //! constant inverter loss exceeds what it can regenerate) is switched off: zero torque and power,
@@ -65,6 +69,8 @@ pub struct StepSignals {
     pub speed_mps: f64,
     pub soc: f64,
     pub distance_m: f64,
+    /// ω_wheel, ω_MGA, ω_MGB at the step's mean speed v̄ = (v(t−1) + v(t))/2, the speeds the
+    /// electrical powers are evaluated at (Eqs. 2.6-2.7; see [`Plant::step`]).
     pub wheel_radps: f64,
     pub engine_radps: f64,
     pub mga_radps: f64,
@@ -120,14 +126,42 @@ impl<'a> Plant<'a> {
     }
 
     /// Advances `state` by `dt_s` under `u` (explicit Euler on SoC and v) and returns the signals.
+    ///
+    /// # Time integration: forces at v(t−1), shaft powers at the step's mean speed
+    ///
+    /// The inputs (torques, ω_ICE, F_brake) are held over the step. The speed update is Eq. (2.19)
+    /// by explicit Euler, as the thesis: T_OUT (with the losses of Eqs. 2.16-2.17 at ω_wheel(t−1)),
+    /// F_RL(v(t−1)) and the torque limits at the step's start speed give a constant acceleration,
+    /// so v is linear over the step and the distance is its exact integral, Δs = v̄·Δt with
+    /// v̄ = (v(t−1) + v(t))/2.
+    ///
+    /// The electrical powers of Eqs. (2.6)-(2.7) (and from them Eqs. 2.5, 2.2-2.4 and the limits of
+    /// Eqs. 2.25-2.30) take the machine speeds of Eqs. (2.10)-(2.12) at v̄, not at v(t−1). With the
+    /// torque held and the speed linear in time, the shaft power ω(t)·T is linear over the step and
+    /// its exact integral is ω(v̄)·T·Δt (the loss map by the midpoint rule, second order). Then the
+    /// machines deliver exactly the work the forces do over Δs: what Eq. (2.19) gives,
+    /// ½M_eq(v(t)² − v(t−1)²) = (T_OUT/R − F_brake − F_RL)·Δs, is what the battery and the engine
+    /// pay for, and the energy balance closes per step. Evaluating ω·T at v(t−1) instead (as before)
+    /// charges F·v(t−1)·Δt for the work F·v̄·Δt: it misses F·a·Δt²/2 per step, of one sign in
+    /// traction and in regeneration alike (less drawn, more recovered), a first-order error that
+    /// made a 1 s run report 8-10 % less battery energy than a 0.1 s run on UDDS and on Route 19.
+    /// The thesis's DP stage model uses the same mean speed (Eq. 3.16).
+    ///
+    /// The force side stays at v(t−1), so a run's speed profile (and the drivers' dead-beat
+    /// feed-forward, Eq. 2.19 solved for the force at v(t−1)) is unchanged: trace following at 1 s
+    /// is as accurate as the explicit-Euler model. Where no power limit acts, v(t) does not depend
+    /// on v̄ and one evaluation suffices. Where a discharge or charge limit cuts a torque at the
+    /// powers of v̄, v(t) moves with v̄: v(t) = Φ(v(t)) is solved by fixed-point iteration,
+    /// safeguarded by bisection (Φ does not increase with v(t): a higher v̄ only cuts more), to
+    /// [`MEAN_SPEED_TOLERANCE_MPS`]; the powers returned are those at the v̄ the limits were met at.
     #[inline]
     pub fn step(&self, state: &mut PlantState, u: &StepInput, dt_s: f64) -> StepSignals {
         let veh = self.vehicle;
-        let (bat, mga, mgb, tr) = (&veh.battery, &veh.mga, &veh.mgb, &veh.transmission);
+        let (mga, mgb) = (&veh.mga, &veh.mgb);
         let v = state.speed_mps;
         let soc = state.soc;
 
-        // Speeds, Eqs. (2.10)-(2.12).
+        // Speeds at the step's start, Eqs. (2.10)-(2.12): the force side of Eq. (2.19).
         let wheel_radps = v / self.wheel_radius_m;
         let engine_radps = if u.engine_radps > ENGINE_STOPPED_RADPS { u.engine_radps } else { 0.0 };
         let mgb_radps = self.mgb_factor * wheel_radps;
@@ -136,15 +170,121 @@ impl<'a> Plant<'a> {
         // Commands within the machines' torque limits (Eqs. 2.30, 3.29).
         let mga_max_nm = mga.max_torque_nm(mga_radps);
         let mgb_max_nm = mgb.max_torque_nm(mgb_radps);
-        let mut mga_torque_nm = u.mga_torque_nm.clamp(-mga_max_nm, mga_max_nm);
-        let mut mgb_torque_nm = u.mgb_torque_nm.clamp(-mgb_max_nm, mgb_max_nm);
+        let mga_torque_nm = u.mga_torque_nm.clamp(-mga_max_nm, mga_max_nm);
+        let mgb_torque_nm = u.mgb_torque_nm.clamp(-mgb_max_nm, mgb_max_nm);
         // While the engine runs, MGA cannot ask it for more than T_ICE^max (Eq. 2.13, 3.27).
         let mga_floor_nm = if engine_radps > 0.0 {
             (-veh.engine.max_torque_nm(engine_radps) / self.carrier_factor).max(-mga_max_nm)
         } else {
             -mga_max_nm
         };
-        mga_torque_nm = mga_torque_nm.max(mga_floor_nm);
+        let mga_torque_nm = mga_torque_nm.max(mga_floor_nm);
+        let road_load_n = veh.body.road_load_n(v, u.grade_rad, self.equivalent_mass_kg);
+        let held = Held {
+            speed_mps: v,
+            wheel_radps,
+            engine_radps,
+            mga_torque_nm,
+            mgb_torque_nm,
+            mga_floor_nm,
+            mga_max_nm,
+            mgb_max_nm,
+            brake_n: u.brake_n.max(0.0),
+            road_load_n,
+        };
+
+        // Predictor: v(t) with the held torques (exact unless a power limit cuts them).
+        let predicted = self.end_speed(&held, mga_torque_nm, mgb_torque_nm, held.brake_n, dt_s);
+        let mut end_mps = predicted.0;
+        let mut over = self.over_step(state, u, &held, predicted, end_mps, dt_s);
+        let (mut lo, mut hi) = (0.0_f64, f64::INFINITY);
+        let mut last_miss = f64::INFINITY;
+        for _ in 0..MEAN_SPEED_ITERATIONS {
+            let miss = end_mps - over.end_speed_mps;
+            if miss.abs() <= MEAN_SPEED_TOLERANCE_MPS {
+                break;
+            }
+            // end − Φ(end) increases with `end`: its sign tells on which side the solution lies.
+            if miss > 0.0 {
+                hi = hi.min(end_mps);
+            } else {
+                lo = lo.max(end_mps);
+            }
+            let mut next = over.end_speed_mps;
+            if hi.is_finite() && (!(next > lo && next < hi) || miss.abs() > 0.5 * last_miss) {
+                next = 0.5 * (lo + hi);
+            }
+            last_miss = miss.abs();
+            end_mps = next;
+            over = self.over_step(state, u, &held, predicted, end_mps, dt_s);
+        }
+        let v_next = over.end_speed_mps;
+
+        // Engine torque and fuel, Eqs. (2.13), (2.1) × (2.35); ω_ICE is an input.
+        let engine_torque_nm = veh.transmission.engine_torque_nm(over.mga_torque_nm, engine_radps);
+        let fuel_rate_gps = veh.engine.fuel_rate_gps(engine_radps, engine_torque_nm);
+
+        let signals = StepSignals {
+            time_s: state.time_s,
+            speed_mps: v,
+            soc,
+            distance_m: state.distance_m,
+            wheel_radps: over.wheel_radps,
+            engine_radps,
+            mga_radps: over.mga_radps,
+            mgb_radps: over.mgb_radps,
+            engine_torque_nm,
+            mga_torque_nm: over.mga_torque_nm,
+            mgb_torque_nm: over.mgb_torque_nm,
+            output_torque_nm: over.output_torque_nm,
+            mga_power_w: over.mga_power_w,
+            mgb_power_w: over.mgb_power_w,
+            aux_w: u.aux_w,
+            battery_power_w: over.battery_power_w,
+            battery_current_a: over.battery_current_a,
+            battery_voltage_v: over.battery_voltage_v,
+            fuel_rate_gps,
+            road_load_n,
+            brake_n: over.brake_n,
+            acceleration_mps2: (v_next - v) / dt_s,
+            discharge_limited: over.discharge_limited,
+            charge_limited: over.charge_limited,
+        };
+
+        state.soc = soc + veh.battery.soc_rate_per_s(over.battery_current_a) * dt_s;
+        state.distance_m += 0.5 * (v + v_next) * dt_s;
+        state.speed_mps = v_next;
+        state.v_batt_prev_v = over.battery_voltage_v;
+        state.time_s += dt_s;
+        signals
+    }
+
+    /// Eqs. (2.14)-(2.19), (2.21)-(2.23) at the step's start speed: T_OUT and v(t) ≥ 0 for the
+    /// given torques and brake force.
+    #[inline]
+    fn end_speed(&self, h: &Held, mga_torque_nm: f64, mgb_torque_nm: f64, brake_n: f64, dt_s: f64) -> (f64, f64) {
+        let output_torque_nm = self.vehicle.transmission.output_torque_nm(mga_torque_nm, mgb_torque_nm, h.wheel_radps, h.engine_radps);
+        let acceleration_mps2 = (output_torque_nm / self.wheel_radius_m - brake_n - h.road_load_n) / self.equivalent_mass_kg;
+        // The van never rolls backwards: brakes and rolling resistance hold it at rest.
+        ((h.speed_mps + acceleration_mps2 * dt_s).max(0.0), output_torque_nm)
+    }
+
+    /// The electrical side of the step (Eqs. 2.2-2.7, 2.25-2.30) with the machine speeds at the
+    /// mean of the start speed and `end_guess_mps`, and the v(t) the resulting torques give
+    /// (`predicted`, the end speed and T_OUT of the held torques, where no limit cut them).
+    #[inline(always)]
+    fn over_step(&self, state: &PlantState, u: &StepInput, h: &Held, predicted: (f64, f64), end_guess_mps: f64, dt_s: f64) -> OverStep {
+        let veh = self.vehicle;
+        let (bat, mga, mgb, tr) = (&veh.battery, &veh.mga, &veh.mgb, &veh.transmission);
+        let soc = state.soc;
+        let (mga_floor_nm, mga_max_nm, mgb_max_nm) = (h.mga_floor_nm, h.mga_max_nm, h.mgb_max_nm);
+
+        // Speeds at v̄, Eqs. (2.10)-(2.12): the energy side (see `step`).
+        let wheel_radps = 0.5 * (h.speed_mps + end_guess_mps) / self.wheel_radius_m;
+        let mgb_radps = self.mgb_factor * wheel_radps;
+        let mga_radps = self.carrier_factor * h.engine_radps - self.ring_factor * wheel_radps;
+        let mut mga_torque_nm = h.mga_torque_nm;
+        let mut mgb_torque_nm = h.mgb_torque_nm;
 
         // Electrical powers, Eqs. (2.6), (2.7), (2.5).
         let mut mga_power_w = mga.electric_power_w(mga_radps, mga_torque_nm);
@@ -161,8 +301,12 @@ impl<'a> Plant<'a> {
         // Eq. 2.25's approximation of the terminal voltage and lets the SoC overshoot SoC_min
         // whenever this step's current exceeds the previous one's).
         let soc_limit_w = soc_discharge_limit_w(voc_v, r0_ohm, soc - bat.soc_min, bat.capacity_c, dt_s);
-        // Eq. (2.26), P_disc^OCV, as printed (V_BATT(t−1)).
-        let ocv_limit_w = (voc_v - bat.v_min) / r0_ohm * state.v_batt_prev_v;
+        // Eq. (2.26), P_disc^OCV, in the same exact form: the current at which V_BATT of Eq. (2.4)
+        // reaches V_min, then its terminal power (I·V_min), not × V_BATT(t−1). The printed form
+        // lets V_BATT fall below V_min whenever this step's current exceeds the previous one's,
+        // by more the faster the current rises (a launch, or a power-limited acceleration, now
+        // that their powers are taken at the step's mean speed).
+        let ocv_limit_w = terminal_power_at_current_w(voc_v, r0_ohm, (voc_v - bat.v_min) / r0_ohm);
         let limit_w = soc_limit_w.min(ocv_limit_w);
         let mut discharge_limited = false;
         if battery_power_w > limit_w {
@@ -196,14 +340,14 @@ impl<'a> Plant<'a> {
             }
         }
 
-        // Charge limit: regeneration beyond it goes to the friction brake.
+        // Charge limit: regeneration beyond it goes to the friction brake (force side at v(t−1)).
         let charge_current_a = -bat.max_charge_current_a;
         let charge_limit_w = charge_current_a * (voc_v - charge_current_a * r0_ohm).min(bat.v_max);
         let mut charge_limited = false;
-        let mut brake_n = u.brake_n.max(0.0);
+        let mut brake_n = h.brake_n;
         if battery_power_w < charge_limit_w {
             charge_limited = true;
-            let before_nm = tr.output_torque_nm(mga_torque_nm, mgb_torque_nm, wheel_radps, engine_radps);
+            let before_nm = tr.output_torque_nm(mga_torque_nm, mgb_torque_nm, h.wheel_radps, h.engine_radps);
             if mgb_radps.abs() > MIN_CORRECTION_SPEED_RADPS && mgb_torque_nm * mgb_radps < 0.0 {
                 // Only less regeneration: towards zero torque, never past it.
                 mgb_torque_nm = torque_at_least_power(mgb, mgb_radps, mgb_torque_nm, charge_limit_w - mga_power_w - u.aux_w);
@@ -215,7 +359,7 @@ impl<'a> Plant<'a> {
                 mga_power_w = mga.electric_power_w(mga_radps, mga_torque_nm);
                 battery_power_w = mga_power_w + mgb_power_w + u.aux_w;
             }
-            let after_nm = tr.output_torque_nm(mga_torque_nm, mgb_torque_nm, wheel_radps, engine_radps);
+            let after_nm = tr.output_torque_nm(mga_torque_nm, mgb_torque_nm, h.wheel_radps, h.engine_radps);
             brake_n += ((after_nm - before_nm) / self.wheel_radius_m).max(0.0);
         }
 
@@ -228,51 +372,70 @@ impl<'a> Plant<'a> {
         let battery_current_a = (voc_v - disc.sqrt()) / (2.0 * r0_ohm);
         let battery_voltage_v = voc_v - battery_current_a * r0_ohm;
 
-        // Engine torque and fuel, Eqs. (2.13), (2.1) × (2.35).
-        let engine_torque_nm = tr.engine_torque_nm(mga_torque_nm, engine_radps);
-        let fuel_rate_gps = veh.engine.fuel_rate_gps(engine_radps, engine_torque_nm);
-
-        // Output torque and longitudinal dynamics, Eqs. (2.14)-(2.19), (2.21)-(2.23).
-        let output_torque_nm = tr.output_torque_nm(mga_torque_nm, mgb_torque_nm, wheel_radps, engine_radps);
-        let road_load_n = veh.body.road_load_n(v, u.grade_rad, self.equivalent_mass_kg);
-        let acceleration_mps2 = (output_torque_nm / self.wheel_radius_m - brake_n - road_load_n) / self.equivalent_mass_kg;
-        // The van never rolls backwards: brakes and rolling resistance hold it at rest.
-        let v_next = (v + acceleration_mps2 * dt_s).max(0.0);
-
-        let signals = StepSignals {
-            time_s: state.time_s,
-            speed_mps: v,
-            soc,
-            distance_m: state.distance_m,
+        // Output torque and longitudinal dynamics at v(t−1), Eqs. (2.14)-(2.19), (2.21)-(2.23).
+        let (end_speed_mps, output_torque_nm) =
+            if discharge_limited || charge_limited { self.end_speed(h, mga_torque_nm, mgb_torque_nm, brake_n, dt_s) } else { predicted };
+        OverStep {
             wheel_radps,
-            engine_radps,
             mga_radps,
             mgb_radps,
-            engine_torque_nm,
             mga_torque_nm,
             mgb_torque_nm,
             output_torque_nm,
             mga_power_w,
             mgb_power_w,
-            aux_w: u.aux_w,
             battery_power_w,
             battery_current_a,
             battery_voltage_v,
-            fuel_rate_gps,
-            road_load_n,
             brake_n,
-            acceleration_mps2: (v_next - v) / dt_s,
+            end_speed_mps,
             discharge_limited,
             charge_limited,
-        };
-
-        state.soc = soc + bat.soc_rate_per_s(battery_current_a) * dt_s;
-        state.distance_m += 0.5 * (v + v_next) * dt_s;
-        state.speed_mps = v_next;
-        state.v_batt_prev_v = battery_voltage_v;
-        state.time_s += dt_s;
-        signals
+        }
     }
+}
+
+/// |v(t) − Φ(v(t))| at which the mean speed of a power-limited step counts as found, m/s: the
+/// work the powers miss is then below F·tolerance·Δt/2, a few mJ.
+pub const MEAN_SPEED_TOLERANCE_MPS: f64 = 1e-9;
+/// Most evaluations of a power-limited step's electrical side (bisection reaches the tolerance
+/// from a 100 m/s bracket in 37).
+const MEAN_SPEED_ITERATIONS: usize = 100;
+
+/// What the step holds over its duration: the start speed, the torques within their limits, and
+/// the force-side values at v(t−1).
+#[derive(Debug, Clone, Copy)]
+struct Held {
+    speed_mps: f64,
+    wheel_radps: f64,
+    engine_radps: f64,
+    mga_torque_nm: f64,
+    mgb_torque_nm: f64,
+    mga_floor_nm: f64,
+    mga_max_nm: f64,
+    mgb_max_nm: f64,
+    brake_n: f64,
+    road_load_n: f64,
+}
+
+/// The electrical side of a step evaluated at one mean speed, and the end speed it gives.
+#[derive(Debug, Clone, Copy)]
+struct OverStep {
+    wheel_radps: f64,
+    mga_radps: f64,
+    mgb_radps: f64,
+    mga_torque_nm: f64,
+    mgb_torque_nm: f64,
+    output_torque_nm: f64,
+    mga_power_w: f64,
+    mgb_power_w: f64,
+    battery_power_w: f64,
+    battery_current_a: f64,
+    battery_voltage_v: f64,
+    brake_n: f64,
+    end_speed_mps: f64,
+    discharge_limited: bool,
+    charge_limited: bool,
 }
 
 /// P_disc^SoC of Eq. (2.25) in its exact form for the zeroth-order circuit of Eq. (2.2).
@@ -288,7 +451,14 @@ impl<'a> Plant<'a> {
 /// SoC(t) ≥ SoC_min. Beyond that current every deliverable power is within the headroom.
 #[inline]
 fn soc_discharge_limit_w(voc_v: f64, r0_ohm: f64, soc_headroom: f64, capacity_c: f64, dt_s: f64) -> f64 {
-    let max_current_a = soc_headroom * capacity_c / dt_s;
+    terminal_power_at_current_w(voc_v, r0_ohm, soc_headroom * capacity_c / dt_s)
+}
+
+/// The terminal power V_oc·I − R_0·I² of the circuit of Eq. (2.2) at the current limit `max_current_a`:
+/// the largest P_BATT whose current (Eq. 2.2) stays within it. Beyond the circuit's peak current
+/// V_oc/(2R_0) every deliverable power is within the limit, so the peak power is returned.
+#[inline]
+fn terminal_power_at_current_w(voc_v: f64, r0_ohm: f64, max_current_a: f64) -> f64 {
     let peak_current_a = voc_v / (2.0 * r0_ohm);
     let i = max_current_a.min(peak_current_a);
     voc_v * i - r0_ohm * i * i

@@ -232,3 +232,58 @@ fn bad_run_settings_are_refused_with_the_allowed_range() {
     let e = simulate_cycle(&v, &urban(), 0.5, &SimConfig { dt_s: 0.0, ..SimConfig::for_vehicle(&v) }).unwrap_err().to_string();
     assert!(e.contains("(0, 10]"), "{e}");
 }
+
+/// The energy balance of every step closes: what the machines and the engine deliver at their
+/// shafts (Eqs. 2.6-2.7 less the loss maps, ω_ICE·T_ICE) is the change of kinetic energy of
+/// Eq. (2.19) plus the work of road load and brake over the step's distance plus the transmission
+/// losses (Eqs. 2.16-2.18). With ω·T taken at the step's start speed this missed F·a·Δt²/2 a step.
+#[test]
+fn every_step_delivers_at_the_shafts_the_work_done_over_its_distance() {
+    let v = Vehicle::pacifica_hybrid();
+    let plant = Plant::new(&v);
+    let tr = &v.transmission;
+    for (soc0, dt) in [(0.8, 1.0), (0.262, 1.0), (0.262, 0.1)] {
+        let closed = simulate_cycle(&v, &urban(), soc0, &SimConfig { dt_s: dt, ..config(&v, Strategy::CdCs) }).unwrap();
+        let s = &closed.series;
+        let mut state = PlantState::at_rest(&v, soc0);
+        let mut hybrid_steps = 0;
+        for i in 0..s.len() {
+            let u = StepInput {
+                engine_radps: s.engine_radps[i],
+                mga_torque_nm: s.mga_torque_nm[i],
+                mgb_torque_nm: s.mgb_torque_nm[i],
+                aux_w: 600.0,
+                grade_rad: s.grade_rad[i],
+                brake_n: s.brake_n[i],
+            };
+            let (v0, s0) = (state.speed_mps, state.distance_m);
+            let sig = plant.step(&mut state, &u, dt);
+            let (v1, ds) = (state.speed_mps, state.distance_m - s0);
+            hybrid_steps += usize::from(sig.engine_radps > 0.0);
+            let shaft_j = (sig.mga_radps * sig.mga_torque_nm + sig.mgb_radps * sig.mgb_torque_nm + sig.engine_radps * sig.engine_torque_nm) * dt;
+            let kinetic_j = 0.5 * plant.equivalent_mass_kg * (v1 * v1 - v0 * v0);
+            let resisted_j = (sig.road_load_n + sig.brake_n) * ds;
+            let ideal_nm = tr.ideal_output_torque_nm(sig.mga_torque_nm, sig.mgb_torque_nm);
+            let transmission_j = (ideal_nm - sig.output_torque_nm) * sig.wheel_radps * dt;
+            if v1 == 0.0 && v0 > 0.0 {
+                continue; // a step that ends at rest clamps Eq. (2.19); its force stops acting mid-step
+            }
+            let miss = shaft_j - (kinetic_j + resisted_j + transmission_j);
+            assert!(miss.abs() < 1e-6 * shaft_j.abs().max(1.0), "SoC₀ {soc0}, Δt {dt}, step {i}: {shaft_j} J at the shafts, {miss} J unaccounted for");
+        }
+        if soc0 < 0.3 {
+            assert!(hybrid_steps > 0, "the CS run should run the engine");
+        }
+    }
+}
+
+/// Explicit Euler on Eq. (2.19) with consistent power quadrature converges: a 1 s run and a 0.1 s
+/// run of the same trace report the same energy to a fraction of a percent (it was 9 % apart).
+#[test]
+fn energy_use_converges_with_the_time_step() {
+    let v = Vehicle::pacifica_hybrid();
+    let coarse = simulate_cycle(&v, &urban(), 0.8, &SimConfig { dt_s: 1.0, ..config(&v, Strategy::CdCs) }).unwrap();
+    let fine = simulate_cycle(&v, &urban(), 0.8, &SimConfig { dt_s: 0.1, ..config(&v, Strategy::CdCs) }).unwrap();
+    let (c, f) = (coarse.metrics.battery_kwh, fine.metrics.battery_kwh);
+    assert!((c / f - 1.0).abs() < 0.005, "1 s: {c} kWh, 0.1 s: {f} kWh");
+}
