@@ -89,8 +89,8 @@ pub struct CompareArgs {
     /// Speed limits the DP keeps to.
     #[arg(long, value_enum, default_value_t = DpLimitsArg::Route)]
     pub dp_limits: DpLimitsArg,
-    /// Time step of the baseline simulation, s (0.1 s: at 1 s the simulator under-reports the
-    /// energy of route drives by 5-11 %, see shared::dp::studies::DEFAULT_BASELINE_DT_S).
+    /// Time step of the baseline simulation, s (0.1 s by default: the closer match to the DP's
+    /// space-discretised model, see shared::dp::studies::DEFAULT_BASELINE_DT_S).
     #[arg(long, default_value_t = studies::DEFAULT_BASELINE_DT_S)]
     pub baseline_dt_s: f64,
     /// Travel-time tolerance of the γ bisection, s.

@@ -269,10 +269,11 @@ fn change_pct(baseline: f64, dp: f64) -> Option<f64> {
     (baseline > 1e-9).then(|| 100.0 * (dp - baseline) / baseline)
 }
 
-/// Default Δt of the baseline drive, s. The simulator's explicit-Euler step at 1 s reports 5-11 %
-/// less energy on Route 19 than at 0.1 s (it smooths the driver's acceleration peaks), while the
-/// DP's stage model agrees with the 0.1 s simulation of its own speed profile to about 1.5 %; so
-/// the baseline is driven at 0.1 s to be costed by the same physics as the DP.
+/// Default Δt of the baseline drive, s. Since the plant evaluates the machines at the step's
+/// mean speed (see `sim::step`), 1 s and 0.1 s agree on energy to 0.5 % on Route 19; the route
+/// driver's travel time still moves by a few seconds with the step (680 s at 1 s, 676 s at 0.1 s)
+/// and the DP's own speed profile replayed at 0.1 s matches the DP's energy to 0.3 % (0.7 % at
+/// 1 s), so the baseline is driven at 0.1 s, the closer of the two.
 pub const DEFAULT_BASELINE_DT_S: f64 = 0.1;
 
 /// The baseline drive of a comparison: the simulator with the production-like CD-CS strategy and
