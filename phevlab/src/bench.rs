@@ -29,8 +29,9 @@ pub struct DpBenchArgs {
     /// Stages of the benchmark route (39,300 ≈ the thesis's week of driving at ds = 10 m).
     #[arg(long, default_value_t = 39_300)]
     pub stages: usize,
-    /// Stages the naive reference solver runs (it is about two orders of magnitude slower).
-    #[arg(long, default_value_t = 4)]
+    /// Stages the naive reference solver runs, split over three windows a quarter, half and
+    /// three quarters into the week (it is about two orders of magnitude slower).
+    #[arg(long, default_value_t = 6)]
     pub naive_stages: usize,
     /// γ of the benchmark problem.
     #[arg(long, default_value_t = 0.5)]

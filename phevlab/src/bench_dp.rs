@@ -62,32 +62,40 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     let wall_s = started.elapsed().as_secs_f64();
     let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
 
-    // The naive reference over a window in the middle of the week, started from the fast
-    // solver's table at the window's end: same problem, same inputs, so its tables must agree.
+    // The naive reference over windows spread over the week (a quarter, half and three
+    // quarters in), each started from the fast solver's table at the window's end: same problem,
+    // same inputs, so the tables must agree. The fast solver's time on the same stages comes from
+    // the week's pass, so the ratio compares like with like.
     let n = problem.course.n_stages();
-    let k_end = n / 2 + args.naive_stages;
-    let k_start = n / 2;
-    let (naive_s, max_rel_diff) = match ctg.table(k_end) {
-        Some(at_end) => {
-            let t = Instant::now();
-            let naive_ctg = naive::backward_window(&problem, k_start, k_end, at_end.to_vec())?;
-            let secs = t.elapsed().as_secs_f64();
-            let mut worst: f64 = 0.0;
-            for k in k_start..k_end {
-                let (a, b) = (naive_ctg.table(k).expect("naive keeps all"), ctg.table(k).expect("stored"));
-                for (x, y) in a.iter().zip(b) {
-                    if x.is_finite() || y.is_finite() {
-                        worst = worst.max((x - y).abs() / x.abs().max(1.0));
-                    }
+    let per_window = args.naive_stages.div_ceil(3).max(1);
+    let mut naive_s = 0.0;
+    let mut fast_window_s = 0.0;
+    let mut max_rel_diff: f64 = 0.0;
+    let mut windows = Vec::new();
+    for quarter in 1..=3 {
+        let k_start = n * quarter / 4;
+        let k_end = (k_start + per_window).min(n);
+        let Some(at_end) = ctg.table(k_end) else { bail!("the benchmark needs every table stored: raise --memory-mib") };
+        let t = Instant::now();
+        let naive_ctg = naive::backward_window(&problem, k_start, k_end, at_end.to_vec())?;
+        naive_s += t.elapsed().as_secs_f64();
+        // The fast solver's own time on the same stages, from the week's pass.
+        fast_window_s += ctg.stats.stage_wall_s[k_start..k_end].iter().map(|&t| f64::from(t)).sum::<f64>();
+        for k in k_start..k_end {
+            let (a, b) = (naive_ctg.table(k).expect("naive keeps all"), ctg.table(k).expect("stored"));
+            for (x, y) in a.iter().zip(b) {
+                if x.is_finite() || y.is_finite() {
+                    max_rel_diff = max_rel_diff.max((x - y).abs() / x.abs().max(1.0));
                 }
             }
-            (secs, worst)
         }
-        None => bail!("the benchmark needs every table stored: raise --memory-mib"),
-    };
+        windows.push([k_start, k_end]);
+    }
+    let window_stages = (per_window * 3) as f64;
     let grid_evals = ctg.stats.grid_evaluations as f64;
     let fast_per_stage = ctg.stats.wall_s / ctg.stats.stages as f64;
-    let naive_per_stage = naive_s / args.naive_stages as f64;
+    let naive_per_stage = naive_s / window_stages;
+    let fast_window_per_stage = fast_window_s / window_stages;
     let out = serde_json::json!({
         "route": problem.course.name,
         "stages": n,
@@ -104,10 +112,11 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
         "inner_fraction": ctg.stats.inner_evaluations as f64 / grid_evals,
         "fast_s_per_stage": fast_per_stage,
         "naive_stages": args.naive_stages,
-        "naive_window": [k_start, k_end],
+        "naive_windows": windows,
+        "fast_window_s_per_stage": fast_window_per_stage,
         "naive_max_relative_difference": max_rel_diff,
         "naive_s_per_stage": naive_per_stage,
-        "ratio_to_naive": naive_per_stage / fast_per_stage,
+        "ratio_to_naive": naive_per_stage / fast_window_per_stage,
         "cost_to_go_mib": ctg.bytes() as f64 / (1u64 << 20) as f64,
         "peak_rss_mib": peak_rss_mib(),
         "fuel_g": totals.fuel_g,
@@ -122,11 +131,13 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
         println!("{}", problem.course.name);
         println!("  threads                {threads}");
         println!("  wall                   {wall_s:.2} s (backward {backward_s:.2} s, forward {:.2} s)", trajectory.forward_wall_s);
+        println!("  per stage, whole week  {:.3} ms", fast_per_stage * 1e3);
         println!(
-            "  per stage              {:.3} ms fast, {:.1} ms naive (stages {k_start}..{k_end}): ratio {:.0}×; tables agree to {:.1e}",
-            fast_per_stage * 1e3,
+            "  per stage, {} windows  {:.3} ms fast, {:.1} ms naive: ratio {:.0}×; tables agree to {:.1e}",
+            windows.len(),
+            fast_window_per_stage * 1e3,
             naive_per_stage * 1e3,
-            naive_per_stage / fast_per_stage,
+            naive_per_stage / fast_window_per_stage,
             max_rel_diff
         );
         println!("  ns per grid evaluation {:.2} (dpm.m evaluates {} a stage)", ctg.stats.wall_s * 1e9 / grid_evals, problem.grid.n_states() * problem.grid.n_controls());

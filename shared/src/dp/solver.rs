@@ -280,7 +280,7 @@ fn relax_node_scalar(row: &mut [f64], i: usize, nodes: &SocNodes, e: &Entry, sli
 }
 
 /// Counters of one backward pass.
-#[derive(Debug, Clone, Copy, Default, PartialEq)]
+#[derive(Debug, Clone, Default, PartialEq)]
 pub struct BackwardStats {
     pub stages: usize,
     pub distinct_conditions: usize,
@@ -289,6 +289,8 @@ pub struct BackwardStats {
     /// State × control pairs that survived the pruning and reached the inner loop.
     pub inner_evaluations: u64,
     pub wall_s: f64,
+    /// Wall time of each stage computed, s, in stage order (table building included).
+    pub stage_wall_s: Vec<f32>,
 }
 
 /// The stored cost-to-go of a backward pass.
@@ -385,7 +387,11 @@ fn backward_range(
     let mut current = vec![f64::INFINITY; table_len(problem)];
     let mut scratch: Vec<Scratch> = (0..n_v).map(|_| Scratch::new(n_soc)).collect();
     let n_controls = problem.grid.n_controls() as u64;
+    if stats.stage_wall_s.len() < k_end {
+        stats.stage_wall_s.resize(k_end, 0.0);
+    }
     for k in (k_start..k_end).rev() {
+        let stage_started = Instant::now();
         let table = cache.get(k);
         let t = &*table;
         let (next_rows, next_bounds, next_knots) = split_table(problem, &next);
@@ -451,6 +457,7 @@ fn backward_range(
         stats.inner_evaluations += inner;
         stats.grid_evaluations += n_states as u64 * n_controls;
         stats.stages += 1;
+        stats.stage_wall_s[k] = stage_started.elapsed().as_secs_f32();
         keep(k, &current);
         std::mem::swap(&mut next, &mut current);
     }
