@@ -25,7 +25,7 @@ enum Command {
     /// Timing commands (not tests).
     #[command(subcommand)]
     Bench(bench::BenchCommand),
-    /// Inspect or export a vehicle.
+    /// Export a vehicle: every map as CSV, every scalar as JSON.
     #[command(subcommand)]
     Vehicle(vehicle_cmd::VehicleCommand),
     /// Co-optimise speed and power split over a route by dynamic programming (thesis ch. 3).

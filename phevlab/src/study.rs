@@ -47,6 +47,7 @@ pub enum StudyCommand {
 
 #[derive(Debug, clap::Args)]
 pub struct Table31Args {
+    /// Route file (.yaml or .csv).
     #[arg(long)]
     pub route: PathBuf,
     #[arg(long)]
@@ -75,6 +76,7 @@ pub enum DpLimitsArg {
 
 #[derive(Debug, clap::Args)]
 pub struct CompareArgs {
+    /// Route file (.yaml or .csv), driven by the baseline and optimised by the DP.
     #[arg(long)]
     pub route: PathBuf,
     /// Initial SoC, 0..1.

@@ -41,7 +41,7 @@ pub enum SolveError {
 pub fn solve(problem: &Problem, soc0: f64, storage: Storage) -> Result<(CostToGo, Trajectory), SolveError> {
     let g = &problem.grid.soc;
     if !(soc0 >= g.min && soc0 <= g.max()) {
-        return Err(SolveError::Settings(format!("initial SoC {soc0} lies outside the SoC grid [{}, {}]", g.min, g.max())));
+        return Err(SolveError::Settings(format!("initial SoC {soc0} lies outside the SoC grid [{:.4}, {:.4}]", g.min, g.max())));
     }
     let ctg = backward(problem, Terminal::SocAtLeast(problem.cost.soc_terminal), storage)?;
     let trajectory = forward(problem, &ctg, soc0)?;

@@ -244,7 +244,7 @@ impl Problem {
         }
         if !(cost.soc_terminal >= grid.soc.min && cost.soc_terminal <= grid.soc.max()) {
             return Err(SolveError::Settings(format!(
-                "terminal SoC {} lies outside the SoC grid [{}, {}]",
+                "terminal SoC {} lies outside the SoC grid [{:.4}, {:.4}]",
                 cost.soc_terminal,
                 grid.soc.min,
                 grid.soc.max()
