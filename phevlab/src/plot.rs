@@ -48,7 +48,8 @@ impl Ticks {
 }
 
 
-fn escape(s: &str) -> String {
+/// Text as SVG/XML character data.
+pub(crate) fn escape(s: &str) -> String {
     s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
 }
 

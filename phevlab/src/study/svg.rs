@@ -9,7 +9,7 @@ use std::fmt::Write as _;
 
 use shared::dp::studies::{Front, ParetoPoint};
 
-use crate::plot::Ticks;
+use crate::plot::{escape, Ticks};
 
 const PANEL_W: f64 = 500.0;
 const PANEL_H: f64 = 440.0;
@@ -35,9 +35,6 @@ const PANELS: [Panel; 3] = [
     Panel { id: "battery", title: "Battery energy (Figs. 3.7, 3.12)", y_label: "battery energy [kWh]", value: |p| p.battery_kwh },
 ];
 
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
-}
 
 /// Boxes (x, y, w, h) of labels already placed in a panel, to keep γ labels from overlapping
 /// each other and inside the plot's frame.
