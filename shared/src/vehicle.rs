@@ -216,7 +216,6 @@ impl Vehicle {
         let mgb = read_motor(&r, "mgb", &f.mgb)?;
 
         let t = &f.transmission;
-        let max_wheel_speed = mgb.max_speed_radps;
         let transmission = Transmission {
             sun_teeth: r.count("transmission.sun_teeth", &t.sun_teeth, 500.0)?,
             ring_teeth: r.count("transmission.ring_teeth", &t.ring_teeth, 500.0)?,
@@ -254,7 +253,6 @@ impl Vehicle {
                 SpinLossFile::Csv(rel) => Table2::read_csv(&r.path(rel), transmission::SPIN_LOSS_CORNER).map_err(|e| r.error("transmission.spin_loss.csv", e.to_string()))?,
             },
         };
-        let _ = max_wheel_speed;
         for (field, table) in [("transmission.mesh_loss", &transmission.mesh_loss), ("transmission.spin_loss", &transmission.spin_loss)] {
             if let Some(v) = table.values().iter().find(|v| **v < 0.0) {
                 return Err(r.error(field, format!("losses must be ≥ 0 W, found {v} W")));
@@ -263,7 +261,7 @@ impl Vehicle {
 
         let aux_power_w = r.scalar("auxiliary_power", &f.auxiliary_power, D::Power, Range::non_negative(20_000.0))?;
         let controller = read_controller(&r, &f.controller, soc_min)?;
-        let ev_split = EvSplitMap::compute(&body, &mga, &mgb, &transmission).map_err(|e| r.error("mga/mgb", e.to_string()))?;
+        let ev_split = EvSplitMap::compute(&mga, &mgb, &transmission).map_err(|e| r.error("mga/mgb", e.to_string()))?;
 
         Ok(Vehicle { name: f.name.clone(), body, engine, battery, mga, mgb, transmission, aux_power_w, controller, ev_split, file: f })
     }

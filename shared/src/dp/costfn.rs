@@ -151,8 +151,7 @@ pub(crate) fn arcs_boundary(battery: &Battery, soc_boundary: f64, arcs: impl Ite
         return None;
     }
     let (voc, r0) = (battery.voc_v(soc_boundary), battery.r0_ohm(soc_boundary));
-    let i_max = battery.max_discharge_current_a.min((voc - battery.v_min) / r0);
-    let i_min = (-battery.max_charge_current_a).max((voc - battery.v_max) / r0);
+    let (i_min, i_max) = battery.current_window_a(voc, r0);
     let mut best: Option<(f64, f64, f64, f64)> = None;
     for (cost, p_batt_w, dt_over_c) in arcs {
         let Some(i) = current_from(voc, r0, p_batt_w) else { continue };

@@ -120,8 +120,8 @@ impl SocNodes {
             voc2: voc.iter().map(|v| v * v).collect(),
             r0x4: r0.iter().map(|r| 4.0 * r).collect(),
             inv_2r0: r0.iter().map(|r| 1.0 / (2.0 * r)).collect(),
-            i_max: voc.iter().zip(&r0).map(|(v, r)| b.max_discharge_current_a.min((v - b.v_min) / r)).collect(),
-            i_min: voc.iter().zip(&r0).map(|(v, r)| (-b.max_charge_current_a).max((v - b.v_max) / r)).collect(),
+            i_max: voc.iter().zip(&r0).map(|(v, r)| b.current_window_a(*v, *r).1).collect(),
+            i_min: voc.iter().zip(&r0).map(|(v, r)| b.current_window_a(*v, *r).0).collect(),
             voc,
             soc,
             inv_step: 1.0 / g.step,
@@ -539,8 +539,7 @@ fn candidates(problem: &Problem, model: &StageModel<'_>, k: usize, soc: f64, v: 
     let next_limit = problem.course.limit_mps[k + 1];
     let grade = problem.course.grade_rad[k];
     let (voc, r0) = (battery.voc_v(soc), battery.r0_ohm(soc));
-    let i_max = battery.max_discharge_current_a.min((voc - battery.v_min) / r0);
-    let i_min = (-battery.max_charge_current_a).max((voc - battery.v_max) / r0);
+    let (i_min, i_max) = battery.current_window_a(voc, r0);
     out.clear();
     out.par_extend((0..=grid.accel_mps2.len()).into_par_iter().flat_map_iter(|q| {
         let a = accel_of_slot(problem, model, q, v, next_limit);

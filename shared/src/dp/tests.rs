@@ -98,7 +98,8 @@ fn exhaustive_optimum(p: &Problem, soc0: f64) -> (f64, Vec<(f64, f64)>) {
                 let Ok(tr) = model.transition(v, a, power, p.course.grade_rad[k]) else { continue };
                 let Some(i) = battery.current_a(soc, tr.p_batt_w) else { continue };
                 let (voc, r0) = (battery.voc_v(soc), battery.r0_ohm(soc));
-                if i > battery.max_discharge_current_a.min((voc - battery.v_min) / r0) || i < (-battery.max_charge_current_a).max((voc - battery.v_max) / r0) {
+                let (i_min, i_max) = battery.current_window_a(voc, r0);
+                if i > i_max || i < i_min {
                     continue;
                 }
                 let soc_next = soc - i * tr.dt_s / battery.capacity_c;

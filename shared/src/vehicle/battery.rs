@@ -57,6 +57,15 @@ impl Battery {
         DischargeLimits { soc_w, ocv_w }
     }
 
+    /// The current window [I_min, I_max] at circuit values (V_oc, R_0): the discharge and charge
+    /// current limits, and V_BATT within [V_min, V_max] (Eq. 2.4; cf. the OCV limit of Eq. 2.26).
+    #[inline]
+    pub fn current_window_a(&self, voc_v: f64, r0_ohm: f64) -> (f64, f64) {
+        let i_max = self.max_discharge_current_a.min((voc_v - self.v_min) / r0_ohm);
+        let i_min = (-self.max_charge_current_a).max((voc_v - self.v_max) / r0_ohm);
+        (i_min, i_max)
+    }
+
     /// Largest charging power (negative) the current limit allows at this SoC.
     pub fn max_charge_power_w(&self, soc: f64) -> f64 {
         let i = -self.max_charge_current_a;

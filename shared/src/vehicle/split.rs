@@ -5,7 +5,6 @@
 //! Guarantee: the looked-up torque lies in [T_MGA^min(ω_MGA), 0] (Eq. 3.28); T_MGB then follows
 //! from Eq. (3.23) and its own limits are checked by the caller.
 
-use super::body::Body;
 use super::motor::Motor;
 use super::transmission::Transmission;
 use crate::grid::{Axis, GridError, Table2};
@@ -24,8 +23,7 @@ pub struct EvSplitMap {
 const MGA_CANDIDATES: usize = 81;
 
 impl EvSplitMap {
-    pub fn compute(body: &Body, mga: &Motor, mgb: &Motor, t: &Transmission) -> Result<EvSplitMap, GridError> {
-        let _ = body;
+    pub fn compute(mga: &Motor, mgb: &Motor, t: &Transmission) -> Result<EvSplitMap, GridError> {
         let w_max = mgb.max_speed_radps / t.mgb_factor();
         let t_range = mgb.peak_torque_nm * t.mgb_factor() + mga.peak_torque_nm * t.ring_to_wheel_factor();
         let wheel = Axis::linspace("ev split wheel speed", 0.0, w_max, 41)?;
