@@ -27,7 +27,7 @@ impl SocAxis {
         let n_f = (max - min) / step;
         let n = n_f.round() as usize + 1;
         if (n_f - n_f.round()).abs() > 1e-6 {
-            return Err(SolveError::Grid(format!("soc: (max − min) = {} is not a whole number of steps of {step}", max - min)));
+            return Err(SolveError::Grid(format!("soc: (max − min) = {:.6} is not a whole number of steps of {step:.6}", max - min)));
         }
         if n < 2 || n > 10_000 {
             return Err(SolveError::Grid(format!("soc: {n} points; allowed [2, 10000]")));
@@ -109,7 +109,7 @@ fn steps(what: &str, min: f64, max: f64, step: f64) -> Result<Vec<f64>, SolveErr
     }
     let n_f = (max - min) / step;
     if (n_f - n_f.round()).abs() > 1e-6 {
-        return Err(SolveError::Grid(format!("{what}: (max − min) = {} is not a whole number of steps of {step}", max - min)));
+        return Err(SolveError::Grid(format!("{what}: (max − min) = {:.6} is not a whole number of steps of {step:.6}", max - min)));
     }
     let n = n_f.round() as usize + 1;
     if n > 1000 {
