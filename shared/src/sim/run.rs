@@ -153,20 +153,7 @@ impl Simulator<'_> {
             let (v_ref_next, grade_next) = cursor.at(t + dt);
             let road_load_n = vehicle.body.road_load_n(state.speed_mps, grade, m_eq);
             let wheel_torque_nm = driver.wheel_torque_nm(v_ref_now, v_ref_next, state.speed_mps, road_load_n, dt);
-            let input = ems.command(
-                &EmsInputs {
-                    time_s: t,
-                    speed_mps: state.speed_mps,
-                    soc: state.soc,
-                    v_batt_prev_v: state.v_batt_prev_v,
-                    wheel_torque_nm,
-                    aux_w: config.aux_w,
-                    grade_rad: grade,
-                },
-                dt,
-            );
-            let signals = plant.step(&mut state, &input, dt);
-            series.push(&signals, v_ref_now, grade);
+            close_loop(plant, &mut ems, &mut state, &mut series, (t, dt), wheel_torque_nm, config.aux_w, (grade, v_ref_now));
             v_ref_now = v_ref_next;
             grade = grade_next;
         }
@@ -205,20 +192,7 @@ impl Simulator<'_> {
             }
             let road_load_n = vehicle.body.road_load_n(state.speed_mps, grade, m_eq);
             let wheel_torque_nm = driver.wheel_torque_nm(a, state.speed_mps, road_load_n);
-            let input = ems.command(
-                &EmsInputs {
-                    time_s: t,
-                    speed_mps: state.speed_mps,
-                    soc: state.soc,
-                    v_batt_prev_v: state.v_batt_prev_v,
-                    wheel_torque_nm,
-                    aux_w: config.aux_w,
-                    grade_rad: grade,
-                },
-                dt,
-            );
-            let signals = plant.step(&mut state, &input, dt);
-            series.push(&signals, v_ref_next, grade);
+            close_loop(plant, &mut ems, &mut state, &mut series, (t, dt), wheel_torque_nm, config.aux_w, (grade, v_ref_next));
         }
         if !driver.finished {
             return Err(SimError::RouteNotFinished {
@@ -264,4 +238,33 @@ pub fn simulate_open_loop(vehicle: &Vehicle, inputs: &[StepInput], soc0: f64, dt
         final_state: state,
         metrics,
     })
+}
+
+/// One closed-loop step, the same for cycles and routes: the EMS turns the driver's wheel-torque
+/// request into plant inputs at the current state, the plant advances by dt, and the series
+/// records the step with the reference speed and grade it was driven at. `time` is (t, dt),
+/// `reference` is (grade, v_ref).
+fn close_loop(
+    plant: &Plant,
+    ems: &mut CdCsController<'_>,
+    state: &mut PlantState,
+    series: &mut SimSeries,
+    time: (f64, f64),
+    wheel_torque_nm: f64,
+    aux_w: f64,
+    reference: (f64, f64),
+) {
+    let ((t, dt), (grade_rad, v_ref_mps)) = (time, reference);
+    let inputs = EmsInputs {
+        time_s: t,
+        speed_mps: state.speed_mps,
+        soc: state.soc,
+        v_batt_prev_v: state.v_batt_prev_v,
+        wheel_torque_nm,
+        aux_w,
+        grade_rad,
+    };
+    let input = ems.command(&inputs, dt);
+    let signals = plant.step(state, &input, dt);
+    series.push(&signals, v_ref_mps, grade_rad);
 }
