@@ -115,7 +115,12 @@ fn bench_sim(args: SimBenchArgs) -> anyhow::Result<()> {
         black_box(r.map(|r| r.metrics.fuel_g).unwrap_or(0.0));
     });
     let (open_med, open_min) = time_us(args.runs, || {
-        let r = simulate_open_loop(&vehicle, black_box(&inputs), black_box(args.soc0), config.dt_s);
+        let r = simulate_open_loop(
+            &vehicle,
+            black_box(&inputs),
+            black_box(args.soc0),
+            config.dt_s,
+        );
         black_box(r.map(|r| r.metrics.fuel_g).unwrap_or(0.0));
     });
     if args.json {
@@ -132,7 +137,10 @@ fn bench_sim(args: SimBenchArgs) -> anyhow::Result<()> {
         });
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!("modified MCT, {steps} steps of {} s, {} runs on one thread (median, min):", config.dt_s, args.runs);
+        println!(
+            "modified MCT, {steps} steps of {} s, {} runs on one thread (median, min):",
+            config.dt_s, args.runs
+        );
         println!("  closed loop (driver + CD-CS + plant)  {closed_med:8.1} µs/run  {closed_min:8.1} µs  ({:.0} ns/step)", closed_med * 1e3 / steps as f64);
         println!("  plant only (open-loop replay)         {open_med:8.1} µs/run  {open_min:8.1} µs  (baseline; ratio {:.2})", closed_med / open_med);
     }

@@ -17,10 +17,18 @@ use crate::vehicle_cmd::load_vehicle;
 
 /// The benchmark week: shipped routes in turn until `stages` stages of 10 m.
 pub fn week_course(dir: &std::path::Path, stages: usize) -> anyhow::Result<Course> {
-    let names = ["route19.yaml", "short-urban.yaml", "mixed-highway.yaml", "short-urban.yaml"];
+    let names = [
+        "route19.yaml",
+        "short-urban.yaml",
+        "mixed-highway.yaml",
+        "short-urban.yaml",
+    ];
     let parts: Vec<Route> = names
         .iter()
-        .map(|n| Route::from_file(&dir.join(n)).with_context(|| format!("loading {}", dir.join(n).display())))
+        .map(|n| {
+            Route::from_file(&dir.join(n))
+                .with_context(|| format!("loading {}", dir.join(n).display()))
+        })
         .collect::<Result<_, _>>()?;
     let mut week = Vec::new();
     let mut length = 0.0;
@@ -33,7 +41,10 @@ pub fn week_course(dir: &std::path::Path, stages: usize) -> anyhow::Result<Cours
     let full = Course::from_route(&route, 10.0)?;
     let mut course = full.slice(0, stages.min(full.n_stages()));
     *course.limit_mps.last_mut().expect("a course has nodes") = 0.0;
-    course.name = format!("benchmark week ({stages} stages, {:.0} km)", course.length_m() / 1e3);
+    course.name = format!(
+        "benchmark week ({stages} stages, {:.0} km)",
+        course.length_m() / 1e3
+    );
     Ok(course)
 }
 
@@ -51,12 +62,21 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     }
     let vehicle = load_vehicle(None)?;
     let course = week_course(&args.routes_dir, args.stages)?;
-    let problem = Problem::new(vehicle, course, DpGrid::thesis(), CostSettings::new(args.gamma))?;
+    let problem = Problem::new(
+        vehicle,
+        course,
+        DpGrid::thesis(),
+        CostSettings::new(args.gamma),
+    )?;
     let threads = rayon::current_num_threads();
     let storage = Storage::within(&problem, args.memory_mib << 20);
 
     let started = Instant::now();
-    let ctg = dp::backward(&problem, Terminal::SocAtLeast(problem.cost.soc_terminal), storage)?;
+    let ctg = dp::backward(
+        &problem,
+        Terminal::SocAtLeast(problem.cost.soc_terminal),
+        storage,
+    )?;
     let backward_s = started.elapsed().as_secs_f64();
     let trajectory = dp::forward(&problem, &ctg, args.soc0)?;
     let wall_s = started.elapsed().as_secs_f64();
@@ -75,14 +95,22 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     for quarter in 1..=3 {
         let k_start = n * quarter / 4;
         let k_end = (k_start + per_window).min(n);
-        let Some(at_end) = ctg.table(k_end) else { bail!("the benchmark needs every table stored: raise --memory-mib") };
+        let Some(at_end) = ctg.table(k_end) else {
+            bail!("the benchmark needs every table stored: raise --memory-mib")
+        };
         let t = Instant::now();
         let naive_ctg = naive::backward_window(&problem, k_start, k_end, at_end.to_vec())?;
         naive_s += t.elapsed().as_secs_f64();
         // The fast solver's own time on the same stages, from the week's pass.
-        fast_window_s += ctg.stats.stage_wall_s[k_start..k_end].iter().map(|&t| f64::from(t)).sum::<f64>();
+        fast_window_s += ctg.stats.stage_wall_s[k_start..k_end]
+            .iter()
+            .map(|&t| f64::from(t))
+            .sum::<f64>();
         for k in k_start..k_end {
-            let (a, b) = (naive_ctg.table(k).expect("naive keeps all"), ctg.table(k).expect("stored"));
+            let (a, b) = (
+                naive_ctg.table(k).expect("naive keeps all"),
+                ctg.table(k).expect("stored"),
+            );
             for (x, y) in a.iter().zip(b) {
                 if x.is_finite() || y.is_finite() {
                     max_rel_diff = max_rel_diff.max((x - y).abs() / x.abs().max(1.0));
@@ -130,7 +158,10 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     } else {
         println!("{}", problem.course.name);
         println!("  threads                {threads}");
-        println!("  wall                   {wall_s:.2} s (backward {backward_s:.2} s, forward {:.2} s)", trajectory.forward_wall_s);
+        println!(
+            "  wall                   {wall_s:.2} s (backward {backward_s:.2} s, forward {:.2} s)",
+            trajectory.forward_wall_s
+        );
         println!("  per stage, whole week  {:.3} ms", fast_per_stage * 1e3);
         println!(
             "  per stage, {} windows  {:.3} ms fast, {:.1} ms naive: ratio {:.0}×; tables agree to {:.1e}",
@@ -140,9 +171,20 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
             naive_per_stage / fast_window_per_stage,
             max_rel_diff
         );
-        println!("  ns per grid evaluation {:.2} (dpm.m evaluates {} a stage)", ctg.stats.wall_s * 1e9 / grid_evals, problem.grid.n_states() * problem.grid.n_controls());
-        println!("  cost-to-go stored      {:.0} MiB; peak RSS {:.0} MiB", ctg.bytes() as f64 / (1u64 << 20) as f64, peak_rss_mib().unwrap_or(f64::NAN));
-        println!("  trajectory             {:.0} g fuel, {:.2} kWh, {:.0} s", totals.fuel_g, totals.battery_kwh, totals.travel_time_s);
+        println!(
+            "  ns per grid evaluation {:.2} (dpm.m evaluates {} a stage)",
+            ctg.stats.wall_s * 1e9 / grid_evals,
+            problem.grid.n_states() * problem.grid.n_controls()
+        );
+        println!(
+            "  cost-to-go stored      {:.0} MiB; peak RSS {:.0} MiB",
+            ctg.bytes() as f64 / (1u64 << 20) as f64,
+            peak_rss_mib().unwrap_or(f64::NAN)
+        );
+        println!(
+            "  trajectory             {:.0} g fuel, {:.2} kWh, {:.0} s",
+            totals.fuel_g, totals.battery_kwh, totals.travel_time_s
+        );
     }
     Ok(())
 }

@@ -12,7 +12,11 @@ mod study;
 mod vehicle_cmd;
 
 #[derive(Debug, Parser)]
-#[command(name = "phevlab", version, about = "Energy studies of plug-in hybrid electric vehicles")]
+#[command(
+    name = "phevlab",
+    version,
+    about = "Energy studies of plug-in hybrid electric vehicles"
+)]
 struct Cli {
     #[command(subcommand)]
     command: Command,
@@ -44,7 +48,11 @@ fn main() {
     // tools, rather than as a panic with a backtrace.
     let default_hook = std::panic::take_hook();
     std::panic::set_hook(Box::new(move |info| {
-        let message = info.payload().downcast_ref::<String>().map(String::as_str).or_else(|| info.payload().downcast_ref::<&str>().copied());
+        let message = info
+            .payload()
+            .downcast_ref::<String>()
+            .map(String::as_str)
+            .or_else(|| info.payload().downcast_ref::<&str>().copied());
         if message.is_some_and(|m| m.contains("Broken pipe")) {
             std::process::exit(0);
         }

@@ -19,13 +19,21 @@ impl Ticks {
         let (mut min, mut max) = (min, max);
         let spans = max - min > 1e-9 * max.abs().max(min.abs()).max(1e-12);
         if !spans {
-            let pad = if min.abs() > 1e-9 { 0.1 * min.abs() } else { 1.0 };
+            let pad = if min.abs() > 1e-9 {
+                0.1 * min.abs()
+            } else {
+                1.0
+            };
             min -= pad;
             max += pad;
         }
         let raw = (max - min) / 5.0;
         let mag = 10f64.powf(raw.log10().floor());
-        let step = [1.0, 2.0, 2.5, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(10.0 * mag);
+        let step = [1.0, 2.0, 2.5, 5.0, 10.0]
+            .iter()
+            .map(|m| m * mag)
+            .find(|s| *s >= raw)
+            .unwrap_or(10.0 * mag);
         let lo = (min / step).floor() * step;
         let hi = (max / step).ceil() * step;
         Ticks { lo, hi, step }
@@ -37,8 +45,13 @@ impl Ticks {
     pub fn label(&self, v: f64) -> String {
         let exponent = self.step.log10().floor();
         let mantissa = self.step / 10f64.powf(exponent);
-        let digits = (-exponent).max(0.0) as usize + usize::from((mantissa - mantissa.round()).abs() > 1e-6);
-        let v = if v.abs() < 1e-12 * self.step.max(1.0) { 0.0 } else { v };
+        let digits =
+            (-exponent).max(0.0) as usize + usize::from((mantissa - mantissa.round()).abs() > 1e-6);
+        let v = if v.abs() < 1e-12 * self.step.max(1.0) {
+            0.0
+        } else {
+            v
+        };
         format!("{v:.digits$}")
     }
     /// 0 at lo, 1 at hi.
@@ -47,10 +60,12 @@ impl Ticks {
     }
 }
 
-
 /// Text as SVG/XML character data.
 pub(crate) fn escape(s: &str) -> String {
-    s.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;").replace('"', "&quot;")
+    s.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
+        .replace('"', "&quot;")
 }
 
 /// The trajectory figure: four stacked panels against distance.
@@ -64,18 +79,37 @@ pub fn trajectory_svg(title: &str, points: &[TrajectoryPoint], limit_mps: &[f64]
     let plot_w = W - LEFT - RIGHT;
     let inner_h = PANEL_H - GAP;
     let panels: [(&str, &str, Box<dyn Fn(&TrajectoryPoint) -> f64>); 4] = [
-        ("speed [m/s] (grey: limit)", "#1f77b4", Box::new(|p| p.v_mps)),
+        (
+            "speed [m/s] (grey: limit)",
+            "#1f77b4",
+            Box::new(|p| p.v_mps),
+        ),
         ("SoC [%]", "#2ca02c", Box::new(|p| 100.0 * p.soc)),
-        ("engine power [kW]", "#d62728", Box::new(|p| p.p_ice_w / 1e3)),
-        ("battery power [kW]", "#9467bd", Box::new(|p| p.p_batt_w / 1e3)),
+        (
+            "engine power [kW]",
+            "#d62728",
+            Box::new(|p| p.p_ice_w / 1e3),
+        ),
+        (
+            "battery power [kW]",
+            "#9467bd",
+            Box::new(|p| p.p_batt_w / 1e3),
+        ),
     ];
     let height = TOP + PANEL_H * panels.len() as f64 + 30.0;
     let s_max = points.last().map_or(1.0, |p| p.s_m).max(1.0);
     let xt = Ticks::new(0.0, s_max);
     let mut out = String::new();
-    let _ = writeln!(out, r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{height}" viewBox="0 0 {W} {height}" font-family="sans-serif" font-size="12">"#);
+    let _ = writeln!(
+        out,
+        r#"<svg xmlns="http://www.w3.org/2000/svg" width="{W}" height="{height}" viewBox="0 0 {W} {height}" font-family="sans-serif" font-size="12">"#
+    );
     let _ = writeln!(out, r#"<rect width="100%" height="100%" fill="white"/>"#);
-    let _ = writeln!(out, r#"<text x="{LEFT}" y="24" font-size="15" font-weight="bold">{}</text>"#, escape(title));
+    let _ = writeln!(
+        out,
+        r#"<text x="{LEFT}" y="24" font-size="15" font-weight="bold">{}</text>"#,
+        escape(title)
+    );
     let x_of = |s: f64| LEFT + xt.frac(s) * plot_w;
     for (k, (label, colour, value)) in panels.iter().enumerate() {
         let y0 = TOP + PANEL_H * k as f64;
@@ -83,29 +117,74 @@ pub fn trajectory_svg(title: &str, points: &[TrajectoryPoint], limit_mps: &[f64]
         if k == 0 {
             values.extend(limit_mps.iter().copied());
         }
-        let (lo, hi) = values.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| (a.min(v), b.max(v)));
+        let (lo, hi) = values
+            .iter()
+            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), &v| {
+                (a.min(v), b.max(v))
+            });
         let yt = Ticks::new(lo.min(0.0), hi);
         let y_of = |v: f64| y0 + inner_h - yt.frac(v) * inner_h;
-        let _ = writeln!(out, r##"<rect x="{LEFT}" y="{y0}" width="{plot_w}" height="{inner_h}" fill="none" stroke="#888"/>"##);
+        let _ = writeln!(
+            out,
+            r##"<rect x="{LEFT}" y="{y0}" width="{plot_w}" height="{inner_h}" fill="none" stroke="#888"/>"##
+        );
         for v in yt.values() {
             let y = y_of(v);
-            let _ = writeln!(out, r##"<line x1="{LEFT}" x2="{}" y1="{y:.1}" y2="{y:.1}" stroke="#eee"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"##, LEFT + plot_w, LEFT - 6.0, y + 4.0, yt.label(v));
+            let _ = writeln!(
+                out,
+                r##"<line x1="{LEFT}" x2="{}" y1="{y:.1}" y2="{y:.1}" stroke="#eee"/><text x="{}" y="{:.1}" text-anchor="end">{}</text>"##,
+                LEFT + plot_w,
+                LEFT - 6.0,
+                y + 4.0,
+                yt.label(v)
+            );
         }
-        let _ = writeln!(out, r#"<text x="16" y="{:.1}" transform="rotate(-90 16 {:.1})" text-anchor="middle">{}</text>"#, y0 + inner_h / 2.0, y0 + inner_h / 2.0, escape(label));
+        let _ = writeln!(
+            out,
+            r#"<text x="16" y="{:.1}" transform="rotate(-90 16 {:.1})" text-anchor="middle">{}</text>"#,
+            y0 + inner_h / 2.0,
+            y0 + inner_h / 2.0,
+            escape(label)
+        );
         if k == 0 && !limit_mps.is_empty() {
             let ds = s_max / (limit_mps.len() - 1).max(1) as f64;
-            let path: Vec<String> = limit_mps.iter().enumerate().map(|(i, v)| format!("{:.1},{:.1}", x_of(i as f64 * ds), y_of(*v))).collect();
-            let _ = writeln!(out, r##"<polyline class="limit" fill="none" stroke="#aaa" stroke-width="1.5" points="{}"/>"##, path.join(" "));
+            let path: Vec<String> = limit_mps
+                .iter()
+                .enumerate()
+                .map(|(i, v)| format!("{:.1},{:.1}", x_of(i as f64 * ds), y_of(*v)))
+                .collect();
+            let _ = writeln!(
+                out,
+                r##"<polyline class="limit" fill="none" stroke="#aaa" stroke-width="1.5" points="{}"/>"##,
+                path.join(" ")
+            );
         }
-        let path: Vec<String> = points.iter().map(|p| format!("{:.1},{:.1}", x_of(p.s_m), y_of(value(p)))).collect();
-        let _ = writeln!(out, r#"<polyline class="series" fill="none" stroke="{colour}" stroke-width="1.5" points="{}"/>"#, path.join(" "));
+        let path: Vec<String> = points
+            .iter()
+            .map(|p| format!("{:.1},{:.1}", x_of(p.s_m), y_of(value(p))))
+            .collect();
+        let _ = writeln!(
+            out,
+            r#"<polyline class="series" fill="none" stroke="{colour}" stroke-width="1.5" points="{}"/>"#,
+            path.join(" ")
+        );
     }
     let y_axis = TOP + PANEL_H * (panels.len() - 1) as f64 + inner_h;
     for s in xt.values() {
         let x = x_of(s);
-        let _ = writeln!(out, r#"<text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"#, y_axis + 16.0, xt.label(s));
+        let _ = writeln!(
+            out,
+            r#"<text x="{x:.1}" y="{:.1}" text-anchor="middle">{}</text>"#,
+            y_axis + 16.0,
+            xt.label(s)
+        );
     }
-    let _ = writeln!(out, r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">distance [m]</text>"#, LEFT + plot_w / 2.0, y_axis + 32.0);
+    let _ = writeln!(
+        out,
+        r#"<text x="{:.1}" y="{:.1}" text-anchor="middle">distance [m]</text>"#,
+        LEFT + plot_w / 2.0,
+        y_axis + 32.0
+    );
     out.push_str("</svg>\n");
     out
 }

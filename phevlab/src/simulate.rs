@@ -71,7 +71,10 @@ pub struct SimulateArgs {
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     if !(0.0..=1.0).contains(&args.soc0) {
-        bail!("--soc0 {} is out of range; give a fraction in [0, 1] (e.g. 0.85 for 85 %)", args.soc0);
+        bail!(
+            "--soc0 {} is out of range; give a fraction in [0, 1] (e.g. 0.85 for 85 %)",
+            args.soc0
+        );
     }
     if let Some(aux) = args.aux_w {
         if !(0.0..=20_000.0).contains(&aux) {
@@ -109,20 +112,40 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     };
     let (result, trace, trace_kind, driver, key_off_s) = match (&args.cycle, &args.route) {
         (Some(spec), None) => {
-            let cycle = Cycle::resolve(spec, &args.cycles_dir).with_context(|| format!("reading cycle `{spec}`"))?;
+            let cycle = Cycle::resolve(spec, &args.cycles_dir)
+                .with_context(|| format!("reading cycle `{spec}`"))?;
             let result = simulate_cycle(&vehicle, &cycle, args.soc0, &config)?;
-            let key_off = cycle.key_off_pauses.iter().fold(0.0, |acc, p| acc + p.duration_s);
-            (result, cycle.name.clone(), "cycle", "trace".to_owned(), key_off)
+            let key_off = cycle
+                .key_off_pauses
+                .iter()
+                .fold(0.0, |acc, p| acc + p.duration_s);
+            (
+                result,
+                cycle.name.clone(),
+                "cycle",
+                "trace".to_owned(),
+                key_off,
+            )
         }
         (None, Some(path)) => {
-            let route = Route::from_file(path).with_context(|| format!("reading route {}", path.display()))?;
+            let route = Route::from_file(path)
+                .with_context(|| format!("reading route {}", path.display()))?;
             let result = simulate_route(&vehicle, &route, args.soc0, &config)?;
-            (result, route.name.clone(), "route", config.driver.name().to_owned(), 0.0)
+            (
+                result,
+                route.name.clone(),
+                "route",
+                config.driver.name().to_owned(),
+                0.0,
+            )
         }
         _ => bail!("give exactly one of --cycle or --route"),
     };
     if let Some(out) = &args.out {
-        result.series.write_csv(out).with_context(|| format!("writing {}", out.display()))?;
+        result
+            .series
+            .write_csv(out)
+            .with_context(|| format!("writing {}", out.display()))?;
     }
     let summary = SimSummary::new(
         RunLabels {
@@ -147,23 +170,61 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
 }
 
 fn print_table(s: &SimSummary) {
-    let opt = |x: Option<f64>, digits: usize| x.map_or_else(|| "—".to_owned(), |v| format!("{v:.digits$}"));
-    println!("{} `{}` — {} ({}), driver {}, {:.0} kg, aux {:.0} W, Δt {} s", s.trace_kind, s.trace, s.vehicle, s.strategy, s.driver, s.mass_kg, s.aux_w, s.dt_s);
+    let opt = |x: Option<f64>, digits: usize| {
+        x.map_or_else(|| "—".to_owned(), |v| format!("{v:.digits$}"))
+    };
+    println!(
+        "{} `{}` — {} ({}), driver {}, {:.0} kg, aux {:.0} W, Δt {} s",
+        s.trace_kind, s.trace, s.vehicle, s.strategy, s.driver, s.mass_kg, s.aux_w, s.dt_s
+    );
     let rows: [(&str, String); 14] = [
-        ("SoC initial / final", format!("{:.2} % / {:.2} %", 100.0 * s.soc_initial, 100.0 * s.soc_final)),
-        ("fuel (Eq. 2.34)", format!("{:.1} g ({:.3} gal)", s.fuel_g, s.fuel_gallons)),
-        ("net battery energy (Eq. 2.36)", format!("{:.3} kWh", s.battery_kwh)),
+        (
+            "SoC initial / final",
+            format!(
+                "{:.2} % / {:.2} %",
+                100.0 * s.soc_initial,
+                100.0 * s.soc_final
+            ),
+        ),
+        (
+            "fuel (Eq. 2.34)",
+            format!("{:.1} g ({:.3} gal)", s.fuel_g, s.fuel_gallons),
+        ),
+        (
+            "net battery energy (Eq. 2.36)",
+            format!("{:.3} kWh", s.battery_kwh),
+        ),
         ("total energy (Eq. 2.37)", format!("{:.2} MJ", s.total_mj)),
-        ("distance", format!("{:.0} m ({:.2} mi)", s.distance_m, s.distance_m / shared::units::M_PER_MILE)),
-        ("travel time", format!("{:.0} s (+{:.0} s key-off)", s.travel_time_s, s.key_off_s)),
+        (
+            "distance",
+            format!(
+                "{:.0} m ({:.2} mi)",
+                s.distance_m,
+                s.distance_m / shared::units::M_PER_MILE
+            ),
+        ),
+        (
+            "travel time",
+            format!("{:.0} s (+{:.0} s key-off)", s.travel_time_s, s.key_off_s),
+        ),
         ("fuel economy", format!("{} mpg", opt(s.mpg, 1))),
         ("energy economy", format!("{} MPGe", opt(s.mpge, 1))),
-        ("tracking error max / rms", format!("{} / {} m/s", opt(s.tracking_error_max_mps, 3), opt(s.tracking_error_rms_mps, 3))),
+        (
+            "tracking error max / rms",
+            format!(
+                "{} / {} m/s",
+                opt(s.tracking_error_max_mps, 3),
+                opt(s.tracking_error_rms_mps, 3)
+            ),
+        ),
         ("engine on time", format!("{:.0} s", s.engine_on_time_s)),
         ("engine starts", s.engine_starts.to_string()),
         ("discharge-limit steps", s.discharge_limit_steps.to_string()),
         ("charge-limit steps", s.charge_limit_steps.to_string()),
-        ("friction braking", format!("{:.3} kWh", s.friction_brake_kwh)),
+        (
+            "friction braking",
+            format!("{:.3} kWh", s.friction_brake_kwh),
+        ),
     ];
     for (name, value) in rows {
         println!("  {name:<30} {value}");

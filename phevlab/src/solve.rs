@@ -62,7 +62,12 @@ pub struct CommonArgs {
 
 impl CommonArgs {
     pub fn cost(&self, gamma: f64) -> CostSettings {
-        CostSettings { gamma, fuel_norm_gps: self.fuel_norm_gps, soc_terminal: self.soc_terminal, aux_power_w: self.aux_w }
+        CostSettings {
+            gamma,
+            fuel_norm_gps: self.fuel_norm_gps,
+            soc_terminal: self.soc_terminal,
+            aux_power_w: self.aux_w,
+        }
     }
 }
 
@@ -73,12 +78,23 @@ pub fn load_grid(path: Option<&Path>) -> anyhow::Result<GridSpec> {
     }
 }
 
-pub fn load_problem(route: &Path, grid: Option<&Path>, common: &CommonArgs, gamma: f64) -> anyhow::Result<Problem> {
+pub fn load_problem(
+    route: &Path,
+    grid: Option<&Path>,
+    common: &CommonArgs,
+    gamma: f64,
+) -> anyhow::Result<Problem> {
     let vehicle = load_vehicle(common.vehicle.as_deref())?;
-    let route = Route::from_file(route).with_context(|| format!("loading route {}", route.display()))?;
+    let route =
+        Route::from_file(route).with_context(|| format!("loading route {}", route.display()))?;
     let spec = load_grid(grid)?;
     let course = Course::from_route(&route, spec.ds_m)?;
-    Ok(Problem::new(vehicle, course, spec.grid, common.cost(gamma))?)
+    Ok(Problem::new(
+        vehicle,
+        course,
+        spec.grid,
+        common.cost(gamma),
+    )?)
 }
 
 pub fn run(args: SolveArgs) -> anyhow::Result<()> {
@@ -87,8 +103,13 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     }
     let problem = load_problem(&args.route, args.grid.as_deref(), &args.common, args.gamma)?;
     if let Some(dir) = &args.export_problem {
-        let files = dp::export::export(&problem, dir).with_context(|| format!("exporting the problem to {}", dir.display()))?;
-        eprintln!("exported the discretised problem to {} ({} files)", dir.display(), files);
+        let files = dp::export::export(&problem, dir)
+            .with_context(|| format!("exporting the problem to {}", dir.display()))?;
+        eprintln!(
+            "exported the discretised problem to {} ({} files)",
+            dir.display(),
+            files
+        );
     }
     let storage = Storage::within(&problem, args.common.memory_mib << 20);
     let started = Instant::now();
@@ -104,9 +125,17 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
     }
     if let Some(svg) = &args.svg {
-        let title = format!("{}: γ = {}, SoC0 = {:.1} %", problem.course.name, problem.cost.gamma, 100.0 * args.soc0);
-        std::fs::write(svg, crate::plot::trajectory_svg(&title, &trajectory.points, &problem.course.limit_mps))
-            .with_context(|| format!("writing {}", svg.display()))?;
+        let title = format!(
+            "{}: γ = {}, SoC0 = {:.1} %",
+            problem.course.name,
+            problem.cost.gamma,
+            100.0 * args.soc0
+        );
+        std::fs::write(
+            svg,
+            crate::plot::trajectory_svg(&title, &trajectory.points, &problem.course.limit_mps),
+        )
+        .with_context(|| format!("writing {}", svg.display()))?;
     }
     let summary = serde_json::json!({
         "route": problem.course.name,
@@ -132,15 +161,30 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&summary)?);
     } else {
-        println!("route            {}  ({} stages of {:.2} m)", problem.course.name, problem.course.n_stages(), problem.course.ds_m);
+        println!(
+            "route            {}  ({} stages of {:.2} m)",
+            problem.course.name,
+            problem.course.n_stages(),
+            problem.course.ds_m
+        );
         println!("gamma            {}", problem.cost.gamma);
         println!("fuel             {:.1} g", totals.fuel_g);
         println!("battery energy   {:.3} kWh", totals.battery_kwh);
         println!("total energy     {:.2} MJ", totals.total_mj);
         println!("travel time      {:.1} s", totals.travel_time_s);
-        println!("SoC              {:.2} % -> {:.2} %", 100.0 * totals.soc_initial, 100.0 * totals.soc_final);
-        println!("cost J           {:.3} s (backward value at the start {:.3} s)", trajectory.cost, trajectory.backward_value);
-        println!("solve            {:.2} s (backward {:.2} s, forward {:.2} s)", solve_s, ctg.stats.wall_s, trajectory.forward_wall_s);
+        println!(
+            "SoC              {:.2} % -> {:.2} %",
+            100.0 * totals.soc_initial,
+            100.0 * totals.soc_final
+        );
+        println!(
+            "cost J           {:.3} s (backward value at the start {:.3} s)",
+            trajectory.cost, trajectory.backward_value
+        );
+        println!(
+            "solve            {:.2} s (backward {:.2} s, forward {:.2} s)",
+            solve_s, ctg.stats.wall_s, trajectory.forward_wall_s
+        );
     }
     Ok(())
 }

@@ -4,7 +4,9 @@
 use std::path::{Path, PathBuf};
 
 use anyhow::{bail, Context};
-use shared::dp::studies::{self, CompareSettings, DpLimits, Front, TimeBasis, TABLE31_GAMMAS, TABLE31_SOC0};
+use shared::dp::studies::{
+    self, CompareSettings, DpLimits, Front, TimeBasis, TABLE31_GAMMAS, TABLE31_SOC0,
+};
 use shared::dp::Problem;
 use shared::protocol::study::{Comparison, Reach, Table31Cell};
 use shared::route::Route;
@@ -24,7 +26,11 @@ pub struct ParetoArgs {
     #[arg(long, value_delimiter = ',', required = true)]
     pub soc0: Vec<f64>,
     /// γ's of Eq. (3.4), comma-separated, each in [0, 1].
-    #[arg(long, value_delimiter = ',', default_value = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9")]
+    #[arg(
+        long,
+        value_delimiter = ',',
+        default_value = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9"
+    )]
     pub gammas: Vec<f64>,
     /// Grid file (default: the thesis grid).
     #[arg(long)]
@@ -130,15 +136,20 @@ pub fn run_pareto(args: ParetoArgs) -> anyhow::Result<()> {
     let mut fronts = Vec::with_capacity(args.soc0.len());
     for &soc0 in &args.soc0 {
         eprintln!("solving {} γ's from SoC0 = {soc0} ...", args.gammas.len());
-        let points = studies::gamma_sweep(&problem, soc0, &args.gammas).with_context(|| format!("γ sweep from SoC0 = {soc0}"))?;
+        let points = studies::gamma_sweep(&problem, soc0, &args.gammas)
+            .with_context(|| format!("γ sweep from SoC0 = {soc0}"))?;
         fronts.push(Front { soc0, points });
     }
     if let Some(path) = &args.svg {
-        std::fs::write(path, svg::pareto_svg(&problem.course.name, &fronts)).with_context(|| format!("writing {}", path.display()))?;
+        std::fs::write(path, svg::pareto_svg(&problem.course.name, &fronts))
+            .with_context(|| format!("writing {}", path.display()))?;
         eprintln!("wrote {}", path.display());
     }
     if args.json {
-        let points: Vec<_> = fronts.iter().flat_map(|f| f.points.iter().copied()).collect();
+        let points: Vec<_> = fronts
+            .iter()
+            .flat_map(|f| f.points.iter().copied())
+            .collect();
         let out = serde_json::json!({
             "route": problem.course.name,
             "gammas": args.gammas,
@@ -151,11 +162,27 @@ pub fn run_pareto(args: ParetoArgs) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    println!("Pareto fronts of {} (ṁ_norm {} g/s, SoC_T {:.1} %, P_aux {:.0} W)", problem.course.name, problem.cost.fuel_norm_gps, 100.0 * problem.cost.soc_terminal, problem.cost.aux_power_w);
+    println!(
+        "Pareto fronts of {} (ṁ_norm {} g/s, SoC_T {:.1} %, P_aux {:.0} W)",
+        problem.course.name,
+        problem.cost.fuel_norm_gps,
+        100.0 * problem.cost.soc_terminal,
+        problem.cost.aux_power_w
+    );
     for front in &fronts {
         println!();
         println!("SoC0 = {:.1} %", 100.0 * front.soc0);
-        println!("  {:>5}  {:>15}  {:>8}  {:>13}  {:>14}  {:>13}  {:>8}  {:>9}", "γ", "travel time [s]", "fuel [g]", "battery [kWh]", "total [MJ]", "final SoC [%]", "J [s]", "engine on");
+        println!(
+            "  {:>5}  {:>15}  {:>8}  {:>13}  {:>14}  {:>13}  {:>8}  {:>9}",
+            "γ",
+            "travel time [s]",
+            "fuel [g]",
+            "battery [kWh]",
+            "total [MJ]",
+            "final SoC [%]",
+            "J [s]",
+            "engine on"
+        );
         for p in &front.points {
             println!(
                 "  {:>5}  {:>15.1}  {:>8.1}  {:>13.3}  {:>14.2}  {:>13.2}  {:>8.2}  {:>9}",
@@ -189,7 +216,11 @@ fn driver_of_gamma(gamma: f64) -> &'static str {
 
 fn run_table31(args: Table31Args) -> anyhow::Result<()> {
     let problem = template(&args.route, args.grid.as_deref(), &args.common)?;
-    eprintln!("solving {} × {} cells ...", TABLE31_SOC0.len(), TABLE31_GAMMAS.len());
+    eprintln!(
+        "solving {} × {} cells ...",
+        TABLE31_SOC0.len(),
+        TABLE31_GAMMAS.len()
+    );
     let cells: Vec<Table31Cell> = studies::table31(&problem).context("Table 3.1")?;
     if args.json {
         let out = serde_json::json!({
@@ -200,7 +231,12 @@ fn run_table31(args: Table31Args) -> anyhow::Result<()> {
         println!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    println!("Table 3.1 layout — OURS: DP on {} ({} stages of {:.2} m)", problem.course.name, problem.course.n_stages(), problem.course.ds_m);
+    println!(
+        "Table 3.1 layout — OURS: DP on {} ({} stages of {:.2} m)",
+        problem.course.name,
+        problem.course.n_stages(),
+        problem.course.ds_m
+    );
     println!("REFERENCE: the thesis's Table 3.1 values, for ITS surveyed Route 19 (not this route, not our results)");
     let titles = ["Charge-Depleting", "CD-CS", "Charge-Sustaining"];
     for (row, (soc0, title)) in TABLE31_SOC0.iter().zip(titles).enumerate() {
@@ -208,7 +244,15 @@ fn run_table31(args: Table31Args) -> anyhow::Result<()> {
         println!("{title} (initial SoC = {:.0} %)", 100.0 * soc0);
         println!(
             "  {:<18} | {:>8} {:>13} {:>15} {:>13} | {:>8} {:>13} {:>15} {:>13}",
-            "γ – driver", "fuel [g]", "battery [kWh]", "travel time [s]", "final SoC [%]", "REF fuel", "REF batt", "REF time", "REF SoC"
+            "γ – driver",
+            "fuel [g]",
+            "battery [kWh]",
+            "travel time [s]",
+            "final SoC [%]",
+            "REF fuel",
+            "REF batt",
+            "REF time",
+            "REF SoC"
         );
         for cell in &cells[row * TABLE31_GAMMAS.len()..(row + 1) * TABLE31_GAMMAS.len()] {
             let (o, t) = (&cell.ours, &cell.thesis_reference);
@@ -236,7 +280,8 @@ fn pct(x: Option<f64>) -> String {
 pub fn run_compare(args: CompareArgs) -> anyhow::Result<()> {
     check_soc0(args.soc0)?;
     let problem = template(&args.route, args.grid.as_deref(), &args.common)?;
-    let route = Route::from_file(&args.route).with_context(|| format!("loading route {}", args.route.display()))?;
+    let route = Route::from_file(&args.route)
+        .with_context(|| format!("loading route {}", args.route.display()))?;
     let driver = match args.driver {
         DriverArg::Aggressive => DriverStyle::Aggressive,
         DriverArg::Normal => DriverStyle::Normal,
@@ -250,15 +295,26 @@ pub fn run_compare(args: CompareArgs) -> anyhow::Result<()> {
         DpLimitsArg::Route => DpLimits::Route,
         DpLimitsArg::DriverDesired => DpLimits::DriverDesired,
     };
-    let settings = CompareSettings { driver, basis, limits, baseline_dt_s: args.baseline_dt_s, tol_s: args.tol_s };
-    let c = studies::compare_with_baseline(&problem, &route, args.soc0, &settings).context("comparing the DP with the baseline")?;
+    let settings = CompareSettings {
+        driver,
+        basis,
+        limits,
+        baseline_dt_s: args.baseline_dt_s,
+        tol_s: args.tol_s,
+    };
+    let c = studies::compare_with_baseline(&problem, &route, args.soc0, &settings)
+        .context("comparing the DP with the baseline")?;
     if c.dp_cost > c.baseline_cost {
         eprintln!(
             "warning: the DP's J ({:.2} s) is above the baseline's ({:.2} s) under γ = {:.4}{}",
             c.dp_cost,
             c.baseline_cost,
             c.gamma,
-            if c.reach == Reach::ClampedFastest { ": the baseline drove faster than the DP's fastest legal driving (the IDM driver may exceed the limits; try --dp-limits driver-desired)" } else { "" }
+            if c.reach == Reach::ClampedFastest {
+                ": the baseline drove faster than the DP's fastest legal driving (the IDM driver may exceed the limits; try --dp-limits driver-desired)"
+            } else {
+                ""
+            }
         );
     }
     if args.json {
@@ -273,19 +329,76 @@ fn print_comparison(c: &Comparison, problem: &Problem) {
     let (b, d) = (&c.baseline, &c.dp);
     println!("Table 3.2 layout — {}, driver {}, SoC0 {:.2} %, P_aux {:.0} W, ṁ_norm {} g/s, SoC_T {:.1} %", c.route, c.driver, 100.0 * c.soc0, problem.cost.aux_power_w, problem.cost.fuel_norm_gps, 100.0 * problem.cost.soc_terminal);
     println!("  baseline: simulator + production-like CD-CS + IDM {} driver; Δt {} s; DP: γ matched to the baseline's {} time, {} speed limits", c.driver, c.baseline_dt_s, c.time_basis, c.dp_limits);
-    println!("  {:<22} {:>14} {:>14} {:>10}", "", "baseline", "DP", "change");
-    println!("  {:<22} {:>14.1} {:>14.1}", "travel time [s]", b.travel_time_s, d.travel_time_s);
-    println!("  {:<22} {:>14.1} {:>14.1}", "moving time [s]", b.moving_time_s, d.moving_time_s);
-    println!("  {:<22} {:>14.1} {:>14.1} {:>10}", "fuel [g]", b.fuel_g, d.fuel_g, pct(c.savings.fuel_pct));
-    println!("  {:<22} {:>14.3} {:>14.3} {:>10}", "battery energy [kWh]", b.battery_kwh, d.battery_kwh, pct(c.savings.battery_pct));
-    println!("  {:<22} {:>14.2} {:>14.2} {:>10}", "total energy [MJ]", b.total_mj, d.total_mj, pct(c.savings.total_pct));
-    println!("  {:<22} {:>14.2} {:>14.2}", "final SoC [%]", 100.0 * b.soc_final, 100.0 * d.soc_final);
-    println!("  {:<22} {:>14.2} {:>14.2} {:>10}", "J under γ [s]", c.baseline_cost, c.dp_cost, if c.dp_cost <= c.baseline_cost { "DP ≤ base" } else { "DP > base!" });
+    println!(
+        "  {:<22} {:>14} {:>14} {:>10}",
+        "", "baseline", "DP", "change"
+    );
+    println!(
+        "  {:<22} {:>14.1} {:>14.1}",
+        "travel time [s]", b.travel_time_s, d.travel_time_s
+    );
+    println!(
+        "  {:<22} {:>14.1} {:>14.1}",
+        "moving time [s]", b.moving_time_s, d.moving_time_s
+    );
+    println!(
+        "  {:<22} {:>14.1} {:>14.1} {:>10}",
+        "fuel [g]",
+        b.fuel_g,
+        d.fuel_g,
+        pct(c.savings.fuel_pct)
+    );
+    println!(
+        "  {:<22} {:>14.3} {:>14.3} {:>10}",
+        "battery energy [kWh]",
+        b.battery_kwh,
+        d.battery_kwh,
+        pct(c.savings.battery_pct)
+    );
+    println!(
+        "  {:<22} {:>14.2} {:>14.2} {:>10}",
+        "total energy [MJ]",
+        b.total_mj,
+        d.total_mj,
+        pct(c.savings.total_pct)
+    );
+    println!(
+        "  {:<22} {:>14.2} {:>14.2}",
+        "final SoC [%]",
+        100.0 * b.soc_final,
+        100.0 * d.soc_final
+    );
+    println!(
+        "  {:<22} {:>14.2} {:>14.2} {:>10}",
+        "J under γ [s]",
+        c.baseline_cost,
+        c.dp_cost,
+        if c.dp_cost <= c.baseline_cost {
+            "DP ≤ base"
+        } else {
+            "DP > base!"
+        }
+    );
     let reach = match c.reach {
-        Reach::Matched => format!("matched: {:+.2} s from the target {:.1} s", c.travel_time_miss_s, c.target_travel_time_s),
-        Reach::ClampedFastest => format!("CLAMPED to 0: the target {:.1} s is faster than the DP's fastest ({:+.1} s)", c.target_travel_time_s, c.travel_time_miss_s),
-        Reach::ClampedSlowest => format!("CLAMPED to 1: the target {:.1} s is slower than the DP at γ = 1 ({:+.1} s)", c.target_travel_time_s, c.travel_time_miss_s),
-        Reach::Closest => format!("closest: the DP's time jumps over the target {:.1} s ({:+.2} s)", c.target_travel_time_s, c.travel_time_miss_s),
+        Reach::Matched => format!(
+            "matched: {:+.2} s from the target {:.1} s",
+            c.travel_time_miss_s, c.target_travel_time_s
+        ),
+        Reach::ClampedFastest => format!(
+            "CLAMPED to 0: the target {:.1} s is faster than the DP's fastest ({:+.1} s)",
+            c.target_travel_time_s, c.travel_time_miss_s
+        ),
+        Reach::ClampedSlowest => format!(
+            "CLAMPED to 1: the target {:.1} s is slower than the DP at γ = 1 ({:+.1} s)",
+            c.target_travel_time_s, c.travel_time_miss_s
+        ),
+        Reach::Closest => format!(
+            "closest: the DP's time jumps over the target {:.1} s ({:+.2} s)",
+            c.target_travel_time_s, c.travel_time_miss_s
+        ),
     };
-    println!("  {:<22} {:>14.4}   {reach}; {} solves", "γ", c.gamma, c.solves);
+    println!(
+        "  {:<22} {:>14.4}   {reach}; {} solves",
+        "γ", c.gamma, c.solves
+    );
 }

@@ -21,7 +21,9 @@ pub enum VehicleCommand {
 /// Loads `--vehicle`, or the built-in Pacifica Hybrid when none is given.
 pub fn load_vehicle(path: Option<&Path>) -> anyhow::Result<Vehicle> {
     match path {
-        Some(p) => Vehicle::from_file(p).with_context(|| format!("loading vehicle {}", p.display())),
+        Some(p) => {
+            Vehicle::from_file(p).with_context(|| format!("loading vehicle {}", p.display()))
+        }
         None => Ok(Vehicle::pacifica_hybrid()),
     }
 }
@@ -30,7 +32,8 @@ pub fn run(cmd: VehicleCommand) -> anyhow::Result<()> {
     match cmd {
         VehicleCommand::Export { vehicle, out } => {
             let v = load_vehicle(vehicle.as_deref())?;
-            let files = shared::vehicle::export::export(&v, &out).with_context(|| format!("writing to {}", out.display()))?;
+            let files = shared::vehicle::export::export(&v, &out)
+                .with_context(|| format!("writing to {}", out.display()))?;
             println!("exported {} to {}", v.name, out.display());
             for f in files {
                 println!("  {:<28} {}", f.file_name, f.what);

@@ -22,11 +22,19 @@ use std::path::Path;
 #[derive(Debug, thiserror::Error)]
 pub enum AdvisorError {
     #[error("{file}: cannot read: {source}")]
-    Io { file: String, source: std::io::Error },
+    Io {
+        file: String,
+        source: std::io::Error,
+    },
     #[error("{file}: variable `{name}` is not assigned in the file")]
     Missing { file: String, name: String },
     #[error("{file}: line {line}: variable `{name}` could not be evaluated: {reason}")]
-    NotEvaluated { file: String, name: String, line: usize, reason: String },
+    NotEvaluated {
+        file: String,
+        name: String,
+        line: usize,
+        reason: String,
+    },
     #[error("{file}: {message}")]
     Shape { file: String, message: String },
 }
@@ -41,7 +49,11 @@ pub struct Matrix {
 
 impl Matrix {
     fn scalar(v: f64) -> Matrix {
-        Matrix { rows: 1, cols: 1, data: vec![v] }
+        Matrix {
+            rows: 1,
+            cols: 1,
+            data: vec![v],
+        }
     }
     fn is_scalar(&self) -> bool {
         self.rows == 1 && self.cols == 1
@@ -109,7 +121,10 @@ pub struct MotorMap {
 impl AdvisorFile {
     pub fn from_file(path: &Path) -> Result<AdvisorFile, AdvisorError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| AdvisorError::Io { file: file.clone(), source })?;
+        let text = std::fs::read_to_string(path).map_err(|source| AdvisorError::Io {
+            file: file.clone(),
+            source,
+        })?;
         Ok(AdvisorFile::parse(&text, &file))
     }
 
@@ -118,7 +133,9 @@ impl AdvisorFile {
         let mut vars: HashMap<String, Matrix> = HashMap::new();
         let mut assignments = Vec::new();
         for (line, statement) in statements(text) {
-            let Some((name, expr)) = split_assignment(&statement) else { continue };
+            let Some((name, expr)) = split_assignment(&statement) else {
+                continue;
+            };
             let value = evaluate(expr, &vars);
             match &value {
                 Ok(m) => {
@@ -128,9 +145,16 @@ impl AdvisorFile {
                     vars.remove(name);
                 }
             }
-            assignments.push(Assignment { name: name.to_owned(), line, value });
+            assignments.push(Assignment {
+                name: name.to_owned(),
+                line,
+                value,
+            });
         }
-        AdvisorFile { file: file.to_owned(), assignments }
+        AdvisorFile {
+            file: file.to_owned(),
+            assignments,
+        }
     }
 
     /// The first assignment of `name`: the data as the file states it.
@@ -139,15 +163,28 @@ impl AdvisorFile {
             .assignments
             .iter()
             .find(|a| a.name == name)
-            .ok_or_else(|| AdvisorError::Missing { file: self.file.clone(), name: name.to_owned() })?;
-        a.value.as_ref().map_err(|reason| AdvisorError::NotEvaluated { file: self.file.clone(), name: name.to_owned(), line: a.line, reason: reason.clone() })
+            .ok_or_else(|| AdvisorError::Missing {
+                file: self.file.clone(),
+                name: name.to_owned(),
+            })?;
+        a.value
+            .as_ref()
+            .map_err(|reason| AdvisorError::NotEvaluated {
+                file: self.file.clone(),
+                name: name.to_owned(),
+                line: a.line,
+                reason: reason.clone(),
+            })
     }
 
     /// A vector variable as a `Vec`.
     pub fn vector(&self, name: &str) -> Result<Vec<f64>, AdvisorError> {
         let m = self.data(name)?;
         if !m.is_vector() {
-            return Err(self.shape(format!("`{name}` must be a vector, is {} × {}", m.rows, m.cols)));
+            return Err(self.shape(format!(
+                "`{name}` must be a vector, is {} × {}",
+                m.rows, m.cols
+            )));
         }
         Ok(m.data.clone())
     }
@@ -156,20 +193,36 @@ impl AdvisorFile {
     pub fn scalar(&self, name: &str) -> Result<f64, AdvisorError> {
         let m = self.data(name)?;
         if !m.is_scalar() {
-            return Err(self.shape(format!("`{name}` must be a scalar, is {} × {}", m.rows, m.cols)));
+            return Err(self.shape(format!(
+                "`{name}` must be a scalar, is {} × {}",
+                m.rows, m.cols
+            )));
         }
         Ok(m.data[0])
     }
 
     fn shape(&self, message: String) -> AdvisorError {
-        AdvisorError::Shape { file: self.file.clone(), message }
+        AdvisorError::Shape {
+            file: self.file.clone(),
+            message,
+        }
     }
 
     /// A `rows × cols` table named `name`, indexed vertically by `rows_name` and horizontally by `cols_name`.
-    fn table(&self, name: &str, rows: usize, rows_name: &str, cols: usize, cols_name: &str) -> Result<Vec<f64>, AdvisorError> {
+    fn table(
+        &self,
+        name: &str,
+        rows: usize,
+        rows_name: &str,
+        cols: usize,
+        cols_name: &str,
+    ) -> Result<Vec<f64>, AdvisorError> {
         let m = self.data(name)?;
         if (m.rows, m.cols) != (rows, cols) {
-            return Err(self.shape(format!("`{name}` is {} × {}, but `{rows_name}` has {rows} and `{cols_name}` {cols} values", m.rows, m.cols)));
+            return Err(self.shape(format!(
+                "`{name}` is {} × {}, but `{rows_name}` has {rows} and `{cols_name}` {cols} values",
+                m.rows, m.cols
+            )));
         }
         if let Some(v) = m.data.iter().find(|v| !v.is_finite()) {
             return Err(self.shape(format!("`{name}` holds the non-finite value {v}")));
@@ -189,18 +242,29 @@ impl AdvisorFile {
             Err(AdvisorError::NotEvaluated { .. } | AdvisorError::Missing { .. }) => {
                 let bsfc = self.table("fc_fuel_map_gpkWh", ns, "fc_map_spd", nt, "fc_map_trq")?;
                 // g/kWh × kW / 3600 s/h = g/s.
-                (0..ns * nt).map(|k| bsfc[k] * speeds_radps[k / nt] * torques_nm[k % nt] / 1000.0 / 3600.0).collect()
+                (0..ns * nt)
+                    .map(|k| bsfc[k] * speeds_radps[k / nt] * torques_nm[k % nt] / 1000.0 / 3600.0)
+                    .collect()
             }
             Err(e) => return Err(e),
         };
         let max_torque_nm = self.vector("fc_max_trq")?;
         if max_torque_nm.len() != ns {
-            return Err(self.shape(format!("`fc_max_trq` has {} values, `fc_map_spd` {ns}", max_torque_nm.len())));
+            return Err(self.shape(format!(
+                "`fc_max_trq` has {} values, `fc_map_spd` {ns}",
+                max_torque_nm.len()
+            )));
         }
         let fuel_lhv_jpg = self.scalar("fc_fuel_lhv")?;
         check_axis(self, "fc_map_spd", &speeds_radps)?;
         check_axis(self, "fc_map_trq", &torques_nm)?;
-        Ok(EngineMap { speeds_radps, torques_nm, fuel_gps, max_torque_nm, fuel_lhv_jpg })
+        Ok(EngineMap {
+            speeds_radps,
+            torques_nm,
+            fuel_gps,
+            max_torque_nm,
+            fuel_lhv_jpg,
+        })
     }
 
     /// The motor map of an `MC_*.m` file: `mc_map_spd` (rad/s), `mc_map_trq` (N·m), `mc_eff_map`
@@ -208,20 +272,37 @@ impl AdvisorFile {
     pub fn motor_map(&self) -> Result<MotorMap, AdvisorError> {
         let speeds_radps = self.vector("mc_map_spd")?;
         let torques_nm = self.vector("mc_map_trq")?;
-        let efficiency = self.table("mc_eff_map", speeds_radps.len(), "mc_map_spd", torques_nm.len(), "mc_map_trq")?;
+        let efficiency = self.table(
+            "mc_eff_map",
+            speeds_radps.len(),
+            "mc_map_spd",
+            torques_nm.len(),
+            "mc_map_trq",
+        )?;
         let max_torque_nm = self.vector("mc_max_trq")?;
         if max_torque_nm.len() != speeds_radps.len() {
-            return Err(self.shape(format!("`mc_max_trq` has {} values, `mc_map_spd` {}", max_torque_nm.len(), speeds_radps.len())));
+            return Err(self.shape(format!(
+                "`mc_max_trq` has {} values, `mc_map_spd` {}",
+                max_torque_nm.len(),
+                speeds_radps.len()
+            )));
         }
         check_axis(self, "mc_map_spd", &speeds_radps)?;
         check_axis(self, "mc_map_trq", &torques_nm)?;
-        Ok(MotorMap { speeds_radps, torques_nm, efficiency, max_torque_nm })
+        Ok(MotorMap {
+            speeds_radps,
+            torques_nm,
+            efficiency,
+            max_torque_nm,
+        })
     }
 }
 
 fn check_axis(f: &AdvisorFile, name: &str, v: &[f64]) -> Result<(), AdvisorError> {
     if v.len() < 2 || v.iter().any(|x| !x.is_finite()) || v.windows(2).any(|w| w[1] <= w[0]) {
-        return Err(f.shape(format!("`{name}` must hold at least 2 finite, strictly increasing values, holds {v:?}")));
+        return Err(f.shape(format!(
+            "`{name}` must hold at least 2 finite, strictly increasing values, holds {v:?}"
+        )));
     }
     Ok(())
 }
@@ -287,7 +368,9 @@ fn strip_comment(line: &str) -> &str {
         match c {
             '\'' if in_string => in_string = false,
             '\'' => {
-                let transpose = previous.is_some_and(|p| p.is_alphanumeric() || matches!(p, ')' | ']' | '}' | '.' | '\'' | '_'));
+                let transpose = previous.is_some_and(|p| {
+                    p.is_alphanumeric() || matches!(p, ')' | ']' | '}' | '.' | '\'' | '_')
+                });
                 if !transpose {
                     in_string = true;
                 }
@@ -341,12 +424,18 @@ fn tokenize(expr: &str) -> Result<Vec<(Token, bool)>, String> {
             continue;
         }
         let next = b.get(i + 1).copied();
-        let token = if c.is_ascii_digit() || (c == '.' && next.is_some_and(|n| n.is_ascii_digit())) {
+        let token = if c.is_ascii_digit() || (c == '.' && next.is_some_and(|n| n.is_ascii_digit()))
+        {
             let start = i;
             while i < b.len() && b[i].is_ascii_digit() {
                 i += 1;
             }
-            if i < b.len() && b[i] == '.' && !b.get(i + 1).is_some_and(|n| matches!(n, '*' | '/' | '^' | '\'')) {
+            if i < b.len()
+                && b[i] == '.'
+                && !b
+                    .get(i + 1)
+                    .is_some_and(|n| matches!(n, '*' | '/' | '^' | '\''))
+            {
                 i += 1;
                 while i < b.len() && b[i].is_ascii_digit() {
                     i += 1;
@@ -365,7 +454,10 @@ fn tokenize(expr: &str) -> Result<Vec<(Token, bool)>, String> {
                 }
             }
             let s: String = b[start..i].iter().collect();
-            out.push((Token::Number(s.parse().map_err(|_| format!("`{s}` is not a number"))?), space));
+            out.push((
+                Token::Number(s.parse().map_err(|_| format!("`{s}` is not a number"))?),
+                space,
+            ));
             space = false;
             continue;
         } else if c.is_ascii_alphabetic() || c == '_' {
@@ -411,7 +503,12 @@ fn tokenize(expr: &str) -> Result<Vec<(Token, bool)>, String> {
 
 fn evaluate(expr: &str, vars: &HashMap<String, Matrix>) -> Result<Matrix, String> {
     let tokens = tokenize(expr)?;
-    let mut p = Parser { tokens: &tokens, pos: 0, vars, in_matrix: 0 };
+    let mut p = Parser {
+        tokens: &tokens,
+        pos: 0,
+        vars,
+        in_matrix: 0,
+    };
     p.skip_row_seps();
     let value = p.expr()?;
     p.skip_row_seps();
@@ -440,7 +537,9 @@ impl Parser<'_> {
     }
     /// Inside a matrix, `a -b` is two elements but `a - b` and `a-b` are one.
     fn binary_op_here(&self, ops: &[&str]) -> Option<&'static str> {
-        let (Token::Op(op), space_before) = self.peek()? else { return None };
+        let (Token::Op(op), space_before) = self.peek()? else {
+            return None;
+        };
         if !ops.contains(op) {
             return None;
         }
@@ -467,7 +566,9 @@ impl Parser<'_> {
             self.pos += 1;
             let right = self.unary()?;
             left = match op {
-                "*" | "/" if !left.is_scalar() && !right.is_scalar() => return Err(format!("matrix `{op}` of two matrices is not supported")),
+                "*" | "/" if !left.is_scalar() && !right.is_scalar() => {
+                    return Err(format!("matrix `{op}` of two matrices is not supported"))
+                }
                 "*" | ".*" => elementwise(&left, &right, "*")?,
                 _ => elementwise(&left, &right, "/")?,
             };
@@ -479,7 +580,10 @@ impl Parser<'_> {
             Some((Token::Op("-"), _)) => {
                 self.pos += 1;
                 let v = self.unary()?;
-                Ok(Matrix { data: v.data.iter().map(|x| -x).collect(), ..v })
+                Ok(Matrix {
+                    data: v.data.iter().map(|x| -x).collect(),
+                    ..v
+                })
             }
             Some((Token::Op("+"), _)) => {
                 self.pos += 1;
@@ -501,20 +605,28 @@ impl Parser<'_> {
         Ok(base)
     }
     fn primary(&mut self) -> Result<Matrix, String> {
-        let Some((token, _)) = self.peek().cloned() else { return Err("expression ends early".into()) };
+        let Some((token, _)) = self.peek().cloned() else {
+            return Err("expression ends early".into());
+        };
         self.pos += 1;
         match token {
             Token::Number(v) => Ok(Matrix::scalar(v)),
             Token::Ident(name) => {
                 if matches!(self.peek(), Some((Token::Open('('), false))) {
-                    return Err(format!("`{name}(...)` (a function call or indexing) is not supported"));
+                    return Err(format!(
+                        "`{name}(...)` (a function call or indexing) is not supported"
+                    ));
                 }
                 match name.as_str() {
                     "pi" => Ok(Matrix::scalar(std::f64::consts::PI)),
                     "eps" => Ok(Matrix::scalar(f64::EPSILON)),
                     "Inf" | "inf" => Ok(Matrix::scalar(f64::INFINITY)),
                     "NaN" | "nan" => Ok(Matrix::scalar(f64::NAN)),
-                    _ => self.vars.get(&name).cloned().ok_or_else(|| format!("`{name}` is not a known numeric variable")),
+                    _ => self
+                        .vars
+                        .get(&name)
+                        .cloned()
+                        .ok_or_else(|| format!("`{name}` is not a known numeric variable")),
                 }
             }
             Token::Open('(') => {
@@ -571,7 +683,13 @@ impl Parser<'_> {
 
 fn hcat(parts: &[Matrix]) -> Result<Matrix, String> {
     let parts: Vec<&Matrix> = parts.iter().filter(|m| m.rows * m.cols > 0).collect();
-    let Some(first) = parts.first() else { return Ok(Matrix { rows: 0, cols: 0, data: Vec::new() }) };
+    let Some(first) = parts.first() else {
+        return Ok(Matrix {
+            rows: 0,
+            cols: 0,
+            data: Vec::new(),
+        });
+    };
     let rows = first.rows;
     if parts.iter().any(|m| m.rows != rows) {
         return Err("elements of a matrix row have different heights".into());
@@ -588,12 +706,26 @@ fn hcat(parts: &[Matrix]) -> Result<Matrix, String> {
 
 fn vcat(rows: &[Matrix]) -> Result<Matrix, String> {
     let rows: Vec<&Matrix> = rows.iter().filter(|m| m.rows * m.cols > 0).collect();
-    let Some(first) = rows.first() else { return Ok(Matrix { rows: 0, cols: 0, data: Vec::new() }) };
+    let Some(first) = rows.first() else {
+        return Ok(Matrix {
+            rows: 0,
+            cols: 0,
+            data: Vec::new(),
+        });
+    };
     let cols = first.cols;
     if let Some((i, m)) = rows.iter().enumerate().find(|(_, m)| m.cols != cols) {
-        return Err(format!("matrix row {} has {} columns, row 1 has {cols}", i + 1, m.cols));
+        return Err(format!(
+            "matrix row {} has {} columns, row 1 has {cols}",
+            i + 1,
+            m.cols
+        ));
     }
-    Ok(Matrix { rows: rows.iter().map(|m| m.rows).sum(), cols, data: rows.iter().flat_map(|m| m.data.iter().copied()).collect() })
+    Ok(Matrix {
+        rows: rows.iter().map(|m| m.rows).sum(),
+        cols,
+        data: rows.iter().flat_map(|m| m.data.iter().copied()).collect(),
+    })
 }
 
 fn elementwise(a: &Matrix, b: &Matrix, op: &str) -> Result<Matrix, String> {
@@ -605,15 +737,30 @@ fn elementwise(a: &Matrix, b: &Matrix, op: &str) -> Result<Matrix, String> {
         _ => x.powf(y),
     };
     if a.is_scalar() {
-        return Ok(Matrix { rows: b.rows, cols: b.cols, data: b.data.iter().map(|&y| f(a.data[0], y)).collect() });
+        return Ok(Matrix {
+            rows: b.rows,
+            cols: b.cols,
+            data: b.data.iter().map(|&y| f(a.data[0], y)).collect(),
+        });
     }
     if b.is_scalar() {
-        return Ok(Matrix { rows: a.rows, cols: a.cols, data: a.data.iter().map(|&x| f(x, b.data[0])).collect() });
+        return Ok(Matrix {
+            rows: a.rows,
+            cols: a.cols,
+            data: a.data.iter().map(|&x| f(x, b.data[0])).collect(),
+        });
     }
     if (a.rows, a.cols) != (b.rows, b.cols) {
-        return Err(format!("`{op}` of a {} × {} and a {} × {} matrix", a.rows, a.cols, b.rows, b.cols));
+        return Err(format!(
+            "`{op}` of a {} × {} and a {} × {} matrix",
+            a.rows, a.cols, b.rows, b.cols
+        ));
     }
-    Ok(Matrix { rows: a.rows, cols: a.cols, data: a.data.iter().zip(&b.data).map(|(&x, &y)| f(x, y)).collect() })
+    Ok(Matrix {
+        rows: a.rows,
+        cols: a.cols,
+        data: a.data.iter().zip(&b.data).map(|(&x, &y)| f(x, y)).collect(),
+    })
 }
 
 #[cfg(test)]

@@ -43,21 +43,50 @@ pub const MAX_GRADE_RAD: f64 = 0.5;
 #[derive(Debug, thiserror::Error)]
 pub enum CycleError {
     #[error("{file}: cannot read: {source}")]
-    Io { file: String, source: std::io::Error },
+    Io {
+        file: String,
+        source: std::io::Error,
+    },
     #[error("{file}: line 1: header must contain a time column (`cycSecs` or `time_s`) and a speed column (`cycMps` or `speed_mps`), found `{found}`")]
     Header { file: String, found: String },
-    #[error("{file}: line {line}: expected at least {expected} comma-separated fields, found {found}")]
-    FieldCount { file: String, line: usize, expected: usize, found: usize },
+    #[error(
+        "{file}: line {line}: expected at least {expected} comma-separated fields, found {found}"
+    )]
+    FieldCount {
+        file: String,
+        line: usize,
+        expected: usize,
+        found: usize,
+    },
     #[error("{file}: line {line}: {column} `{text}` is not a number")]
-    NotANumber { file: String, line: usize, column: String, text: String },
+    NotANumber {
+        file: String,
+        line: usize,
+        column: String,
+        text: String,
+    },
     #[error("{file}: line {line}: {column} = {value} is out of range; allowed {allowed}")]
-    OutOfRange { file: String, line: usize, column: String, value: f64, allowed: String },
+    OutOfRange {
+        file: String,
+        line: usize,
+        column: String,
+        value: f64,
+        allowed: String,
+    },
     #[error("{file}: line {line}: time {value} s does not exceed the previous time {previous} s; times must be strictly increasing")]
-    NotIncreasing { file: String, line: usize, value: f64, previous: f64 },
+    NotIncreasing {
+        file: String,
+        line: usize,
+        value: f64,
+        previous: f64,
+    },
     #[error("{file}: needs at least 2 samples, found {found}")]
     TooShort { file: String, found: usize },
     #[error("unknown cycle `{name}`: give a CSV path or one of {known:?}")]
-    UnknownName { name: String, known: [&'static str; 5] },
+    UnknownName {
+        name: String,
+        known: [&'static str; 5],
+    },
     #[error("cycles folder {dir} not found (needed for cycle `{name}`); pass --cycles-dir <dir> holding udds.csv, hwfet.csv, us06.csv, or give a CSV path")]
     MissingDir { dir: String, name: String },
 }
@@ -87,36 +116,69 @@ impl Cycle {
     /// Reads and validates a cycle CSV; the cycle is named after the file stem.
     pub fn from_csv(path: &Path) -> Result<Cycle, CycleError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| CycleError::Io { file: file.clone(), source })?;
-        let name = path.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_else(|| file.clone());
+        let text = std::fs::read_to_string(path).map_err(|source| CycleError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        let name = path
+            .file_stem()
+            .map(|s| s.to_string_lossy().into_owned())
+            .unwrap_or_else(|| file.clone());
         Cycle::from_csv_str(&text, &file, &name)
     }
 
     /// Parses CSV text; `file` names the source in errors.
     pub fn from_csv_str(text: &str, file: &str, name: &str) -> Result<Cycle, CycleError> {
-        let mut lines = text.lines().enumerate().filter(|(_, l)| !l.trim().is_empty());
-        let (_, header) = lines.next().ok_or_else(|| CycleError::TooShort { file: file.to_owned(), found: 0 })?;
-        let columns: Vec<&str> = header.split(',').map(|c| c.trim().trim_start_matches('\u{feff}')).collect();
+        let mut lines = text
+            .lines()
+            .enumerate()
+            .filter(|(_, l)| !l.trim().is_empty());
+        let (_, header) = lines.next().ok_or_else(|| CycleError::TooShort {
+            file: file.to_owned(),
+            found: 0,
+        })?;
+        let columns: Vec<&str> = header
+            .split(',')
+            .map(|c| c.trim().trim_start_matches('\u{feff}'))
+            .collect();
         let find = |names: &[&str]| columns.iter().position(|c| names.contains(c));
-        let (Some(time_col), Some(speed_col)) = (find(&["cycSecs", "time_s"]), find(&["cycMps", "speed_mps"])) else {
-            return Err(CycleError::Header { file: file.to_owned(), found: header.to_owned() });
+        let (Some(time_col), Some(speed_col)) =
+            (find(&["cycSecs", "time_s"]), find(&["cycMps", "speed_mps"]))
+        else {
+            return Err(CycleError::Header {
+                file: file.to_owned(),
+                found: header.to_owned(),
+            });
         };
         let grade_col = find(&["cycGrade", "grade_rad"]);
         let needed = 1 + time_col.max(speed_col).max(grade_col.unwrap_or(0));
-        let mut cycle = Cycle { name: name.to_owned(), time_s: Vec::new(), speed_mps: Vec::new(), grade_rad: Vec::new(), key_off_pauses: Vec::new() };
+        let mut cycle = Cycle {
+            name: name.to_owned(),
+            time_s: Vec::new(),
+            speed_mps: Vec::new(),
+            grade_rad: Vec::new(),
+            key_off_pauses: Vec::new(),
+        };
         for (index, line) in lines {
             let line_no = index + 1;
             let fields: Vec<&str> = line.split(',').map(str::trim).collect();
             if fields.len() < needed {
-                return Err(CycleError::FieldCount { file: file.to_owned(), line: line_no, expected: needed, found: fields.len() });
-            }
-            let number = |col: usize| -> Result<f64, CycleError> {
-                fields[col].parse::<f64>().map_err(|_| CycleError::NotANumber {
+                return Err(CycleError::FieldCount {
                     file: file.to_owned(),
                     line: line_no,
-                    column: columns[col].to_owned(),
-                    text: fields[col].to_owned(),
-                })
+                    expected: needed,
+                    found: fields.len(),
+                });
+            }
+            let number = |col: usize| -> Result<f64, CycleError> {
+                fields[col]
+                    .parse::<f64>()
+                    .map_err(|_| CycleError::NotANumber {
+                        file: file.to_owned(),
+                        line: line_no,
+                        column: columns[col].to_owned(),
+                        text: fields[col].to_owned(),
+                    })
             };
             let range_error = |col: usize, value: f64, allowed: &str| CycleError::OutOfRange {
                 file: file.to_owned(),
@@ -131,26 +193,42 @@ impl Cycle {
             }
             if let Some(&previous) = cycle.time_s.last() {
                 if t <= previous {
-                    return Err(CycleError::NotIncreasing { file: file.to_owned(), line: line_no, value: t, previous });
+                    return Err(CycleError::NotIncreasing {
+                        file: file.to_owned(),
+                        line: line_no,
+                        value: t,
+                        previous,
+                    });
                 }
             }
             let v = number(speed_col)?;
             if !(0.0..=MAX_SPEED_MPS).contains(&v) {
-                return Err(range_error(speed_col, v, &format!("[0, {MAX_SPEED_MPS}] m/s")));
+                return Err(range_error(
+                    speed_col,
+                    v,
+                    &format!("[0, {MAX_SPEED_MPS}] m/s"),
+                ));
             }
             let g = match grade_col {
                 Some(col) => number(col)?,
                 None => 0.0,
             };
             if !(-MAX_GRADE_RAD..=MAX_GRADE_RAD).contains(&g) {
-                return Err(range_error(grade_col.unwrap_or(0), g, &format!("[-{MAX_GRADE_RAD}, {MAX_GRADE_RAD}] rad")));
+                return Err(range_error(
+                    grade_col.unwrap_or(0),
+                    g,
+                    &format!("[-{MAX_GRADE_RAD}, {MAX_GRADE_RAD}] rad"),
+                ));
             }
             cycle.time_s.push(t);
             cycle.speed_mps.push(v);
             cycle.grade_rad.push(g);
         }
         if cycle.time_s.len() < 2 {
-            return Err(CycleError::TooShort { file: file.to_owned(), found: cycle.time_s.len() });
+            return Err(CycleError::TooShort {
+                file: file.to_owned(),
+                found: cycle.time_s.len(),
+            });
         }
         // Shift so that the trace starts at 0 s (a file may start at its own clock).
         let t0 = cycle.time_s[0];
@@ -165,12 +243,18 @@ impl Cycle {
         if !NAMED_CYCLES.contains(&spec) {
             let path = Path::new(spec);
             if path.extension().is_none() && !path.exists() {
-                return Err(CycleError::UnknownName { name: spec.to_owned(), known: NAMED_CYCLES });
+                return Err(CycleError::UnknownName {
+                    name: spec.to_owned(),
+                    known: NAMED_CYCLES,
+                });
             }
             return Cycle::from_csv(path);
         }
         if !cycles_dir.is_dir() {
-            return Err(CycleError::MissingDir { dir: cycles_dir.display().to_string(), name: spec.to_owned() });
+            return Err(CycleError::MissingDir {
+                dir: cycles_dir.display().to_string(),
+                name: spec.to_owned(),
+            });
         }
         let read = |stem: &str| Cycle::from_csv(&cycle_path(cycles_dir, stem));
         match spec {
@@ -192,7 +276,11 @@ impl Cycle {
     }
     /// Distance of the trace by the trapezoidal rule, m.
     pub fn distance_m(&self) -> f64 {
-        self.time_s.windows(2).zip(self.speed_mps.windows(2)).map(|(t, v)| 0.5 * (v[0] + v[1]) * (t[1] - t[0])).sum()
+        self.time_s
+            .windows(2)
+            .zip(self.speed_mps.windows(2))
+            .map(|(t, v)| 0.5 * (v[0] + v[1]) * (t[1] - t[0]))
+            .sum()
     }
 
     /// The samples of `[0, end_s]`, as a new cycle named `name`.
@@ -226,7 +314,11 @@ impl Cycle {
             self.speed_mps.push(next.speed_mps[i]);
             self.grade_rad.push(next.grade_rad[i]);
         }
-        self.key_off_pauses.extend(next.key_off_pauses.iter().map(|p| KeyOffPause { at_s: p.at_s + offset, ..*p }));
+        self.key_off_pauses
+            .extend(next.key_off_pauses.iter().map(|p| KeyOffPause {
+                at_s: p.at_s + offset,
+                ..*p
+            }));
     }
 }
 
@@ -240,7 +332,10 @@ pub fn ftp75(udds: &Cycle) -> Cycle {
     c.name = "ftp75".into();
     let at_s = c.duration_s();
     c.append(&udds.head(FTP_BAG3_S, "ftp75 bag 3"), 0.0);
-    c.key_off_pauses.push(KeyOffPause { at_s, duration_s: FTP_SOAK_S });
+    c.key_off_pauses.push(KeyOffPause {
+        at_s,
+        duration_s: FTP_SOAK_S,
+    });
     c
 }
 
@@ -261,15 +356,21 @@ mod tests {
     }
 
     fn check_error(text: &str, expected: &[&str]) {
-        let message = parse(text).expect_err("bad cycle must be refused").to_string();
+        let message = parse(text)
+            .expect_err("bad cycle must be refused")
+            .to_string();
         for part in expected {
-            assert!(message.contains(part), "`{message}` should contain `{part}`");
+            assert!(
+                message.contains(part),
+                "`{message}` should contain `{part}`"
+            );
         }
     }
 
     #[test]
     fn both_header_forms_read_the_same_trace() {
-        let epa = parse("cycSecs,cycMps,cycGrade,cycRoadType\n0,0,0,0\n1,1.5,0.01,0\n2,3,0,0\n").unwrap();
+        let epa =
+            parse("cycSecs,cycMps,cycGrade,cycRoadType\n0,0,0,0\n1,1.5,0.01,0\n2,3,0,0\n").unwrap();
         let plain = parse("time_s,speed_mps\n0,0\n1,1.5\n2,3\n").unwrap();
         assert_eq!(epa.speed_mps, plain.speed_mps);
         assert_eq!(epa.grade_rad, vec![0.0, 0.01, 0.0]);
@@ -279,17 +380,26 @@ mod tests {
 
     #[test]
     fn nan_speed_is_refused_naming_file_line_and_range() {
-        check_error("time_s,speed_mps\n0,0\n1,NaN\n", &["test.csv", "line 3", "[0, 100] m/s"]);
+        check_error(
+            "time_s,speed_mps\n0,0\n1,NaN\n",
+            &["test.csv", "line 3", "[0, 100] m/s"],
+        );
     }
 
     #[test]
     fn negative_speed_is_refused_naming_file_line_and_range() {
-        check_error("time_s,speed_mps\n0,0\n1,2\n2,-0.5\n", &["test.csv", "line 4", "-0.5", "[0, 100] m/s"]);
+        check_error(
+            "time_s,speed_mps\n0,0\n1,2\n2,-0.5\n",
+            &["test.csv", "line 4", "-0.5", "[0, 100] m/s"],
+        );
     }
 
     #[test]
     fn non_increasing_time_is_refused_naming_file_and_line() {
-        check_error("time_s,speed_mps\n0,0\n1,2\n1,3\n", &["test.csv", "line 4", "strictly increasing"]);
+        check_error(
+            "time_s,speed_mps\n0,0\n1,2\n1,3\n",
+            &["test.csv", "line 4", "strictly increasing"],
+        );
     }
 
     #[test]
@@ -313,7 +423,10 @@ mod tests {
         let (udds, hwfet) = (ramp(1370), ramp(766));
         let mct = modified_mct(&udds, &hwfet);
         assert_eq!(mct.duration_s(), 2149.0);
-        assert!(mct.time_s.windows(2).all(|w| (w[1] - w[0] - 1.0).abs() < 1e-12));
+        assert!(mct
+            .time_s
+            .windows(2)
+            .all(|w| (w[1] - w[0] - 1.0).abs() < 1e-12));
         assert!((mct.distance_m() - udds.distance_m() - hwfet.distance_m()).abs() < 1e-9);
     }
 
@@ -322,15 +435,28 @@ mod tests {
         let udds = ramp(1370);
         let ftp = ftp75(&udds);
         assert_eq!(ftp.duration_s(), 1369.0 + 505.0);
-        assert_eq!(ftp.key_off_pauses, vec![KeyOffPause { at_s: 1369.0, duration_s: 600.0 }]);
+        assert_eq!(
+            ftp.key_off_pauses,
+            vec![KeyOffPause {
+                at_s: 1369.0,
+                duration_s: 600.0
+            }]
+        );
         assert!(ftp.time_s.windows(2).all(|w| w[1] > w[0]));
     }
 
     #[test]
     fn an_unknown_name_and_a_missing_folder_say_what_to_do() {
-        let e = Cycle::resolve("nyc", Path::new(".")).unwrap_err().to_string();
+        let e = Cycle::resolve("nyc", Path::new("."))
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("ftp75") && e.contains("nyc"), "{e}");
-        let e = Cycle::resolve("udds", Path::new("/nonexistent/cycles")).unwrap_err().to_string();
-        assert!(e.contains("--cycles-dir") && e.contains("/nonexistent/cycles"), "{e}");
+        let e = Cycle::resolve("udds", Path::new("/nonexistent/cycles"))
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("--cycles-dir") && e.contains("/nonexistent/cycles"),
+            "{e}"
+        );
     }
 }

@@ -20,7 +20,7 @@ pub mod studies;
 mod table;
 
 pub use crate::protocol::trajectory::{Totals, Trajectory, TrajectoryPoint};
-pub use problem::{Course, CostSettings, DpGrid, Problem};
+pub use problem::{CostSettings, Course, DpGrid, Problem};
 pub use solver::{backward, forward, forward_from, Control, CostToGo, Storage, Terminal};
 
 /// What can go wrong setting up or solving a problem.
@@ -38,12 +38,24 @@ pub enum SolveError {
 
 /// Backward pass, then forward reconstruction from (SoC0, v = 0), with the terminal SoC of the
 /// problem's cost settings.
-pub fn solve(problem: &Problem, soc0: f64, storage: Storage) -> Result<(CostToGo, Trajectory), SolveError> {
+pub fn solve(
+    problem: &Problem,
+    soc0: f64,
+    storage: Storage,
+) -> Result<(CostToGo, Trajectory), SolveError> {
     let g = &problem.grid.soc;
     if !(soc0 >= g.min && soc0 <= g.max()) {
-        return Err(SolveError::Settings(format!("initial SoC {soc0} lies outside the SoC grid [{:.4}, {:.4}]", g.min, g.max())));
+        return Err(SolveError::Settings(format!(
+            "initial SoC {soc0} lies outside the SoC grid [{:.4}, {:.4}]",
+            g.min,
+            g.max()
+        )));
     }
-    let ctg = backward(problem, Terminal::SocAtLeast(problem.cost.soc_terminal), storage)?;
+    let ctg = backward(
+        problem,
+        Terminal::SocAtLeast(problem.cost.soc_terminal),
+        storage,
+    )?;
     let trajectory = forward(problem, &ctg, soc0)?;
     Ok((ctg, trajectory))
 }

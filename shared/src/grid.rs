@@ -19,15 +19,31 @@ pub enum GridError {
     #[error("{what}: needs at least 2 points, got {n}")]
     TooShort { what: String, n: usize },
     #[error("{what}: value {index} is {value}, which is not finite")]
-    NotFinite { what: String, index: usize, value: f64 },
+    NotFinite {
+        what: String,
+        index: usize,
+        value: f64,
+    },
     #[error("{what}: axis must be strictly increasing, but point {index} ({value}) does not exceed the one before it ({previous})")]
-    NotIncreasing { what: String, index: usize, value: f64, previous: f64 },
+    NotIncreasing {
+        what: String,
+        index: usize,
+        value: f64,
+        previous: f64,
+    },
     #[error("{what}: expected {expected} values, got {got}")]
-    Shape { what: String, expected: usize, got: usize },
+    Shape {
+        what: String,
+        expected: usize,
+        got: usize,
+    },
     #[error("{path}: {message}")]
     Csv { path: String, message: String },
     #[error("{path}: cannot read: {source}")]
-    Io { path: String, source: std::io::Error },
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
 }
 
 /// A strictly increasing, finite axis of at least two points.
@@ -43,7 +59,10 @@ impl Axis {
     /// Validates `values`; `what` names the axis in errors (e.g. `engine.fuel_map speed axis`).
     pub fn new(what: &str, values: Vec<f64>) -> Result<Self, GridError> {
         if values.len() < 2 {
-            return Err(GridError::TooShort { what: what.to_owned(), n: values.len() });
+            return Err(GridError::TooShort {
+                what: what.to_owned(),
+                n: values.len(),
+            });
         }
         check_finite(what, &values)?;
         for index in 1..values.len() {
@@ -59,17 +78,35 @@ impl Axis {
         let n = values.len();
         let span = values[n - 1] - values[0];
         let step = span / (n - 1) as f64;
-        let uniform = (0..n).all(|i| (values[i] - (values[0] + step * i as f64)).abs() <= 1e-12 * span);
-        Ok(Axis { inv_step: if uniform { 1.0 / step } else { 0.0 }, values })
+        let uniform =
+            (0..n).all(|i| (values[i] - (values[0] + step * i as f64)).abs() <= 1e-12 * span);
+        Ok(Axis {
+            inv_step: if uniform { 1.0 / step } else { 0.0 },
+            values,
+        })
     }
 
     /// `n` evenly spaced points from `first` to `last` inclusive.
     pub fn linspace(what: &str, first: f64, last: f64, n: usize) -> Result<Self, GridError> {
         if n < 2 {
-            return Err(GridError::TooShort { what: what.to_owned(), n });
+            return Err(GridError::TooShort {
+                what: what.to_owned(),
+                n,
+            });
         }
         let step = (last - first) / (n - 1) as f64;
-        Axis::new(what, (0..n).map(|i| if i == n - 1 { last } else { first + step * i as f64 }).collect())
+        Axis::new(
+            what,
+            (0..n)
+                .map(|i| {
+                    if i == n - 1 {
+                        last
+                    } else {
+                        first + step * i as f64
+                    }
+                })
+                .collect(),
+        )
     }
 
     pub fn values(&self) -> &[f64] {
@@ -120,7 +157,11 @@ impl Axis {
 
 fn check_finite(what: &str, values: &[f64]) -> Result<(), GridError> {
     match values.iter().position(|v| !v.is_finite()) {
-        Some(index) => Err(GridError::NotFinite { what: what.to_owned(), index, value: values[index] }),
+        Some(index) => Err(GridError::NotFinite {
+            what: what.to_owned(),
+            index,
+            value: values[index],
+        }),
         None => Ok(()),
     }
 }
@@ -135,7 +176,11 @@ pub struct Table1 {
 impl Table1 {
     pub fn new(what: &str, x: Axis, y: Vec<f64>) -> Result<Self, GridError> {
         if y.len() != x.len() {
-            return Err(GridError::Shape { what: what.to_owned(), expected: x.len(), got: y.len() });
+            return Err(GridError::Shape {
+                what: what.to_owned(),
+                expected: x.len(),
+                got: y.len(),
+            });
         }
         check_finite(what, &y)?;
         Ok(Table1 { x, y })
@@ -191,13 +236,19 @@ impl Table1 {
         let expected = format!("{header_x},{header_y}");
         let header = rows.first().map(|r| r.join(",")).unwrap_or_default();
         if header.replace(' ', "") != expected {
-            return Err(GridError::Csv { path: p, message: format!("header must be `{expected}`, found `{header}`") });
+            return Err(GridError::Csv {
+                path: p,
+                message: format!("header must be `{expected}`, found `{header}`"),
+            });
         }
         let mut xs = Vec::new();
         let mut ys = Vec::new();
         for (line, row) in rows.iter().enumerate().skip(1) {
             if row.len() != 2 {
-                return Err(GridError::Csv { path: p, message: format!("line {}: expected 2 fields, found {}", line + 1, row.len()) });
+                return Err(GridError::Csv {
+                    path: p,
+                    message: format!("line {}: expected 2 fields, found {}", line + 1, row.len()),
+                });
             }
             xs.push(parse_cell(&p, line, 0, &row[0])?);
             ys.push(parse_cell(&p, line, 1, &row[1])?);
@@ -221,14 +272,23 @@ impl Table2 {
     pub fn new(what: &str, x: Axis, y: Axis, z: Vec<f64>) -> Result<Self, GridError> {
         let expected = x.len() * y.len();
         if z.len() != expected {
-            return Err(GridError::Shape { what: what.to_owned(), expected, got: z.len() });
+            return Err(GridError::Shape {
+                what: what.to_owned(),
+                expected,
+                got: z.len(),
+            });
         }
         check_finite(what, &z)?;
         Ok(Table2 { x, y, z })
     }
 
     /// Tabulates `f(x, y)` on the grid.
-    pub fn from_fn(what: &str, x: Axis, y: Axis, f: impl Fn(f64, f64) -> f64) -> Result<Self, GridError> {
+    pub fn from_fn(
+        what: &str,
+        x: Axis,
+        y: Axis,
+        f: impl Fn(f64, f64) -> f64,
+    ) -> Result<Self, GridError> {
         let mut z = Vec::with_capacity(x.len() * y.len());
         for &xi in x.values() {
             for &yi in y.values() {
@@ -290,22 +350,37 @@ impl Table2 {
         let rows = read_rows(path)?;
         let p = path.display().to_string();
         let Some(head) = rows.first() else {
-            return Err(GridError::Csv { path: p, message: "file is empty".into() });
+            return Err(GridError::Csv {
+                path: p,
+                message: "file is empty".into(),
+            });
         };
         if head[0].trim() != corner {
             return Err(GridError::Csv {
                 path: p,
-                message: format!("corner cell (row 1, column 1) must be `{corner}`, found `{}`", head[0].trim()),
+                message: format!(
+                    "corner cell (row 1, column 1) must be `{corner}`, found `{}`",
+                    head[0].trim()
+                ),
             });
         }
-        let ys: Vec<f64> = head[1..].iter().enumerate().map(|(c, s)| parse_cell(&p, 0, c + 1, s)).collect::<Result<_, _>>()?;
+        let ys: Vec<f64> = head[1..]
+            .iter()
+            .enumerate()
+            .map(|(c, s)| parse_cell(&p, 0, c + 1, s))
+            .collect::<Result<_, _>>()?;
         let mut xs = Vec::new();
         let mut z = Vec::new();
         for (line, row) in rows.iter().enumerate().skip(1) {
             if row.len() != ys.len() + 1 {
                 return Err(GridError::Csv {
                     path: p,
-                    message: format!("line {}: expected {} fields, found {}", line + 1, ys.len() + 1, row.len()),
+                    message: format!(
+                        "line {}: expected {} fields, found {}",
+                        line + 1,
+                        ys.len() + 1,
+                        row.len()
+                    ),
                 });
             }
             xs.push(parse_cell(&p, line, 0, &row[0])?);
@@ -326,10 +401,16 @@ fn read_rows(path: &Path) -> Result<Vec<Vec<String>>, GridError> {
         .flexible(true)
         .trim(csv::Trim::All)
         .from_path(path)
-        .map_err(|e| GridError::Csv { path: p.clone(), message: e.to_string() })?;
+        .map_err(|e| GridError::Csv {
+            path: p.clone(),
+            message: e.to_string(),
+        })?;
     let mut rows = Vec::new();
     for record in reader.records() {
-        let record = record.map_err(|e| GridError::Csv { path: p.clone(), message: e.to_string() })?;
+        let record = record.map_err(|e| GridError::Csv {
+            path: p.clone(),
+            message: e.to_string(),
+        })?;
         rows.push(record.iter().map(str::to_owned).collect());
     }
     Ok(rows)
@@ -338,12 +419,20 @@ fn read_rows(path: &Path) -> Result<Vec<Vec<String>>, GridError> {
 fn parse_cell(path: &str, line: usize, column: usize, s: &str) -> Result<f64, GridError> {
     let v: f64 = s.trim().parse().map_err(|_| GridError::Csv {
         path: path.to_owned(),
-        message: format!("line {}, column {}: `{s}` is not a number", line + 1, column + 1),
+        message: format!(
+            "line {}, column {}: `{s}` is not a number",
+            line + 1,
+            column + 1
+        ),
     })?;
     if !v.is_finite() {
         return Err(GridError::Csv {
             path: path.to_owned(),
-            message: format!("line {}, column {}: `{s}` is not finite", line + 1, column + 1),
+            message: format!(
+                "line {}, column {}: `{s}` is not finite",
+                line + 1,
+                column + 1
+            ),
         });
     }
     Ok(v)
@@ -380,7 +469,13 @@ mod tests {
 
     #[test]
     fn tables_are_exact_at_grid_points() {
-        let t = Table2::from_fn("t", axis(&[0.0, 1.0, 3.0]), axis(&[-2.0, 0.5, 4.0, 9.0]), |x, y| x * x + 3.0 * y - x * y).unwrap();
+        let t = Table2::from_fn(
+            "t",
+            axis(&[0.0, 1.0, 3.0]),
+            axis(&[-2.0, 0.5, 4.0, 9.0]),
+            |x, y| x * x + 3.0 * y - x * y,
+        )
+        .unwrap();
         for (ix, &x) in t.x_axis().values().iter().enumerate() {
             for (iy, &y) in t.y_axis().values().iter().enumerate() {
                 assert_eq!(t.eval(x, y), t.at(ix, iy));
@@ -390,7 +485,10 @@ mod tests {
 
     #[test]
     fn bilinear_interpolation_reproduces_bilinear_functions() {
-        let t = Table2::from_fn("t", axis(&[0.0, 2.0, 5.0]), axis(&[0.0, 1.0]), |x, y| 1.0 + 2.0 * x - y + 0.5 * x * y).unwrap();
+        let t = Table2::from_fn("t", axis(&[0.0, 2.0, 5.0]), axis(&[0.0, 1.0]), |x, y| {
+            1.0 + 2.0 * x - y + 0.5 * x * y
+        })
+        .unwrap();
         let (x, y) = (3.3, 0.7);
         assert!((t.eval(x, y) - (1.0 + 2.0 * x - y + 0.5 * x * y)).abs() < 1e-12);
     }
@@ -405,8 +503,13 @@ mod tests {
 
     #[test]
     fn a_non_increasing_axis_is_refused_with_its_position() {
-        let err = Axis::new("engine speed", vec![0.0, 2.0, 2.0]).unwrap_err().to_string();
-        assert!(err.contains("engine speed") && err.contains("point 2"), "{err}");
+        let err = Axis::new("engine speed", vec![0.0, 2.0, 2.0])
+            .unwrap_err()
+            .to_string();
+        assert!(
+            err.contains("engine speed") && err.contains("point 2"),
+            "{err}"
+        );
         assert!(Axis::new("a", vec![0.0, f64::NAN]).is_err());
         assert!(Axis::new("a", vec![1.0]).is_err());
     }
@@ -415,14 +518,22 @@ mod tests {
     fn csv_round_trip_is_exact() {
         let dir = std::env::temp_dir().join(format!("phevlab-grid-{}", std::process::id()));
         std::fs::create_dir_all(&dir).unwrap();
-        let t = Table2::from_fn("t", axis(&[0.0, 1.5, 3.0]), axis(&[-1.0, 0.1]), |x, y| x / 3.0 + y * 7.1).unwrap();
+        let t = Table2::from_fn("t", axis(&[0.0, 1.5, 3.0]), axis(&[-1.0, 0.1]), |x, y| {
+            x / 3.0 + y * 7.1
+        })
+        .unwrap();
         let path = dir.join("t.csv");
         std::fs::write(&path, t.to_csv("a_x\\b_y:c_z")).unwrap();
         assert_eq!(Table2::read_csv(&path, "a_x\\b_y:c_z").unwrap(), t);
-        let err = Table2::read_csv(&path, "b_y\\a_x:c_z").unwrap_err().to_string();
+        let err = Table2::read_csv(&path, "b_y\\a_x:c_z")
+            .unwrap_err()
+            .to_string();
         assert!(err.contains("corner cell"), "{err}");
         let c = Table1::new("c", axis(&[0.0, 2.0]), vec![1.0 / 3.0, 2.0]).unwrap();
         std::fs::write(dir.join("c.csv"), c.to_csv("x_m", "y_s")).unwrap();
-        assert_eq!(Table1::read_csv(&dir.join("c.csv"), "x_m", "y_s").unwrap(), c);
+        assert_eq!(
+            Table1::read_csv(&dir.join("c.csv"), "x_m", "y_s").unwrap(),
+            c
+        );
     }
 }

@@ -29,7 +29,9 @@
 
 use std::path::Path;
 
-use crate::protocol::route_file::{GradePointFile, RouteFile, SpeedLimitFile, StopFile, StopKindFile};
+use crate::protocol::route_file::{
+    GradePointFile, RouteFile, SpeedLimitFile, StopFile, StopKindFile,
+};
 use crate::units::MPS_PER_MPH;
 
 /// The largest speed limit accepted, m/s (≈ 157 mph): larger values are almost surely a unit slip.
@@ -89,12 +91,19 @@ pub struct GradePoint {
 #[derive(Debug, thiserror::Error)]
 pub enum RouteError {
     #[error("{file}: cannot read: {source}")]
-    Io { file: String, source: std::io::Error },
+    Io {
+        file: String,
+        source: std::io::Error,
+    },
     #[error("{file}: {message}")]
     Parse { file: String, message: String },
     /// `location` is a field path with its position (`speed_limits[2] (from_m = 1200)`) or a CSV line.
     #[error("{file}: {location}: {message}")]
-    Invalid { file: String, location: String, message: String },
+    Invalid {
+        file: String,
+        location: String,
+        message: String,
+    },
     #[error("{what}: {message}")]
     Argument { what: String, message: String },
 }
@@ -127,8 +136,16 @@ impl Route {
     /// Reads and validates a route file: `.yaml`/`.yml` or `.csv` (see the module docs).
     pub fn from_file(path: &Path) -> Result<Route, RouteError> {
         let file = path.display().to_string();
-        let extension = path.extension().and_then(|e| e.to_str()).map(str::to_ascii_lowercase);
-        let read = || std::fs::read_to_string(path).map_err(|source| RouteError::Io { file: file.clone(), source });
+        let extension = path
+            .extension()
+            .and_then(|e| e.to_str())
+            .map(str::to_ascii_lowercase);
+        let read = || {
+            std::fs::read_to_string(path).map_err(|source| RouteError::Io {
+                file: file.clone(),
+                source,
+            })
+        };
         match extension.as_deref() {
             Some("yaml" | "yml") => Route::from_yaml_str(&read()?, &file),
             Some("csv") => {
@@ -144,14 +161,20 @@ impl Route {
 
     /// Parses and validates the YAML form; `file` names it in errors.
     pub fn from_yaml_str(text: &str, file: &str) -> Result<Route, RouteError> {
-        let parsed: RouteFile =
-            serde_saphyr::from_str(text).map_err(|e| RouteError::Parse { file: file.to_owned(), message: e.to_string() })?;
+        let parsed: RouteFile = serde_saphyr::from_str(text).map_err(|e| RouteError::Parse {
+            file: file.to_owned(),
+            message: e.to_string(),
+        })?;
         Route::from_parsed(&parsed, file)
     }
 
     /// Validates a parsed route file and resolves it into SI.
     pub fn from_parsed(f: &RouteFile, file: &str) -> Result<Route, RouteError> {
-        let err = |location: String, message: String| RouteError::Invalid { file: file.to_owned(), location, message };
+        let err = |location: String, message: String| RouteError::Invalid {
+            file: file.to_owned(),
+            location,
+            message,
+        };
         let length_m = f.length_m;
         check_length(length_m).map_err(|m| err("length_m".into(), m))?;
 
@@ -159,7 +182,10 @@ impl Route {
         for (i, seg) in f.speed_limits.iter().enumerate() {
             let location = format!("speed_limits[{i}] (from_m = {})", seg.from_m);
             let limit_mps = yaml_limit_mps(seg).map_err(|m| err(location.clone(), m))?;
-            speed_limits.push(SpeedLimitSegment { start_m: seg.from_m, limit_mps });
+            speed_limits.push(SpeedLimitSegment {
+                start_m: seg.from_m,
+                limit_mps,
+            });
         }
         check_speed_limits(&speed_limits, length_m).map_err(|(i, m)| {
             let location = match f.speed_limits.get(i) {
@@ -170,26 +196,48 @@ impl Route {
         })?;
 
         let stops: Vec<Stop> = f.stops.iter().map(yaml_stop).collect();
-        check_stops(&stops, length_m).map_err(|(i, m)| err(format!("stops[{i}] (at_m = {})", stops[i].position_m), m))?;
+        check_stops(&stops, length_m)
+            .map_err(|(i, m)| err(format!("stops[{i}] (at_m = {})", stops[i].position_m), m))?;
 
         let mut grade = Vec::with_capacity(f.grade.len());
         for (i, g) in f.grade.iter().enumerate() {
             let location = format!("grade[{i}] (at_m = {})", g.at_m);
-            grade.push(GradePoint { position_m: g.at_m, grade_rad: yaml_grade_rad(g).map_err(|m| err(location, m))? });
+            grade.push(GradePoint {
+                position_m: g.at_m,
+                grade_rad: yaml_grade_rad(g).map_err(|m| err(location, m))?,
+            });
         }
-        check_grade(&grade, length_m).map_err(|(i, m)| err(format!("grade[{i}] (at_m = {})", grade[i].position_m), m))?;
+        check_grade(&grade, length_m)
+            .map_err(|(i, m)| err(format!("grade[{i}] (at_m = {})", grade[i].position_m), m))?;
 
-        Ok(Route { name: f.name.clone(), length_m, speed_limits, stops, grade })
+        Ok(Route {
+            name: f.name.clone(),
+            length_m,
+            speed_limits,
+            stops,
+            grade,
+        })
     }
 
     /// Parses and validates the CSV form (see the module docs); `file` names it in errors.
     pub fn from_csv_str(text: &str, file: &str, name: &str) -> Result<Route, RouteError> {
         const HEADER: &str = "distance_m,speed_limit_mps,stop,grade_rad";
-        let err = |line: u64, message: String| RouteError::Invalid { file: file.to_owned(), location: format!("line {line}"), message };
-        let mut reader = csv::ReaderBuilder::new().has_headers(false).flexible(true).trim(csv::Trim::All).from_reader(text.as_bytes());
+        let err = |line: u64, message: String| RouteError::Invalid {
+            file: file.to_owned(),
+            location: format!("line {line}"),
+            message,
+        };
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes());
         let mut rows: Vec<(u64, csv::StringRecord)> = Vec::new();
         for record in reader.records() {
-            let record = record.map_err(|e| RouteError::Parse { file: file.to_owned(), message: e.to_string() })?;
+            let record = record.map_err(|e| RouteError::Parse {
+                file: file.to_owned(),
+                message: e.to_string(),
+            })?;
             let line = record.position().map_or(0, |p| p.line());
             if record.iter().all(str::is_empty) {
                 continue;
@@ -197,14 +245,24 @@ impl Route {
             rows.push((line, record));
         }
         let Some((header_line, header)) = rows.first() else {
-            return Err(RouteError::Parse { file: file.to_owned(), message: format!("file is empty; expected the header `{HEADER}`") });
+            return Err(RouteError::Parse {
+                file: file.to_owned(),
+                message: format!("file is empty; expected the header `{HEADER}`"),
+            });
         };
         let found = header.iter().collect::<Vec<_>>().join(",");
         if found != HEADER {
-            return Err(err(*header_line, format!("header must be exactly `{HEADER}`, found `{found}`")));
+            return Err(err(
+                *header_line,
+                format!("header must be exactly `{HEADER}`, found `{found}`"),
+            ));
         }
         if rows.len() < 3 {
-            return Err(RouteError::Parse { file: file.to_owned(), message: "a route needs at least two rows after the header (its start and its end)".into() });
+            return Err(RouteError::Parse {
+                file: file.to_owned(),
+                message: "a route needs at least two rows after the header (its start and its end)"
+                    .into(),
+            });
         }
 
         let mut speed_limits: Vec<SpeedLimitSegment> = Vec::new();
@@ -215,11 +273,18 @@ impl Route {
         for (row_idx, (line, record)) in rows.iter().enumerate().skip(1) {
             let (line, is_first, is_last) = (*line, row_idx == 1, row_idx == last);
             if record.len() != 4 {
-                return Err(err(line, format!("expected 4 fields ({HEADER}), found {}", record.len())));
+                return Err(err(
+                    line,
+                    format!("expected 4 fields ({HEADER}), found {}", record.len()),
+                ));
             }
-            let distance_m = parse_number(&record[0]).map_err(|m| err(line, format!("distance_m: {m}")))?;
+            let distance_m =
+                parse_number(&record[0]).map_err(|m| err(line, format!("distance_m: {m}")))?;
             if is_first && distance_m != 0.0 {
-                return Err(err(line, format!("distance_m: the first row must be at 0 m, found {distance_m} m")));
+                return Err(err(
+                    line,
+                    format!("distance_m: the first row must be at 0 m, found {distance_m} m"),
+                ));
             }
             if distance_m <= previous_m {
                 return Err(err(line, format!("distance_m: must exceed the previous row's {previous_m} m, found {distance_m} m")));
@@ -227,42 +292,77 @@ impl Route {
             previous_m = distance_m;
 
             if !record[1].is_empty() {
-                let limit_mps = parse_number(&record[1]).map_err(|m| err(line, format!("speed_limit_mps: {m}")))?;
-                check_limit_value(limit_mps, "m/s", 1.0).map_err(|m| err(line, format!("speed_limit_mps: {m}")))?;
+                let limit_mps = parse_number(&record[1])
+                    .map_err(|m| err(line, format!("speed_limit_mps: {m}")))?;
+                check_limit_value(limit_mps, "m/s", 1.0)
+                    .map_err(|m| err(line, format!("speed_limit_mps: {m}")))?;
                 let in_force = speed_limits.last().map(|s| s.limit_mps);
                 if in_force != Some(limit_mps) {
                     if is_last {
                         return Err(err(line, format!("speed_limit_mps: the last row ends the route, so its limit ({limit_mps} m/s) would apply to no distance; leave it empty")));
                     }
-                    speed_limits.push(SpeedLimitSegment { start_m: distance_m, limit_mps });
+                    speed_limits.push(SpeedLimitSegment {
+                        start_m: distance_m,
+                        limit_mps,
+                    });
                 }
             } else if is_first {
-                return Err(err(line, "speed_limit_mps: the first row must give the limit at the start".into()));
+                return Err(err(
+                    line,
+                    "speed_limit_mps: the first row must give the limit at the start".into(),
+                ));
             }
 
             if !record[2].is_empty() {
                 if is_first {
-                    return Err(err(line, "stop: the route starts at rest; stops must lie beyond 0 m".into()));
+                    return Err(err(
+                        line,
+                        "stop: the route starts at rest; stops must lie beyond 0 m".into(),
+                    ));
                 }
-                let (kind, dwell_s) = parse_csv_stop(&record[2]).map_err(|m| err(line, format!("stop: {m}")))?;
-                stops.push(Stop { position_m: distance_m, dwell_s, kind });
+                let (kind, dwell_s) =
+                    parse_csv_stop(&record[2]).map_err(|m| err(line, format!("stop: {m}")))?;
+                stops.push(Stop {
+                    position_m: distance_m,
+                    dwell_s,
+                    kind,
+                });
             }
 
             if !record[3].is_empty() {
-                let grade_rad = parse_number(&record[3]).map_err(|m| err(line, format!("grade_rad: {m}")))?;
+                let grade_rad =
+                    parse_number(&record[3]).map_err(|m| err(line, format!("grade_rad: {m}")))?;
                 check_grade_value(grade_rad).map_err(|m| err(line, format!("grade_rad: {m}")))?;
-                grade.push(GradePoint { position_m: distance_m, grade_rad });
+                grade.push(GradePoint {
+                    position_m: distance_m,
+                    grade_rad,
+                });
             }
         }
         let length_m = previous_m;
-        check_length(length_m).map_err(|m| err(rows[last].0, format!("distance_m (the route's length): {m}")))?;
+        check_length(length_m).map_err(|m| {
+            err(
+                rows[last].0,
+                format!("distance_m (the route's length): {m}"),
+            )
+        })?;
         // Rows are increasing and each value was checked, so the whole-route checks cannot fail; run
         // them anyway so both forms share one definition of a valid route.
-        let whole = |message: String| RouteError::Invalid { file: file.to_owned(), location: "route".into(), message };
+        let whole = |message: String| RouteError::Invalid {
+            file: file.to_owned(),
+            location: "route".into(),
+            message,
+        };
         check_speed_limits(&speed_limits, length_m).map_err(|(_, m)| whole(m))?;
         check_stops(&stops, length_m).map_err(|(_, m)| whole(m))?;
         check_grade(&grade, length_m).map_err(|(_, m)| whole(m))?;
-        Ok(Route { name: name.to_owned(), length_m, speed_limits, stops, grade })
+        Ok(Route {
+            name: name.to_owned(),
+            length_m,
+            speed_limits,
+            stops,
+            grade,
+        })
     }
 
     /// The speed limit at `s_m`, m/s; clamped to the route (before 0: the first limit; beyond the
@@ -293,7 +393,8 @@ impl Route {
         // first.position_m < s_m < last.position_m, so 1 ≤ upper < len and g[upper] lies beyond s_m.
         let upper = g.partition_point(|p| p.position_m <= s_m);
         let (a, b) = (g[upper - 1], g[upper]);
-        a.grade_rad + (s_m - a.position_m) / (b.position_m - a.position_m) * (b.grade_rad - a.grade_rad)
+        a.grade_rad
+            + (s_m - a.position_m) / (b.position_m - a.position_m) * (b.grade_rad - a.grade_rad)
     }
 
     /// The stops strictly inside the route (a listed stop at `length_m` excluded).
@@ -307,7 +408,13 @@ impl Route {
     /// part's own (a flat part stays flat), a change at a join being a step. An empty `parts`
     /// gives an empty route of length 0 with no limits (which no file could describe).
     pub fn concat(name: &str, parts: &[Route]) -> Route {
-        let mut out = Route { name: name.to_owned(), length_m: 0.0, speed_limits: Vec::new(), stops: Vec::new(), grade: Vec::new() };
+        let mut out = Route {
+            name: name.to_owned(),
+            length_m: 0.0,
+            speed_limits: Vec::new(),
+            stops: Vec::new(),
+            grade: Vec::new(),
+        };
         let any_grade = parts.iter().any(|p| !p.grade.is_empty());
         for (k, part) in parts.iter().enumerate() {
             let offset = out.length_m;
@@ -316,7 +423,10 @@ impl Route {
                 match out.speed_limits.last() {
                     Some(prev) if prev.limit_mps == seg.limit_mps => {}
                     Some(prev) if prev.start_m >= start_m => {}
-                    _ => out.speed_limits.push(SpeedLimitSegment { start_m, limit_mps: seg.limit_mps }),
+                    _ => out.speed_limits.push(SpeedLimitSegment {
+                        start_m,
+                        limit_mps: seg.limit_mps,
+                    }),
                 }
             }
             let is_last_part = k + 1 == parts.len();
@@ -325,12 +435,22 @@ impl Route {
                 if stop.position_m >= part.length_m {
                     end_stop = Some(*stop);
                 } else {
-                    out.stops.push(Stop { position_m: offset + stop.position_m, ..*stop });
+                    out.stops.push(Stop {
+                        position_m: offset + stop.position_m,
+                        ..*stop
+                    });
                 }
             }
             match end_stop {
-                Some(stop) => out.stops.push(Stop { position_m: offset + part.length_m, ..stop }),
-                None if !is_last_part => out.stops.push(Stop { position_m: offset + part.length_m, dwell_s: 0.0, kind: StopKind::StopSign }),
+                Some(stop) => out.stops.push(Stop {
+                    position_m: offset + part.length_m,
+                    ..stop
+                }),
+                None if !is_last_part => out.stops.push(Stop {
+                    position_m: offset + part.length_m,
+                    dwell_s: 0.0,
+                    kind: StopKind::StopSign,
+                }),
                 None => {}
             }
             if any_grade {
@@ -339,11 +459,24 @@ impl Route {
                         out.grade.push(p);
                     }
                 };
-                push(GradePoint { position_m: offset, grade_rad: part.grade_rad(0.0) });
-                for g in part.grade.iter().filter(|g| g.position_m > 0.0 && g.position_m < part.length_m) {
-                    push(GradePoint { position_m: offset + g.position_m, ..*g });
+                push(GradePoint {
+                    position_m: offset,
+                    grade_rad: part.grade_rad(0.0),
+                });
+                for g in part
+                    .grade
+                    .iter()
+                    .filter(|g| g.position_m > 0.0 && g.position_m < part.length_m)
+                {
+                    push(GradePoint {
+                        position_m: offset + g.position_m,
+                        ..*g
+                    });
                 }
-                push(GradePoint { position_m: offset + part.length_m, grade_rad: part.grade_rad(part.length_m) });
+                push(GradePoint {
+                    position_m: offset + part.length_m,
+                    grade_rad: part.grade_rad(part.length_m),
+                });
             }
             out.length_m = offset + part.length_m;
         }
@@ -355,18 +488,36 @@ impl Route {
     /// apart than `step_m` (plus every stop and limit change), the least of the limit, the forward
     /// reach v² ≤ v_prev² + 2·a·Δs and the backward reach. Its travel time is a lower bound for any
     /// driver with those acceleration limits; limit changes are met at the lower of the two limits.
-    pub fn limit_envelope(&self, step_m: f64, accel_mps2: f64, decel_mps2: f64) -> Result<SpeedEnvelope, RouteError> {
-        let arg = |message: String| RouteError::Argument { what: format!("speed envelope of route `{}`", self.name), message };
-        for (name, v) in [("step_m", step_m), ("accel_mps2", accel_mps2), ("decel_mps2", decel_mps2)] {
+    pub fn limit_envelope(
+        &self,
+        step_m: f64,
+        accel_mps2: f64,
+        decel_mps2: f64,
+    ) -> Result<SpeedEnvelope, RouteError> {
+        let arg = |message: String| RouteError::Argument {
+            what: format!("speed envelope of route `{}`", self.name),
+            message,
+        };
+        for (name, v) in [
+            ("step_m", step_m),
+            ("accel_mps2", accel_mps2),
+            ("decel_mps2", decel_mps2),
+        ] {
             if !(v.is_finite() && v > 0.0) {
                 return Err(arg(format!("{name} must be finite and > 0, got {v}")));
             }
         }
         if !(self.length_m.is_finite() && self.length_m > 0.0) || self.speed_limits.is_empty() {
-            return Err(arg(format!("the route needs a length > 0 and speed limits (length {} m, {} limits)", self.length_m, self.speed_limits.len())));
+            return Err(arg(format!(
+                "the route needs a length > 0 and speed limits (length {} m, {} limits)",
+                self.length_m,
+                self.speed_limits.len()
+            )));
         }
         let n_uniform = (self.length_m / step_m).ceil() as usize;
-        let mut positions: Vec<f64> = (0..=n_uniform).map(|i| (i as f64 * step_m).min(self.length_m)).collect();
+        let mut positions: Vec<f64> = (0..=n_uniform)
+            .map(|i| (i as f64 * step_m).min(self.length_m))
+            .collect();
         positions.extend(self.stops.iter().map(|s| s.position_m));
         positions.extend(self.speed_limits.iter().map(|s| s.start_m));
         positions.retain(|s| (0.0..=self.length_m).contains(s));
@@ -389,21 +540,31 @@ impl Route {
             }
         }
         for i in 1..n {
-            let reach = (speeds[i - 1] * speeds[i - 1] + 2.0 * accel_mps2 * (positions[i] - positions[i - 1])).sqrt();
+            let reach = (speeds[i - 1] * speeds[i - 1]
+                + 2.0 * accel_mps2 * (positions[i] - positions[i - 1]))
+                .sqrt();
             speeds[i] = speeds[i].min(reach);
         }
         for i in (0..n - 1).rev() {
-            let reach = (speeds[i + 1] * speeds[i + 1] + 2.0 * decel_mps2 * (positions[i + 1] - positions[i])).sqrt();
+            let reach = (speeds[i + 1] * speeds[i + 1]
+                + 2.0 * decel_mps2 * (positions[i + 1] - positions[i]))
+                .sqrt();
             speeds[i] = speeds[i].min(reach);
         }
         let dwell_s = self.stops.iter().map(|s| s.dwell_s).sum();
-        Ok(SpeedEnvelope { positions_m: positions, speeds_mps: speeds, dwell_s })
+        Ok(SpeedEnvelope {
+            positions_m: positions,
+            speeds_mps: speeds,
+            dwell_s,
+        })
     }
 }
 
 fn check_length(length_m: f64) -> Result<(), String> {
     if !length_m.is_finite() || length_m <= 0.0 || length_m > MAX_LENGTH_M {
-        return Err(format!("the route's length must be finite and in (0, {MAX_LENGTH_M}] m, got {length_m} m"));
+        return Err(format!(
+            "the route's length must be finite and in (0, {MAX_LENGTH_M}] m, got {length_m} m"
+        ));
     }
     Ok(())
 }
@@ -422,18 +583,32 @@ fn yaml_limit_mps(seg: &SpeedLimitFile) -> Result<f64, String> {
         (Some(v), None, None) => check_limit_value(v, "m/s", 1.0),
         (None, Some(v), None) => check_limit_value(v, "km/h", 1.0 / 3.6),
         (None, None, Some(v)) => check_limit_value(v, "mph", MPS_PER_MPH),
-        (None, None, None) => Err("needs a speed limit: one of limit_mps, limit_kmh or limit_mph".into()),
+        (None, None, None) => {
+            Err("needs a speed limit: one of limit_mps, limit_kmh or limit_mph".into())
+        }
         _ => Err("give exactly one of limit_mps, limit_kmh or limit_mph, not several".into()),
     }
 }
 
 /// Index of the offending segment and why.
-fn check_speed_limits(segments: &[SpeedLimitSegment], length_m: f64) -> Result<(), (usize, String)> {
+fn check_speed_limits(
+    segments: &[SpeedLimitSegment],
+    length_m: f64,
+) -> Result<(), (usize, String)> {
     let Some(first) = segments.first() else {
-        return Err((0, "a route needs at least one speed limit, starting at 0 m".into()));
+        return Err((
+            0,
+            "a route needs at least one speed limit, starting at 0 m".into(),
+        ));
     };
     if first.start_m != 0.0 {
-        return Err((0, format!("the first speed limit must start at 0 m, found {} m", first.start_m)));
+        return Err((
+            0,
+            format!(
+                "the first speed limit must start at 0 m, found {} m",
+                first.start_m
+            ),
+        ));
     }
     for (i, seg) in segments.iter().enumerate() {
         if !seg.start_m.is_finite() {
@@ -443,7 +618,13 @@ fn check_speed_limits(segments: &[SpeedLimitSegment], length_m: f64) -> Result<(
             return Err((i, format!("segments must start at strictly increasing positions, but {} m does not exceed the previous start {} m", seg.start_m, segments[i - 1].start_m)));
         }
         if seg.start_m >= length_m {
-            return Err((i, format!("segment starts at {} m, at or beyond the route's end ({length_m} m)", seg.start_m)));
+            return Err((
+                i,
+                format!(
+                    "segment starts at {} m, at or beyond the route's end ({length_m} m)",
+                    seg.start_m
+                ),
+            ));
         }
         check_limit_value(seg.limit_mps, "m/s", 1.0).map_err(|m| (i, m))?;
     }
@@ -455,7 +636,11 @@ fn yaml_stop(s: &StopFile) -> Stop {
         StopKindFile::StopSign => StopKind::StopSign,
         StopKindFile::TrafficLight => StopKind::TrafficLight,
     };
-    Stop { position_m: s.at_m, dwell_s: s.dwell_s, kind }
+    Stop {
+        position_m: s.at_m,
+        dwell_s: s.dwell_s,
+        kind,
+    }
 }
 
 fn check_stops(stops: &[Stop], length_m: f64) -> Result<(), (usize, String)> {
@@ -471,7 +656,13 @@ fn check_stops(stops: &[Stop], length_m: f64) -> Result<(), (usize, String)> {
             return Err((i, format!("stops must be listed at strictly increasing positions, but {s} m does not exceed the previous stop at {} m", stops[i - 1].position_m)));
         }
         if !stop.dwell_s.is_finite() || !(0.0..=MAX_DWELL_S).contains(&stop.dwell_s) {
-            return Err((i, format!("dwell_s {} is out of range; allowed [0, {MAX_DWELL_S}] s", stop.dwell_s)));
+            return Err((
+                i,
+                format!(
+                    "dwell_s {} is out of range; allowed [0, {MAX_DWELL_S}] s",
+                    stop.dwell_s
+                ),
+            ));
         }
     }
     Ok(())
@@ -506,7 +697,13 @@ fn yaml_grade_rad(g: &GradePointFile) -> Result<f64, String> {
 fn check_grade(points: &[GradePoint], length_m: f64) -> Result<(), (usize, String)> {
     for (i, g) in points.iter().enumerate() {
         if !g.position_m.is_finite() || g.position_m < 0.0 || g.position_m > length_m {
-            return Err((i, format!("a grade point must lie in [0, {length_m}] m, found {} m", g.position_m)));
+            return Err((
+                i,
+                format!(
+                    "a grade point must lie in [0, {length_m}] m, found {} m",
+                    g.position_m
+                ),
+            ));
         }
         if i > 0 && g.position_m <= points[i - 1].position_m {
             return Err((i, format!("grade points must be at strictly increasing positions, but {} m does not exceed the previous {} m", g.position_m, points[i - 1].position_m)));
@@ -517,7 +714,9 @@ fn check_grade(points: &[GradePoint], length_m: f64) -> Result<(), (usize, Strin
 }
 
 fn parse_number(cell: &str) -> Result<f64, String> {
-    let v: f64 = cell.parse().map_err(|_| format!("`{cell}` is not a number"))?;
+    let v: f64 = cell
+        .parse()
+        .map_err(|_| format!("`{cell}` is not a number"))?;
     if !v.is_finite() {
         return Err(format!("`{cell}` is not finite"));
     }
@@ -539,7 +738,9 @@ fn parse_csv_stop(cell: &str) -> Result<(StopKind, f64), String> {
         None => 0.0,
     };
     if !(0.0..=MAX_DWELL_S).contains(&dwell_s) {
-        return Err(format!("dwell {dwell_s} s is out of range; allowed [0, {MAX_DWELL_S}] s"));
+        return Err(format!(
+            "dwell {dwell_s} s is out of range; allowed [0, {MAX_DWELL_S}] s"
+        ));
     }
     Ok((kind, dwell_s))
 }

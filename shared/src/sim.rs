@@ -20,7 +20,9 @@ pub mod step;
 
 pub use driver::DriverStyle;
 pub use ems::Strategy;
-pub use run::{simulate_cycle, simulate_open_loop, simulate_route, SimConfig, SimError, SimResult, Simulator};
+pub use run::{
+    simulate_cycle, simulate_open_loop, simulate_route, SimConfig, SimError, SimResult, Simulator,
+};
 
 #[cfg(test)]
 mod tests;

@@ -92,7 +92,10 @@ impl Dimension {
             Dimension::Volume => &[("m^3", 1.0), ("L", 1e-3)],
             Dimension::Force => &[("N", 1.0), ("lbf", N_PER_LBF)],
             Dimension::ForcePerSpeed => &[("N*s/m", 1.0), ("lbf/mph", N_PER_LBF / MPS_PER_MPH)],
-            Dimension::ForcePerSpeedSquared => &[("N*s^2/m^2", 1.0), ("lbf/mph^2", N_PER_LBF / (MPS_PER_MPH * MPS_PER_MPH))],
+            Dimension::ForcePerSpeedSquared => &[
+                ("N*s^2/m^2", 1.0),
+                ("lbf/mph^2", N_PER_LBF / (MPS_PER_MPH * MPS_PER_MPH)),
+            ],
             Dimension::Inertia => &[("kg*m^2", 1.0)],
             Dimension::AngularSpeed => &[("rad/s", 1.0), ("rpm", RADPS_PER_RPM)],
             Dimension::Torque => &[("N*m", 1.0)],
@@ -119,7 +122,10 @@ impl Dimension {
             Some((_, factor)) => Ok(value * factor),
             None => {
                 let names: Vec<&str> = self.accepted().iter().map(|(u, _)| *u).collect();
-                Err(format!("unit `{unit}` is not one of [{}]", names.join(", ")))
+                Err(format!(
+                    "unit `{unit}` is not one of [{}]",
+                    names.join(", ")
+                ))
             }
         }
     }
@@ -133,7 +139,9 @@ mod tests {
     fn epa_road_load_converts_to_the_si_values_of_the_issue() {
         let a = Dimension::Force.to_si(31.400, "lbf").unwrap();
         let b = Dimension::ForcePerSpeed.to_si(0.4851, "lbf/mph").unwrap();
-        let c = Dimension::ForcePerSpeedSquared.to_si(0.02263, "lbf/mph^2").unwrap();
+        let c = Dimension::ForcePerSpeedSquared
+            .to_si(0.02263, "lbf/mph^2")
+            .unwrap();
         assert!((a - 139.7).abs() < 0.05, "{a}");
         assert!((b - 4.827).abs() < 0.001, "{b}");
         assert!((c - 0.5037).abs() < 0.0005, "{c}");

@@ -10,7 +10,9 @@ fn write_synthetic_cycle(dir: &Path) -> std::path::PathBuf {
     let mut text = String::from("time_s,speed_mps\n");
     let mut t = 0;
     for _ in 0..2 {
-        for v in [0.0, 0.0, 0.0, 1.5, 3.0, 4.5, 6.0, 7.5, 9.0, 10.5, 12.0, 13.5, 15.0] {
+        for v in [
+            0.0, 0.0, 0.0, 1.5, 3.0, 4.5, 6.0, 7.5, 9.0, 10.5, 12.0, 13.5, 15.0,
+        ] {
             text.push_str(&format!("{t},{v}\n"));
             t += 1;
         }
@@ -30,12 +32,18 @@ fn write_synthetic_cycle(dir: &Path) -> std::path::PathBuf {
 
 fn json_of(args: &[&str]) -> serde_json::Value {
     let out = phevlab(args);
-    assert!(out.status.success(), "phevlab {args:?} failed: {}", String::from_utf8_lossy(&out.stderr));
+    assert!(
+        out.status.success(),
+        "phevlab {args:?} failed: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     serde_json::from_slice(&out.stdout).expect("one JSON object")
 }
 
 fn num(v: &serde_json::Value, key: &str) -> f64 {
-    v[key].as_f64().unwrap_or_else(|| panic!("field `{key}` missing or not a number in {v}"))
+    v[key]
+        .as_f64()
+        .unwrap_or_else(|| panic!("field `{key}` missing or not a number in {v}"))
 }
 
 #[test]
@@ -43,12 +51,34 @@ fn json_summary_has_every_field_and_they_agree_with_each_other() {
     let dir = temp_dir("sim-json");
     let cycle = write_synthetic_cycle(&dir);
     // From the set point, so the engine runs and mpg exists.
-    let v = json_of(&["simulate", "--cycle", cycle.to_str().unwrap(), "--soc0", "0.26", "--aux-w", "35", "--json"]);
-    for key in ["fuel_g", "battery_kwh", "total_mj", "distance_m", "travel_time_s", "soc_initial", "soc_final", "mpg", "mpge"] {
+    let v = json_of(&[
+        "simulate",
+        "--cycle",
+        cycle.to_str().unwrap(),
+        "--soc0",
+        "0.26",
+        "--aux-w",
+        "35",
+        "--json",
+    ]);
+    for key in [
+        "fuel_g",
+        "battery_kwh",
+        "total_mj",
+        "distance_m",
+        "travel_time_s",
+        "soc_initial",
+        "soc_final",
+        "mpg",
+        "mpge",
+    ] {
         num(&v, key);
     }
     let fuel_g = num(&v, "fuel_g");
-    assert!(fuel_g > 0.0, "charge sustaining from the set point burns fuel");
+    assert!(
+        fuel_g > 0.0,
+        "charge sustaining from the set point burns fuel"
+    );
     let miles = num(&v, "distance_m") / shared::units::M_PER_MILE;
     let gallons = fuel_g / shared::units::G_PER_GALLON_GASOLINE;
     assert!((num(&v, "mpg") - miles / gallons).abs() < 1e-9 * num(&v, "mpg"));
@@ -62,14 +92,25 @@ fn json_summary_has_every_field_and_they_agree_with_each_other() {
     assert!(num(&v, "tracking_error_max_mps") < 0.5);
     // The distance is the trace's (trapezoid) distance within the tracking error.
     let trace_m = shared::cycle::Cycle::from_csv(&cycle).unwrap().distance_m();
-    assert!((num(&v, "distance_m") - trace_m).abs() < 0.01 * trace_m, "{} vs {trace_m}", num(&v, "distance_m"));
+    assert!(
+        (num(&v, "distance_m") - trace_m).abs() < 0.01 * trace_m,
+        "{} vs {trace_m}",
+        num(&v, "distance_m")
+    );
 }
 
 #[test]
 fn charge_depleting_from_a_full_pack_uses_no_fuel_and_reports_no_mpg() {
     let dir = temp_dir("sim-cd");
     let cycle = write_synthetic_cycle(&dir);
-    let v = json_of(&["simulate", "--cycle", cycle.to_str().unwrap(), "--soc0", "0.9", "--json"]);
+    let v = json_of(&[
+        "simulate",
+        "--cycle",
+        cycle.to_str().unwrap(),
+        "--soc0",
+        "0.9",
+        "--json",
+    ]);
     assert_eq!(num(&v, "fuel_g"), 0.0);
     assert!(v["mpg"].is_null(), "no fuel: mpg is null, got {}", v["mpg"]);
     assert!(num(&v, "battery_kwh") > 0.0 && num(&v, "soc_final") < 0.9);
@@ -82,16 +123,45 @@ fn the_time_series_is_written_with_one_row_per_step() {
     let dir = temp_dir("sim-out");
     let cycle = write_synthetic_cycle(&dir);
     let out_csv = dir.join("series.csv");
-    let out = phevlab(&["simulate", "--cycle", cycle.to_str().unwrap(), "--soc0", "0.5", "--out", out_csv.to_str().unwrap()]);
-    assert!(out.status.success(), "{}", String::from_utf8_lossy(&out.stderr));
+    let out = phevlab(&[
+        "simulate",
+        "--cycle",
+        cycle.to_str().unwrap(),
+        "--soc0",
+        "0.5",
+        "--out",
+        out_csv.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
     let text = std::fs::read_to_string(&out_csv).unwrap();
     let mut lines = text.lines();
     let header = lines.next().unwrap();
-    for col in ["battery_current_a", "battery_voltage_v", "battery_power_w", "mga_radps", "engine_torque_nm", "fuel_rate_gps", "road_load_n", "brake_n", "soc", "distance_m"] {
-        assert!(header.split(',').any(|c| c == col), "column {col} missing from {header}");
+    for col in [
+        "battery_current_a",
+        "battery_voltage_v",
+        "battery_power_w",
+        "mga_radps",
+        "engine_torque_nm",
+        "fuel_rate_gps",
+        "road_load_n",
+        "brake_n",
+        "soc",
+        "distance_m",
+    ] {
+        assert!(
+            header.split(',').any(|c| c == col),
+            "column {col} missing from {header}"
+        );
     }
     assert_eq!(lines.count(), 103);
-    assert!(String::from_utf8_lossy(&out.stdout).contains("fuel"), "a readable table without --json");
+    assert!(
+        String::from_utf8_lossy(&out.stdout).contains("fuel"),
+        "a readable table without --json"
+    );
 }
 
 #[test]
@@ -99,15 +169,32 @@ fn a_bad_cycle_is_refused_naming_the_file_and_line() {
     let dir = temp_dir("sim-bad");
     for (name, body, expected) in [
         ("nan.csv", "time_s,speed_mps\n0,0\n1,NaN\n", "line 3"),
-        ("negative.csv", "time_s,speed_mps\n0,0\n1,2\n2,-1\n", "line 4"),
-        ("backwards.csv", "time_s,speed_mps\n0,0\n2,1\n1,2\n", "line 4"),
+        (
+            "negative.csv",
+            "time_s,speed_mps\n0,0\n1,2\n2,-1\n",
+            "line 4",
+        ),
+        (
+            "backwards.csv",
+            "time_s,speed_mps\n0,0\n2,1\n1,2\n",
+            "line 4",
+        ),
     ] {
         let path = dir.join(name);
         std::fs::write(&path, body).unwrap();
-        let out = phevlab(&["simulate", "--cycle", path.to_str().unwrap(), "--soc0", "0.5"]);
+        let out = phevlab(&[
+            "simulate",
+            "--cycle",
+            path.to_str().unwrap(),
+            "--soc0",
+            "0.5",
+        ]);
         assert!(!out.status.success());
         let err = String::from_utf8_lossy(&out.stderr);
-        assert!(err.contains(name) && err.contains(expected), "{name}: {err}");
+        assert!(
+            err.contains(name) && err.contains(expected),
+            "{name}: {err}"
+        );
         assert!(!err.contains("panicked"), "{err}");
     }
 }
@@ -122,10 +209,24 @@ fn bad_arguments_are_refused_with_the_allowed_range() {
     let out = phevlab(&["simulate", "--cycle", c, "--soc0", "0.5", "--mass-kg", "50"]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("allowed"));
     let out = phevlab(&["simulate", "--cycle", c, "--route", c, "--soc0", "0.5"]);
-    assert!(!out.status.success(), "--cycle and --route together must be refused");
-    let out = phevlab(&["simulate", "--cycle", "udds", "--cycles-dir", "/nonexistent", "--soc0", "0.5"]);
+    assert!(
+        !out.status.success(),
+        "--cycle and --route together must be refused"
+    );
+    let out = phevlab(&[
+        "simulate",
+        "--cycle",
+        "udds",
+        "--cycles-dir",
+        "/nonexistent",
+        "--soc0",
+        "0.5",
+    ]);
     let err = String::from_utf8_lossy(&out.stderr);
-    assert!(!out.status.success() && err.contains("--cycles-dir"), "{err}");
+    assert!(
+        !out.status.success() && err.contains("--cycles-dir"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -140,12 +241,21 @@ fn a_route_is_driven_to_its_end_and_the_aggressive_driver_is_quicker() {
     let r = route.to_str().unwrap();
     let mut times = Vec::new();
     for driver in ["aggressive", "normal", "relaxed"] {
-        let v = json_of(&["simulate", "--route", r, "--driver", driver, "--soc0", "0.8", "--json"]);
-        assert!((num(&v, "distance_m") - 4000.0).abs() < 5.0, "{driver}: ends at {} m", num(&v, "distance_m"));
+        let v = json_of(&[
+            "simulate", "--route", r, "--driver", driver, "--soc0", "0.8", "--json",
+        ]);
+        assert!(
+            (num(&v, "distance_m") - 4000.0).abs() < 5.0,
+            "{driver}: ends at {} m",
+            num(&v, "distance_m")
+        );
         assert_eq!(v["driver"], driver);
         times.push(num(&v, "travel_time_s"));
     }
-    assert!(times[0] < times[1] && times[1] < times[2], "aggressive < normal < relaxed: {times:?}");
+    assert!(
+        times[0] < times[1] && times[1] < times[2],
+        "aggressive < normal < relaxed: {times:?}"
+    );
     // Lower bound: every metre at the limit.
     assert!(times[0] > 600.0 / 13.4 + 900.0 / 22.4 + 1100.0 / 22.4 + 1400.0 / 13.4);
 }
@@ -155,16 +265,57 @@ fn epa_cycles_are_tracked_closely_and_composed_to_the_documented_lengths() {
     let Some(data) = reference_data() else { return };
     let dir = data.join("cycles");
     let d = dir.to_str().unwrap();
-    let udds = json_of(&["simulate", "--cycle", "udds", "--cycles-dir", d, "--soc0", "0.6", "--json"]);
-    assert!(num(&udds, "tracking_error_max_mps") < 0.2, "UDDS max error {}", num(&udds, "tracking_error_max_mps"));
+    let udds = json_of(&[
+        "simulate",
+        "--cycle",
+        "udds",
+        "--cycles-dir",
+        d,
+        "--soc0",
+        "0.6",
+        "--json",
+    ]);
+    assert!(
+        num(&udds, "tracking_error_max_mps") < 0.2,
+        "UDDS max error {}",
+        num(&udds, "tracking_error_max_mps")
+    );
     assert!(num(&udds, "tracking_error_rms_mps") < 0.02);
-    assert!((num(&udds, "distance_m") - 11_990.0).abs() < 60.0, "{}", num(&udds, "distance_m"));
-    let ftp = json_of(&["simulate", "--cycle", "ftp75", "--cycles-dir", d, "--soc0", "0.6", "--json"]);
+    assert!(
+        (num(&udds, "distance_m") - 11_990.0).abs() < 60.0,
+        "{}",
+        num(&udds, "distance_m")
+    );
+    let ftp = json_of(&[
+        "simulate",
+        "--cycle",
+        "ftp75",
+        "--cycles-dir",
+        d,
+        "--soc0",
+        "0.6",
+        "--json",
+    ]);
     assert_eq!(num(&ftp, "travel_time_s"), 1874.0);
     assert_eq!(num(&ftp, "key_off_s"), 600.0);
-    let mct = json_of(&["simulate", "--cycle", "mct", "--cycles-dir", d, "--soc0", "0.2643", "--aux-w", "35", "--json"]);
+    let mct = json_of(&[
+        "simulate",
+        "--cycle",
+        "mct",
+        "--cycles-dir",
+        d,
+        "--soc0",
+        "0.2643",
+        "--aux-w",
+        "35",
+        "--json",
+    ]);
     assert_eq!(num(&mct, "travel_time_s"), 2149.0);
     // Charge sustaining: the SoC stays within a point of where it started.
-    assert!((num(&mct, "soc_final") - 0.2643).abs() < 0.01, "{}", num(&mct, "soc_final"));
+    assert!(
+        (num(&mct, "soc_final") - 0.2643).abs() < 0.01,
+        "{}",
+        num(&mct, "soc_final")
+    );
     assert!(num(&mct, "fuel_g") > 500.0);
 }

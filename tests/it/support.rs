@@ -5,7 +5,10 @@ use std::process::{Command, Output};
 
 /// The repository root.
 pub fn repo_root() -> PathBuf {
-    PathBuf::from(env!("CARGO_MANIFEST_DIR")).parent().expect("phevlab/ has a parent").to_path_buf()
+    PathBuf::from(env!("CARGO_MANIFEST_DIR"))
+        .parent()
+        .expect("phevlab/ has a parent")
+        .to_path_buf()
 }
 
 /// `../shared/data` beside the repository, when present (CI has it; a fresh clone may not).
@@ -14,7 +17,9 @@ pub fn reference_data() -> Option<PathBuf> {
     if p.is_dir() {
         Some(p)
     } else {
-        eprintln!("SKIP: ../shared/data is absent, so this comparison with reference data did not run");
+        eprintln!(
+            "SKIP: ../shared/data is absent, so this comparison with reference data did not run"
+        );
         None
     }
 }
@@ -29,5 +34,9 @@ pub fn temp_dir(name: &str) -> PathBuf {
 
 /// Runs the real binary with `args`.
 pub fn phevlab(args: &[&str]) -> Output {
-    Command::new(env!("CARGO_BIN_EXE_phevlab")).args(args).current_dir(repo_root()).output().expect("run phevlab")
+    Command::new(env!("CARGO_BIN_EXE_phevlab"))
+        .args(args)
+        .current_dir(repo_root())
+        .output()
+        .expect("run phevlab")
 }

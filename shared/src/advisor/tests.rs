@@ -6,10 +6,18 @@ fn check(script: &str, name: &str, expected: Option<&[&[f64]]>) {
     let f = AdvisorFile::parse(script, "t.m");
     match (f.data(name), expected) {
         (Ok(m), Some(rows)) => {
-            assert_eq!((m.rows, m.cols), (rows.len(), rows[0].len()), "{name}: shape");
+            assert_eq!(
+                (m.rows, m.cols),
+                (rows.len(), rows[0].len()),
+                "{name}: shape"
+            );
             for (r, row) in rows.iter().enumerate() {
                 for (c, v) in row.iter().enumerate() {
-                    assert!((m.at(r, c) - v).abs() <= 1e-12 * v.abs().max(1.0), "{name}[{r},{c}] = {} vs {v}", m.at(r, c));
+                    assert!(
+                        (m.at(r, c) - v).abs() <= 1e-12 * v.abs().max(1.0),
+                        "{name}[{r},{c}] = {} vs {v}",
+                        m.at(r, c)
+                    );
                 }
             }
         }
@@ -21,15 +29,39 @@ fn check(script: &str, name: &str, expected: Option<&[&[f64]]>) {
 
 #[test]
 fn scaled_row_vectors_with_continuations_evaluate() {
-    check("x=[1000 2000 ...\n   3000]*2*pi/60; % rpm to rad/s\n", "x", Some(&[&[1000.0 * std::f64::consts::PI / 30.0, 2000.0 * std::f64::consts::PI / 30.0, 100.0 * std::f64::consts::PI]]));
-    check("k=1.356;\ny=[6.3 12.5]*k;\n", "y", Some(&[&[6.3 * 1.356, 12.5 * 1.356]]));
-    check("t=[-1.5 -0.5 0.0...\n 0.5, 1e1];", "t", Some(&[&[-1.5, -0.5, 0.0, 0.5, 10.0]]));
+    check(
+        "x=[1000 2000 ...\n   3000]*2*pi/60; % rpm to rad/s\n",
+        "x",
+        Some(&[&[
+            1000.0 * std::f64::consts::PI / 30.0,
+            2000.0 * std::f64::consts::PI / 30.0,
+            100.0 * std::f64::consts::PI,
+        ]]),
+    );
+    check(
+        "k=1.356;\ny=[6.3 12.5]*k;\n",
+        "y",
+        Some(&[&[6.3 * 1.356, 12.5 * 1.356]]),
+    );
+    check(
+        "t=[-1.5 -0.5 0.0...\n 0.5, 1e1];",
+        "t",
+        Some(&[&[-1.5, -0.5, 0.0, 0.5, 10.0]]),
+    );
 }
 
 #[test]
 fn matrices_split_rows_at_newlines_and_semicolons() {
-    check("m = [\n1\t2 3\n4 5 6\n];", "m", Some(&[&[1.0, 2.0, 3.0], &[4.0, 5.0, 6.0]]));
-    check("m = 0.01*[...\n.5 1; 2 3];", "m", Some(&[&[0.005, 0.01], &[0.02, 0.03]]));
+    check(
+        "m = [\n1\t2 3\n4 5 6\n];",
+        "m",
+        Some(&[&[1.0, 2.0, 3.0], &[4.0, 5.0, 6.0]]),
+    );
+    check(
+        "m = 0.01*[...\n.5 1; 2 3];",
+        "m",
+        Some(&[&[0.005, 0.01], &[0.02, 0.03]]),
+    );
 }
 
 #[test]
@@ -50,12 +82,20 @@ fn function_calls_indexing_and_strings_are_recorded_but_not_evaluated() {
     let f = AdvisorFile::parse(script, "t.m");
     let err = f.data("z").unwrap_err().to_string();
     assert!(err.contains("line 2") && err.contains("zeros"), "{err}");
-    assert!(f.data("nothere").unwrap_err().to_string().contains("not assigned"));
+    assert!(f
+        .data("nothere")
+        .unwrap_err()
+        .to_string()
+        .contains("not assigned"));
 }
 
 #[test]
 fn the_first_assignment_is_the_data_and_later_derivations_do_not_replace_it() {
-    check("a=[1 2];\nb=a*2;\na=[fliplr(a) a];\nc=a*2;\n", "a", Some(&[&[1.0, 2.0]]));
+    check(
+        "a=[1 2];\nb=a*2;\na=[fliplr(a) a];\nc=a*2;\n",
+        "a",
+        Some(&[&[1.0, 2.0]]),
+    );
     // After an unevaluable reassignment the variable is unknown to later expressions.
     check("a=[1 2];\nb=a*2;\na=[fliplr(a) a];\nc=a*2;\n", "c", None);
     check("a=[1 2];\nb=a*2;\n", "b", Some(&[&[2.0, 4.0]]));
@@ -68,7 +108,16 @@ fn ragged_or_garbled_matrices_are_errors_not_panics() {
     check("m=[1 2]*[3 4];", "m", None);
     check("m=(1+;", "m", None);
     check("m=1e;", "m", None);
-    for garbage in ["]]]=[[[", "a=", "=5", "a=[;;]", "x=...", "'", "a=[1 2]+[1 2 3];", "a=....5"] {
+    for garbage in [
+        "]]]=[[[",
+        "a=",
+        "=5",
+        "a=[;;]",
+        "x=...",
+        "'",
+        "a=[1 2]+[1 2 3];",
+        "a=....5",
+    ] {
         let _ = AdvisorFile::parse(garbage, "g.m");
     }
 }
@@ -81,6 +130,12 @@ fn an_engine_map_in_g_per_kwh_is_converted_to_grams_per_second() {
     assert!((map.fuel_gps[4] - 1000.0 / 3600.0).abs() < 1e-12);
     assert!((map.efficiency(1, 1) - 3600.0 / (250.0 * 42.6)).abs() < 1e-12);
     let bad = script.replace("250 250 250", "250 250");
-    let err = AdvisorFile::parse(&bad, "fc.m").engine_map().unwrap_err().to_string();
-    assert!(err.contains("fc.m") && err.contains("fc_fuel_map_gpkWh"), "{err}");
+    let err = AdvisorFile::parse(&bad, "fc.m")
+        .engine_map()
+        .unwrap_err()
+        .to_string();
+    assert!(
+        err.contains("fc.m") && err.contains("fc_fuel_map_gpkWh"),
+        "{err}"
+    );
 }

@@ -30,7 +30,10 @@ pub(crate) struct Knot {
 }
 
 impl Knot {
-    pub const INFEASIBLE: Knot = Knot { x: f64::INFINITY, value: f64::INFINITY };
+    pub const INFEASIBLE: Knot = Knot {
+        x: f64::INFINITY,
+        value: f64::INFINITY,
+    };
 }
 
 #[inline]
@@ -40,7 +43,10 @@ pub(crate) fn table_len(problem: &Problem) -> usize {
 
 /// Splits a table into (values, boundaries as SoC, knot values).
 #[inline]
-pub(crate) fn split_table<'t>(problem: &Problem, table: &'t [f64]) -> (&'t [f64], &'t [f64], &'t [f64]) {
+pub(crate) fn split_table<'t>(
+    problem: &Problem,
+    table: &'t [f64],
+) -> (&'t [f64], &'t [f64], &'t [f64]) {
     let n_states = problem.grid.n_states();
     let n_v = problem.grid.speed_mps.len();
     let (rows, rest) = table.split_at(n_states);
@@ -81,7 +87,11 @@ pub(crate) fn interp_slice(slice: &[f64], x: f64, knot: Knot) -> f64 {
     let w = x - i0 as f64;
     let a = slice[i0];
     if i0 + 1 >= n {
-        return if a != f64::INFINITY { a } else { at_knot(x, knot) };
+        return if a != f64::INFINITY {
+            a
+        } else {
+            at_knot(x, knot)
+        };
     }
     let b = slice[i0 + 1];
     match (a != f64::INFINITY, b != f64::INFINITY) {
@@ -117,15 +127,29 @@ fn at_knot(x: f64, knot: Knot) -> f64 {
 #[inline]
 pub(crate) fn combine_rows(out: &mut [f64], lo: &[f64], hi: &[f64], w: f64) {
     for ((o, &a), &b) in out.iter_mut().zip(lo).zip(hi) {
-        *o = if a == f64::INFINITY || b == f64::INFINITY { f64::INFINITY } else { a + w * (b - a) };
+        *o = if a == f64::INFINITY || b == f64::INFINITY {
+            f64::INFINITY
+        } else {
+            a + w * (b - a)
+        };
     }
 }
 
 /// The knot of the slice between rows lo and lo+1 at weight w (w = 0: row lo's own knot).
 #[inline]
-pub(crate) fn slice_knot(problem: &Problem, rows: &[f64], bounds: &[f64], knots: &[f64], lo: usize, w: f64) -> Knot {
+pub(crate) fn slice_knot(
+    problem: &Problem,
+    rows: &[f64],
+    bounds: &[f64],
+    knots: &[f64],
+    lo: usize,
+    w: f64,
+) -> Knot {
     let n = problem.grid.soc.n;
-    let own = |j: usize| Knot { x: soc_to_x(problem, bounds[j]), value: knots[j] };
+    let own = |j: usize| Knot {
+        x: soc_to_x(problem, bounds[j]),
+        value: knots[j],
+    };
     if w == 0.0 {
         return own(lo);
     }
@@ -135,18 +159,29 @@ pub(crate) fn slice_knot(problem: &Problem, rows: &[f64], bounds: &[f64], knots:
     }
     let x = k_lo.x.max(k_hi.x);
     let f_lo = interp_slice(&rows[lo * n..(lo + 1) * n], x.min((n - 1) as f64), k_lo);
-    let f_hi = interp_slice(&rows[(lo + 1) * n..(lo + 2) * n], x.min((n - 1) as f64), k_hi);
+    let f_hi = interp_slice(
+        &rows[(lo + 1) * n..(lo + 2) * n],
+        x.min((n - 1) as f64),
+        k_hi,
+    );
     if f_lo == f64::INFINITY || f_hi == f64::INFINITY {
         return Knot::INFEASIBLE;
     }
-    Knot { x, value: f_lo + w * (f_hi - f_lo) }
+    Knot {
+        x,
+        value: f_lo + w * (f_hi - f_lo),
+    }
 }
 
 /// The least SoC from which one of `arcs` (stage cost, battery power, dt/C_nom) lands exactly on
 /// the next slice's boundary `soc_boundary`, with that arc's cost: SoC = B + I(SoC)·dt/C_nom,
 /// solved by one fixed-point step from I at B (a second step changes it by under 1e-9 SoC).
 /// Returns (SoC, stage cost of the arc), or None.
-pub(crate) fn arcs_boundary(battery: &Battery, soc_boundary: f64, arcs: impl Iterator<Item = (f64, f64, f64)>) -> Option<(f64, f64)> {
+pub(crate) fn arcs_boundary(
+    battery: &Battery,
+    soc_boundary: f64,
+    arcs: impl Iterator<Item = (f64, f64, f64)>,
+) -> Option<(f64, f64)> {
     if soc_boundary == f64::INFINITY {
         return None;
     }
@@ -154,7 +189,9 @@ pub(crate) fn arcs_boundary(battery: &Battery, soc_boundary: f64, arcs: impl Ite
     let (i_min, i_max) = battery.current_window_a(voc, r0);
     let mut best: Option<(f64, f64, f64, f64)> = None;
     for (cost, p_batt_w, dt_over_c) in arcs {
-        let Some(i) = current_from(voc, r0, p_batt_w) else { continue };
+        let Some(i) = current_from(voc, r0, p_batt_w) else {
+            continue;
+        };
         if i > i_max || i < i_min {
             continue;
         }
@@ -181,16 +218,28 @@ pub(crate) fn fold_boundary(best: &mut Option<(f64, f64)>, candidate: Option<(f6
 /// The row's stored boundary and knot value from its least boundary: above the SoC grid's top,
 /// infeasible; at or below its floor, the first finite node (the row's own value there), so that
 /// a knot is finite whenever its boundary is (the invariant [`interp_slice`] relies on).
-pub(crate) fn finish_boundary(problem: &Problem, best: Option<(f64, f64)>, row: &[f64]) -> (f64, f64) {
+pub(crate) fn finish_boundary(
+    problem: &Problem,
+    best: Option<(f64, f64)>,
+    row: &[f64],
+) -> (f64, f64) {
     let g = &problem.grid.soc;
-    let first_finite = || row.iter().position(|v| *v != f64::INFINITY).map_or((f64::INFINITY, f64::INFINITY), |i| (g.value(i), row[i]));
+    let first_finite = || {
+        row.iter()
+            .position(|v| *v != f64::INFINITY)
+            .map_or((f64::INFINITY, f64::INFINITY), |i| (g.value(i), row[i]))
+    };
     match best {
         None => (f64::INFINITY, f64::INFINITY),
         Some((b, _)) if b > g.max() + 1e-12 => (f64::INFINITY, f64::INFINITY),
         Some((b, _)) if b <= g.min => first_finite(),
         Some((b, v)) if v == f64::INFINITY || v.is_nan() => {
             let (fb, fv) = first_finite();
-            if fb >= b { (fb, fv) } else { (f64::INFINITY, f64::INFINITY) }
+            if fb >= b {
+                (fb, fv)
+            } else {
+                (f64::INFINITY, f64::INFINITY)
+            }
         }
         Some(bv) => bv,
     }
@@ -218,7 +267,19 @@ pub(crate) fn interp_table(problem: &Problem, table: &[f64], soc: f64, v: f64) -
     let i0 = x as usize;
     let len = (n - i0).min(3);
     let mut local = [f64::INFINITY; 3];
-    combine_rows(&mut local[..len], &row(lo)[i0..i0 + len], &row(lo + 1)[i0..i0 + len], w);
+    combine_rows(
+        &mut local[..len],
+        &row(lo)[i0..i0 + len],
+        &row(lo + 1)[i0..i0 + len],
+        w,
+    );
     let shift = i0 as f64;
-    interp_slice(&local[..len], x - shift, Knot { x: knot.x - shift, value: knot.value })
+    interp_slice(
+        &local[..len],
+        x - shift,
+        Knot {
+            x: knot.x - shift,
+            value: knot.value,
+        },
+    )
 }

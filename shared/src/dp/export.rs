@@ -53,12 +53,23 @@ pub fn export(problem: &Problem, dir: &Path) -> std::io::Result<usize> {
         "interpolation": "bilinear, speed then SoC; a stencil with an infinite node of non-zero weight is infeasible; weights within 1e-9 of 0 or 1 snap",
         "terminal": "J_N = 0 if v_N = 0 and SoC_N >= soc_terminal, else infinite",
     });
-    std::fs::write(dir.join("problem.json"), serde_json::to_string_pretty(&problem_json).map_err(std::io::Error::other)?)?;
+    std::fs::write(
+        dir.join("problem.json"),
+        serde_json::to_string_pretty(&problem_json).map_err(std::io::Error::other)?,
+    )?;
     files += 1;
 
     let mut soc_csv = String::from("soc,voc_v,r0_ohm,i_max_a,i_min_a\n");
     for i in 0..grid.soc.n {
-        let _ = writeln!(soc_csv, "{},{},{},{},{}", nodes.soc[i], nodes.voc[i], nodes.r0x4[i] / 4.0, nodes.i_max[i], nodes.i_min[i]);
+        let _ = writeln!(
+            soc_csv,
+            "{},{},{},{},{}",
+            nodes.soc[i],
+            nodes.voc[i],
+            nodes.r0x4[i] / 4.0,
+            nodes.i_max[i],
+            nodes.i_min[i]
+        );
     }
     std::fs::write(dir.join("soc_nodes.csv"), soc_csv)?;
     files += 1;
@@ -70,9 +81,19 @@ pub fn export(problem: &Problem, dir: &Path) -> std::io::Result<usize> {
         let key = Condition::of_stage(problem, k);
         let next_id = ids.len();
         let id = *ids.entry(key).or_insert(next_id);
-        let _ = writeln!(stages, "{k},{},{},{},{},{id}", k as f64 * c.ds_m, c.limit_mps[k], c.limit_mps[k + 1], c.grade_rad[k]);
+        let _ = writeln!(
+            stages,
+            "{k},{},{},{},{},{id}",
+            k as f64 * c.ds_m,
+            c.limit_mps[k],
+            c.limit_mps[k + 1],
+            c.grade_rad[k]
+        );
         if id == next_id {
-            std::fs::write(dir.join(format!("transitions_{id}.csv")), transitions_csv(problem, &model, k))?;
+            std::fs::write(
+                dir.join(format!("transitions_{id}.csv")),
+                transitions_csv(problem, &model, k),
+            )?;
             files += 1;
         }
     }
@@ -83,17 +104,27 @@ pub fn export(problem: &Problem, dir: &Path) -> std::io::Result<usize> {
 
 fn transitions_csv(problem: &Problem, model: &super::model::StageModel<'_>, k: usize) -> String {
     let grid = &problem.grid;
-    let (limit, next_limit, grade) = (problem.course.limit_mps[k], problem.course.limit_mps[k + 1], problem.course.grade_rad[k]);
-    let mut out = String::from("v_mps,slot,a_mps2,p_ice_w,feasible,reason,v_next_mps,dt_s,fuel_gps,p_batt_w,stage_cost\n");
+    let (limit, next_limit, grade) = (
+        problem.course.limit_mps[k],
+        problem.course.limit_mps[k + 1],
+        problem.course.grade_rad[k],
+    );
+    let mut out = String::from(
+        "v_mps,slot,a_mps2,p_ice_w,feasible,reason,v_next_mps,dt_s,fuel_gps,p_batt_w,stage_cost\n",
+    );
     for &v in grid.speed_mps.values() {
         for q in 0..=grid.accel_mps2.len() {
-            let Some(a) = accel_of_slot(problem, model, q, v, next_limit) else { continue };
+            let Some(a) = accel_of_slot(problem, model, q, v, next_limit) else {
+                continue;
+            };
             for &p in &grid.engine_power_w {
                 let row = if v > limit + 1e-9 {
                     format!("{v},{q},{a},{p},0,above_limit,,,,,")
                 } else {
                     match model.next_speed_mps(v, a) {
-                        Some(vn) if vn > next_limit + 1e-9 || vn > grid.speed_mps.last() + 1e-9 => format!("{v},{q},{a},{p},0,next_above_limit,{vn},,,,"),
+                        Some(vn) if vn > next_limit + 1e-9 || vn > grid.speed_mps.last() + 1e-9 => {
+                            format!("{v},{q},{a},{p},0,next_above_limit,{vn},,,,")
+                        }
                         _ => match model.transition(v, a, p, grade) {
                             Ok(t) => format!(
                                 "{v},{q},{a},{p},1,,{},{},{},{},{}",

@@ -86,10 +86,26 @@ pub struct StageModel<'v> {
 }
 
 impl<'v> StageModel<'v> {
-    pub fn new(vehicle: &'v Vehicle, ds_m: f64, aux_power_w: f64, soc_low: f64, engine_powers_w: &[f64]) -> StageModel<'v> {
+    pub fn new(
+        vehicle: &'v Vehicle,
+        ds_m: f64,
+        aux_power_w: f64,
+        soc_low: f64,
+        engine_powers_w: &[f64],
+    ) -> StageModel<'v> {
         let charge_limit_w = vehicle.battery.max_charge_power_w(soc_low);
-        let ool_cache = engine_powers_w.iter().map(|&p| (p, vehicle.engine.ool_point(p))).collect();
-        StageModel { vehicle, ds_m, aux_power_w, equivalent_mass_kg: vehicle.equivalent_mass_kg(), charge_limit_w, ool_cache }
+        let ool_cache = engine_powers_w
+            .iter()
+            .map(|&p| (p, vehicle.engine.ool_point(p)))
+            .collect();
+        StageModel {
+            vehicle,
+            ds_m,
+            aux_power_w,
+            equivalent_mass_kg: vehicle.equivalent_mass_kg(),
+            charge_limit_w,
+            ool_cache,
+        }
     }
 
     fn engine_point(&self, power_w: f64) -> Option<crate::vehicle::engine::EnginePoint> {
@@ -116,30 +132,45 @@ impl<'v> StageModel<'v> {
     }
 
     /// The stage from speed `v`, acceleration `a`, engine power `p_ice` on grade `grade`.
-    pub fn transition(&self, speed_mps: f64, accel_mps2: f64, engine_power_w: f64, grade_rad: f64) -> Result<Transition, Infeasible> {
+    pub fn transition(
+        &self,
+        speed_mps: f64,
+        accel_mps2: f64,
+        engine_power_w: f64,
+        grade_rad: f64,
+    ) -> Result<Transition, Infeasible> {
         let veh = self.vehicle;
         let tr = &veh.transmission;
         let r_wheel = veh.body.wheel_radius_m;
-        let next_speed_mps = self.next_speed_mps(speed_mps, accel_mps2).ok_or(Infeasible::StopsBeforeNode)?;
+        let next_speed_mps = self
+            .next_speed_mps(speed_mps, accel_mps2)
+            .ok_or(Infeasible::StopsBeforeNode)?;
         let sum = speed_mps + next_speed_mps;
         if sum < 1e-9 {
             return Err(Infeasible::NoMotion);
         }
         let dt_s = 2.0 * self.ds_m / sum; // Eq. (3.15)
         let wheel_speed_radps = sum / (2.0 * r_wheel); // Eq. (3.16)
-        // Eqs. (3.17)-(3.18).
+                                                       // Eqs. (3.17)-(3.18).
         let m_eq = self.equivalent_mass_kg;
-        let traction_n = accel_mps2 * m_eq + veh.body.aero_roll_n(speed_mps) + m_eq * G_MPS2 * grade_rad.sin();
+        let traction_n =
+            accel_mps2 * m_eq + veh.body.aero_roll_n(speed_mps) + m_eq * G_MPS2 * grade_rad.sin();
         let wheel_torque_nm = traction_n * r_wheel;
 
         let (mode, engine_speed_radps, engine_torque_nm, fuel_gps) = if engine_power_w > 0.0 {
-            let p = self.engine_point(engine_power_w).ok_or(Infeasible::EnginePower)?;
+            let p = self
+                .engine_point(engine_power_w)
+                .ok_or(Infeasible::EnginePower)?;
             (Mode::Hev, p.speed_radps, p.torque_nm, p.fuel_gps)
         } else {
             (Mode::Ev, 0.0, 0.0, 0.0)
         };
         // Eq. (3.19): losses from the wheel torque's power, the wheel speed and the engine speed.
-        let losses_w = tr.losses_w(wheel_torque_nm * wheel_speed_radps, wheel_speed_radps, engine_speed_radps);
+        let losses_w = tr.losses_w(
+            wheel_torque_nm * wheel_speed_radps,
+            wheel_speed_radps,
+            engine_speed_radps,
+        );
         let output_torque_nm = wheel_torque_nm + losses_w / wheel_speed_radps;
         let mgb_speed_radps = tr.mgb_speed_radps(wheel_speed_radps); // Eq. (3.20)
         let mga_speed_radps = tr.mga_speed_radps(engine_speed_radps, wheel_speed_radps); // Eq. (3.21)
@@ -151,7 +182,9 @@ impl<'v> StageModel<'v> {
         }
         let mga_torque_nm = match mode {
             Mode::Hev => tr.mga_torque_for_engine_nm(engine_torque_nm), // Eq. (3.22)
-            Mode::Ev => veh.ev_split.mga_torque_nm(wheel_speed_radps, output_torque_nm), // Fig. 3.2
+            Mode::Ev => veh
+                .ev_split
+                .mga_torque_nm(wheel_speed_radps, output_torque_nm), // Fig. 3.2
         };
         if mga_torque_nm < veh.mga.min_torque_nm(mga_speed_radps) - 1e-9 {
             return Err(Infeasible::MgaTorque); // Eq. (3.28)

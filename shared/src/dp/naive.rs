@@ -8,11 +8,14 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
+use super::costfn::{
+    arcs_boundary, finish_boundary, fold_boundary, interp_table, slice_knot, split_table,
+    table_len, terminal_table,
+};
 use super::problem::Problem;
-use super::costfn::{arcs_boundary, finish_boundary, fold_boundary, interp_table, slice_knot, split_table, table_len, terminal_table};
 use super::solver::{stage_model, BackwardStats, CostToGo, SocNodes, Storage, Terminal};
-use super::table::locate_speed;
 use super::table::accel_of_slot;
+use super::table::locate_speed;
 use super::SolveError;
 
 /// Backward pass over stages `k_start..N` with the terminal rule SoC_N ≥ SoC_T; every table kept.
@@ -24,12 +27,19 @@ pub fn backward(problem: &Problem, k_start: usize) -> Result<CostToGo, SolveErro
 
 /// Backward pass over stages `k_start..k_end` from the table `at_end` of stage `k_end` (for
 /// instance the fast solver's), every table kept: the reference over any window of a route.
-pub fn backward_window(problem: &Problem, k_start: usize, k_end: usize, at_end: Vec<f64>) -> Result<CostToGo, SolveError> {
+pub fn backward_window(
+    problem: &Problem,
+    k_start: usize,
+    k_end: usize,
+    at_end: Vec<f64>,
+) -> Result<CostToGo, SolveError> {
     let started = Instant::now();
     let grid = &problem.grid;
     let n = k_end;
     if at_end.len() != table_len(problem) || k_start >= k_end || k_end > problem.course.n_stages() {
-        return Err(SolveError::Settings(format!("naive window {k_start}..{k_end}: bad window or table size")));
+        return Err(SolveError::Settings(format!(
+            "naive window {k_start}..{k_end}: bad window or table size"
+        )));
     }
     let (n_soc, n_v) = (grid.soc.n, grid.speed_mps.len());
     let soc_terminal = problem.cost.soc_terminal;
@@ -41,9 +51,16 @@ pub fn backward_window(problem: &Problem, k_start: usize, k_end: usize, at_end: 
     tables.insert(n, at_end);
     let n_states = n_v * n_soc;
     for k in (k_start..n).rev() {
-        let next = tables.get(&(k + 1)).cloned().expect("stage k + 1 was computed");
+        let next = tables
+            .get(&(k + 1))
+            .cloned()
+            .expect("stage k + 1 was computed");
         let mut current = vec![f64::INFINITY; table_len(problem)];
-        let (limit, next_limit, grade) = (problem.course.limit_mps[k], problem.course.limit_mps[k + 1], problem.course.grade_rad[k]);
+        let (limit, next_limit, grade) = (
+            problem.course.limit_mps[k],
+            problem.course.limit_mps[k + 1],
+            problem.course.grade_rad[k],
+        );
         for (j, &v) in grid.speed_mps.values().iter().enumerate() {
             if v > limit + 1e-9 {
                 continue;
@@ -51,15 +68,27 @@ pub fn backward_window(problem: &Problem, k_start: usize, k_end: usize, at_end: 
             for i in 0..n_soc {
                 let mut best = f64::INFINITY;
                 for q in 0..n_q {
-                    let Some(a) = accel_of_slot(problem, &model, q, v, next_limit) else { continue };
+                    let Some(a) = accel_of_slot(problem, &model, q, v, next_limit) else {
+                        continue;
+                    };
                     for &power in &grid.engine_power_w {
                         stats.inner_evaluations += 1;
-                        let Some(v_next) = model.next_speed_mps(v, a) else { continue };
+                        let Some(v_next) = model.next_speed_mps(v, a) else {
+                            continue;
+                        };
                         if v_next > next_limit + 1e-9 || v_next > grid.speed_mps.last() + 1e-9 {
                             continue;
                         }
-                        let Ok(tr) = model.transition(v, a, power, grade) else { continue };
-                        let Some(soc_next) = nodes.next_soc(i, tr.p_batt_w, tr.dt_s / problem.vehicle.battery.capacity_c) else { continue };
+                        let Ok(tr) = model.transition(v, a, power, grade) else {
+                            continue;
+                        };
+                        let Some(soc_next) = nodes.next_soc(
+                            i,
+                            tr.p_batt_w,
+                            tr.dt_s / problem.vehicle.battery.capacity_c,
+                        ) else {
+                            continue;
+                        };
                         let value = interp_table(problem, &next, soc_next, v_next);
                         let total = problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s) + value;
                         if total < best {
@@ -73,8 +102,12 @@ pub fn backward_window(problem: &Problem, k_start: usize, k_end: usize, at_end: 
             let (next_rows, next_bounds, next_knots) = split_table(problem, &next);
             let mut least: Option<(f64, f64)> = None;
             for q in 0..n_q {
-                let Some(a) = accel_of_slot(problem, &model, q, v, next_limit) else { continue };
-                let Some(v_next) = model.next_speed_mps(v, a) else { continue };
+                let Some(a) = accel_of_slot(problem, &model, q, v, next_limit) else {
+                    continue;
+                };
+                let Some(v_next) = model.next_speed_mps(v, a) else {
+                    continue;
+                };
                 if v_next > next_limit + 1e-9 || v_next > grid.speed_mps.last() + 1e-9 {
                     continue;
                 }
@@ -87,10 +120,20 @@ pub fn backward_window(problem: &Problem, k_start: usize, k_end: usize, at_end: 
                     .engine_power_w
                     .iter()
                     .filter_map(|&power| model.transition(v, a, power, grade).ok())
-                    .map(|tr| (problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s), tr.p_batt_w, tr.dt_s / problem.vehicle.battery.capacity_c))
+                    .map(|tr| {
+                        (
+                            problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s),
+                            tr.p_batt_w,
+                            tr.dt_s / problem.vehicle.battery.capacity_c,
+                        )
+                    })
                     .collect();
                 let soc_b = grid.soc.min + knot.x * grid.soc.step;
-                fold_boundary(&mut least, arcs_boundary(&problem.vehicle.battery, soc_b, arcs.into_iter()).map(|(s, c)| (s, c + knot.value)));
+                fold_boundary(
+                    &mut least,
+                    arcs_boundary(&problem.vehicle.battery, soc_b, arcs.into_iter())
+                        .map(|(s, c)| (s, c + knot.value)),
+                );
             }
             let (b, value) = finish_boundary(problem, least, &current[j * n_soc..(j + 1) * n_soc]);
             current[n_states + j] = b;
@@ -101,5 +144,10 @@ pub fn backward_window(problem: &Problem, k_start: usize, k_end: usize, at_end: 
         tables.insert(k, current);
     }
     stats.wall_s = started.elapsed().as_secs_f64();
-    Ok(CostToGo::from_tables(Storage::All, Terminal::SocAtLeast(soc_terminal), tables, stats))
+    Ok(CostToGo::from_tables(
+        Storage::All,
+        Terminal::SocAtLeast(soc_terminal),
+        tables,
+        stats,
+    ))
 }

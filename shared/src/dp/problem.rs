@@ -21,16 +21,28 @@ pub struct SocAxis {
 
 impl SocAxis {
     pub fn new(min: f64, max: f64, step: f64) -> Result<SocAxis, SolveError> {
-        if !(min.is_finite() && max.is_finite() && step.is_finite()) || step <= 0.0 || min < 0.0 || max > 1.0 || max <= min {
-            return Err(SolveError::Grid(format!("soc: need 0 ≤ min < max ≤ 1 and step > 0, got min {min}, max {max}, step {step}")));
+        if !(min.is_finite() && max.is_finite() && step.is_finite())
+            || step <= 0.0
+            || min < 0.0
+            || max > 1.0
+            || max <= min
+        {
+            return Err(SolveError::Grid(format!(
+                "soc: need 0 ≤ min < max ≤ 1 and step > 0, got min {min}, max {max}, step {step}"
+            )));
         }
         let n_f = (max - min) / step;
         let n = n_f.round() as usize + 1;
         if (n_f - n_f.round()).abs() > 1e-6 {
-            return Err(SolveError::Grid(format!("soc: (max − min) = {:.6} is not a whole number of steps of {step:.6}", max - min)));
+            return Err(SolveError::Grid(format!(
+                "soc: (max − min) = {:.6} is not a whole number of steps of {step:.6}",
+                max - min
+            )));
         }
         if n < 2 || n > 10_000 {
-            return Err(SolveError::Grid(format!("soc: {n} points; allowed [2, 10000]")));
+            return Err(SolveError::Grid(format!(
+                "soc: {n} points; allowed [2, 10000]"
+            )));
         }
         Ok(SocAxis { min, step, n })
     }
@@ -58,31 +70,66 @@ impl DpGrid {
     /// The thesis's grid (§3.2): v 0-30 m/s every 1; SoC 20-90 % every 1.25 %; a −3 to 2.4 m/s²
     /// every 0.2; P_ICE 0-133 kW in 20 points.
     pub fn thesis() -> DpGrid {
-        DpGrid::uniform((0.20, 0.90, 0.0125), (0.0, 30.0, 1.0), (-3.0, 2.4, 0.2), (133e3, 20)).expect("the thesis grid is valid")
+        DpGrid::uniform(
+            (0.20, 0.90, 0.0125),
+            (0.0, 30.0, 1.0),
+            (-3.0, 2.4, 0.2),
+            (133e3, 20),
+        )
+        .expect("the thesis grid is valid")
     }
 
     /// Uniform grids from (min, max, step) triples and (max engine power, points).
-    pub fn uniform(soc: (f64, f64, f64), speed: (f64, f64, f64), accel: (f64, f64, f64), engine: (f64, usize)) -> Result<DpGrid, SolveError> {
+    pub fn uniform(
+        soc: (f64, f64, f64),
+        speed: (f64, f64, f64),
+        accel: (f64, f64, f64),
+        engine: (f64, usize),
+    ) -> Result<DpGrid, SolveError> {
         let soc = SocAxis::new(soc.0, soc.1, soc.2)?;
         let speeds = steps("speed", speed.0, speed.1, speed.2)?;
         let accels = steps("accel", accel.0, accel.1, accel.2)?;
         if engine.1 < 1 || !(engine.0 >= 0.0) {
-            return Err(SolveError::Grid(format!("engine_power: need max ≥ 0 and ≥ 1 point, got {} W in {} points", engine.0, engine.1)));
+            return Err(SolveError::Grid(format!(
+                "engine_power: need max ≥ 0 and ≥ 1 point, got {} W in {} points",
+                engine.0, engine.1
+            )));
         }
-        let powers = if engine.1 == 1 { vec![0.0] } else { (0..engine.1).map(|i| engine.0 * i as f64 / (engine.1 - 1) as f64).collect() };
+        let powers = if engine.1 == 1 {
+            vec![0.0]
+        } else {
+            (0..engine.1)
+                .map(|i| engine.0 * i as f64 / (engine.1 - 1) as f64)
+                .collect()
+        };
         DpGrid::new(soc, speeds, accels, powers)
     }
 
-    pub fn new(soc: SocAxis, speed_mps: Vec<f64>, accel_mps2: Vec<f64>, engine_power_w: Vec<f64>) -> Result<DpGrid, SolveError> {
-        let speed_mps = Axis::new("dp speed grid", speed_mps).map_err(|e| SolveError::Grid(e.to_string()))?;
+    pub fn new(
+        soc: SocAxis,
+        speed_mps: Vec<f64>,
+        accel_mps2: Vec<f64>,
+        engine_power_w: Vec<f64>,
+    ) -> Result<DpGrid, SolveError> {
+        let speed_mps =
+            Axis::new("dp speed grid", speed_mps).map_err(|e| SolveError::Grid(e.to_string()))?;
         if speed_mps.first() != 0.0 {
-            return Err(SolveError::Grid(format!("speed: the first node must be 0 m/s (stops), got {}", speed_mps.first())));
+            return Err(SolveError::Grid(format!(
+                "speed: the first node must be 0 m/s (stops), got {}",
+                speed_mps.first()
+            )));
         }
         if speed_mps.len() > 1000 {
             return Err(SolveError::Grid("speed: more than 1000 nodes".into()));
         }
-        if accel_mps2.is_empty() || accel_mps2.len() > 1000 || accel_mps2.windows(2).any(|w| !(w[1] > w[0])) || accel_mps2.iter().any(|a| !a.is_finite()) {
-            return Err(SolveError::Grid("accel: need 1 to 1000 finite, strictly increasing values".into()));
+        if accel_mps2.is_empty()
+            || accel_mps2.len() > 1000
+            || accel_mps2.windows(2).any(|w| !(w[1] > w[0]))
+            || accel_mps2.iter().any(|a| !a.is_finite())
+        {
+            return Err(SolveError::Grid(
+                "accel: need 1 to 1000 finite, strictly increasing values".into(),
+            ));
         }
         if engine_power_w.is_empty()
             || engine_power_w.len() > 255
@@ -92,7 +139,12 @@ impl DpGrid {
         {
             return Err(SolveError::Grid("engine_power: need 1 to 255 finite, strictly increasing values starting at 0 W (EV mode)".into()));
         }
-        Ok(DpGrid { soc, speed_mps, accel_mps2, engine_power_w })
+        Ok(DpGrid {
+            soc,
+            speed_mps,
+            accel_mps2,
+            engine_power_w,
+        })
     }
 
     pub fn n_states(&self) -> usize {
@@ -105,18 +157,27 @@ impl DpGrid {
 
 fn steps(what: &str, min: f64, max: f64, step: f64) -> Result<Vec<f64>, SolveError> {
     if !(min.is_finite() && max.is_finite() && step.is_finite()) || step <= 0.0 || max < min {
-        return Err(SolveError::Grid(format!("{what}: need min ≤ max and step > 0, got min {min}, max {max}, step {step}")));
+        return Err(SolveError::Grid(format!(
+            "{what}: need min ≤ max and step > 0, got min {min}, max {max}, step {step}"
+        )));
     }
     let n_f = (max - min) / step;
     if (n_f - n_f.round()).abs() > 1e-6 {
-        return Err(SolveError::Grid(format!("{what}: (max − min) = {:.6} is not a whole number of steps of {step:.6}", max - min)));
+        return Err(SolveError::Grid(format!(
+            "{what}: (max − min) = {:.6} is not a whole number of steps of {step:.6}",
+            max - min
+        )));
     }
     let n = n_f.round() as usize + 1;
     if n > 1000 {
-        return Err(SolveError::Grid(format!("{what}: {n} points; at most 1000")));
+        return Err(SolveError::Grid(format!(
+            "{what}: {n} points; at most 1000"
+        )));
     }
     // Round to 12 digits so that −3 + 15·0.2 is exactly 0.
-    Ok((0..n).map(|i| ((min + step * i as f64) * 1e12).round() / 1e12).collect())
+    Ok((0..n)
+        .map(|i| ((min + step * i as f64) * 1e12).round() / 1e12)
+        .collect())
 }
 
 /// A route cut into N stages: node k at s_k = k·ds, k = 0..N.
@@ -135,14 +196,29 @@ impl Course {
     /// last node is the route's end. Stops go to the nearest node.
     pub fn from_route(route: &Route, ds_m: f64) -> Result<Course, SolveError> {
         if !(ds_m > 0.0 && ds_m.is_finite()) {
-            return Err(SolveError::Route(format!("{}: ds must be a positive length, got {ds_m} m", route.name)));
+            return Err(SolveError::Route(format!(
+                "{}: ds must be a positive length, got {ds_m} m",
+                route.name
+            )));
         }
         let n = ((route.length_m / ds_m).round() as usize).max(2);
         let ds = route.length_m / n as f64;
-        let mut limit_mps: Vec<f64> = (0..=n).map(|k| route.speed_limit_mps(k as f64 * ds)).collect();
-        let grade_rad: Vec<f64> = (0..n).map(|k| route.grade_rad((k as f64 + 0.5) * ds)).collect();
-        if let Some((k, v)) = limit_mps.iter().enumerate().find(|(_, v)| !(v.is_finite() && **v >= 0.0)) {
-            return Err(SolveError::Route(format!("{}: speed limit {v} m/s at {:.1} m; must be finite and ≥ 0", route.name, k as f64 * ds)));
+        let mut limit_mps: Vec<f64> = (0..=n)
+            .map(|k| route.speed_limit_mps(k as f64 * ds))
+            .collect();
+        let grade_rad: Vec<f64> = (0..n)
+            .map(|k| route.grade_rad((k as f64 + 0.5) * ds))
+            .collect();
+        if let Some((k, v)) = limit_mps
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
+        {
+            return Err(SolveError::Route(format!(
+                "{}: speed limit {v} m/s at {:.1} m; must be finite and ≥ 0",
+                route.name,
+                k as f64 * ds
+            )));
         }
         limit_mps[0] = 0.0;
         limit_mps[n] = 0.0;
@@ -150,7 +226,10 @@ impl Course {
         for stop in &route.stops {
             let k = (stop.position_m / ds).round() as usize;
             if k > n {
-                return Err(SolveError::Route(format!("{}: stop at {} m lies beyond the route's end ({} m)", route.name, stop.position_m, route.length_m)));
+                return Err(SolveError::Route(format!(
+                    "{}: stop at {} m lies beyond the route's end ({} m)",
+                    route.name, stop.position_m, route.length_m
+                )));
             }
             stop_nodes.push(k);
             limit_mps[k] = 0.0;
@@ -172,10 +251,19 @@ impl Course {
         // Nodes next to a stop must allow some speed, or the stop cannot be left or reached.
         for k in 1..n {
             if limit_mps[k] == 0.0 && !stop_nodes.contains(&k) {
-                return Err(SolveError::Route(format!("{}: speed limit 0 at {:.1} m outside a stop: the van could never pass", route.name, k as f64 * ds)));
+                return Err(SolveError::Route(format!(
+                    "{}: speed limit 0 at {:.1} m outside a stop: the van could never pass",
+                    route.name,
+                    k as f64 * ds
+                )));
             }
         }
-        Ok(Course { name: route.name.clone(), ds_m: ds, limit_mps, grade_rad })
+        Ok(Course {
+            name: route.name.clone(),
+            ds_m: ds,
+            limit_mps,
+            grade_rad,
+        })
     }
 
     pub fn n_stages(&self) -> usize {
@@ -221,7 +309,12 @@ pub const DEFAULT_AUX_POWER_W: f64 = 600.0;
 
 impl CostSettings {
     pub fn new(gamma: f64) -> CostSettings {
-        CostSettings { gamma, fuel_norm_gps: DEFAULT_FUEL_NORM_GPS, soc_terminal: DEFAULT_SOC_TERMINAL, aux_power_w: DEFAULT_AUX_POWER_W }
+        CostSettings {
+            gamma,
+            fuel_norm_gps: DEFAULT_FUEL_NORM_GPS,
+            soc_terminal: DEFAULT_SOC_TERMINAL,
+            aux_power_w: DEFAULT_AUX_POWER_W,
+        }
     }
 }
 
@@ -235,12 +328,23 @@ pub struct Problem {
 }
 
 impl Problem {
-    pub fn new(vehicle: Vehicle, course: Course, grid: DpGrid, cost: CostSettings) -> Result<Problem, SolveError> {
+    pub fn new(
+        vehicle: Vehicle,
+        course: Course,
+        grid: DpGrid,
+        cost: CostSettings,
+    ) -> Result<Problem, SolveError> {
         if !(0.0..=1.0).contains(&cost.gamma) {
-            return Err(SolveError::Settings(format!("gamma must be in [0, 1], got {}", cost.gamma)));
+            return Err(SolveError::Settings(format!(
+                "gamma must be in [0, 1], got {}",
+                cost.gamma
+            )));
         }
         if !(cost.fuel_norm_gps > 0.0 && cost.fuel_norm_gps.is_finite()) {
-            return Err(SolveError::Settings(format!("fuel_norm must be a positive rate, got {} g/s", cost.fuel_norm_gps)));
+            return Err(SolveError::Settings(format!(
+                "fuel_norm must be a positive rate, got {} g/s",
+                cost.fuel_norm_gps
+            )));
         }
         if !(cost.soc_terminal >= grid.soc.min && cost.soc_terminal <= grid.soc.max()) {
             return Err(SolveError::Settings(format!(
@@ -251,9 +355,17 @@ impl Problem {
             )));
         }
         if !(cost.aux_power_w >= 0.0 && cost.aux_power_w.is_finite()) {
-            return Err(SolveError::Settings(format!("auxiliary power must be ≥ 0 W, got {}", cost.aux_power_w)));
+            return Err(SolveError::Settings(format!(
+                "auxiliary power must be ≥ 0 W, got {}",
+                cost.aux_power_w
+            )));
         }
-        Ok(Problem { vehicle, course, grid, cost })
+        Ok(Problem {
+            vehicle,
+            course,
+            grid,
+            cost,
+        })
     }
 
     /// The stage cost of Eqs. (3.4)-(3.5), seconds-equivalent.
@@ -274,38 +386,66 @@ pub struct GridSpec {
 impl GridSpec {
     /// The thesis's grids with ds = 10 m.
     pub fn thesis() -> GridSpec {
-        GridSpec { grid: DpGrid::thesis(), ds_m: 10.0 }
+        GridSpec {
+            grid: DpGrid::thesis(),
+            ds_m: 10.0,
+        }
     }
 
     pub fn from_file(path: &std::path::Path) -> Result<GridSpec, SolveError> {
-        let text = std::fs::read_to_string(path).map_err(|e| SolveError::Grid(format!("{}: cannot read: {e}", path.display())))?;
+        let text = std::fs::read_to_string(path)
+            .map_err(|e| SolveError::Grid(format!("{}: cannot read: {e}", path.display())))?;
         GridSpec::from_yaml_str(&text, &path.display().to_string())
     }
 
     pub fn from_yaml_str(text: &str, file: &str) -> Result<GridSpec, SolveError> {
         use crate::protocol::grid_file::{AxisFile, GridFile};
-        let f: GridFile = serde_saphyr::from_str(text).map_err(|e| SolveError::Grid(format!("{file}: {e}")))?;
+        let f: GridFile =
+            serde_saphyr::from_str(text).map_err(|e| SolveError::Grid(format!("{file}: {e}")))?;
         let in_file = |e: SolveError| match e {
             SolveError::Grid(m) => SolveError::Grid(format!("{file}: {m}")),
             other => other,
         };
-        let soc = SocAxis::new(f.soc.min_percent / 100.0, f.soc.max_percent / 100.0, f.soc.step_percent / 100.0).map_err(in_file)?;
+        let soc = SocAxis::new(
+            f.soc.min_percent / 100.0,
+            f.soc.max_percent / 100.0,
+            f.soc.step_percent / 100.0,
+        )
+        .map_err(in_file)?;
         let speed = match &f.speed {
-            AxisFile::Steps(s) => steps("speed", s.min_mps, s.max_mps, s.step_mps).map_err(in_file)?,
+            AxisFile::Steps(s) => {
+                steps("speed", s.min_mps, s.max_mps, s.step_mps).map_err(in_file)?
+            }
             AxisFile::Values(v) => v.values.clone(),
         };
         let accel = match &f.accel {
-            AxisFile::Steps(s) => steps("accel", s.min_mps2, s.max_mps2, s.step_mps2).map_err(in_file)?,
+            AxisFile::Steps(s) => {
+                steps("accel", s.min_mps2, s.max_mps2, s.step_mps2).map_err(in_file)?
+            }
             AxisFile::Values(v) => v.values.clone(),
         };
         if f.engine_power.points < 1 || !(f.engine_power.max_kw >= 0.0) {
-            return Err(SolveError::Grid(format!("{file}: engine_power: need max_kw ≥ 0 and points ≥ 1")));
+            return Err(SolveError::Grid(format!(
+                "{file}: engine_power: need max_kw ≥ 0 and points ≥ 1"
+            )));
         }
         let n = f.engine_power.points;
-        let powers = if n == 1 { vec![0.0] } else { (0..n).map(|i| f.engine_power.max_kw * 1e3 * i as f64 / (n - 1) as f64).collect() };
+        let powers = if n == 1 {
+            vec![0.0]
+        } else {
+            (0..n)
+                .map(|i| f.engine_power.max_kw * 1e3 * i as f64 / (n - 1) as f64)
+                .collect()
+        };
         if !(f.ds_m > 0.0 && f.ds_m.is_finite() && f.ds_m <= 1000.0) {
-            return Err(SolveError::Grid(format!("{file}: ds_m must be in (0, 1000], got {}", f.ds_m)));
+            return Err(SolveError::Grid(format!(
+                "{file}: ds_m must be in (0, 1000], got {}",
+                f.ds_m
+            )));
         }
-        Ok(GridSpec { grid: DpGrid::new(soc, speed, accel, powers).map_err(in_file)?, ds_m: f.ds_m })
+        Ok(GridSpec {
+            grid: DpGrid::new(soc, speed, accel, powers).map_err(in_file)?,
+            ds_m: f.ds_m,
+        })
     }
 }

@@ -25,14 +25,14 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+pub(crate) use super::costfn::interp_table;
+use super::costfn::{
+    arcs_boundary, combine_rows, finish_boundary, fold_boundary, interp_slice, slice_knot,
+    split_table, table_len, terminal_table, Knot, BOUNDARY_TOLERANCE_INDEX,
+};
 use super::model::StageModel;
 use super::problem::Problem;
 use super::table::{accel_of_slot, Condition, Entry, StageTable, SNAP};
-use super::costfn::{
-    arcs_boundary, combine_rows, finish_boundary, fold_boundary, interp_slice, slice_knot, split_table, table_len, terminal_table, Knot,
-    BOUNDARY_TOLERANCE_INDEX,
-};
-pub(crate) use super::costfn::interp_table;
 use super::{SolveError, Trajectory, TrajectoryPoint};
 use crate::vehicle::battery::current_from;
 
@@ -111,7 +111,12 @@ impl SocNodes {
         let soc: Vec<f64> = (0..g.n).map(|i| g.value(i)).collect();
         let voc: Vec<f64> = soc.iter().map(|&s| b.voc_v(s)).collect();
         let r0: Vec<f64> = soc.iter().map(|&s| b.r0_ohm(s)).collect();
-        let extremes = |v: &[f64]| v.iter().fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| (lo.min(x), hi.max(x)));
+        let extremes = |v: &[f64]| {
+            v.iter()
+                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
+                    (lo.min(x), hi.max(x))
+                })
+        };
         let mut nodes = SocNodes {
             index: (0..g.n).map(|i| i as f64).collect(),
             voc_range: extremes(&voc),
@@ -120,8 +125,16 @@ impl SocNodes {
             voc2: voc.iter().map(|v| v * v).collect(),
             r0x4: r0.iter().map(|r| 4.0 * r).collect(),
             inv_2r0: r0.iter().map(|r| 1.0 / (2.0 * r)).collect(),
-            i_max: voc.iter().zip(&r0).map(|(v, r)| b.current_window_a(*v, *r).1).collect(),
-            i_min: voc.iter().zip(&r0).map(|(v, r)| b.current_window_a(*v, *r).0).collect(),
+            i_max: voc
+                .iter()
+                .zip(&r0)
+                .map(|(v, r)| b.current_window_a(*v, *r).1)
+                .collect(),
+            i_min: voc
+                .iter()
+                .zip(&r0)
+                .map(|(v, r)| b.current_window_a(*v, *r).0)
+                .collect(),
             voc,
             soc,
             inv_step: 1.0 / g.step,
@@ -176,8 +189,15 @@ fn relax(row: &mut [f64], nodes: &SocNodes, entries: &[Entry], slice: &[f64], kn
 fn current_bounds(nodes: &SocNodes, p_batt_w: f64) -> Option<(f64, f64)> {
     let (v_lo, v_hi) = nodes.voc_range;
     let (r_lo, r_hi) = nodes.r0_range;
-    let (lo, hi) = if p_batt_w >= 0.0 { ((v_hi, r_lo), (v_lo, r_hi)) } else { ((v_lo, r_lo), (v_hi, r_hi)) };
-    Some((current_from(lo.0, lo.1, p_batt_w)?, current_from(hi.0, hi.1, p_batt_w)?))
+    let (lo, hi) = if p_batt_w >= 0.0 {
+        ((v_hi, r_lo), (v_lo, r_hi))
+    } else {
+        ((v_lo, r_lo), (v_hi, r_hi))
+    };
+    Some((
+        current_from(lo.0, lo.1, p_batt_w)?,
+        current_from(hi.0, hi.1, p_batt_w)?,
+    ))
 }
 
 /// Per-task buffers of the inner loop, sized once per solve.
@@ -189,7 +209,9 @@ pub(crate) struct Scratch {
 
 impl Scratch {
     pub fn new(n_soc: usize) -> Scratch {
-        Scratch { slice: vec![0.0; n_soc] }
+        Scratch {
+            slice: vec![0.0; n_soc],
+        }
     }
 }
 
@@ -202,7 +224,14 @@ impl Scratch {
 /// whose cell touches an infeasible node, nodes whose cell would leave the grid, and arcs whose
 /// shift spans more than one cell take the scalar path with the full boundary rule.
 #[inline(always)]
-fn relax_nodes(row: &mut [f64], range: std::ops::Range<usize>, nodes: &SocNodes, e: &Entry, slice: &[f64], knot: Knot) {
+fn relax_nodes(
+    row: &mut [f64],
+    range: std::ops::Range<usize>,
+    nodes: &SocNodes,
+    e: &Entry,
+    slice: &[f64],
+    knot: Knot,
+) {
     let n = row.len();
     let p = e.p_batt_w;
     let di = e.dt_over_c * nodes.inv_step;
@@ -233,8 +262,16 @@ fn relax_nodes(row: &mut [f64], range: std::ops::Range<usize>, nodes: &SocNodes,
         let highs = &slice[lo_start + 1..lo_start + 1 + len];
         // Equal-length slices so the loop carries no bounds checks and vectorises.
         let range_v = first..last_excl;
-        let (voc, voc2, r0x4) = (&nodes.voc[range_v.clone()], &nodes.voc2[range_v.clone()], &nodes.r0x4[range_v.clone()]);
-        let (inv_2r0, i_max, i_min) = (&nodes.inv_2r0[range_v.clone()], &nodes.i_max[range_v.clone()], &nodes.i_min[range_v.clone()]);
+        let (voc, voc2, r0x4) = (
+            &nodes.voc[range_v.clone()],
+            &nodes.voc2[range_v.clone()],
+            &nodes.r0x4[range_v.clone()],
+        );
+        let (inv_2r0, i_max, i_min) = (
+            &nodes.inv_2r0[range_v.clone()],
+            &nodes.i_max[range_v.clone()],
+            &nodes.i_min[range_v.clone()],
+        );
         let index = &nodes.index[range_v.clone()];
         let best = &mut row[range_v];
         for k in 0..len {
@@ -262,7 +299,14 @@ fn relax_nodes(row: &mut [f64], range: std::ops::Range<usize>, nodes: &SocNodes,
 
 /// One node, one arc, with the full boundary rule of [`interp_slice`].
 #[inline]
-fn relax_node_scalar(row: &mut [f64], i: usize, nodes: &SocNodes, e: &Entry, slice: &[f64], knot: Knot) {
+fn relax_node_scalar(
+    row: &mut [f64],
+    i: usize,
+    nodes: &SocNodes,
+    e: &Entry,
+    slice: &[f64],
+    knot: Knot,
+) {
     let n = row.len();
     let top = (n - 1) as f64;
     let c = &nodes.circuit[i];
@@ -304,8 +348,18 @@ pub struct CostToGo {
 }
 
 impl CostToGo {
-    pub(crate) fn from_tables(storage: Storage, terminal: Terminal, tables: HashMap<usize, Vec<f64>>, stats: BackwardStats) -> CostToGo {
-        CostToGo { storage, terminal, tables, stats }
+    pub(crate) fn from_tables(
+        storage: Storage,
+        terminal: Terminal,
+        tables: HashMap<usize, Vec<f64>>,
+        stats: BackwardStats,
+    ) -> CostToGo {
+        CostToGo {
+            storage,
+            terminal,
+            tables,
+            stats,
+        }
     }
     /// J_k on the grid when stored.
     pub fn table(&self, k: usize) -> Option<&[f64]> {
@@ -352,7 +406,13 @@ impl TableCache<'_, '_> {
 }
 
 pub(crate) fn stage_model(problem: &Problem) -> StageModel<'_> {
-    StageModel::new(&problem.vehicle, problem.course.ds_m, problem.cost.aux_power_w, problem.grid.soc.min, &problem.grid.engine_power_w)
+    StageModel::new(
+        &problem.vehicle,
+        problem.course.ds_m,
+        problem.cost.aux_power_w,
+        problem.grid.soc.min,
+        &problem.grid.engine_power_w,
+    )
 }
 
 /// The 1-D slice of the next cost-to-go between speed rows lo and lo+1 at weight w: row lo
@@ -362,7 +422,12 @@ fn slice_of<'a>(buf: &'a mut [f64], rows: &'a [f64], n_soc: usize, lo: usize, w:
     if w == 0.0 {
         &rows[lo * n_soc..(lo + 1) * n_soc]
     } else {
-        combine_rows(buf, &rows[lo * n_soc..(lo + 1) * n_soc], &rows[(lo + 1) * n_soc..(lo + 2) * n_soc], w);
+        combine_rows(
+            buf,
+            &rows[lo * n_soc..(lo + 1) * n_soc],
+            &rows[(lo + 1) * n_soc..(lo + 2) * n_soc],
+            w,
+        );
         buf
     }
 }
@@ -418,12 +483,25 @@ fn backward_range(
                     if !t.next_ok[jq] {
                         continue;
                     }
-                    let knot = slice_knot(problem, next_rows, next_bounds, next_knots, t.next_lo[jq] as usize, t.next_w[jq]);
+                    let knot = slice_knot(
+                        problem,
+                        next_rows,
+                        next_bounds,
+                        next_knots,
+                        t.next_lo[jq] as usize,
+                        t.next_w[jq],
+                    );
                     if knot.x == f64::INFINITY {
                         continue;
                     }
                     let soc_b = problem.grid.soc.min + knot.x * problem.grid.soc.step;
-                    let arc = arcs_boundary(battery, soc_b, t.entries(jq).iter().map(|e| (e.cost, e.p_batt_w, e.dt_over_c)));
+                    let arc = arcs_boundary(
+                        battery,
+                        soc_b,
+                        t.entries(jq)
+                            .iter()
+                            .map(|e| (e.cost, e.p_batt_w, e.dt_over_c)),
+                    );
                     fold_boundary(&mut least, arc.map(|(s, cost)| (s, cost + knot.value)));
                 }
                 if least.is_none() {
@@ -482,11 +560,19 @@ fn terminal_start(problem: &Problem, terminal: &Terminal) -> Result<Vec<f64>, So
 }
 
 /// The backward pass of the whole course.
-pub fn backward(problem: &Problem, terminal: Terminal, storage: Storage) -> Result<CostToGo, SolveError> {
+pub fn backward(
+    problem: &Problem,
+    terminal: Terminal,
+    storage: Storage,
+) -> Result<CostToGo, SolveError> {
     let started = Instant::now();
     let n = problem.course.n_stages();
     let model = stage_model(problem);
-    let mut cache = TableCache { problem, model: &model, tables: HashMap::new() };
+    let mut cache = TableCache {
+        problem,
+        model: &model,
+        tables: HashMap::new(),
+    };
     let mut stats = BackwardStats::default();
     let mut tables = HashMap::new();
     let start = terminal_start(problem, &terminal)?;
@@ -516,7 +602,12 @@ pub fn backward(problem: &Problem, terminal: Terminal, storage: Storage) -> Resu
             problem.course.name,
         )));
     }
-    Ok(CostToGo { storage, terminal, tables, stats })
+    Ok(CostToGo {
+        storage,
+        terminal,
+        tables,
+        stats,
+    })
 }
 
 /// One candidate control of the forward pass.
@@ -533,7 +624,16 @@ struct Candidate {
 /// Every feasible control from the continuous state (soc, v) at stage k with a finite value,
 /// best first (ties: first control index).
 #[allow(clippy::too_many_arguments)]
-fn candidates(problem: &Problem, model: &StageModel<'_>, k: usize, soc: f64, v: f64, j_next: &[f64], out: &mut Vec<Candidate>, all_sorted: bool) {
+fn candidates(
+    problem: &Problem,
+    model: &StageModel<'_>,
+    k: usize,
+    soc: f64,
+    v: f64,
+    j_next: &[f64],
+    out: &mut Vec<Candidate>,
+    all_sorted: bool,
+) {
     let battery = &problem.vehicle.battery;
     let grid = &problem.grid;
     let next_limit = problem.course.limit_mps[k + 1];
@@ -541,27 +641,46 @@ fn candidates(problem: &Problem, model: &StageModel<'_>, k: usize, soc: f64, v: 
     let (voc, r0) = (battery.voc_v(soc), battery.r0_ohm(soc));
     let (i_min, i_max) = battery.current_window_a(voc, r0);
     out.clear();
-    out.par_extend((0..=grid.accel_mps2.len()).into_par_iter().flat_map_iter(|q| {
-        let a = accel_of_slot(problem, model, q, v, next_limit);
-        let v_ok = a.and_then(|a| model.next_speed_mps(v, a)).is_some_and(|vn| vn <= next_limit + 1e-9 && vn <= grid.speed_mps.last() + 1e-9);
-        grid.engine_power_w.iter().filter(move |_| v_ok).filter_map(move |&power| {
-            let a = a?;
-            let tr = model.transition(v, a, power, grade).ok()?;
-            let current = current_from(voc, r0, tr.p_batt_w)?;
-            if current > i_max || current < i_min {
-                return None;
-            }
-            let soc_next = soc - current * tr.dt_s / battery.capacity_c;
-            let value = interp_table(problem, j_next, soc_next, tr.next_speed_mps);
-            let stage_cost = problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s);
-            let total = stage_cost + value;
-            (total < f64::INFINITY).then_some(Candidate { total, stage_cost, accel_mps2: a, engine_power_w: power, transition: tr, soc_next })
-        })
-    }));
+    out.par_extend(
+        (0..=grid.accel_mps2.len())
+            .into_par_iter()
+            .flat_map_iter(|q| {
+                let a = accel_of_slot(problem, model, q, v, next_limit);
+                let v_ok = a
+                    .and_then(|a| model.next_speed_mps(v, a))
+                    .is_some_and(|vn| {
+                        vn <= next_limit + 1e-9 && vn <= grid.speed_mps.last() + 1e-9
+                    });
+                grid.engine_power_w
+                    .iter()
+                    .filter(move |_| v_ok)
+                    .filter_map(move |&power| {
+                        let a = a?;
+                        let tr = model.transition(v, a, power, grade).ok()?;
+                        let current = current_from(voc, r0, tr.p_batt_w)?;
+                        if current > i_max || current < i_min {
+                            return None;
+                        }
+                        let soc_next = soc - current * tr.dt_s / battery.capacity_c;
+                        let value = interp_table(problem, j_next, soc_next, tr.next_speed_mps);
+                        let stage_cost = problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s);
+                        let total = stage_cost + value;
+                        (total < f64::INFINITY).then_some(Candidate {
+                            total,
+                            stage_cost,
+                            accel_mps2: a,
+                            engine_power_w: power,
+                            transition: tr,
+                            soc_next,
+                        })
+                    })
+            }),
+    );
     if all_sorted {
         // Stable: equal totals keep the control order.
         out.sort_by(|x, y| x.total.total_cmp(&y.total));
-    } else if let Some(best) = (0..out.len()).min_by(|&x, &y| out[x].total.total_cmp(&out[y].total)) {
+    } else if let Some(best) = (0..out.len()).min_by(|&x, &y| out[x].total.total_cmp(&out[y].total))
+    {
         // Only the best is needed unless the pass is backing out of a dead end: the first of
         // equal totals, as the stable sort would give.
         out.swap(0, best);
@@ -594,16 +713,27 @@ pub struct Control {
 /// The forward pass from state (soc, v) at stage `k0`, applying `prefix` on the first stages and
 /// the optimal policy after them (a rollout). `forward` is `forward_from(.., 0, (soc0, 0), &[])`.
 /// Stage k0's cost-to-go table must be stored (always true for `Storage::All` and for k0 = 0).
-pub fn forward_from(problem: &Problem, ctg: &CostToGo, k0: usize, state: (f64, f64), prefix: &[Control]) -> Result<Trajectory, SolveError> {
+pub fn forward_from(
+    problem: &Problem,
+    ctg: &CostToGo,
+    k0: usize,
+    state: (f64, f64),
+    prefix: &[Control],
+) -> Result<Trajectory, SolveError> {
     let started = Instant::now();
     let n = problem.course.n_stages();
     let (soc0, v0) = state;
     if k0 >= n || k0 + prefix.len() > n {
-        return Err(SolveError::Settings(format!("rollout from stage {k0} with {} imposed controls exceeds the {n} stages", prefix.len())));
+        return Err(SolveError::Settings(format!(
+            "rollout from stage {k0} with {} imposed controls exceeds the {n} stages",
+            prefix.len()
+        )));
     }
     let model = stage_model(problem);
     let Some(j0) = ctg.table(k0) else {
-        return Err(SolveError::Settings(format!("stage {k0}'s cost-to-go is not stored (use Storage::All for rollouts)")));
+        return Err(SolveError::Settings(format!(
+            "stage {k0}'s cost-to-go is not stored (use Storage::All for rollouts)"
+        )));
     };
     let backward_value = interp_table(problem, j0, soc0, v0);
     if backward_value == f64::INFINITY && prefix.is_empty() {
@@ -611,25 +741,45 @@ pub fn forward_from(problem: &Problem, ctg: &CostToGo, k0: usize, state: (f64, f
         return Err(SolveError::Infeasible(if lowest.is_finite() {
             format!("no feasible trajectory of {} from SoC0 = {soc0}: the least initial SoC from which one exists is {lowest:.5}", problem.course.name)
         } else {
-            format!("no feasible trajectory of {} from any initial SoC", problem.course.name)
+            format!(
+                "no feasible trajectory of {} from any initial SoC",
+                problem.course.name
+            )
         }));
     }
     // Segment buffer for checkpointed storage: the tables of the current segment.
     let mut segment: HashMap<usize, Vec<f64>> = HashMap::new();
-    let mut cache = TableCache { problem, model: &model, tables: HashMap::new() };
+    let mut cache = TableCache {
+        problem,
+        model: &model,
+        tables: HashMap::new(),
+    };
     let mut recompute_stats = BackwardStats::default();
     let mut next_table = |k: usize, segment: &mut HashMap<usize, Vec<f64>>| {
         if ctg.table(k + 1).is_some() {
             return;
         }
         if !segment.contains_key(&(k + 1)) {
-            let Storage::Checkpoints { every } = ctg.storage else { unreachable!("Storage::All keeps every table") };
+            let Storage::Checkpoints { every } = ctg.storage else {
+                unreachable!("Storage::All keeps every table")
+            };
             let end = (((k + 1) / every + 1) * every).min(n);
             segment.clear();
-            let j_end = ctg.table(end).expect("checkpoints and the terminal table are stored").to_vec();
-            backward_range(problem, &mut cache, k + 1, end, &j_end, &mut recompute_stats, |kk, jk| {
-                segment.insert(kk, jk.to_vec());
-            });
+            let j_end = ctg
+                .table(end)
+                .expect("checkpoints and the terminal table are stored")
+                .to_vec();
+            backward_range(
+                problem,
+                &mut cache,
+                k + 1,
+                end,
+                &j_end,
+                &mut recompute_stats,
+                |kk, jk| {
+                    segment.insert(kk, jk.to_vec());
+                },
+            );
         }
     };
 
@@ -645,12 +795,26 @@ pub fn forward_from(problem: &Problem, ctg: &CostToGo, k0: usize, state: (f64, f
     while k < n {
         let (soc, v) = states[k - k0];
         next_table(k, &mut segment);
-        let table = ctg.table(k + 1).or_else(|| segment.get(&(k + 1)).map(Vec::as_slice)).expect("stored or recomputed");
+        let table = ctg
+            .table(k + 1)
+            .or_else(|| segment.get(&(k + 1)).map(Vec::as_slice))
+            .expect("stored or recomputed");
         let forced = prefix.get(k - k0);
-        candidates(problem, &model, k, soc, v, table, &mut buf, rank > 0 || forced.is_some());
+        candidates(
+            problem,
+            &model,
+            k,
+            soc,
+            v,
+            table,
+            &mut buf,
+            rank > 0 || forced.is_some(),
+        );
         if let Some(forced) = forced {
             // Imposed control: keep only that candidate (no backtracking into the prefix).
-            buf.retain(|c| c.accel_mps2 == forced.accel_mps2 && c.engine_power_w == forced.engine_power_w);
+            buf.retain(|c| {
+                c.accel_mps2 == forced.accel_mps2 && c.engine_power_w == forced.engine_power_w
+            });
             if buf.is_empty() {
                 return Err(SolveError::Infeasible(format!(
                     "imposed control a = {} m/s², P_ICE = {} W is infeasible at stage {k} from SoC {soc:.5}, v {v:.3} m/s",
@@ -683,7 +847,15 @@ pub fn forward_from(problem: &Problem, ctg: &CostToGo, k0: usize, state: (f64, f
     let mut total_cost = 0.0;
     for (idx, c) in chosen.iter().enumerate() {
         let (soc, v) = states[idx];
-        points.push(TrajectoryPoint::new((k0 + idx) as f64 * problem.course.ds_m, soc, v, c.accel_mps2, c.engine_power_w, &c.transition, c.stage_cost));
+        points.push(TrajectoryPoint::new(
+            (k0 + idx) as f64 * problem.course.ds_m,
+            soc,
+            v,
+            c.accel_mps2,
+            c.engine_power_w,
+            &c.transition,
+            c.stage_cost,
+        ));
         total_cost += c.stage_cost;
     }
     let (soc, v) = states[n - k0];

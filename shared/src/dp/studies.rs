@@ -32,13 +32,39 @@ pub const TABLE31_SOC0: [f64; 3] = [0.70, 0.35, 0.26];
 /// Thesis Table 3.1, for the thesis's surveyed Route 19 (not our reconstruction of it): rows in
 /// the order of [`TABLE31_SOC0`], columns in the order of [`TABLE31_GAMMAS`].
 pub const THESIS_TABLE31: [[ThesisCell; 3]; 3] = {
-    const fn c(soc0: f64, gamma: f64, fuel_g: f64, battery_kwh: f64, travel_time_s: f64, soc_final_percent: f64) -> ThesisCell {
-        ThesisCell { gamma, soc0, fuel_g, battery_kwh, travel_time_s, soc_final_percent }
+    const fn c(
+        soc0: f64,
+        gamma: f64,
+        fuel_g: f64,
+        battery_kwh: f64,
+        travel_time_s: f64,
+        soc_final_percent: f64,
+    ) -> ThesisCell {
+        ThesisCell {
+            gamma,
+            soc0,
+            fuel_g,
+            battery_kwh,
+            travel_time_s,
+            soc_final_percent,
+        }
     }
     [
-        [c(0.70, 0.1, 12.3, 1.79, 582.9, 58.98), c(0.70, 0.4, 0.0, 1.80, 583.9, 58.91), c(0.70, 0.7, 0.0, 1.77, 587.2, 59.14)],
-        [c(0.35, 0.1, 201.7, 1.23, 582.0, 26.88), c(0.35, 0.4, 128.6, 1.36, 593.3, 26.15), c(0.35, 0.7, 27.0, 1.38, 642.8, 26.24)],
-        [c(0.26, 0.1, 694.2, -0.17, 581.9, 26.70), c(0.26, 0.4, 625.5, -0.05, 592.7, 26.08), c(0.26, 0.7, 524.4, -0.03, 640.9, 26.04)],
+        [
+            c(0.70, 0.1, 12.3, 1.79, 582.9, 58.98),
+            c(0.70, 0.4, 0.0, 1.80, 583.9, 58.91),
+            c(0.70, 0.7, 0.0, 1.77, 587.2, 59.14),
+        ],
+        [
+            c(0.35, 0.1, 201.7, 1.23, 582.0, 26.88),
+            c(0.35, 0.4, 128.6, 1.36, 593.3, 26.15),
+            c(0.35, 0.7, 27.0, 1.38, 642.8, 26.24),
+        ],
+        [
+            c(0.26, 0.1, 694.2, -0.17, 581.9, 26.70),
+            c(0.26, 0.4, 625.5, -0.05, 592.7, 26.08),
+            c(0.26, 0.7, 524.4, -0.03, 640.9, 26.04),
+        ],
     ]
 };
 
@@ -61,7 +87,9 @@ pub enum StudyError {
 /// The template with γ replaced.
 pub fn with_gamma(template: &Problem, gamma: f64) -> Result<Problem, StudyError> {
     if !(0.0..=1.0).contains(&gamma) {
-        return Err(StudyError::Settings(format!("gamma must be in [0, 1], got {gamma}")));
+        return Err(StudyError::Settings(format!(
+            "gamma must be in [0, 1], got {gamma}"
+        )));
     }
     let mut problem = template.clone();
     problem.cost.gamma = gamma;
@@ -72,12 +100,21 @@ pub fn with_gamma(template: &Problem, gamma: f64) -> Result<Problem, StudyError>
 pub fn solve_at(template: &Problem, soc0: f64, gamma: f64) -> Result<Trajectory, StudyError> {
     let problem = with_gamma(template, gamma)?;
     let storage = Storage::within(&problem, STUDY_MEMORY_BYTES);
-    let (_, trajectory) = solve(&problem, soc0, storage).map_err(|source| StudyError::Solve { gamma, soc0, source })?;
+    let (_, trajectory) = solve(&problem, soc0, storage).map_err(|source| StudyError::Solve {
+        gamma,
+        soc0,
+        source,
+    })?;
     Ok(trajectory)
 }
 
 /// The point of a trajectory solved at γ from `soc0` under `template`'s vehicle.
-pub fn pareto_point(template: &Problem, soc0: f64, gamma: f64, trajectory: &Trajectory) -> ParetoPoint {
+pub fn pareto_point(
+    template: &Problem,
+    soc0: f64,
+    gamma: f64,
+    trajectory: &Trajectory,
+) -> ParetoPoint {
     let totals = trajectory.totals(template.vehicle.engine.fuel_lhv_jpg);
     ParetoPoint {
         gamma,
@@ -93,14 +130,40 @@ pub fn pareto_point(template: &Problem, soc0: f64, gamma: f64, trajectory: &Traj
 }
 
 /// One DP optimum per γ from `soc0`, in the order given.
-pub fn gamma_sweep(template: &Problem, soc0: f64, gammas: &[f64]) -> Result<Vec<ParetoPoint>, StudyError> {
-    gammas.iter().map(|&gamma| Ok(pareto_point(template, soc0, gamma, &solve_at(template, soc0, gamma)?))).collect()
+pub fn gamma_sweep(
+    template: &Problem,
+    soc0: f64,
+    gammas: &[f64],
+) -> Result<Vec<ParetoPoint>, StudyError> {
+    gammas
+        .iter()
+        .map(|&gamma| {
+            Ok(pareto_point(
+                template,
+                soc0,
+                gamma,
+                &solve_at(template, soc0, gamma)?,
+            ))
+        })
+        .collect()
 }
 
 /// One front per initial SoC (Figs. 3.7/3.12/3.17 with several SoC0's; Table 3.1 with
 /// [`TABLE31_SOC0`] × [`TABLE31_GAMMAS`]).
-pub fn gamma_soc_grid(template: &Problem, soc0s: &[f64], gammas: &[f64]) -> Result<Vec<Front>, StudyError> {
-    soc0s.iter().map(|&soc0| Ok(Front { soc0, points: gamma_sweep(template, soc0, gammas)? })).collect()
+pub fn gamma_soc_grid(
+    template: &Problem,
+    soc0s: &[f64],
+    gammas: &[f64],
+) -> Result<Vec<Front>, StudyError> {
+    soc0s
+        .iter()
+        .map(|&soc0| {
+            Ok(Front {
+                soc0,
+                points: gamma_sweep(template, soc0, gammas)?,
+            })
+        })
+        .collect()
 }
 
 /// Table 3.1: [`TABLE31_SOC0`] × [`TABLE31_GAMMAS`], each cell beside the thesis's value.
@@ -109,7 +172,16 @@ pub fn table31(template: &Problem) -> Result<Vec<Table31Cell>, StudyError> {
     Ok(fronts
         .iter()
         .zip(THESIS_TABLE31.iter())
-        .flat_map(|(front, row)| front.points.iter().zip(row.iter()).map(|(ours, thesis)| Table31Cell { ours: *ours, thesis_reference: *thesis }))
+        .flat_map(|(front, row)| {
+            front
+                .points
+                .iter()
+                .zip(row.iter())
+                .map(|(ours, thesis)| Table31Cell {
+                    ours: *ours,
+                    thesis_reference: *thesis,
+                })
+        })
         .collect())
 }
 
@@ -139,14 +211,21 @@ fn steps(run: &SimResult) -> impl Iterator<Item = (usize, f64, bool)> + '_ {
     let s = &run.series;
     let n = s.len();
     (0..n).map(move |i| {
-        let (t_next, d_next) = if i + 1 < n { (s.time_s[i + 1], s.distance_m[i + 1]) } else { (run.final_state.time_s, run.final_state.distance_m) };
+        let (t_next, d_next) = if i + 1 < n {
+            (s.time_s[i + 1], s.distance_m[i + 1])
+        } else {
+            (run.final_state.time_s, run.final_state.distance_m)
+        };
         (i, t_next - s.time_s[i], d_next - s.distance_m[i] > 1e-9)
     })
 }
 
 /// The drive's moving time: travel time less the steps stood still, s.
 pub fn moving_time_s(run: &SimResult) -> f64 {
-    steps(run).filter(|(_, _, moves)| *moves).map(|(_, dt, _)| dt).sum()
+    steps(run)
+        .filter(|(_, _, moves)| *moves)
+        .map(|(_, dt, _)| dt)
+        .sum()
 }
 
 /// J of Eqs. (3.4)-(3.5) of a simulated drive under `problem`'s γ and ṁ_norm:
@@ -187,12 +266,21 @@ const MIN_GAMMA_BRACKET: f64 = 1e-4;
 /// slower than at γ = 1 — γ is clamped to that end and [`Reach::ClampedFastest`] /
 /// [`Reach::ClampedSlowest`] is reported. If the travel time jumps over the target (two
 /// discretised optima trade places), the closer side is returned with [`Reach::Closest`].
-pub fn gamma_for_travel_time(template: &Problem, soc0: f64, target_s: f64, tol_s: f64) -> Result<GammaMatch, StudyError> {
+pub fn gamma_for_travel_time(
+    template: &Problem,
+    soc0: f64,
+    target_s: f64,
+    tol_s: f64,
+) -> Result<GammaMatch, StudyError> {
     if !(target_s.is_finite() && target_s > 0.0) {
-        return Err(StudyError::Settings(format!("target travel time must be a positive number of seconds, got {target_s}")));
+        return Err(StudyError::Settings(format!(
+            "target travel time must be a positive number of seconds, got {target_s}"
+        )));
     }
     if !(tol_s.is_finite() && tol_s > 0.0) {
-        return Err(StudyError::Settings(format!("travel-time tolerance must be positive, got {tol_s} s")));
+        return Err(StudyError::Settings(format!(
+            "travel-time tolerance must be positive, got {tol_s} s"
+        )));
     }
     let lhv = template.vehicle.engine.fuel_lhv_jpg;
     let mut solves = 0usize;
@@ -201,7 +289,15 @@ pub fn gamma_for_travel_time(template: &Problem, soc0: f64, target_s: f64, tol_s
         let trajectory = solve_at(template, soc0, gamma)?;
         Ok((trajectory.totals(lhv).travel_time_s, trajectory))
     };
-    let done = |gamma: f64, (time, trajectory): (f64, Trajectory), reach: Reach, solves: usize| GammaMatch { gamma, trajectory, travel_time_s: time, reach, solves };
+    let done = |gamma: f64, (time, trajectory): (f64, Trajectory), reach: Reach, solves: usize| {
+        GammaMatch {
+            gamma,
+            trajectory,
+            travel_time_s: time,
+            reach,
+            solves,
+        }
+    };
 
     let (mut lo, mut hi) = (0.0, 1.0);
     let lo_run = eval(lo)?;
@@ -242,7 +338,11 @@ pub fn gamma_for_travel_time(template: &Problem, soc0: f64, target_s: f64, tol_s
             hi_run = run;
         }
     }
-    Ok(if target_s - lo_run.0 <= hi_run.0 - target_s { done(lo, lo_run, Reach::Closest, solves) } else { done(hi, hi_run, Reach::Closest, solves) })
+    Ok(if target_s - lo_run.0 <= hi_run.0 - target_s {
+        done(lo, lo_run, Reach::Closest, solves)
+    } else {
+        done(hi, hi_run, Reach::Closest, solves)
+    })
 }
 
 /// Totals of a baseline drive.
@@ -261,7 +361,14 @@ pub fn run_totals(run: &SimResult) -> RunTotals {
 /// Totals of a DP trajectory (its travel time is all moving time).
 pub fn trajectory_totals(template: &Problem, trajectory: &Trajectory) -> RunTotals {
     let t = trajectory.totals(template.vehicle.engine.fuel_lhv_jpg);
-    RunTotals { travel_time_s: t.travel_time_s, moving_time_s: t.travel_time_s, fuel_g: t.fuel_g, battery_kwh: t.battery_kwh, total_mj: t.total_mj, soc_final: t.soc_final }
+    RunTotals {
+        travel_time_s: t.travel_time_s,
+        moving_time_s: t.travel_time_s,
+        fuel_g: t.fuel_g,
+        battery_kwh: t.battery_kwh,
+        total_mj: t.total_mj,
+        soc_final: t.soc_final,
+    }
 }
 
 /// (DP − baseline)/baseline in %, where the baseline consumed something.
@@ -278,8 +385,19 @@ pub const DEFAULT_BASELINE_DT_S: f64 = 0.1;
 
 /// The baseline drive of a comparison: the simulator with the production-like CD-CS strategy and
 /// the IDM route driver of `driver`, steps of `dt_s`, with the template's vehicle and P_aux.
-pub fn baseline_drive(template: &Problem, route: &Route, soc0: f64, driver: DriverStyle, dt_s: f64) -> Result<SimResult, StudyError> {
-    let config = SimConfig { dt_s, aux_w: template.cost.aux_power_w, strategy: Strategy::CdCs, driver };
+pub fn baseline_drive(
+    template: &Problem,
+    route: &Route,
+    soc0: f64,
+    driver: DriverStyle,
+    dt_s: f64,
+) -> Result<SimResult, StudyError> {
+    let config = SimConfig {
+        dt_s,
+        aux_w: template.cost.aux_power_w,
+        strategy: Strategy::CdCs,
+        driver,
+    };
     Ok(simulate_route(&template.vehicle, route, soc0, &config)?)
 }
 
@@ -307,14 +425,18 @@ impl DpLimits {
 pub fn with_limits_scaled(template: &Problem, factor: f64) -> Result<Problem, StudyError> {
     let v_max = template.grid.speed_mps.last();
     if !(factor > 0.0 && factor.is_finite()) {
-        return Err(StudyError::Settings(format!("speed-limit factor must be positive, got {factor}")));
+        return Err(StudyError::Settings(format!(
+            "speed-limit factor must be positive, got {factor}"
+        )));
     }
     let mut problem = template.clone();
     for v in &mut problem.course.limit_mps {
         *v *= factor;
     }
     if let Some(v) = problem.course.limit_mps.iter().find(|v| **v > v_max + 1e-9) {
-        return Err(StudyError::Settings(format!("scaled speed limit {v:.2} m/s exceeds the grid's top speed {v_max} m/s")));
+        return Err(StudyError::Settings(format!(
+            "scaled speed limit {v:.2} m/s exceeds the grid's top speed {v_max} m/s"
+        )));
     }
     Ok(problem)
 }
@@ -334,15 +456,32 @@ pub struct CompareSettings {
 impl CompareSettings {
     /// Moving time, the route's limits, Δt = [`DEFAULT_BASELINE_DT_S`], 1 s tolerance.
     pub fn new(driver: DriverStyle) -> CompareSettings {
-        CompareSettings { driver, basis: TimeBasis::Moving, limits: DpLimits::Route, baseline_dt_s: DEFAULT_BASELINE_DT_S, tol_s: 1.0 }
+        CompareSettings {
+            driver,
+            basis: TimeBasis::Moving,
+            limits: DpLimits::Route,
+            baseline_dt_s: DEFAULT_BASELINE_DT_S,
+            tol_s: 1.0,
+        }
     }
 }
 
 /// One row of Table 3.2: drives `route` with the baseline, finds the γ at which the DP's travel
 /// time matches the baseline's (on `settings.basis`, within `settings.tol_s`), and costs both
 /// under that γ. `template` must be the problem of the same route.
-pub fn compare_with_baseline(template: &Problem, route: &Route, soc0: f64, settings: &CompareSettings) -> Result<Comparison, StudyError> {
-    let CompareSettings { driver, basis, limits, baseline_dt_s, tol_s } = *settings;
+pub fn compare_with_baseline(
+    template: &Problem,
+    route: &Route,
+    soc0: f64,
+    settings: &CompareSettings,
+) -> Result<Comparison, StudyError> {
+    let CompareSettings {
+        driver,
+        basis,
+        limits,
+        baseline_dt_s,
+        tol_s,
+    } = *settings;
     let scaled;
     let template = match limits {
         DpLimits::Route => template,

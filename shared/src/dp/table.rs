@@ -34,7 +34,11 @@ pub(crate) struct Condition {
 impl Condition {
     pub fn of_stage(problem: &Problem, k: usize) -> Condition {
         let c = &problem.course;
-        Condition { limit_bits: c.limit_mps[k].to_bits(), next_limit_bits: c.limit_mps[k + 1].to_bits(), grade_bits: c.grade_rad[k].to_bits() }
+        Condition {
+            limit_bits: c.limit_mps[k].to_bits(),
+            next_limit_bits: c.limit_mps[k + 1].to_bits(),
+            grade_bits: c.grade_rad[k].to_bits(),
+        }
     }
 }
 
@@ -56,7 +60,13 @@ pub(crate) struct StageTable {
 /// slot n_a is the exact deceleration to rest, offered only before a stop (§ "Stops" in
 /// ARCHITECTURE.md: from an off-grid speed no grid acceleration lands on v = 0).
 #[inline]
-pub(crate) fn accel_of_slot(problem: &Problem, model: &StageModel<'_>, q: usize, speed_mps: f64, next_limit_mps: f64) -> Option<f64> {
+pub(crate) fn accel_of_slot(
+    problem: &Problem,
+    model: &StageModel<'_>,
+    q: usize,
+    speed_mps: f64,
+    next_limit_mps: f64,
+) -> Option<f64> {
     let accels = &problem.grid.accel_mps2;
     if q < accels.len() {
         return Some(accels[q]);
@@ -88,7 +98,11 @@ impl StageTable {
     pub fn build(problem: &Problem, model: &StageModel<'_>, k: usize) -> StageTable {
         let course = &problem.course;
         let grid = &problem.grid;
-        let (limit, next_limit, grade) = (course.limit_mps[k], course.limit_mps[k + 1], course.grade_rad[k]);
+        let (limit, next_limit, grade) = (
+            course.limit_mps[k],
+            course.limit_mps[k + 1],
+            course.grade_rad[k],
+        );
         let speeds = grid.speed_mps.values();
         let n_v = speeds.len();
         let n_a = grid.accel_mps2.len();
@@ -98,7 +112,13 @@ impl StageTable {
         let n_speed_ok = speeds.iter().take_while(|&&v| v <= limit + 1e-9).count();
         let mut q_order: Vec<usize> = (0..n_q).collect();
         q_order.sort_by(|&x, &y| {
-            let key = |q: usize| if q < n_a { grid.accel_mps2[q].abs() } else { f64::INFINITY };
+            let key = |q: usize| {
+                if q < n_a {
+                    grid.accel_mps2[q].abs()
+                } else {
+                    f64::INFINITY
+                }
+            };
             key(x).total_cmp(&key(y))
         });
         let mut t = StageTable {
@@ -126,16 +146,23 @@ impl StageTable {
                                 for &power in &grid.engine_power_w {
                                     if let Ok(tr) = model.transition(v, a, power, grade) {
                                         t.entries.push(Entry {
-                                            cost: problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s),
+                                            cost: problem.stage_cost(
+                                                tr.fuel_gps,
+                                                tr.p_batt_w,
+                                                tr.dt_s,
+                                            ),
                                             p_batt_w: tr.p_batt_w,
                                             dt_over_c: tr.dt_s / c_nom,
                                         });
                                     }
                                 }
                                 // Cheapest stage first: good arcs early tighten the pruning bound.
-                                let from = *t.offsets.last().expect("offsets start with 0") as usize;
+                                let from =
+                                    *t.offsets.last().expect("offsets start with 0") as usize;
                                 t.entries[from..].sort_by(|x, y| x.cost.total_cmp(&y.cost));
-                                if t.entries.len() as u32 == *t.offsets.last().expect("offsets start with 0") {
+                                if t.entries.len() as u32
+                                    == *t.offsets.last().expect("offsets start with 0")
+                                {
                                     t.next_ok[jq] = false;
                                 }
                             }

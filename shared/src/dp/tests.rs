@@ -16,7 +16,13 @@ fn short_route() -> Route {
 
 fn problem(route: &Route, grid: DpGrid, gamma: f64) -> Problem {
     let course = Course::from_route(route, 10.0).expect("course");
-    Problem::new(Vehicle::pacifica_hybrid(), course, grid, CostSettings::new(gamma)).expect("problem")
+    Problem::new(
+        Vehicle::pacifica_hybrid(),
+        course,
+        grid,
+        CostSettings::new(gamma),
+    )
+    .expect("problem")
 }
 
 /// A coarse grid that keeps the naive solver quick.
@@ -34,10 +40,28 @@ fn assert_tables_agree(p: &Problem, a: &CostToGo, b: &CostToGo) {
     for k in (0..=p.course.n_stages()).rev() {
         let (ta, tb) = (a.table(k).unwrap(), b.table(k).unwrap());
         for (idx, (x, y)) in ta.iter().zip(tb).enumerate() {
-            let same = (x.is_infinite() && y.is_infinite() && x.signum() == y.signum()) || (x - y).abs() <= 1e-9 * x.abs().max(1.0);
+            let same = (x.is_infinite() && y.is_infinite() && x.signum() == y.signum())
+                || (x - y).abs() <= 1e-9 * x.abs().max(1.0);
             let n_states = p.grid.n_states();
-            let what = if idx < n_states { format!("v node {}, SoC node {}", idx / p.grid.soc.n, idx % p.grid.soc.n) } else if idx < n_states + p.grid.speed_mps.len() { format!("boundary of v node {}", idx - n_states) } else { format!("knot value of v node {}", idx - n_states - p.grid.speed_mps.len()) };
-            assert!(same, "stage {k} (of {}), {what}: fast {x} vs naive {y}", p.course.n_stages());
+            let what = if idx < n_states {
+                format!(
+                    "v node {}, SoC node {}",
+                    idx / p.grid.soc.n,
+                    idx % p.grid.soc.n
+                )
+            } else if idx < n_states + p.grid.speed_mps.len() {
+                format!("boundary of v node {}", idx - n_states)
+            } else {
+                format!(
+                    "knot value of v node {}",
+                    idx - n_states - p.grid.speed_mps.len()
+                )
+            };
+            assert!(
+                same,
+                "stage {k} (of {}), {what}: fast {x} vs naive {y}",
+                p.course.n_stages()
+            );
         }
     }
 }
@@ -54,12 +78,17 @@ fn the_fast_solver_reproduces_the_naive_reference_cost_to_go() {
     }
 }
 
-
 /// A grid whose speed nodes are √(4m): from a node, every acceleration that is a multiple of
 /// 0.2 m/s² lands exactly on a node over ds = 10 m (v'² = v² + 2·a·ds), so speed is never
 /// interpolated and only SoC is.
 fn aligned_grid(soc: (f64, f64, f64), accels: Vec<f64>, powers: Vec<f64>) -> DpGrid {
-    DpGrid::new(SocAxis::new(soc.0, soc.1, soc.2).unwrap(), (0..=16).map(|m| 2.0 * f64::from(m).sqrt()).collect(), accels, powers).unwrap()
+    DpGrid::new(
+        SocAxis::new(soc.0, soc.1, soc.2).unwrap(),
+        (0..=16).map(|m| 2.0 * f64::from(m).sqrt()).collect(),
+        accels,
+        powers,
+    )
+    .unwrap()
 }
 
 /// Every control sequence of a tiny problem, simulated with the exact continuous dynamics; the
@@ -89,14 +118,22 @@ fn exhaustive_optimum(p: &Problem, soc0: f64) -> (f64, Vec<(f64, f64)>) {
         }
         let next_limit = p.course.limit_mps[k + 1];
         for q in 0..=p.grid.accel_mps2.len() {
-            let Some(a) = table::accel_of_slot(p, model, q, v, next_limit) else { continue };
-            let Some(vn) = model.next_speed_mps(v, a) else { continue };
+            let Some(a) = table::accel_of_slot(p, model, q, v, next_limit) else {
+                continue;
+            };
+            let Some(vn) = model.next_speed_mps(v, a) else {
+                continue;
+            };
             if vn > next_limit + 1e-9 || vn > p.grid.speed_mps.last() + 1e-9 {
                 continue;
             }
             for &power in &p.grid.engine_power_w {
-                let Ok(tr) = model.transition(v, a, power, p.course.grade_rad[k]) else { continue };
-                let Some(i) = battery.current_a(soc, tr.p_batt_w) else { continue };
+                let Ok(tr) = model.transition(v, a, power, p.course.grade_rad[k]) else {
+                    continue;
+                };
+                let Some(i) = battery.current_a(soc, tr.p_batt_w) else {
+                    continue;
+                };
                 let (voc, r0) = (battery.voc_v(soc), battery.r0_ohm(soc));
                 let (i_min, i_max) = battery.current_window_a(voc, r0);
                 if i > i_max || i < i_min {
@@ -107,18 +144,50 @@ fn exhaustive_optimum(p: &Problem, soc0: f64) -> (f64, Vec<(f64, f64)>) {
                     continue;
                 }
                 path.push((a, power));
-                recurse(p, model, battery, k + 1, n, soc_next, vn, cost + p.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s), path, best);
+                recurse(
+                    p,
+                    model,
+                    battery,
+                    k + 1,
+                    n,
+                    soc_next,
+                    vn,
+                    cost + p.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s),
+                    path,
+                    best,
+                );
                 path.pop();
             }
         }
     }
-    recurse(p, &model, battery, 0, n, soc0, 0.0, 0.0, &mut Vec::new(), &mut best);
+    recurse(
+        p,
+        &model,
+        battery,
+        0,
+        n,
+        soc0,
+        0.0,
+        0.0,
+        &mut Vec::new(),
+        &mut best,
+    );
     best
 }
 
 fn tiny_problem(gamma: f64, length_m: f64) -> Problem {
-    let route = Route::from_yaml_str(&format!("name: tiny\nlength_m: {length_m}\nspeed_limits:\n  - {{from_m: 0, limit_mps: 8}}\n"), "tiny").unwrap();
-    let grid = aligned_grid((0.24, 0.30, 0.00025), (-5..=5).map(|k| 0.2 * f64::from(k)).collect(), vec![0.0, 15e3, 40e3]);
+    let route = Route::from_yaml_str(
+        &format!(
+            "name: tiny\nlength_m: {length_m}\nspeed_limits:\n  - {{from_m: 0, limit_mps: 8}}\n"
+        ),
+        "tiny",
+    )
+    .unwrap();
+    let grid = aligned_grid(
+        (0.24, 0.30, 0.00025),
+        (-5..=5).map(|k| 0.2 * f64::from(k)).collect(),
+        vec![0.0, 15e3, 40e3],
+    );
     problem(&route, grid, gamma)
 }
 
@@ -130,20 +199,30 @@ fn the_solver_equals_exhaustive_search_on_a_tiny_instance() {
         let (best_cost, best_path) = exhaustive_optimum(&p, soc0);
         assert!(best_cost.is_finite(), "the tiny instance is feasible");
         let (_, traj) = solve(&p, soc0, Storage::All).unwrap();
-        let dp_path: Vec<(f64, f64)> = traj.points[..p.course.n_stages()].iter().map(|pt| (pt.a_mps2, pt.p_ice_w)).collect();
+        let dp_path: Vec<(f64, f64)> = traj.points[..p.course.n_stages()]
+            .iter()
+            .map(|pt| (pt.a_mps2, pt.p_ice_w))
+            .collect();
         // Speed is never interpolated on this grid and SoC only over 0.025 % cells: the forward
         // cost must be the exhaustive optimum to 1e-6 relative, and the controls the same. (From
         // 26.05 %, 0.05 % above SoC_T, a 0.05 % SoC grid still picks a 3.8 % dearer sequence; the
         // refinement test follows that convergence on a longer route.)
-        assert!((traj.cost - best_cost).abs() <= 1e-6 * best_cost, "γ {gamma}: DP {} vs exhaustive {best_cost}", traj.cost);
+        assert!(
+            (traj.cost - best_cost).abs() <= 1e-6 * best_cost,
+            "γ {gamma}: DP {} vs exhaustive {best_cost}",
+            traj.cost
+        );
         assert_eq!(dp_path, best_path, "γ {gamma}: the optimal controls");
         // The backward value is the interpolated cost-to-go: below the optimum by the chord error
         // of SoC interpolation across the kinks of J (a pointwise minimum), which shrinks with
         // the grid (see the refinement test).
-        assert!((traj.backward_value - best_cost).abs() <= 0.02 * best_cost, "γ {gamma}: backward value {} vs {best_cost}", traj.backward_value);
+        assert!(
+            (traj.backward_value - best_cost).abs() <= 0.02 * best_cost,
+            "γ {gamma}: backward value {} vs {best_cost}",
+            traj.backward_value
+        );
     }
 }
-
 
 /// The trajectory obeys every constraint of Eq. (3.6) and the machine limits of Eqs. (3.24)-(3.29).
 fn assert_constraints_hold(p: &Problem, traj: &Trajectory) {
@@ -152,37 +231,80 @@ fn assert_constraints_hold(p: &Problem, traj: &Trajectory) {
     assert_eq!(traj.points.len(), n + 1);
     for (k, pt) in traj.points.iter().enumerate() {
         let limit = p.course.limit_mps[k];
-        assert!(pt.v_mps <= limit + 1e-9, "node {k}: v {} above the limit {limit}", pt.v_mps);
+        assert!(
+            pt.v_mps <= limit + 1e-9,
+            "node {k}: v {} above the limit {limit}",
+            pt.v_mps
+        );
         if limit == 0.0 {
             assert!(pt.v_mps <= 1e-9, "node {k} is a stop but v = {}", pt.v_mps);
         }
-        assert!(pt.soc >= p.grid.soc.min - 1e-12 && pt.soc <= p.grid.soc.max() + 1e-12, "node {k}: SoC {}", pt.soc);
+        assert!(
+            pt.soc >= p.grid.soc.min - 1e-12 && pt.soc <= p.grid.soc.max() + 1e-12,
+            "node {k}: SoC {}",
+            pt.soc
+        );
         if k == n {
-            assert!(pt.soc >= p.cost.soc_terminal - 1e-12, "terminal SoC {} below SoC_T {}", pt.soc, p.cost.soc_terminal);
+            assert!(
+                pt.soc >= p.cost.soc_terminal - 1e-12,
+                "terminal SoC {} below SoC_T {}",
+                pt.soc,
+                p.cost.soc_terminal
+            );
             continue;
         }
         let a = &p.grid.accel_mps2;
-        assert!(pt.a_mps2 >= a[0] - 1e-12 && pt.a_mps2 <= a[a.len() - 1] + 1e-12, "node {k}: a {}", pt.a_mps2);
-        assert!(p.grid.engine_power_w.contains(&pt.p_ice_w), "node {k}: P_ICE {} not on the grid", pt.p_ice_w);
+        assert!(
+            pt.a_mps2 >= a[0] - 1e-12 && pt.a_mps2 <= a[a.len() - 1] + 1e-12,
+            "node {k}: a {}",
+            pt.a_mps2
+        );
+        assert!(
+            p.grid.engine_power_w.contains(&pt.p_ice_w),
+            "node {k}: P_ICE {} not on the grid",
+            pt.p_ice_w
+        );
         if pt.mode == "hev" {
-            assert!(pt.engine_speed_radps >= v.engine.idle_speed_radps - 1e-9 && pt.engine_speed_radps <= v.engine.max_speed_radps + 1e-9);
+            assert!(
+                pt.engine_speed_radps >= v.engine.idle_speed_radps - 1e-9
+                    && pt.engine_speed_radps <= v.engine.max_speed_radps + 1e-9
+            );
             assert!(pt.engine_torque_nm <= v.engine.max_torque_nm(pt.engine_speed_radps) + 1e-6);
         } else {
             assert_eq!(pt.engine_speed_radps, 0.0);
         }
-        assert!(v.mga.speed_ok(pt.mga_speed_radps) && v.mgb.speed_ok(pt.mgb_speed_radps), "node {k}: motor speed");
-        assert!(pt.mga_torque_nm <= 1e-9 && pt.mga_torque_nm >= v.mga.min_torque_nm(pt.mga_speed_radps) - 1e-6, "node {k}: T_MGA {}", pt.mga_torque_nm);
-        assert!(pt.mgb_torque_nm <= v.mgb.max_torque_nm(pt.mgb_speed_radps) + 1e-6 && pt.mgb_torque_nm >= v.mgb.min_torque_nm(pt.mgb_speed_radps) - 1e-6);
+        assert!(
+            v.mga.speed_ok(pt.mga_speed_radps) && v.mgb.speed_ok(pt.mgb_speed_radps),
+            "node {k}: motor speed"
+        );
+        assert!(
+            pt.mga_torque_nm <= 1e-9
+                && pt.mga_torque_nm >= v.mga.min_torque_nm(pt.mga_speed_radps) - 1e-6,
+            "node {k}: T_MGA {}",
+            pt.mga_torque_nm
+        );
+        assert!(
+            pt.mgb_torque_nm <= v.mgb.max_torque_nm(pt.mgb_speed_radps) + 1e-6
+                && pt.mgb_torque_nm >= v.mgb.min_torque_nm(pt.mgb_speed_radps) - 1e-6
+        );
         assert!(pt.brake_force_n >= 0.0 && pt.dt_s > 0.0);
         // The next node's speed follows Eq. (3.14).
         let next = &traj.points[k + 1];
-        assert!((next.v_mps * next.v_mps - (pt.v_mps * pt.v_mps + 2.0 * pt.a_mps2 * p.course.ds_m)).abs() < 1e-6, "node {k}: Eq. (3.14)");
+        assert!(
+            (next.v_mps * next.v_mps - (pt.v_mps * pt.v_mps + 2.0 * pt.a_mps2 * p.course.ds_m))
+                .abs()
+                < 1e-6,
+            "node {k}: Eq. (3.14)"
+        );
     }
 }
 
 #[test]
 fn route_19_solutions_obey_every_constraint_from_cd_and_cs_starts() {
-    let route = Route::from_file(&std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns/routes/route19.yaml")).unwrap();
+    let route = Route::from_file(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns/routes/route19.yaml"),
+    )
+    .unwrap();
     for (gamma, soc0) in [(0.4, 0.70), (0.7, 0.26)] {
         let p = problem(&route, DpGrid::thesis(), gamma);
         let (_, traj) = solve(&p, soc0, Storage::All).unwrap();
@@ -194,7 +316,9 @@ fn route_19_solutions_obey_every_constraint_from_cd_and_cs_starts() {
 
 #[test]
 fn a_route_with_a_stop_every_hundred_metres_is_solved_with_rest_at_every_stop() {
-    let stops: String = (1..15).map(|k| format!("  - {{at_m: {}, kind: traffic_light}}\n", k * 100)).collect();
+    let stops: String = (1..15)
+        .map(|k| format!("  - {{at_m: {}, kind: traffic_light}}\n", k * 100))
+        .collect();
     let route = Route::from_yaml_str(&format!("name: many stops\nlength_m: 1500\nspeed_limits:\n  - {{from_m: 0, limit_mph: 30}}\nstops:\n{stops}"), "many stops").unwrap();
     let p = problem(&route, DpGrid::thesis(), 0.5);
     let (_, traj) = solve(&p, 0.5, Storage::All).unwrap();
@@ -209,14 +333,23 @@ fn the_forward_cost_meets_the_backward_value_and_both_converge_as_the_soc_grid_i
     let route = short_route();
     let mut results = Vec::new();
     for step in [0.02, 0.01, 0.005, 0.0025] {
-        let grid = DpGrid::uniform((0.20, 0.90, step), (0.0, 30.0, 1.0), (-3.0, 2.4, 0.2), (133e3, 20)).unwrap();
+        let grid = DpGrid::uniform(
+            (0.20, 0.90, step),
+            (0.0, 30.0, 1.0),
+            (-3.0, 2.4, 0.2),
+            (133e3, 20),
+        )
+        .unwrap();
         let p = problem(&route, grid, 0.5);
         let (_, traj) = solve(&p, 0.30, Storage::All).unwrap();
         assert_constraints_hold(&p, &traj);
         results.push((step, traj.cost, traj.backward_value));
     }
     for (step, cost, back) in &results {
-        eprintln!("SoC step {step}: forward cost {cost:.4}, backward value {back:.4}, gap {:.3} %", 100.0 * (cost - back).abs() / cost);
+        eprintln!(
+            "SoC step {step}: forward cost {cost:.4}, backward value {back:.4}, gap {:.3} %",
+            100.0 * (cost - back).abs() / cost
+        );
     }
     // Within the interpolation error: a few percent on the coarsest grid, shrinking.
     let gaps: Vec<f64> = results.iter().map(|(_, c, b)| (c - b).abs() / c).collect();
@@ -225,7 +358,10 @@ fn the_forward_cost_meets_the_backward_value_and_both_converge_as_the_soc_grid_i
     // Successive costs settle: the last change is smaller than the first.
     let d_first = (results[1].1 - results[0].1).abs();
     let d_last = (results[3].1 - results[2].1).abs();
-    assert!(d_last <= d_first + 1e-9, "cost changes {d_first} then {d_last}");
+    assert!(
+        d_last <= d_first + 1e-9,
+        "cost changes {d_first} then {d_last}"
+    );
 }
 
 #[test]
@@ -251,19 +387,29 @@ fn no_random_feasible_perturbation_of_the_optimal_controls_beats_it() {
         let prefix: Vec<Control> = (0..len)
             .map(|_| Control {
                 accel_mps2: p.grid.accel_mps2[(next() % p.grid.accel_mps2.len() as u64) as usize],
-                engine_power_w: p.grid.engine_power_w[(next() % p.grid.engine_power_w.len() as u64) as usize],
+                engine_power_w: p.grid.engine_power_w
+                    [(next() % p.grid.engine_power_w.len() as u64) as usize],
             })
             .collect();
         let start = &traj.points[k0];
-        let Ok(rollout) = forward_from(&p, &ctg, k0, (start.soc, start.v_mps), &prefix) else { continue };
+        let Ok(rollout) = forward_from(&p, &ctg, k0, (start.soc, start.v_mps), &prefix) else {
+            continue;
+        };
         feasible += 1;
         let before: f64 = traj.points[..k0].iter().map(|pt| pt.stage_cost).sum();
         let perturbed = before + rollout.cost;
         // The optimum is computed on interpolated cost-to-go: a perturbation may only match it
         // to within that error (the grid-refinement test bounds it), never beat it by more.
-        assert!(perturbed >= traj.cost * (1.0 - 2e-3), "perturbing {len} controls at stage {k0} gives {perturbed} < {}", traj.cost);
+        assert!(
+            perturbed >= traj.cost * (1.0 - 2e-3),
+            "perturbing {len} controls at stage {k0} gives {perturbed} < {}",
+            traj.cost
+        );
     }
-    assert!(feasible > 50, "only {feasible} of {tried} perturbations were feasible");
+    assert!(
+        feasible > 50,
+        "only {feasible} of {tried} perturbations were feasible"
+    );
 }
 
 #[test]
@@ -272,7 +418,10 @@ fn checkpointed_storage_reproduces_the_full_storage_trajectory() {
     let p = problem(&route, DpGrid::thesis(), 0.6);
     let (_, full) = solve(&p, 0.4, Storage::All).unwrap();
     let (ctg, checkpointed) = solve(&p, 0.4, Storage::Checkpoints { every: 7 }).unwrap();
-    assert!(ctg.bytes() * 4 < (p.course.n_stages() + 1) * super::costfn::table_len(&p) * 8, "checkpoints hold fewer tables");
+    assert!(
+        ctg.bytes() * 4 < (p.course.n_stages() + 1) * super::costfn::table_len(&p) * 8,
+        "checkpoints hold fewer tables"
+    );
     assert_eq!(full.points, checkpointed.points);
     assert!(checkpointed.recomputed_stages > 0);
 }
@@ -280,28 +429,55 @@ fn checkpointed_storage_reproduces_the_full_storage_trajectory() {
 #[test]
 fn chaining_cost_to_go_across_routes_equals_solving_their_concatenation() {
     let a = short_route();
-    let b = Route::from_yaml_str("name: second\nlength_m: 400\nspeed_limits:\n  - {from_m: 0, limit_mph: 30}\n", "second").unwrap();
+    let b = Route::from_yaml_str(
+        "name: second\nlength_m: 400\nspeed_limits:\n  - {from_m: 0, limit_mph: 30}\n",
+        "second",
+    )
+    .unwrap();
     let joined = Route::concat("both", &[a.clone(), b.clone()]);
     let grid = coarse_grid();
-    let (pa, pb, pj) = (problem(&a, grid.clone(), 0.5), problem(&b, grid.clone(), 0.5), problem(&joined, grid, 0.5));
+    let (pa, pb, pj) = (
+        problem(&a, grid.clone(), 0.5),
+        problem(&b, grid.clone(), 0.5),
+        problem(&joined, grid, 0.5),
+    );
     let tail = backward(&pb, Terminal::SocAtLeast(0.26), Storage::All).unwrap();
-    let chained = backward(&pa, Terminal::CostToGo(tail.initial().to_vec()), Storage::All).unwrap();
+    let chained = backward(
+        &pa,
+        Terminal::CostToGo(tail.initial().to_vec()),
+        Storage::All,
+    )
+    .unwrap();
     let whole = backward(&pj, Terminal::SocAtLeast(0.26), Storage::All).unwrap();
-    assert_eq!(chained.initial(), whole.initial(), "J_0 of the chained pass equals the concatenation's");
+    assert_eq!(
+        chained.initial(),
+        whole.initial(),
+        "J_0 of the chained pass equals the concatenation's"
+    );
 }
 
 #[test]
 fn an_impossible_start_is_rejected_with_the_least_feasible_soc() {
     // 100 m cannot lift SoC from 30 % to 85 % (crawling with the engine charging at 60 kW gains
     // about 1 % per 10 m stage).
-    let route = Route::from_yaml_str("name: lot\nlength_m: 100\nspeed_limits:\n  - {from_m: 0, limit_mph: 15}\n", "lot").unwrap();
+    let route = Route::from_yaml_str(
+        "name: lot\nlength_m: 100\nspeed_limits:\n  - {from_m: 0, limit_mph: 15}\n",
+        "lot",
+    )
+    .unwrap();
     let mut p = problem(&route, DpGrid::thesis(), 0.5);
     p.cost.soc_terminal = 0.85;
     let err = match solve(&p, 0.30, Storage::All) {
-        Ok((_, t)) => panic!("solved although impossible: final SoC {}", t.points.last().unwrap().soc),
+        Ok((_, t)) => panic!(
+            "solved although impossible: final SoC {}",
+            t.points.last().unwrap().soc
+        ),
         Err(e) => e.to_string(),
     };
-    assert!(err.contains("no feasible trajectory") && err.contains("least initial SoC"), "{err}");
+    assert!(
+        err.contains("no feasible trajectory") && err.contains("least initial SoC"),
+        "{err}"
+    );
 }
 
 #[test]
@@ -319,10 +495,19 @@ fn stops_closer_than_two_stages_are_rejected_with_their_positions() {
 fn gamma_outside_the_unit_interval_and_grids_that_miss_the_terminal_soc_are_refused() {
     let route = short_route();
     let course = Course::from_route(&route, 10.0).unwrap();
-    let err = Problem::new(Vehicle::pacifica_hybrid(), course.clone(), DpGrid::thesis(), CostSettings::new(1.5)).unwrap_err().to_string();
+    let err = Problem::new(
+        Vehicle::pacifica_hybrid(),
+        course.clone(),
+        DpGrid::thesis(),
+        CostSettings::new(1.5),
+    )
+    .unwrap_err()
+    .to_string();
     assert!(err.contains("gamma must be in [0, 1]"), "{err}");
     let mut cost = CostSettings::new(0.5);
     cost.soc_terminal = 0.95;
-    let err = Problem::new(Vehicle::pacifica_hybrid(), course, DpGrid::thesis(), cost).unwrap_err().to_string();
+    let err = Problem::new(Vehicle::pacifica_hybrid(), course, DpGrid::thesis(), cost)
+        .unwrap_err()
+        .to_string();
     assert!(err.contains("outside the SoC grid"), "{err}");
 }

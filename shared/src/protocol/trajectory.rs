@@ -30,7 +30,15 @@ pub struct TrajectoryPoint {
 }
 
 impl TrajectoryPoint {
-    pub fn new(s_m: f64, soc: f64, v_mps: f64, a_mps2: f64, p_ice_w: f64, tr: &Transition, stage_cost: f64) -> TrajectoryPoint {
+    pub fn new(
+        s_m: f64,
+        soc: f64,
+        v_mps: f64,
+        a_mps2: f64,
+        p_ice_w: f64,
+        tr: &Transition,
+        stage_cost: f64,
+    ) -> TrajectoryPoint {
         TrajectoryPoint {
             s_m,
             v_mps,
@@ -152,8 +160,23 @@ impl Trajectory {
             let _ = writeln!(
                 out,
                 "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-                p.s_m, p.v_mps, p.soc, p.a_mps2, p.p_ice_w, p.mode, p.engine_speed_radps, p.engine_torque_nm, p.mga_speed_radps,
-                p.mga_torque_nm, p.mgb_speed_radps, p.mgb_torque_nm, p.fuel_gps, p.p_batt_w, p.dt_s, p.brake_force_n, p.stage_cost
+                p.s_m,
+                p.v_mps,
+                p.soc,
+                p.a_mps2,
+                p.p_ice_w,
+                p.mode,
+                p.engine_speed_radps,
+                p.engine_torque_nm,
+                p.mga_speed_radps,
+                p.mga_torque_nm,
+                p.mgb_speed_radps,
+                p.mgb_torque_nm,
+                p.fuel_gps,
+                p.p_batt_w,
+                p.dt_s,
+                p.brake_force_n,
+                p.stage_cost
             );
         }
         out

@@ -32,7 +32,14 @@ pub struct Series {
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "snake_case")]
 pub enum CurveFile {
-    Points { x: Series, y: Series, #[serde(default)] source: String, #[serde(default)] assumption: bool },
+    Points {
+        x: Series,
+        y: Series,
+        #[serde(default)]
+        source: String,
+        #[serde(default)]
+        assumption: bool,
+    },
     Csv(String),
 }
 
@@ -177,7 +184,13 @@ pub struct TransmissionFile {
 #[serde(deny_unknown_fields, rename_all = "snake_case")]
 pub enum MeshLossFile {
     /// P_mesh = (1 − η_mesh)·|P_OUT,IDEAL| + T_drag·ω_wheel·|P|/(|P| + P_ref): load-dependent friction.
-    Model { efficiency: Quantity, load_drag_torque: Quantity, reference_power: Quantity, max_power: Quantity, max_wheel_speed: Quantity },
+    Model {
+        efficiency: Quantity,
+        load_drag_torque: Quantity,
+        reference_power: Quantity,
+        max_power: Quantity,
+        max_wheel_speed: Quantity,
+    },
     /// Read from CSV, corner `p_out_ideal_w\wheel_speed_radps:mesh_loss_w`.
     Csv(String),
 }

@@ -104,22 +104,38 @@ pub struct TraceDriver {
 
 impl TraceDriver {
     pub fn new(equivalent_mass_kg: f64, wheel_radius_m: f64) -> TraceDriver {
-        TraceDriver { equivalent_mass_kg, wheel_radius_m, integral_mps: 0.0 }
+        TraceDriver {
+            equivalent_mass_kg,
+            wheel_radius_m,
+            integral_mps: 0.0,
+        }
     }
 
     /// Requested T_OUT, N·m, to move from `v` now to `v_ref_next` one step later;
     /// `road_load_n` is F_RL(v, α) (Eqs. 2.21-2.23).
     #[inline]
-    pub fn wheel_torque_nm(&mut self, v_ref_now: f64, v_ref_next: f64, v: f64, road_load_n: f64, dt_s: f64) -> f64 {
+    pub fn wheel_torque_nm(
+        &mut self,
+        v_ref_now: f64,
+        v_ref_next: f64,
+        v: f64,
+        road_load_n: f64,
+        dt_s: f64,
+    ) -> f64 {
         if v_ref_next <= 0.0 && v_ref_now <= 0.0 {
             // Stopped or stopping at a standstill reference: brake to rest, no traction.
             self.integral_mps = 0.0;
-            return (self.equivalent_mass_kg * (0.0 - v) / dt_s + road_load_n).min(0.0) * self.wheel_radius_m;
+            return (self.equivalent_mass_kg * (0.0 - v) / dt_s + road_load_n).min(0.0)
+                * self.wheel_radius_m;
         }
         let error = v_ref_now - v;
         let limit = TRACE_INTEGRAL_LIMIT_MPS2 / TRACE_KI_PER_S2;
         self.integral_mps = (self.integral_mps + error * dt_s).clamp(-limit, limit);
-        let force_n = self.equivalent_mass_kg * ((v_ref_next - v) / dt_s + TRACE_KP_PER_S * error + TRACE_KI_PER_S2 * self.integral_mps) + road_load_n;
+        let force_n = self.equivalent_mass_kg
+            * ((v_ref_next - v) / dt_s
+                + TRACE_KP_PER_S * error
+                + TRACE_KI_PER_S2 * self.integral_mps)
+            + road_load_n;
         force_n * self.wheel_radius_m
     }
 }
@@ -146,7 +162,12 @@ const STOPPED_MPS: f64 = 0.05;
 const AT_LINE_M: f64 = 3.0;
 
 impl<'r> RouteDriver<'r> {
-    pub fn new(route: &'r Route, style: DriverStyle, equivalent_mass_kg: f64, wheel_radius_m: f64) -> RouteDriver<'r> {
+    pub fn new(
+        route: &'r Route,
+        style: DriverStyle,
+        equivalent_mass_kg: f64,
+        wheel_radius_m: f64,
+    ) -> RouteDriver<'r> {
         RouteDriver {
             route,
             params: style.parameters(),
@@ -220,10 +241,13 @@ impl<'r> RouteDriver<'r> {
         let free = 1.0 - (v / v0).powf(p.exponent);
         // The stop line as a standing leader s_0 beyond the stop, so the van halts at the stop.
         let gap = (stop_m + p.standstill_gap_m - s_m).max(0.1);
-        let s_star = p.standstill_gap_m + v * p.time_headway_s + v * v / (2.0 * (p.max_acceleration_mps2 * p.comfortable_deceleration_mps2).sqrt());
+        let s_star = p.standstill_gap_m
+            + v * p.time_headway_s
+            + v * v / (2.0 * (p.max_acceleration_mps2 * p.comfortable_deceleration_mps2).sqrt());
         let interaction = (s_star / gap) * (s_star / gap);
         // Stopping is never harder than physics allows: bound the braking to 3 b.
-        let a = (p.max_acceleration_mps2 * (free - interaction)).max(-3.0 * p.comfortable_deceleration_mps2);
+        let a = (p.max_acceleration_mps2 * (free - interaction))
+            .max(-3.0 * p.comfortable_deceleration_mps2);
         let v_next = (v + a * dt_s).max(0.0);
         (a, v_next)
     }

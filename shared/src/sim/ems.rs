@@ -97,18 +97,21 @@ pub struct EmsTables {
 impl EmsTables {
     pub fn new(vehicle: &Vehicle) -> EmsTables {
         let mgb = &vehicle.mgb;
-        let speeds = Axis::linspace("regen best torque speed", 0.0, mgb.max_speed_radps, 64).expect("max speed is positive");
+        let speeds = Axis::linspace("regen best torque speed", 0.0, mgb.max_speed_radps, 64)
+            .expect("max speed is positive");
         let regen_best_torque = Table1::from_fn("regen best torque", speeds, |w| {
             let t_min = mgb.min_torque_nm(w);
-            (0..=200).map(|i| t_min * i as f64 / 200.0).fold((f64::INFINITY, 0.0), |best, tq| {
-                let p = mgb.electric_power_w(w, tq);
-                if p < best.0 {
-                    (p, tq)
-                } else {
-                    best
-                }
-            })
-            .1
+            (0..=200)
+                .map(|i| t_min * i as f64 / 200.0)
+                .fold((f64::INFINITY, 0.0), |best, tq| {
+                    let p = mgb.electric_power_w(w, tq);
+                    if p < best.0 {
+                        (p, tq)
+                    } else {
+                        best
+                    }
+                })
+                .1
         })
         .expect("finite torques");
         EmsTables { regen_best_torque }
@@ -116,7 +119,12 @@ impl EmsTables {
 }
 
 impl<'a> CdCsController<'a> {
-    pub fn new(vehicle: &'a Vehicle, tables: &'a EmsTables, strategy: Strategy, soc0: f64) -> CdCsController<'a> {
+    pub fn new(
+        vehicle: &'a Vehicle,
+        tables: &'a EmsTables,
+        strategy: Strategy,
+        soc0: f64,
+    ) -> CdCsController<'a> {
         let t = &vehicle.transmission;
         let cal = vehicle.controller;
         CdCsController {
@@ -141,7 +149,9 @@ impl<'a> CdCsController<'a> {
     fn discharge_capability_w(&self, soc: f64, v_batt_prev_v: f64, dt_s: f64) -> f64 {
         let b = &self.vehicle.battery;
         let l = b.discharge_limits_w(soc, v_batt_prev_v, dt_s);
-        l.soc_w.min(l.ocv_w).min(b.max_discharge_current_a * v_batt_prev_v)
+        l.soc_w
+            .min(l.ocv_w)
+            .min(b.max_discharge_current_a * v_batt_prev_v)
     }
 
     /// The model inputs for this step.
@@ -173,24 +183,41 @@ impl<'a> CdCsController<'a> {
         let t_mgb_ev = tr.mgb_torque_for_nm(t_ideal_ev, t_mga_ev);
         let mgb_max = mgb.max_torque_nm(w_mgb);
         let w_mga_ev = -self.ring_factor * w;
-        let p_ev = mga.electric_power_w(w_mga_ev, t_mga_ev) + mgb.electric_power_w(w_mgb, t_mgb_ev.min(mgb_max)) + x.aux_w;
-        let ev_capable = t_mgb_ev <= mgb_max && p_ev <= self.discharge_capability_w(x.soc, x.v_batt_prev_v, dt_s);
+        let p_ev = mga.electric_power_w(w_mga_ev, t_mga_ev)
+            + mgb.electric_power_w(w_mgb, t_mgb_ev.min(mgb_max))
+            + x.aux_w;
+        let ev_capable = t_mgb_ev <= mgb_max
+            && p_ev <= self.discharge_capability_w(x.soc, x.v_batt_prev_v, dt_s);
         let p_wheel = t_req * w;
 
         let mut want_engine = match self.strategy {
             Strategy::ElectricOnly => false,
             Strategy::CdCs if !self.charge_sustaining => !ev_capable,
-            Strategy::CdCs if self.engine_on => !ev_capable || !(p_wheel < cal.cs_engine_off_power_w && x.soc >= cal.cs_soc_target),
-            Strategy::CdCs => !ev_capable || p_wheel > cal.cs_engine_on_power_w || x.soc < cal.cs_soc_target,
+            Strategy::CdCs if self.engine_on => {
+                !ev_capable || !(p_wheel < cal.cs_engine_off_power_w && x.soc >= cal.cs_soc_target)
+            }
+            Strategy::CdCs => {
+                !ev_capable || p_wheel > cal.cs_engine_on_power_w || x.soc < cal.cs_soc_target
+            }
         };
-        if self.engine_on && self.strategy != Strategy::ElectricOnly && x.time_s - self.engine_on_since_s < cal.engine_min_on_time_s {
+        if self.engine_on
+            && self.strategy != Strategy::ElectricOnly
+            && x.time_s - self.engine_on_since_s < cal.engine_min_on_time_s
+        {
             want_engine = true;
         }
 
         if !want_engine {
             self.engine_on = false;
             self.mode = Mode::Electric;
-            return StepInput { engine_radps: 0.0, mga_torque_nm: t_mga_ev, mgb_torque_nm: t_mgb_ev.min(mgb_max), aux_w: x.aux_w, grade_rad: x.grade_rad, brake_n: 0.0 };
+            return StepInput {
+                engine_radps: 0.0,
+                mga_torque_nm: t_mga_ev,
+                mgb_torque_nm: t_mgb_ev.min(mgb_max),
+                aux_w: x.aux_w,
+                grade_rad: x.grade_rad,
+                brake_n: 0.0,
+            };
         }
         if !self.engine_on {
             self.engine_on = true;
@@ -201,31 +228,50 @@ impl<'a> CdCsController<'a> {
 
         // Engine power and its optimal-operating-line point (Fig. 3.1).
         let loss_w = (t_ideal_ev - t_req) * w;
-        let charge_w = if self.charge_sustaining { cal.cs_charge_gain_w * (cal.cs_soc_target + 0.5 * cal.cs_soc_band - x.soc) } else { 0.0 };
+        let charge_w = if self.charge_sustaining {
+            cal.cs_charge_gain_w * (cal.cs_soc_target + 0.5 * cal.cs_soc_band - x.soc)
+        } else {
+            0.0
+        };
         let charge_w = charge_w.min(-veh.battery.max_charge_power_w(x.soc) * 0.8);
         let ool_max_w = eng.ool().max_power_w;
-        let p_engine = (p_wheel + loss_w + x.aux_w + charge_w).clamp(cal.engine_min_power_w.min(ool_max_w), ool_max_w);
+        let p_engine = (p_wheel + loss_w + x.aux_w + charge_w)
+            .clamp(cal.engine_min_power_w.min(ool_max_w), ool_max_w);
         let (mut w_e, mut t_e) = match eng.ool_point(p_engine) {
             Some(p) => (p.speed_radps, p.torque_nm),
             None => (eng.idle_speed_radps, 0.0),
         };
         // Keep MGA within its speed range (Eq. 2.12, 3.25).
         let w_mga_max = mga.max_speed_radps;
-        let lo = ((self.ring_factor * w - w_mga_max) / self.carrier_factor).max(eng.idle_speed_radps);
-        let hi = ((self.ring_factor * w + w_mga_max) / self.carrier_factor).min(eng.max_speed_radps);
+        let lo =
+            ((self.ring_factor * w - w_mga_max) / self.carrier_factor).max(eng.idle_speed_radps);
+        let hi =
+            ((self.ring_factor * w + w_mga_max) / self.carrier_factor).min(eng.max_speed_radps);
         if w_e < lo || w_e > hi {
             w_e = w_e.clamp(lo, hi.max(lo));
             t_e = p_engine / w_e;
         }
         let w_mga = self.carrier_factor * w_e - self.ring_factor * w;
-        let t_e_max = eng.max_torque_nm(w_e).min(self.carrier_factor * mga.max_torque_nm(w_mga));
+        let t_e_max = eng
+            .max_torque_nm(w_e)
+            .min(self.carrier_factor * mga.max_torque_nm(w_mga));
         // HEV boost: when MGB alone cannot add the rest of the demand, lean on the engine.
         let t_ideal = t_req + tr.loss_torque_nm(t_req * w, w, w_e);
-        let t_e_needed = (t_ideal - self.mgb_factor * mgb_max) * self.carrier_factor / self.ring_factor;
+        let t_e_needed =
+            (t_ideal - self.mgb_factor * mgb_max) * self.carrier_factor / self.ring_factor;
         t_e = t_e.max(t_e_needed).clamp(0.0, t_e_max);
         let t_mga = tr.mga_torque_for_engine_nm(t_e); // Eq. (3.22)
-        let t_mgb = tr.mgb_torque_for_nm(t_ideal, t_mga).clamp(-mgb_max, mgb_max); // Eq. (3.23)
-        StepInput { engine_radps: w_e, mga_torque_nm: t_mga, mgb_torque_nm: t_mgb, aux_w: x.aux_w, grade_rad: x.grade_rad, brake_n: 0.0 }
+        let t_mgb = tr
+            .mgb_torque_for_nm(t_ideal, t_mga)
+            .clamp(-mgb_max, mgb_max); // Eq. (3.23)
+        StepInput {
+            engine_radps: w_e,
+            mga_torque_nm: t_mga,
+            mgb_torque_nm: t_mgb,
+            aux_w: x.aux_w,
+            grade_rad: x.grade_rad,
+            brake_n: 0.0,
+        }
     }
 
     /// Regenerative braking by MGB, the remainder by the friction brake (Eq. 3.30).
@@ -236,7 +282,9 @@ impl<'a> CdCsController<'a> {
         let t_ideal = t_req + tr.loss_torque_nm(t_req * w, w, 0.0);
         let mgb_min = mgb.min_torque_nm(w_mgb);
         let mut t_mgb = if t_ideal < 0.0 {
-            (t_ideal / self.mgb_factor).max(mgb_min).max(self.tables.regen_best_torque.eval(w_mgb))
+            (t_ideal / self.mgb_factor)
+                .max(mgb_min)
+                .max(self.tables.regen_best_torque.eval(w_mgb))
         } else {
             (t_ideal / self.mgb_factor).min(mgb.max_torque_nm(w_mgb))
         };
@@ -255,6 +303,13 @@ impl<'a> CdCsController<'a> {
         }
         let t_out = tr.output_torque_nm(0.0, t_mgb, w, 0.0);
         let brake_n = ((t_out - t_req) / self.wheel_radius_m).max(0.0);
-        StepInput { engine_radps: 0.0, mga_torque_nm: 0.0, mgb_torque_nm: t_mgb, aux_w: x.aux_w, grade_rad: x.grade_rad, brake_n }
+        StepInput {
+            engine_radps: 0.0,
+            mga_torque_nm: 0.0,
+            mgb_torque_nm: t_mgb,
+            aux_w: x.aux_w,
+            grade_rad: x.grade_rad,
+            brake_n,
+        }
     }
 }

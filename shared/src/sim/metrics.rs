@@ -42,7 +42,14 @@ pub struct SimMetrics {
 }
 
 impl SimMetrics {
-    pub fn from_run(vehicle: &Vehicle, s: &SimSeries, initial: &PlantState, last: &PlantState, dt_s: f64, engine_starts: u32) -> SimMetrics {
+    pub fn from_run(
+        vehicle: &Vehicle,
+        s: &SimSeries,
+        initial: &PlantState,
+        last: &PlantState,
+        dt_s: f64,
+        engine_starts: u32,
+    ) -> SimMetrics {
         let n = s.len();
         let mut fuel_g = 0.0;
         let mut battery_j = 0.0;
@@ -83,7 +90,11 @@ impl SimMetrics {
             mpg: (gallons > 0.0).then(|| miles / gallons),
             mpge: (equivalent_gallons > 0.0).then(|| miles / equivalent_gallons),
             tracking_error_max_mps: if err_n > 0 { err_max } else { f64::NAN },
-            tracking_error_rms_mps: if err_n > 0 { (err_sq / err_n as f64).sqrt() } else { f64::NAN },
+            tracking_error_rms_mps: if err_n > 0 {
+                (err_sq / err_n as f64).sqrt()
+            } else {
+                f64::NAN
+            },
             engine_on_time_s,
             engine_starts,
             discharge_limit_steps: s.discharge_limited.iter().filter(|&&b| b).count(),

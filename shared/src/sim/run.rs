@@ -72,7 +72,9 @@ fn validate(soc0: f64, config: &SimConfig) -> Result<(), SimError> {
         return Err(SimError::TimeStep { value: config.dt_s });
     }
     if !(0.0..=20_000.0).contains(&config.aux_w) {
-        return Err(SimError::AuxPower { value: config.aux_w });
+        return Err(SimError::AuxPower {
+            value: config.aux_w,
+        });
     }
     Ok(())
 }
@@ -123,18 +125,33 @@ impl<'a> Simulator<'a> {
 }
 
 /// Drives `cycle` from rest at `soc0` (builds a [`Simulator`]; reuse one for many runs).
-pub fn simulate_cycle(vehicle: &Vehicle, cycle: &Cycle, soc0: f64, config: &SimConfig) -> Result<SimResult, SimError> {
+pub fn simulate_cycle(
+    vehicle: &Vehicle,
+    cycle: &Cycle,
+    soc0: f64,
+    config: &SimConfig,
+) -> Result<SimResult, SimError> {
     Simulator::new(vehicle).cycle(cycle, soc0, config)
 }
 
 /// Drives `route` from rest at `soc0` to rest at its end (see [`Simulator::route`]).
-pub fn simulate_route(vehicle: &Vehicle, route: &Route, soc0: f64, config: &SimConfig) -> Result<SimResult, SimError> {
+pub fn simulate_route(
+    vehicle: &Vehicle,
+    route: &Route,
+    soc0: f64,
+    config: &SimConfig,
+) -> Result<SimResult, SimError> {
     Simulator::new(vehicle).route(route, soc0, config)
 }
 
 impl Simulator<'_> {
     /// Drives `cycle` from rest at `soc0`.
-    pub fn cycle(&self, cycle: &Cycle, soc0: f64, config: &SimConfig) -> Result<SimResult, SimError> {
+    pub fn cycle(
+        &self,
+        cycle: &Cycle,
+        soc0: f64,
+        config: &SimConfig,
+    ) -> Result<SimResult, SimError> {
         validate(soc0, config)?;
         let vehicle = self.vehicle;
         let dt = config.dt_s;
@@ -152,12 +169,23 @@ impl Simulator<'_> {
             let t = k as f64 * dt;
             let (v_ref_next, grade_next) = cursor.at(t + dt);
             let road_load_n = vehicle.body.road_load_n(state.speed_mps, grade, m_eq);
-            let wheel_torque_nm = driver.wheel_torque_nm(v_ref_now, v_ref_next, state.speed_mps, road_load_n, dt);
-            close_loop(plant, &mut ems, &mut state, &mut series, (t, dt), wheel_torque_nm, config.aux_w, (grade, v_ref_now));
+            let wheel_torque_nm =
+                driver.wheel_torque_nm(v_ref_now, v_ref_next, state.speed_mps, road_load_n, dt);
+            close_loop(
+                plant,
+                &mut ems,
+                &mut state,
+                &mut series,
+                (t, dt),
+                wheel_torque_nm,
+                config.aux_w,
+                (grade, v_ref_now),
+            );
             v_ref_now = v_ref_next;
             grade = grade_next;
         }
-        let metrics = SimMetrics::from_run(vehicle, &series, &initial, &state, dt, ems.engine_starts);
+        let metrics =
+            SimMetrics::from_run(vehicle, &series, &initial, &state, dt, ems.engine_starts);
         Ok(SimResult {
             series,
             initial,
@@ -167,13 +195,23 @@ impl Simulator<'_> {
     }
 
     /// Drives `route` with the route driver of `config.driver`, from rest at `soc0` to rest at its end.
-    pub fn route(&self, route: &Route, soc0: f64, config: &SimConfig) -> Result<SimResult, SimError> {
+    pub fn route(
+        &self,
+        route: &Route,
+        soc0: f64,
+        config: &SimConfig,
+    ) -> Result<SimResult, SimError> {
         validate(soc0, config)?;
         let vehicle = self.vehicle;
         let dt = config.dt_s;
         let plant = &self.plant;
         let mut ems = CdCsController::new(vehicle, &self.ems_tables, config.strategy, soc0);
-        let mut driver = RouteDriver::new(route, config.driver, plant.equivalent_mass_kg, plant.wheel_radius_m);
+        let mut driver = RouteDriver::new(
+            route,
+            config.driver,
+            plant.equivalent_mass_kg,
+            plant.wheel_radius_m,
+        );
         // A generous bound: the whole route at 2 m/s plus every dwell plus ten minutes.
         let dwell_s: f64 = route.stops.iter().map(|s| s.dwell_s + 10.0).sum();
         let limit_s = route.length_m / 2.0 + dwell_s + 600.0;
@@ -192,7 +230,16 @@ impl Simulator<'_> {
             }
             let road_load_n = vehicle.body.road_load_n(state.speed_mps, grade, m_eq);
             let wheel_torque_nm = driver.wheel_torque_nm(a, state.speed_mps, road_load_n);
-            close_loop(plant, &mut ems, &mut state, &mut series, (t, dt), wheel_torque_nm, config.aux_w, (grade, v_ref_next));
+            close_loop(
+                plant,
+                &mut ems,
+                &mut state,
+                &mut series,
+                (t, dt),
+                wheel_torque_nm,
+                config.aux_w,
+                (grade, v_ref_next),
+            );
         }
         if !driver.finished {
             return Err(SimError::RouteNotFinished {
@@ -202,7 +249,8 @@ impl Simulator<'_> {
                 length_m: route.length_m,
             });
         }
-        let metrics = SimMetrics::from_run(vehicle, &series, &initial, &state, dt, ems.engine_starts);
+        let metrics =
+            SimMetrics::from_run(vehicle, &series, &initial, &state, dt, ems.engine_starts);
         Ok(SimResult {
             series,
             initial,
@@ -213,7 +261,12 @@ impl Simulator<'_> {
 }
 
 /// Replays recorded model inputs open loop (Fig. 2.31 as the thesis validates it, §2.4-2.5).
-pub fn simulate_open_loop(vehicle: &Vehicle, inputs: &[StepInput], soc0: f64, dt_s: f64) -> Result<SimResult, SimError> {
+pub fn simulate_open_loop(
+    vehicle: &Vehicle,
+    inputs: &[StepInput],
+    soc0: f64,
+    dt_s: f64,
+) -> Result<SimResult, SimError> {
     validate(
         soc0,
         &SimConfig {

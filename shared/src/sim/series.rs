@@ -139,7 +139,12 @@ impl SimSeries {
             for c in cols {
                 write!(out, "{c},")?;
             }
-            writeln!(out, "{},{}", u8::from(self.discharge_limited[i]), u8::from(self.charge_limited[i]))?;
+            writeln!(
+                out,
+                "{},{}",
+                u8::from(self.discharge_limited[i]),
+                u8::from(self.charge_limited[i])
+            )?;
         }
         out.flush()
     }

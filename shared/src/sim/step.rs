@@ -58,7 +58,13 @@ pub struct PlantState {
 impl PlantState {
     /// At rest at `soc`; V_BATT(t−1) starts at the open-circuit voltage.
     pub fn at_rest(vehicle: &Vehicle, soc: f64) -> PlantState {
-        PlantState { time_s: 0.0, soc, speed_mps: 0.0, v_batt_prev_v: vehicle.battery.voc_v(soc), distance_m: 0.0 }
+        PlantState {
+            time_s: 0.0,
+            soc,
+            speed_mps: 0.0,
+            v_batt_prev_v: vehicle.battery.voc_v(soc),
+            distance_m: 0.0,
+        }
     }
 }
 
@@ -163,7 +169,11 @@ impl<'a> Plant<'a> {
 
         // Speeds at the step's start, Eqs. (2.10)-(2.12): the force side of Eq. (2.19).
         let wheel_radps = v / self.wheel_radius_m;
-        let engine_radps = if u.engine_radps > ENGINE_STOPPED_RADPS { u.engine_radps } else { 0.0 };
+        let engine_radps = if u.engine_radps > ENGINE_STOPPED_RADPS {
+            u.engine_radps
+        } else {
+            0.0
+        };
         let mgb_radps = self.mgb_factor * wheel_radps;
         let mga_radps = self.carrier_factor * engine_radps - self.ring_factor * wheel_radps;
 
@@ -179,7 +189,9 @@ impl<'a> Plant<'a> {
             -mga_max_nm
         };
         let mga_torque_nm = mga_torque_nm.max(mga_floor_nm);
-        let road_load_n = veh.body.road_load_n(v, u.grade_rad, self.equivalent_mass_kg);
+        let road_load_n = veh
+            .body
+            .road_load_n(v, u.grade_rad, self.equivalent_mass_kg);
         let held = Held {
             speed_mps: v,
             wheel_radps,
@@ -221,7 +233,9 @@ impl<'a> Plant<'a> {
         let v_next = over.end_speed_mps;
 
         // Engine torque and fuel, Eqs. (2.13), (2.1) × (2.35); ω_ICE is an input.
-        let engine_torque_nm = veh.transmission.engine_torque_nm(over.mga_torque_nm, engine_radps);
+        let engine_torque_nm = veh
+            .transmission
+            .engine_torque_nm(over.mga_torque_nm, engine_radps);
         let fuel_rate_gps = veh.engine.fuel_rate_gps(engine_radps, engine_torque_nm);
 
         let signals = StepSignals {
@@ -262,18 +276,42 @@ impl<'a> Plant<'a> {
     /// Eqs. (2.14)-(2.19), (2.21)-(2.23) at the step's start speed: T_OUT and v(t) ≥ 0 for the
     /// given torques and brake force.
     #[inline]
-    fn end_speed(&self, h: &Held, mga_torque_nm: f64, mgb_torque_nm: f64, brake_n: f64, dt_s: f64) -> (f64, f64) {
-        let output_torque_nm = self.vehicle.transmission.output_torque_nm(mga_torque_nm, mgb_torque_nm, h.wheel_radps, h.engine_radps);
-        let acceleration_mps2 = (output_torque_nm / self.wheel_radius_m - brake_n - h.road_load_n) / self.equivalent_mass_kg;
+    fn end_speed(
+        &self,
+        h: &Held,
+        mga_torque_nm: f64,
+        mgb_torque_nm: f64,
+        brake_n: f64,
+        dt_s: f64,
+    ) -> (f64, f64) {
+        let output_torque_nm = self.vehicle.transmission.output_torque_nm(
+            mga_torque_nm,
+            mgb_torque_nm,
+            h.wheel_radps,
+            h.engine_radps,
+        );
+        let acceleration_mps2 = (output_torque_nm / self.wheel_radius_m - brake_n - h.road_load_n)
+            / self.equivalent_mass_kg;
         // The van never rolls backwards: brakes and rolling resistance hold it at rest.
-        ((h.speed_mps + acceleration_mps2 * dt_s).max(0.0), output_torque_nm)
+        (
+            (h.speed_mps + acceleration_mps2 * dt_s).max(0.0),
+            output_torque_nm,
+        )
     }
 
     /// The electrical side of the step (Eqs. 2.2-2.7, 2.25-2.30) with the machine speeds at the
     /// mean of the start speed and `end_guess_mps`, and the v(t) the resulting torques give
     /// (`predicted`, the end speed and T_OUT of the held torques, where no limit cut them).
     #[inline(always)]
-    fn over_step(&self, state: &PlantState, u: &StepInput, h: &Held, predicted: (f64, f64), end_guess_mps: f64, dt_s: f64) -> OverStep {
+    fn over_step(
+        &self,
+        state: &PlantState,
+        u: &StepInput,
+        h: &Held,
+        predicted: (f64, f64),
+        end_guess_mps: f64,
+        dt_s: f64,
+    ) -> OverStep {
         let veh = self.vehicle;
         let (bat, mga, mgb, tr) = (&veh.battery, &veh.mga, &veh.mgb, &veh.transmission);
         let soc = state.soc;
@@ -300,7 +338,8 @@ impl<'a> Plant<'a> {
         // as a current, then the terminal power of that current (not × V_BATT(t−1), which is
         // Eq. 2.25's approximation of the terminal voltage and lets the SoC overshoot SoC_min
         // whenever this step's current exceeds the previous one's).
-        let soc_limit_w = soc_discharge_limit_w(voc_v, r0_ohm, soc - bat.soc_min, bat.capacity_c, dt_s);
+        let soc_limit_w =
+            soc_discharge_limit_w(voc_v, r0_ohm, soc - bat.soc_min, bat.capacity_c, dt_s);
         // Eq. (2.26), P_disc^OCV, in the same exact form: the current at which V_BATT of Eq. (2.4)
         // reaches V_min, then its terminal power (I·V_min), not × V_BATT(t−1). The printed form
         // lets V_BATT fall below V_min whenever this step's current exceeds the previous one's,
@@ -313,14 +352,28 @@ impl<'a> Plant<'a> {
             discharge_limited = true;
             // Eqs. (2.28)-(2.30): the corrected MGA torque, then everything downstream recomputed.
             if mga_radps.abs() > MIN_CORRECTION_SPEED_RADPS {
-                mga_torque_nm = torque_at_most_power(mga, mga_radps, mga_torque_nm, mga_floor_nm, mga_max_nm, limit_w - mgb_power_w - u.aux_w);
+                mga_torque_nm = torque_at_most_power(
+                    mga,
+                    mga_radps,
+                    mga_torque_nm,
+                    mga_floor_nm,
+                    mga_max_nm,
+                    limit_w - mgb_power_w - u.aux_w,
+                );
                 mga_power_w = mga.electric_power_w(mga_radps, mga_torque_nm);
                 battery_power_w = mga_power_w + mgb_power_w + u.aux_w;
             }
             // Beyond the thesis: when MGA alone cannot (it stands still or saturates), MGB's
             // traction is cut the same way, so the limit holds whenever a machine spins.
             if battery_power_w > limit_w && mgb_radps.abs() > MIN_CORRECTION_SPEED_RADPS {
-                mgb_torque_nm = torque_at_most_power(mgb, mgb_radps, mgb_torque_nm, -mgb_max_nm, mgb_max_nm, limit_w - mga_power_w - u.aux_w);
+                mgb_torque_nm = torque_at_most_power(
+                    mgb,
+                    mgb_radps,
+                    mgb_torque_nm,
+                    -mgb_max_nm,
+                    mgb_max_nm,
+                    limit_w - mga_power_w - u.aux_w,
+                );
                 mgb_power_w = mgb.electric_power_w(mgb_radps, mgb_torque_nm);
                 battery_power_w = mga_power_w + mgb_power_w + u.aux_w;
             }
@@ -347,19 +400,34 @@ impl<'a> Plant<'a> {
         let mut brake_n = h.brake_n;
         if battery_power_w < charge_limit_w {
             charge_limited = true;
-            let before_nm = tr.output_torque_nm(mga_torque_nm, mgb_torque_nm, h.wheel_radps, h.engine_radps);
+            let before_nm =
+                tr.output_torque_nm(mga_torque_nm, mgb_torque_nm, h.wheel_radps, h.engine_radps);
             if mgb_radps.abs() > MIN_CORRECTION_SPEED_RADPS && mgb_torque_nm * mgb_radps < 0.0 {
                 // Only less regeneration: towards zero torque, never past it.
-                mgb_torque_nm = torque_at_least_power(mgb, mgb_radps, mgb_torque_nm, charge_limit_w - mga_power_w - u.aux_w);
+                mgb_torque_nm = torque_at_least_power(
+                    mgb,
+                    mgb_radps,
+                    mgb_torque_nm,
+                    charge_limit_w - mga_power_w - u.aux_w,
+                );
                 mgb_power_w = mgb.electric_power_w(mgb_radps, mgb_torque_nm);
                 battery_power_w = mga_power_w + mgb_power_w + u.aux_w;
             }
-            if battery_power_w < charge_limit_w && mga_radps.abs() > MIN_CORRECTION_SPEED_RADPS && mga_torque_nm * mga_radps < 0.0 {
-                mga_torque_nm = torque_at_least_power(mga, mga_radps, mga_torque_nm, charge_limit_w - mgb_power_w - u.aux_w);
+            if battery_power_w < charge_limit_w
+                && mga_radps.abs() > MIN_CORRECTION_SPEED_RADPS
+                && mga_torque_nm * mga_radps < 0.0
+            {
+                mga_torque_nm = torque_at_least_power(
+                    mga,
+                    mga_radps,
+                    mga_torque_nm,
+                    charge_limit_w - mgb_power_w - u.aux_w,
+                );
                 mga_power_w = mga.electric_power_w(mga_radps, mga_torque_nm);
                 battery_power_w = mga_power_w + mgb_power_w + u.aux_w;
             }
-            let after_nm = tr.output_torque_nm(mga_torque_nm, mgb_torque_nm, h.wheel_radps, h.engine_radps);
+            let after_nm =
+                tr.output_torque_nm(mga_torque_nm, mgb_torque_nm, h.wheel_radps, h.engine_radps);
             brake_n += ((after_nm - before_nm) / self.wheel_radius_m).max(0.0);
         }
 
@@ -373,8 +441,11 @@ impl<'a> Plant<'a> {
         let battery_voltage_v = voc_v - battery_current_a * r0_ohm;
 
         // Output torque and longitudinal dynamics at v(t−1), Eqs. (2.14)-(2.19), (2.21)-(2.23).
-        let (end_speed_mps, output_torque_nm) =
-            if discharge_limited || charge_limited { self.end_speed(h, mga_torque_nm, mgb_torque_nm, brake_n, dt_s) } else { predicted };
+        let (end_speed_mps, output_torque_nm) = if discharge_limited || charge_limited {
+            self.end_speed(h, mga_torque_nm, mgb_torque_nm, brake_n, dt_s)
+        } else {
+            predicted
+        };
         OverStep {
             wheel_radps,
             mga_radps,
@@ -450,7 +521,13 @@ struct OverStep {
 /// circuit's maximum power V_oc²/(4R_0) (at I = V_oc/(2R_0)), P_BATT ≤ P gives I ≤ I_max and
 /// SoC(t) ≥ SoC_min. Beyond that current every deliverable power is within the headroom.
 #[inline]
-fn soc_discharge_limit_w(voc_v: f64, r0_ohm: f64, soc_headroom: f64, capacity_c: f64, dt_s: f64) -> f64 {
+fn soc_discharge_limit_w(
+    voc_v: f64,
+    r0_ohm: f64,
+    soc_headroom: f64,
+    capacity_c: f64,
+    dt_s: f64,
+) -> f64 {
     terminal_power_at_current_w(voc_v, r0_ohm, soc_headroom * capacity_c / dt_s)
 }
 
@@ -479,7 +556,14 @@ const SOLVER_ITERATIONS: usize = 64;
 /// Where even that power exceeds `target_w`, the torque of least power is returned (the most this
 /// machine can do; the caller then switches it off if it still draws power).
 #[inline]
-fn torque_at_most_power(motor: &Motor, speed_radps: f64, torque_nm: f64, lo: f64, hi: f64, target_w: f64) -> f64 {
+fn torque_at_most_power(
+    motor: &Motor,
+    speed_radps: f64,
+    torque_nm: f64,
+    lo: f64,
+    hi: f64,
+    target_w: f64,
+) -> f64 {
     let power = |t: f64| motor.electric_power_w(speed_radps, t);
     let t0 = torque_nm.clamp(lo, hi);
     if power(t0) <= target_w {

@@ -51,7 +51,12 @@ impl Battery {
 
     /// The discharge power limits of Eqs. (2.25)-(2.26), from the previous step's SoC and terminal
     /// voltage; Eq. (2.27) takes the least of them and the demand.
-    pub fn discharge_limits_w(&self, soc_prev: f64, v_batt_prev: f64, dt_s: f64) -> DischargeLimits {
+    pub fn discharge_limits_w(
+        &self,
+        soc_prev: f64,
+        v_batt_prev: f64,
+        dt_s: f64,
+    ) -> DischargeLimits {
         let soc_w = (soc_prev - self.soc_min) / (dt_s / self.capacity_c) * v_batt_prev;
         let ocv_w = (self.voc_v(soc_prev) - self.v_min) / self.r0_ohm(soc_prev) * v_batt_prev;
         DischargeLimits { soc_w, ocv_w }
@@ -61,7 +66,9 @@ impl Battery {
     /// current limits, and V_BATT within [V_min, V_max] (Eq. 2.4; cf. the OCV limit of Eq. 2.26).
     #[inline]
     pub fn current_window_a(&self, voc_v: f64, r0_ohm: f64) -> (f64, f64) {
-        let i_max = self.max_discharge_current_a.min((voc_v - self.v_min) / r0_ohm);
+        let i_max = self
+            .max_discharge_current_a
+            .min((voc_v - self.v_min) / r0_ohm);
         let i_min = (-self.max_charge_current_a).max((voc_v - self.v_max) / r0_ohm);
         (i_min, i_max)
     }

@@ -16,7 +16,9 @@ impl Body {
     /// F_aero + F_roll = C·v² + B·v + A, Eq. (2.23).
     #[inline]
     pub fn aero_roll_n(&self, speed_mps: f64) -> f64 {
-        self.road_load_c_ns2pm2 * speed_mps * speed_mps + self.road_load_b_nspm * speed_mps + self.road_load_a_n
+        self.road_load_c_ns2pm2 * speed_mps * speed_mps
+            + self.road_load_b_nspm * speed_mps
+            + self.road_load_a_n
     }
     /// F_RL of Eq. (2.21) with F_grade = M_eq·g·sin α of Eq. (2.22).
     #[inline]

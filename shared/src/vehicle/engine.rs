@@ -53,8 +53,23 @@ impl Engine {
         fuel_gain: f64,
         displacement_m3: f64,
     ) -> Result<Engine, GridError> {
-        let ool = OptimalOperatingLine::compute(&fuel_map, &max_torque, idle_speed_radps, max_speed_radps)?;
-        Ok(Engine { fuel_map, max_torque, idle_speed_radps, max_speed_radps, inertia_kgm2, fuel_lhv_jpg, fuel_gain, displacement_m3, ool })
+        let ool = OptimalOperatingLine::compute(
+            &fuel_map,
+            &max_torque,
+            idle_speed_radps,
+            max_speed_radps,
+        )?;
+        Ok(Engine {
+            fuel_map,
+            max_torque,
+            idle_speed_radps,
+            max_speed_radps,
+            inertia_kgm2,
+            fuel_lhv_jpg,
+            fuel_gain,
+            displacement_m3,
+            ool,
+        })
     }
 
     /// Fuel mass rate, g/s: Eq. (2.1) times the gain of Eq. (2.35); zero when the engine is
@@ -85,7 +100,11 @@ impl Engine {
         }
         let speed_radps = self.ool.speed.eval(power_w);
         let torque_nm = power_w / speed_radps;
-        Some(EnginePoint { speed_radps, torque_nm, fuel_gps: self.fuel_rate_gps(speed_radps, torque_nm) })
+        Some(EnginePoint {
+            speed_radps,
+            torque_nm,
+            fuel_gps: self.fuel_rate_gps(speed_radps, torque_nm),
+        })
     }
 
     /// Brake efficiency at (ω, T): P / (ṁ_f · LHV).
@@ -100,10 +119,20 @@ impl Engine {
 
 impl OptimalOperatingLine {
     /// Scans speeds finely for each power on a 500 W grid and keeps the least-fuel speed.
-    fn compute(fuel_map: &Table2, max_torque: &Table1, idle: f64, max: f64) -> Result<Self, GridError> {
+    fn compute(
+        fuel_map: &Table2,
+        max_torque: &Table1,
+        idle: f64,
+        max: f64,
+    ) -> Result<Self, GridError> {
         const N_SPEEDS: usize = 400;
-        let speeds: Vec<f64> = (0..N_SPEEDS).map(|i| idle + (max - idle) * i as f64 / (N_SPEEDS - 1) as f64).collect();
-        let max_power_w = speeds.iter().map(|&w| w * max_torque.eval(w)).fold(0.0, f64::max);
+        let speeds: Vec<f64> = (0..N_SPEEDS)
+            .map(|i| idle + (max - idle) * i as f64 / (N_SPEEDS - 1) as f64)
+            .collect();
+        let max_power_w = speeds
+            .iter()
+            .map(|&w| w * max_torque.eval(w))
+            .fold(0.0, f64::max);
         let step_w = 500.0;
         let n = (max_power_w / step_w).floor() as usize;
         let mut powers = Vec::with_capacity(n + 2);
@@ -118,7 +147,10 @@ impl OptimalOperatingLine {
             best_speeds.push(best_speed(fuel_map, max_torque, &speeds, max_power_w));
         }
         let axis = Axis::new("engine optimal operating line power", powers)?;
-        Ok(OptimalOperatingLine { speed: Table1::new("engine optimal operating line speed", axis, best_speeds)?, max_power_w })
+        Ok(OptimalOperatingLine {
+            speed: Table1::new("engine optimal operating line speed", axis, best_speeds)?,
+            max_power_w,
+        })
     }
 }
 
@@ -160,17 +192,28 @@ impl WillansModel {
 
     /// Indicated efficiency e_i(ω, T): peak at the best speed, falling quadratically with relative
     /// speed deviation and linearly with enrichment above the onset fraction of maximum torque.
-    pub fn indicated_efficiency(&self, speed_radps: f64, torque_nm: f64, max_torque_nm: f64) -> f64 {
-        let dev = (speed_radps - self.best_efficiency_speed_radps) / self.best_efficiency_speed_radps;
+    pub fn indicated_efficiency(
+        &self,
+        speed_radps: f64,
+        torque_nm: f64,
+        max_torque_nm: f64,
+    ) -> f64 {
+        let dev =
+            (speed_radps - self.best_efficiency_speed_radps) / self.best_efficiency_speed_radps;
         let load = torque_nm / max_torque_nm;
-        let enrich = ((load - self.enrichment_onset) / (1.0 - self.enrichment_onset)).clamp(0.0, 1.0);
-        self.peak_indicated_efficiency * (1.0 - self.efficiency_speed_curvature * dev * dev) * (1.0 - self.enrichment_loss * enrich)
+        let enrich =
+            ((load - self.enrichment_onset) / (1.0 - self.enrichment_onset)).clamp(0.0, 1.0);
+        self.peak_indicated_efficiency
+            * (1.0 - self.efficiency_speed_curvature * dev * dev)
+            * (1.0 - self.enrichment_loss * enrich)
     }
 
     /// ṁ_f = (T + T_f(ω))·ω / (e_i·LHV), g/s: the Willans line.
     pub fn fuel_rate_gps(&self, speed_radps: f64, torque_nm: f64, max_torque_nm: f64) -> f64 {
-        let indicated_power_w = (torque_nm + self.friction_torque_nm(speed_radps)).max(0.0) * speed_radps;
-        indicated_power_w / (self.indicated_efficiency(speed_radps, torque_nm, max_torque_nm) * self.fuel_lhv_jpg)
+        let indicated_power_w =
+            (torque_nm + self.friction_torque_nm(speed_radps)).max(0.0) * speed_radps;
+        indicated_power_w
+            / (self.indicated_efficiency(speed_radps, torque_nm, max_torque_nm) * self.fuel_lhv_jpg)
     }
 }
 
@@ -187,6 +230,11 @@ pub fn willans_fuel_map(
     let speeds = Axis::linspace("engine fuel map speed", idle_radps, max_radps, speed_points)?;
     let t_top = max_torque.values().iter().cloned().fold(0.0, f64::max);
     let n_t = (t_top / torque_step_nm).ceil() as usize + 1;
-    let torques = Axis::new("engine fuel map torque", (0..n_t).map(|i| i as f64 * torque_step_nm).collect())?;
-    Table2::from_fn("engine fuel map", speeds, torques, |w, t| model.fuel_rate_gps(w, t, max_torque.eval(w)))
+    let torques = Axis::new(
+        "engine fuel map torque",
+        (0..n_t).map(|i| i as f64 * torque_step_nm).collect(),
+    )?;
+    Table2::from_fn("engine fuel map", speeds, torques, |w, t| {
+        model.fuel_rate_gps(w, t, max_torque.eval(w))
+    })
 }

@@ -8,7 +8,9 @@
 use std::path::Path;
 
 use super::{engine, motor, split, transmission, Vehicle};
-use crate::protocol::vehicle_file::{CurveFile, FuelMapFile, MeshLossFile, MotorLossFile, SpinLossFile};
+use crate::protocol::vehicle_file::{
+    CurveFile, FuelMapFile, MeshLossFile, MotorLossFile, SpinLossFile,
+};
 
 /// A file written by the export, for the caller to report.
 #[derive(Debug, Clone)]
@@ -22,24 +24,67 @@ pub fn export(vehicle: &Vehicle, dir: &Path) -> std::io::Result<Vec<Exported>> {
     let mut written = Vec::new();
     let mut put = |name: &str, what: &'static str, text: String| -> std::io::Result<()> {
         std::fs::write(dir.join(name), text)?;
-        written.push(Exported { file_name: name.to_owned(), what });
+        written.push(Exported {
+            file_name: name.to_owned(),
+            what,
+        });
         Ok(())
     };
     let e = &vehicle.engine;
-    put("engine_fuel_map.csv", "ψ(ω, T) before the gain of Eq. (2.35)", e.fuel_map.to_csv(engine::FUEL_MAP_CORNER))?;
-    put("engine_max_torque.csv", "T_ICE^max(ω)", e.max_torque.to_csv("speed_radps", "max_torque_nm"))?;
-    put("engine_ool.csv", "optimal operating line: engine speed against power (derived)", e.ool().speed.to_csv("power_w", "speed_radps"))?;
+    put(
+        "engine_fuel_map.csv",
+        "ψ(ω, T) before the gain of Eq. (2.35)",
+        e.fuel_map.to_csv(engine::FUEL_MAP_CORNER),
+    )?;
+    put(
+        "engine_max_torque.csv",
+        "T_ICE^max(ω)",
+        e.max_torque.to_csv("speed_radps", "max_torque_nm"),
+    )?;
+    put(
+        "engine_ool.csv",
+        "optimal operating line: engine speed against power (derived)",
+        e.ool().speed.to_csv("power_w", "speed_radps"),
+    )?;
     let b = &vehicle.battery;
-    put("battery_ocv.csv", "V_oc(SoC)", b.open_circuit_voltage.to_csv("soc", "voltage_v"))?;
-    put("battery_r0.csv", "R_0(SoC)", b.internal_resistance.to_csv("soc", "resistance_ohm"))?;
+    put(
+        "battery_ocv.csv",
+        "V_oc(SoC)",
+        b.open_circuit_voltage.to_csv("soc", "voltage_v"),
+    )?;
+    put(
+        "battery_r0.csv",
+        "R_0(SoC)",
+        b.internal_resistance.to_csv("soc", "resistance_ohm"),
+    )?;
     for (name, m) in [("mga", &vehicle.mga), ("mgb", &vehicle.mgb)] {
-        put(&format!("{name}_loss_map.csv"), "Ploss(ω, T)", m.loss_map.to_csv(motor::LOSS_MAP_CORNER))?;
-        put(&format!("{name}_torque_limit.csv"), "T^max(|ω|); T^min = −T^max", m.torque_limit.to_csv("speed_radps", "max_torque_nm"))?;
+        put(
+            &format!("{name}_loss_map.csv"),
+            "Ploss(ω, T)",
+            m.loss_map.to_csv(motor::LOSS_MAP_CORNER),
+        )?;
+        put(
+            &format!("{name}_torque_limit.csv"),
+            "T^max(|ω|); T^min = −T^max",
+            m.torque_limit.to_csv("speed_radps", "max_torque_nm"),
+        )?;
     }
     let t = &vehicle.transmission;
-    put("transmission_mesh_loss.csv", "P_meshlosses(P_OUT,IDEAL, ω_wheel)", t.mesh_loss.to_csv(transmission::MESH_LOSS_CORNER))?;
-    put("transmission_spin_loss.csv", "P_spinlosses(ω_wheel, ω_ICE)", t.spin_loss.to_csv(transmission::SPIN_LOSS_CORNER))?;
-    put("ev_split.csv", "EV-mode optimal MGA torque, Fig. 3.2 (derived)", vehicle.ev_split.mga_torque.to_csv(split::EV_SPLIT_CORNER))?;
+    put(
+        "transmission_mesh_loss.csv",
+        "P_meshlosses(P_OUT,IDEAL, ω_wheel)",
+        t.mesh_loss.to_csv(transmission::MESH_LOSS_CORNER),
+    )?;
+    put(
+        "transmission_spin_loss.csv",
+        "P_spinlosses(ω_wheel, ω_ICE)",
+        t.spin_loss.to_csv(transmission::SPIN_LOSS_CORNER),
+    )?;
+    put(
+        "ev_split.csv",
+        "EV-mode optimal MGA torque, Fig. 3.2 (derived)",
+        vehicle.ev_split.mga_torque.to_csv(split::EV_SPLIT_CORNER),
+    )?;
 
     let params = serde_json::json!({
         "name": vehicle.name,
@@ -93,7 +138,11 @@ pub fn export(vehicle: &Vehicle, dir: &Path) -> std::io::Result<Vec<Exported>> {
             "engine_min_on_time_s": vehicle.controller.engine_min_on_time_s,
         },
     });
-    put("parameters.json", "every scalar parameter, SI", serde_json::to_string_pretty(&params).expect("json of numbers"))?;
+    put(
+        "parameters.json",
+        "every scalar parameter, SI",
+        serde_json::to_string_pretty(&params).expect("json of numbers"),
+    )?;
 
     // The same vehicle, with every map replaced by its CSV.
     let mut f = vehicle.file.clone();
@@ -108,7 +157,14 @@ pub fn export(vehicle: &Vehicle, dir: &Path) -> std::io::Result<Vec<Exported>> {
     f.transmission.mesh_loss = MeshLossFile::Csv("transmission_mesh_loss.csv".into());
     f.transmission.spin_loss = SpinLossFile::Csv("transmission_spin_loss.csv".into());
     let yaml = serde_saphyr::to_string(&f).map_err(|e| std::io::Error::other(e.to_string()))?;
-    put("vehicle.yaml", "this vehicle with every map read from the CSVs above", format!("# Exported by phevlab vehicle export from: {}\n{yaml}", vehicle.name))?;
+    put(
+        "vehicle.yaml",
+        "this vehicle with every map read from the CSVs above",
+        format!(
+            "# Exported by phevlab vehicle export from: {}\n{yaml}",
+            vehicle.name
+        ),
+    )?;
     Ok(written)
 }
 

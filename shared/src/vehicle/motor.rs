@@ -76,22 +76,38 @@ pub struct MotorLossModel {
 impl MotorLossModel {
     pub fn loss_w(&self, speed_radps: f64, torque_nm: f64) -> f64 {
         let w = speed_radps.abs();
-        self.copper_w_per_nm2 * torque_nm * torque_nm + self.iron_w_per_radps15 * w.powf(1.5) + self.mechanical_w_per_radps2 * w * w + self.constant_w
+        self.copper_w_per_nm2 * torque_nm * torque_nm
+            + self.iron_w_per_radps15 * w.powf(1.5)
+            + self.mechanical_w_per_radps2 * w * w
+            + self.constant_w
     }
 }
 
 /// min(T_peak, P_peak/|ω|) on `n` speeds from 0 to ω_max.
-pub fn default_torque_limit(peak_torque_nm: f64, peak_power_w: f64, max_speed_radps: f64, n: usize) -> Result<Table1, GridError> {
+pub fn default_torque_limit(
+    peak_torque_nm: f64,
+    peak_power_w: f64,
+    max_speed_radps: f64,
+    n: usize,
+) -> Result<Table1, GridError> {
     // Put a point exactly at the corner speed so the curve is exact there.
     let corner = peak_power_w / peak_torque_nm;
-    let mut speeds: Vec<f64> = (0..n).map(|i| max_speed_radps * i as f64 / (n - 1) as f64).collect();
+    let mut speeds: Vec<f64> = (0..n)
+        .map(|i| max_speed_radps * i as f64 / (n - 1) as f64)
+        .collect();
     if corner > 0.0 && corner < max_speed_radps {
         speeds.push(corner);
         speeds.sort_by(f64::total_cmp);
         speeds.dedup();
     }
     let axis = Axis::new("motor torque limit speed", speeds)?;
-    Table1::from_fn("motor torque limit", axis, |w| if w <= corner { peak_torque_nm } else { peak_power_w / w })
+    Table1::from_fn("motor torque limit", axis, |w| {
+        if w <= corner {
+            peak_torque_nm
+        } else {
+            peak_power_w / w
+        }
+    })
 }
 
 /// Tabulates the loss model on a symmetric (ω, T) grid.
@@ -102,7 +118,17 @@ pub fn physical_loss_map(
     speed_points: usize,
     torque_points: usize,
 ) -> Result<Table2, GridError> {
-    let speeds = Axis::linspace("motor loss map speed", -max_speed_radps, max_speed_radps, speed_points)?;
-    let torques = Axis::linspace("motor loss map torque", -peak_torque_nm, peak_torque_nm, torque_points)?;
+    let speeds = Axis::linspace(
+        "motor loss map speed",
+        -max_speed_radps,
+        max_speed_radps,
+        speed_points,
+    )?;
+    let torques = Axis::linspace(
+        "motor loss map torque",
+        -peak_torque_nm,
+        peak_torque_nm,
+        torque_points,
+    )?;
     Table2::from_fn("motor loss map", speeds, torques, |w, t| model.loss_w(w, t))
 }

@@ -11,11 +11,18 @@ use crate::units::Dimension;
 #[derive(Debug, thiserror::Error)]
 pub enum VehicleError {
     #[error("{file}: cannot read: {source}")]
-    Io { file: String, source: std::io::Error },
+    Io {
+        file: String,
+        source: std::io::Error,
+    },
     #[error("{file}: {message}")]
     Parse { file: String, message: String },
     #[error("{file}: field `{field}`: {message}")]
-    Field { file: String, field: String, message: String },
+    Field {
+        file: String,
+        field: String,
+        message: String,
+    },
 }
 
 /// Allowed range of a scalar, in SI.
@@ -29,24 +36,44 @@ pub(crate) struct Range {
 impl Range {
     /// (0, max]
     pub fn positive(max: f64) -> Range {
-        Range { min: 0.0, max, min_exclusive: true }
+        Range {
+            min: 0.0,
+            max,
+            min_exclusive: true,
+        }
     }
     /// [0, max]
     pub fn non_negative(max: f64) -> Range {
-        Range { min: 0.0, max, min_exclusive: false }
+        Range {
+            min: 0.0,
+            max,
+            min_exclusive: false,
+        }
     }
     /// [min, max]
     pub fn closed(min: f64, max: f64) -> Range {
-        Range { min, max, min_exclusive: false }
+        Range {
+            min,
+            max,
+            min_exclusive: false,
+        }
     }
     fn contains(self, v: f64) -> bool {
-        let above = if self.min_exclusive { v > self.min } else { v >= self.min };
+        let above = if self.min_exclusive {
+            v > self.min
+        } else {
+            v >= self.min
+        };
         above && v <= self.max
     }
     fn describe(self, unit: &str) -> String {
         let open = if self.min_exclusive { "(" } else { "[" };
         // A dimensionless range reads "[0.5, 2]", not "[0.5, 2] 1".
-        let unit = if unit == "1" { String::new() } else { format!(" {unit}") };
+        let unit = if unit == "1" {
+            String::new()
+        } else {
+            format!(" {unit}")
+        };
         format!("{open}{}, {}]{unit}", self.min, self.max)
     }
 }
@@ -59,21 +86,49 @@ pub(crate) struct FieldReader<'a> {
 
 impl FieldReader<'_> {
     pub fn error(&self, field: &str, message: impl Into<String>) -> VehicleError {
-        VehicleError::Field { file: self.file.to_owned(), field: field.to_owned(), message: message.into() }
+        VehicleError::Field {
+            file: self.file.to_owned(),
+            field: field.to_owned(),
+            message: message.into(),
+        }
     }
 
     /// The value of `q` in SI, checked finite and within `range`.
-    pub fn scalar(&self, field: &str, q: &Quantity, dim: Dimension, range: Range) -> Result<f64, VehicleError> {
+    pub fn scalar(
+        &self,
+        field: &str,
+        q: &Quantity,
+        dim: Dimension,
+        range: Range,
+    ) -> Result<f64, VehicleError> {
         if !q.value.is_finite() {
-            return Err(self.error(field, format!("value {} is not finite; allowed range {}", q.value, range.describe(dim.si_unit()))));
-        }
-        let si = dim.to_si(q.value, &q.unit).map_err(|m| self.error(field, m))?;
-        if !range.contains(si) {
-            // Show the SI value only when the file used another unit.
-            let converted = if q.unit.trim() == dim.si_unit() { String::new() } else { format!(" (= {si} {})", dim.si_unit()) };
             return Err(self.error(
                 field,
-                format!("value {} {}{converted} is out of range; allowed {}", q.value, q.unit, range.describe(dim.si_unit())),
+                format!(
+                    "value {} is not finite; allowed range {}",
+                    q.value,
+                    range.describe(dim.si_unit())
+                ),
+            ));
+        }
+        let si = dim
+            .to_si(q.value, &q.unit)
+            .map_err(|m| self.error(field, m))?;
+        if !range.contains(si) {
+            // Show the SI value only when the file used another unit.
+            let converted = if q.unit.trim() == dim.si_unit() {
+                String::new()
+            } else {
+                format!(" (= {si} {})", dim.si_unit())
+            };
+            return Err(self.error(
+                field,
+                format!(
+                    "value {} {}{converted} is out of range; allowed {}",
+                    q.value,
+                    q.unit,
+                    range.describe(dim.si_unit())
+                ),
             ));
         }
         Ok(si)
@@ -102,33 +157,46 @@ impl FieldReader<'_> {
     ) -> Result<Table1, VehicleError> {
         let table = match curve {
             CurveFile::Points { x: xs, y: ys, .. } => {
-                let convert = |name: &str, dim: Dimension, s: &crate::protocol::vehicle_file::Series| -> Result<Vec<f64>, VehicleError> {
+                let convert = |name: &str,
+                               dim: Dimension,
+                               s: &crate::protocol::vehicle_file::Series|
+                 -> Result<Vec<f64>, VehicleError> {
                     s.values
                         .iter()
                         .enumerate()
                         .map(|(i, &v)| {
                             if !v.is_finite() {
-                                return Err(self.error(&format!("{field}.{name}.values[{i}]"), format!("value {v} is not finite")));
+                                return Err(self.error(
+                                    &format!("{field}.{name}.values[{i}]"),
+                                    format!("value {v} is not finite"),
+                                ));
                             }
-                            dim.to_si(v, &s.unit).map_err(|m| self.error(&format!("{field}.{name}.unit"), m))
+                            dim.to_si(v, &s.unit)
+                                .map_err(|m| self.error(&format!("{field}.{name}.unit"), m))
                         })
                         .collect()
                 };
                 let xv = convert("x", x.0, xs)?;
                 let yv = convert("y", y.0, ys)?;
-                let axis = Axis::new(&format!("{field}.x"), xv).map_err(|e| self.error(field, e.to_string()))?;
-                Table1::new(&format!("{field}.y"), axis, yv).map_err(|e| self.error(field, e.to_string()))?
+                let axis = Axis::new(&format!("{field}.x"), xv)
+                    .map_err(|e| self.error(field, e.to_string()))?;
+                Table1::new(&format!("{field}.y"), axis, yv)
+                    .map_err(|e| self.error(field, e.to_string()))?
             }
-            CurveFile::Csv(rel) => {
-                Table1::read_csv(&self.path(rel), x.1, y.1).map_err(|e| self.error(field, e.to_string()))?
-            }
+            CurveFile::Csv(rel) => Table1::read_csv(&self.path(rel), x.1, y.1)
+                .map_err(|e| self.error(field, e.to_string()))?,
         };
         let (y_dim, _, y_range) = y;
         for (i, &v) in table.values().iter().enumerate() {
             if !y_range.contains(v) {
                 return Err(self.error(
                     field,
-                    format!("point {i} (x = {}) has y = {v} {}, out of the allowed range {}", table.axis().values()[i], y_dim.si_unit(), y_range.describe(y_dim.si_unit())),
+                    format!(
+                        "point {i} (x = {}) has y = {v} {}, out of the allowed range {}",
+                        table.axis().values()[i],
+                        y_dim.si_unit(),
+                        y_range.describe(y_dim.si_unit())
+                    ),
                 ));
             }
         }
@@ -160,7 +228,11 @@ fn yaml_position(message: &str) -> Option<(usize, usize, usize)> {
     let after_line = rest[line_len..].strip_prefix(" column ")?;
     let column_len = after_line.chars().take_while(char::is_ascii_digit).count();
     let end = start + line_len + " column ".len() + column_len;
-    Some((rest[..line_len].parse().ok()?, after_line[..column_len].parse().ok()?, end))
+    Some((
+        rest[..line_len].parse().ok()?,
+        after_line[..column_len].parse().ok()?,
+        end,
+    ))
 }
 
 /// The block-mapping keys enclosing 1-based (line, column), found by indentation: walking up from

@@ -25,11 +25,18 @@ const MGA_CANDIDATES: usize = 81;
 impl EvSplitMap {
     pub fn compute(mga: &Motor, mgb: &Motor, t: &Transmission) -> Result<EvSplitMap, GridError> {
         let w_max = mgb.max_speed_radps / t.mgb_factor();
-        let t_range = mgb.peak_torque_nm * t.mgb_factor() + mga.peak_torque_nm * t.ring_to_wheel_factor();
+        let t_range =
+            mgb.peak_torque_nm * t.mgb_factor() + mga.peak_torque_nm * t.ring_to_wheel_factor();
         let wheel = Axis::linspace("ev split wheel speed", 0.0, w_max, 41)?;
         let torque = Axis::linspace("ev split output torque", -t_range, t_range, 81)?;
-        let map = Table2::from_fn("ev split", wheel, torque, |w, tout| best_mga_torque(mga, mgb, t, w, tout))?;
-        Ok(EvSplitMap { mga_torque: map, ring_to_wheel: t.ring_to_wheel_factor(), mga_limit: mga.torque_limit.clone() })
+        let map = Table2::from_fn("ev split", wheel, torque, |w, tout| {
+            best_mga_torque(mga, mgb, t, w, tout)
+        })?;
+        Ok(EvSplitMap {
+            mga_torque: map,
+            ring_to_wheel: t.ring_to_wheel_factor(),
+            mga_limit: mga.torque_limit.clone(),
+        })
     }
 
     /// T_MGA for an EV-mode output torque at a wheel speed, within [T_MGA^min, 0].
@@ -37,12 +44,20 @@ impl EvSplitMap {
     pub fn mga_torque_nm(&self, wheel_radps: f64, output_torque_nm: f64) -> f64 {
         let mga_speed = self.ring_to_wheel * wheel_radps;
         let t_min = -self.mga_limit.eval(mga_speed);
-        self.mga_torque.eval(wheel_radps, output_torque_nm).clamp(t_min, 0.0)
+        self.mga_torque
+            .eval(wheel_radps, output_torque_nm)
+            .clamp(t_min, 0.0)
     }
 }
 
 /// Exhaustive 1-D search over T_MGA ∈ [T_MGA^min, 0] of P_MGA + P_MGB with T_MGB from Eq. (3.23).
-pub fn best_mga_torque(mga: &Motor, mgb: &Motor, t: &Transmission, wheel_radps: f64, output_torque_nm: f64) -> f64 {
+pub fn best_mga_torque(
+    mga: &Motor,
+    mgb: &Motor,
+    t: &Transmission,
+    wheel_radps: f64,
+    output_torque_nm: f64,
+) -> f64 {
     let w_mga = t.mga_speed_radps(0.0, wheel_radps);
     let w_mgb = t.mgb_speed_radps(wheel_radps);
     let t_min = mga.min_torque_nm(w_mga);

@@ -36,7 +36,8 @@ impl Transmission {
     /// (n_R/n_S)·(n_T/n_R̄)·τ_FD: wheel-to-MGA factor of Eqs. (2.12), (2.14).
     #[inline]
     pub fn ring_to_wheel_factor(&self) -> f64 {
-        self.ring_teeth / self.sun_teeth * self.transfer_teeth / self.ring_outer_teeth * self.final_drive
+        self.ring_teeth / self.sun_teeth * self.transfer_teeth / self.ring_outer_teeth
+            * self.final_drive
     }
     /// (n_T/n_B)·τ_FD: wheel-to-MGB factor of Eq. (2.11).
     #[inline]
@@ -81,11 +82,18 @@ impl Transmission {
     /// P_losses, Eq. (2.16).
     #[inline]
     pub fn losses_w(&self, ideal_output_power_w: f64, wheel_radps: f64, engine_radps: f64) -> f64 {
-        (self.mesh_loss.eval(ideal_output_power_w, wheel_radps) + self.spin_loss.eval(wheel_radps, engine_radps)).max(0.0)
+        (self.mesh_loss.eval(ideal_output_power_w, wheel_radps)
+            + self.spin_loss.eval(wheel_radps, engine_radps))
+        .max(0.0)
     }
     /// T_losses, Eq. (2.17); zero at rest (see [`MIN_WHEEL_SPEED_FOR_LOSSES_RADPS`]).
     #[inline]
-    pub fn loss_torque_nm(&self, ideal_output_power_w: f64, wheel_radps: f64, engine_radps: f64) -> f64 {
+    pub fn loss_torque_nm(
+        &self,
+        ideal_output_power_w: f64,
+        wheel_radps: f64,
+        engine_radps: f64,
+    ) -> f64 {
         if wheel_radps < MIN_WHEEL_SPEED_FOR_LOSSES_RADPS {
             return 0.0;
         }
@@ -93,7 +101,13 @@ impl Transmission {
     }
     /// T_OUT, Eq. (2.18).
     #[inline]
-    pub fn output_torque_nm(&self, mga_torque_nm: f64, mgb_torque_nm: f64, wheel_radps: f64, engine_radps: f64) -> f64 {
+    pub fn output_torque_nm(
+        &self,
+        mga_torque_nm: f64,
+        mgb_torque_nm: f64,
+        wheel_radps: f64,
+        engine_radps: f64,
+    ) -> f64 {
         let ideal = self.ideal_output_torque_nm(mga_torque_nm, mgb_torque_nm);
         ideal - self.loss_torque_nm(ideal * wheel_radps, wheel_radps, engine_radps)
     }
@@ -110,7 +124,8 @@ pub struct MeshLossModel {
 impl MeshLossModel {
     pub fn loss_w(&self, p_out_ideal_w: f64, wheel_radps: f64) -> f64 {
         let p = p_out_ideal_w.abs();
-        (1.0 - self.efficiency) * p + self.load_drag_torque_nm * wheel_radps.abs() * p / (p + self.reference_power_w)
+        (1.0 - self.efficiency) * p
+            + self.load_drag_torque_nm * wheel_radps.abs() * p / (p + self.reference_power_w)
     }
 }
 
@@ -127,11 +142,16 @@ impl SpinLossModel {
     pub fn loss_w(&self, wheel_radps: f64, engine_radps: f64) -> f64 {
         let w = wheel_radps.abs();
         let e = engine_radps.abs();
-        (self.wheel_drag_torque_nm + self.wheel_viscous_nms * w) * w + (self.carrier_drag_torque_nm + self.carrier_viscous_nms * e) * e
+        (self.wheel_drag_torque_nm + self.wheel_viscous_nms * w) * w
+            + (self.carrier_drag_torque_nm + self.carrier_viscous_nms * e) * e
     }
 }
 
-pub fn mesh_loss_map(model: &MeshLossModel, max_power_w: f64, max_wheel_radps: f64) -> Result<Table2, GridError> {
+pub fn mesh_loss_map(
+    model: &MeshLossModel,
+    max_power_w: f64,
+    max_wheel_radps: f64,
+) -> Result<Table2, GridError> {
     // Dense near zero power where the drag term bends; symmetric in power (traction and regen).
     let mut powers: Vec<f64> = [0.0, 1e3, 2e3, 5e3, 1e4, 2e4, 4e4, 7e4, 1e5, 1.5e5, 2e5, 3e5]
         .into_iter()
@@ -145,7 +165,11 @@ pub fn mesh_loss_map(model: &MeshLossModel, max_power_w: f64, max_wheel_radps: f
     Table2::from_fn("mesh loss map", x, y, |p, w| model.loss_w(p, w))
 }
 
-pub fn spin_loss_map(model: &SpinLossModel, max_wheel_radps: f64, max_engine_radps: f64) -> Result<Table2, GridError> {
+pub fn spin_loss_map(
+    model: &SpinLossModel,
+    max_wheel_radps: f64,
+    max_engine_radps: f64,
+) -> Result<Table2, GridError> {
     let x = Axis::linspace("spin loss wheel speed", 0.0, max_wheel_radps, 16)?;
     let y = Axis::linspace("spin loss engine speed", 0.0, max_engine_radps, 13)?;
     Table2::from_fn("spin loss map", x, y, |w, e| model.loss_w(w, e))
