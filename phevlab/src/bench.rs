@@ -12,55 +12,36 @@ use shared::sim::run::simulate_open_loop;
 use shared::sim::step::StepInput;
 use shared::sim::{SimConfig, Simulator};
 
-use crate::simulate::DEFAULT_CYCLES_DIR;
+use crate::args;
+use crate::bench_dp::{self, DpBenchArgs};
+use crate::say;
 use crate::vehicle_cmd::load_vehicle;
 
 #[derive(Debug, clap::Subcommand)]
 pub enum BenchCommand {
-    /// Time a full modified MCT (2,149 steps of 1 s) through driver, CD-CS EMS and plant.
+    /// Time a full modified MCT (2,149 steps of 1 s) through driver, CD-CS EMS and plant (a few
+    /// seconds with the default 2,000 runs).
     Sim(SimBenchArgs),
     /// Time the DP solver on the thesis grid over a week-long route, against the naive reference
-    /// solver run in the same process.
+    /// solver run in the same process (about a minute on two cores with the defaults; it prints
+    /// its own estimate before it starts).
     Dp(DpBenchArgs),
 }
 
 #[derive(Debug, clap::Args)]
-pub struct DpBenchArgs {
-    /// Stages of the benchmark route (39,300 ≈ the thesis's week of driving at ds = 10 m).
-    #[arg(long, default_value_t = 39_300)]
-    pub stages: usize,
-    /// Stages the naive reference solver runs, split over three windows a quarter, half and
-    /// three quarters into the week (it is about two orders of magnitude slower).
-    #[arg(long, default_value_t = 6)]
-    pub naive_stages: usize,
-    /// γ of the benchmark problem.
-    #[arg(long, default_value_t = 0.5)]
-    pub gamma: f64,
-    /// Initial SoC of the forward pass.
-    #[arg(long, default_value_t = 0.9)]
-    pub soc0: f64,
-    /// Folder of the shipped routes the week is built from.
-    #[arg(long, default_value = "campaigns/routes")]
-    pub routes_dir: PathBuf,
-    /// Memory for stored cost-to-go tables, MiB (beyond it: checkpoints).
-    #[arg(long, default_value_t = 1024)]
-    pub memory_mib: usize,
-    /// Print one JSON object.
-    #[arg(long)]
-    pub json: bool,
-}
-
-#[derive(Debug, clap::Args)]
 pub struct SimBenchArgs {
-    /// Folder holding udds.csv and hwfet.csv.
-    #[arg(long, default_value = DEFAULT_CYCLES_DIR)]
-    pub cycles_dir: PathBuf,
+    /// Read udds.csv and hwfet.csv from this folder instead of the built-in EPA schedules.
+    #[arg(long)]
+    pub cycles_dir: Option<PathBuf>,
     /// Timed runs (after 10 % as many warm-up runs).
-    #[arg(long, default_value_t = 2000)]
+    #[arg(long, default_value_t = 2000, allow_negative_numbers = true,
+          value_parser = |s: &str| args::RUNS.parse(s))]
     pub runs: usize,
     /// Initial SoC (0.5: CD then CS, both branches of the EMS run).
-    #[arg(long, default_value_t = 0.5)]
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true,
+          value_parser = |s: &str| args::SOC.parse(s))]
     pub soc0: f64,
+    /// Vehicle file (default: the built-in 2017 Pacifica Hybrid).
     #[arg(long)]
     pub vehicle: Option<PathBuf>,
     /// Print one JSON object.
@@ -71,7 +52,7 @@ pub struct SimBenchArgs {
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Sim(args) => bench_sim(args),
-        BenchCommand::Dp(args) => crate::bench_dp::run(args),
+        BenchCommand::Dp(args) => bench_dp::run(args),
     }
 }
 
@@ -93,7 +74,8 @@ fn time_us(runs: usize, mut f: impl FnMut()) -> (f64, f64) {
 
 fn bench_sim(args: SimBenchArgs) -> anyhow::Result<()> {
     let vehicle = load_vehicle(args.vehicle.as_deref())?;
-    let cycle = Cycle::resolve("mct", &args.cycles_dir).context("reading the modified MCT")?;
+    let cycle =
+        Cycle::resolve("mct", args.cycles_dir.as_deref()).context("reading the modified MCT")?;
     let config = SimConfig::for_vehicle(&vehicle);
     // Built once, as a study reuses it across runs; the runs below time only the loop.
     let simulator = Simulator::new(&vehicle);
@@ -135,14 +117,15 @@ fn bench_sim(args: SimBenchArgs) -> anyhow::Result<()> {
             "plant_only_us_per_run_min": open_min,
             "closed_over_plant": closed_med / open_med,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        say!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!(
+        say!(
             "modified MCT, {steps} steps of {} s, {} runs on one thread (median, min):",
-            config.dt_s, args.runs
+            config.dt_s,
+            args.runs
         );
-        println!("  closed loop (driver + CD-CS + plant)  {closed_med:8.1} µs/run  {closed_min:8.1} µs  ({:.0} ns/step)", closed_med * 1e3 / steps as f64);
-        println!("  plant only (open-loop replay)         {open_med:8.1} µs/run  {open_min:8.1} µs  (baseline; ratio {:.2})", closed_med / open_med);
+        say!("  closed loop (driver + CD-CS + plant)  {closed_med:8.1} µs/run  {closed_min:8.1} µs  ({:.0} ns/step)", closed_med * 1e3 / steps as f64);
+        say!("  plant only (open-loop replay)         {open_med:8.1} µs/run  {open_min:8.1} µs  (baseline; ratio {:.2})", closed_med / open_med);
     }
     Ok(())
 }

@@ -5,6 +5,7 @@
 //! suburban and 65-mph driving, stops every few hundred metres), concatenated until the requested
 //! number of stages and cut there (the cut is an end at rest).
 
+use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
@@ -12,8 +13,40 @@ use shared::dp::problem::{CostSettings, DpGrid};
 use shared::dp::{self, naive, Course, Problem, Storage, Terminal};
 use shared::route::Route;
 
-use crate::bench::DpBenchArgs;
+use crate::args;
+use crate::say;
 use crate::vehicle_cmd::load_vehicle;
+
+#[derive(Debug, clap::Args)]
+pub struct DpBenchArgs {
+    /// Stages of the benchmark route (39,300 ≈ the thesis's week of driving at ds = 10 m).
+    #[arg(long, default_value_t = 39_300, allow_negative_numbers = true,
+          value_parser = |s: &str| args::BENCH_STAGES.parse(s))]
+    pub stages: usize,
+    /// Stages the naive reference solver runs, split over three windows a quarter, half and
+    /// three quarters into the week (it is about two orders of magnitude slower).
+    #[arg(long, default_value_t = 6, allow_negative_numbers = true,
+          value_parser = |s: &str| args::NAIVE_STAGES.parse(s))]
+    pub naive_stages: usize,
+    /// γ of the benchmark problem.
+    #[arg(long, default_value_t = 0.5, allow_negative_numbers = true,
+          value_parser = |s: &str| args::GAMMA.parse(s))]
+    pub gamma: f64,
+    /// Initial SoC of the forward pass.
+    #[arg(long, default_value_t = 0.9, allow_negative_numbers = true,
+          value_parser = |s: &str| args::SOC.parse(s))]
+    pub soc0: f64,
+    /// Folder of the shipped routes the week is built from.
+    #[arg(long, default_value = "campaigns/routes")]
+    pub routes_dir: PathBuf,
+    /// Memory for stored cost-to-go tables, MiB (beyond it: checkpoints).
+    #[arg(long, default_value_t = 1024, allow_negative_numbers = true,
+          value_parser = |s: &str| args::MEMORY_MIB.parse(s))]
+    pub memory_mib: usize,
+    /// Print one JSON object.
+    #[arg(long)]
+    pub json: bool,
+}
 
 /// The benchmark week: shipped routes in turn until `stages` stages of 10 m.
 pub fn week_course(dir: &std::path::Path, stages: usize) -> anyhow::Result<Course> {
@@ -48,6 +81,10 @@ pub fn week_course(dir: &std::path::Path, stages: usize) -> anyhow::Result<Cours
     Ok(course)
 }
 
+/// The naive reference's time per stage over the fast solver's, roughly (for the estimate only;
+/// the run measures the real ratio).
+const NAIVE_OVER_FAST: f64 = 100.0;
+
 /// Peak resident memory of this process, MiB (Linux), if known.
 fn peak_rss_mib() -> Option<f64> {
     let status = std::fs::read_to_string("/proc/self/status").ok()?;
@@ -57,8 +94,12 @@ fn peak_rss_mib() -> Option<f64> {
 }
 
 pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
-    if args.stages < 10 || args.naive_stages == 0 || args.naive_stages > args.stages {
-        bail!("need --stages ≥ 10 and 1 ≤ --naive-stages ≤ --stages");
+    if args.naive_stages > args.stages {
+        bail!(
+            "--naive-stages {} exceeds --stages {}; the naive windows lie inside the week",
+            args.naive_stages,
+            args.stages
+        );
     }
     let vehicle = load_vehicle(None)?;
     let course = week_course(&args.routes_dir, args.stages)?;
@@ -71,6 +112,37 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     let threads = rayon::current_num_threads();
     let storage = Storage::within(&problem, args.memory_mib << 20);
 
+    // How long it will take, from a short pass over the week's first stages.
+    let sample = problem.course.n_stages().min(200);
+    let mut sample_course = problem.course.slice(0, sample);
+    if let Some(end) = sample_course.limit_mps.last_mut() {
+        *end = 0.0;
+    }
+    let sample_problem = Problem::new(
+        problem.vehicle.clone(),
+        sample_course,
+        problem.grid.clone(),
+        problem.cost,
+    )?;
+    let t = Instant::now();
+    dp::backward(
+        &sample_problem,
+        Terminal::SocAtLeast(problem.cost.soc_terminal),
+        Storage::within(&sample_problem, args.memory_mib << 20),
+    )?;
+    let per_stage_s = t.elapsed().as_secs_f64() / sample as f64;
+    let estimate_s = per_stage_s * problem.course.n_stages() as f64 * 1.1
+        + NAIVE_OVER_FAST * per_stage_s * args.naive_stages as f64;
+    eprintln!(
+        "bench dp: {} stages on {threads} threads; about {estimate_s:.0} s (from {sample} stages at {:.2} ms a stage)",
+        problem.course.n_stages(),
+        per_stage_s * 1e3
+    );
+
+    let spinner = crate::progress::spinner(&format!(
+        "backward and forward pass over {} stages (about {estimate_s:.0} s in all)",
+        problem.course.n_stages()
+    ));
     let started = Instant::now();
     let ctg = dp::backward(
         &problem,
@@ -80,6 +152,7 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     let backward_s = started.elapsed().as_secs_f64();
     let trajectory = dp::forward(&problem, &ctg, args.soc0)?;
     let wall_s = started.elapsed().as_secs_f64();
+    spinner.set_message(format!("naive reference over {} stages", args.naive_stages));
     let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
 
     // The naive reference over windows spread over the week (a quarter, half and three
@@ -119,6 +192,7 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
         }
         windows.push([k_start, k_end]);
     }
+    spinner.finish_and_clear();
     let window_stages = (per_window * 3) as f64;
     let grid_evals = ctg.stats.grid_evaluations as f64;
     let fast_per_stage = ctg.stats.wall_s / ctg.stats.stages as f64;
@@ -154,16 +228,16 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
         "backward_value": trajectory.backward_value,
     });
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        say!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!("{}", problem.course.name);
-        println!("  threads                {threads}");
-        println!(
+        say!("{}", problem.course.name);
+        say!("  threads                {threads}");
+        say!(
             "  wall                   {wall_s:.2} s (backward {backward_s:.2} s, forward {:.2} s)",
             trajectory.forward_wall_s
         );
-        println!("  per stage, whole week  {:.3} ms", fast_per_stage * 1e3);
-        println!(
+        say!("  per stage, whole week  {:.3} ms", fast_per_stage * 1e3);
+        say!(
             "  per stage, {} windows  {:.3} ms fast, {:.1} ms naive: ratio {:.0}×; tables agree to {:.1e}",
             windows.len(),
             fast_window_per_stage * 1e3,
@@ -171,19 +245,21 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
             naive_per_stage / fast_window_per_stage,
             max_rel_diff
         );
-        println!(
+        say!(
             "  ns per grid evaluation {:.2} (dpm.m evaluates {} a stage)",
             ctg.stats.wall_s * 1e9 / grid_evals,
             problem.grid.n_states() * problem.grid.n_controls()
         );
-        println!(
+        say!(
             "  cost-to-go stored      {:.0} MiB; peak RSS {:.0} MiB",
             ctg.bytes() as f64 / (1u64 << 20) as f64,
             peak_rss_mib().unwrap_or(f64::NAN)
         );
-        println!(
+        say!(
             "  trajectory             {:.0} g fuel, {:.2} kWh, {:.0} s",
-            totals.fuel_g, totals.battery_kwh, totals.travel_time_s
+            totals.fuel_g,
+            totals.battery_kwh,
+            totals.travel_time_s
         );
     }
     Ok(())

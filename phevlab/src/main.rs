@@ -3,12 +3,16 @@
 
 use clap::{Parser, Subcommand};
 
+mod args;
 mod bench;
 mod bench_dp;
+mod output;
 mod plot;
+mod progress;
 mod simulate;
 mod solve;
 mod study;
+mod validate;
 mod vehicle_cmd;
 
 #[derive(Debug, Parser)]
@@ -41,23 +45,12 @@ enum Command {
     Study(study::StudyCommand),
     /// The DP against the simulated CD-CS baseline at the γ matching its travel time (Table 3.2).
     Compare(study::CompareArgs),
+    /// Chapter-2 validation: Table 2.2 beside the thesis, EPA charge-sustaining fuel economy,
+    /// charge-depleting consumption and range, with the reasons where the numbers differ.
+    Validate(validate::ValidateArgs),
 }
 
 fn main() {
-    // `phevlab … | head` closes stdout early: that ends the program quietly, as in other Unix
-    // tools, rather than as a panic with a backtrace.
-    let default_hook = std::panic::take_hook();
-    std::panic::set_hook(Box::new(move |info| {
-        let message = info
-            .payload()
-            .downcast_ref::<String>()
-            .map(String::as_str)
-            .or_else(|| info.payload().downcast_ref::<&str>().copied());
-        if message.is_some_and(|m| m.contains("Broken pipe")) {
-            std::process::exit(0);
-        }
-        default_hook(info);
-    }));
     let cli = Cli::parse();
     let result = match cli.command {
         Command::Simulate(args) => simulate::run(args),
@@ -67,11 +60,26 @@ fn main() {
         Command::Pareto(args) => study::run_pareto(args),
         Command::Study(cmd) => study::run_study(cmd),
         Command::Compare(args) => study::run_compare(args),
+        Command::Validate(args) => validate::run(args),
     };
     if let Err(err) = result {
+        // `phevlab … | head` closes standard output early: the write that fails ends the
+        // program quietly, as in other Unix tools (every write to stdout returns its error).
+        if is_closed_stdout(&err) {
+            std::process::exit(0);
+        }
         eprintln!("error: {}", error_chain(&err));
         std::process::exit(1);
     }
+}
+
+/// Whether `err` is a write to a closed pipe.
+fn is_closed_stdout(err: &anyhow::Error) -> bool {
+    err.chain().any(|cause| {
+        cause
+            .downcast_ref::<std::io::Error>()
+            .is_some_and(|e| e.kind() == std::io::ErrorKind::BrokenPipe)
+    })
 }
 
 /// The error and its causes joined by ": ", leaving out a cause whose text the message already
@@ -89,4 +97,65 @@ fn error_chain(err: &anyhow::Error) -> String {
         message.push_str(&text);
     }
     message
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use clap::CommandFactory;
+
+    /// Every argument of every subcommand, with the path of subcommands leading to it.
+    fn all_args() -> Vec<(String, clap::Arg)> {
+        fn walk(cmd: &clap::Command, path: &str, out: &mut Vec<(String, clap::Arg)>) {
+            let path = format!("{path} {}", cmd.get_name());
+            for arg in cmd.get_arguments() {
+                out.push((path.clone(), arg.clone()));
+            }
+            for sub in cmd.get_subcommands() {
+                walk(sub, &path, out);
+            }
+        }
+        let mut out = Vec::new();
+        walk(&Cli::command(), "", &mut out);
+        out
+    }
+
+    #[test]
+    fn every_flag_has_a_help_line() {
+        let missing: Vec<String> = all_args()
+            .iter()
+            .filter(|(_, a)| !["help", "version"].contains(&a.get_id().as_str()))
+            .filter(|(_, a)| a.get_help().is_none())
+            .map(|(p, a)| format!("{p} --{}", a.get_id()))
+            .collect();
+        assert!(missing.is_empty(), "flags without help: {missing:?}");
+    }
+
+    #[test]
+    fn every_numeric_flag_takes_a_negative_number_and_answers_with_its_range() {
+        use std::any::TypeId;
+        let cmd = Cli::command();
+        let mut numeric = 0;
+        for (path, arg) in all_args() {
+            let parser = arg.get_value_parser();
+            let id = parser.type_id();
+            if !(id == TypeId::of::<f64>() || id == TypeId::of::<usize>()) {
+                continue;
+            }
+            numeric += 1;
+            let flag = format!("{path} --{}", arg.get_id());
+            assert!(
+                arg.is_allow_negative_numbers_set(),
+                "{flag} refuses a negative number as an unknown argument"
+            );
+            for bad in ["-6", "1e300"] {
+                let err = parser
+                    .parse_ref(&cmd, Some(&arg), std::ffi::OsStr::new(bad))
+                    .expect_err(&format!("{flag} {bad} must be refused"))
+                    .to_string();
+                assert!(err.contains("allowed"), "{flag} {bad}: {err}");
+            }
+        }
+        assert!(numeric >= 25, "only {numeric} numeric flags found");
+    }
 }

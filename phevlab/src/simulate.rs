@@ -3,23 +3,15 @@
 
 use std::path::PathBuf;
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use shared::cycle::Cycle;
 use shared::protocol::sim_summary::{RunLabels, SimSummary};
-use shared::route::Route;
-use shared::sim::{simulate_cycle, simulate_route, DriverStyle, SimConfig, Strategy};
+use shared::sim::{simulate_cycle, simulate_route, SimConfig, Strategy};
 
+use crate::args::{self, DriverArg};
+use crate::output::{Format, OutputFile};
+use crate::say;
 use crate::vehicle_cmd::load_vehicle;
-
-/// Default folder of the named cycles, relative to the working directory (the repository root).
-pub const DEFAULT_CYCLES_DIR: &str = "../shared/data/cycles";
-
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum DriverArg {
-    Aggressive,
-    Normal,
-    Relaxed,
-}
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum StrategyArg {
@@ -30,64 +22,62 @@ pub enum StrategyArg {
 }
 
 #[derive(Debug, clap::Args)]
+#[command(group(clap::ArgGroup::new("trace").required(true).args(["cycle", "route"])))]
 pub struct SimulateArgs {
-    /// Drive cycle: a CSV path, or ftp75, mct, udds, hwfet, us06 (resolved in --cycles-dir).
-    #[arg(long, conflicts_with = "route", required_unless_present = "route")]
+    /// Drive cycle: ftp75, mct, udds, hwfet, us06 (EPA schedules built into the binary), or a CSV
+    /// path. The other choice is --route.
+    #[arg(long)]
     pub cycle: Option<String>,
-    /// Folder holding udds.csv, hwfet.csv, us06.csv.
-    #[arg(long, default_value = DEFAULT_CYCLES_DIR)]
-    pub cycles_dir: PathBuf,
-    /// Route file (.yaml or .csv); the route driver makes the speed profile.
+    /// Read the named cycles' udds.csv, hwfet.csv and us06.csv from this folder instead of the
+    /// built-in schedules.
+    #[arg(long, requires = "cycle")]
+    pub cycles_dir: Option<PathBuf>,
+    /// Route file (.yaml or .csv); the route driver makes the speed profile. The other choice is
+    /// --cycle.
     #[arg(long)]
     pub route: Option<PathBuf>,
     /// Initial state of charge, a fraction within the battery's window [SoC_min, SoC_max].
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::SOC.parse(s))]
     pub soc0: f64,
     /// Route driver style.
     #[arg(long, value_enum, default_value_t = DriverArg::Normal)]
     pub driver: DriverArg,
+    /// Energy management strategy.
     #[arg(long, value_enum, default_value_t = StrategyArg::CdCs)]
     pub strategy: StrategyArg,
     /// Vehicle file (default: the built-in 2017 Pacifica Hybrid).
     #[arg(long)]
     pub vehicle: Option<PathBuf>,
     /// Test mass, kg (default: the vehicle file's, 2,599 kg = 5,730 lb).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::MASS_KG.parse(s))]
     pub mass_kg: Option<f64>,
     /// Auxiliary electrical load, W (default: the vehicle file's).
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::AUX_W.parse(s))]
     pub aux_w: Option<f64>,
     /// Time step, s (at most 2 s: the driver and the explicit Euler steps of Eqs. 2.3 and 2.19
     /// stop tracking the trace beyond that).
-    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true,
+          value_parser = |s: &str| args::DT_S.parse(s))]
     pub dt_s: f64,
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Write the per-step signals as CSV.
+    /// Write the per-step signals as CSV (.csv; - for standard output, the summary then goes to
+    /// standard error).
     #[arg(long)]
     pub out: Option<PathBuf>,
 }
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
-    if !(0.0..=1.0).contains(&args.soc0) {
-        bail!(
-            "--soc0 {} is out of range; give a fraction in [0, 1] (e.g. 0.85 for 85 %)",
-            args.soc0
-        );
-    }
-    if let Some(aux) = args.aux_w {
-        if !(0.0..=20_000.0).contains(&aux) {
-            bail!("--aux-w {aux} is out of range; allowed [0, 20000] W");
-        }
-    }
-    if !(args.dt_s > 0.0 && args.dt_s <= 2.0) {
-        bail!("--dt-s {} is out of range; allowed (0, 2] s", args.dt_s);
-    }
+    let out = args
+        .out
+        .as_deref()
+        .map(|p| OutputFile::check("--out", p, &[Format::Csv]))
+        .transpose()?;
     let mut vehicle = load_vehicle(args.vehicle.as_deref())?;
     let (soc_min, soc_max) = (vehicle.battery.soc_min, vehicle.battery.soc_max);
     if !(soc_min..=soc_max).contains(&args.soc0) {
-        bail!(
+        anyhow::bail!(
             "--soc0 {} lies outside the battery's window [{:.4}, {:.4}] (SoC_min of Eq. 2.25 and soc_max of the vehicle file)",
             args.soc0,
             soc_min,
@@ -104,16 +94,12 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             StrategyArg::CdCs => Strategy::CdCs,
             StrategyArg::ElectricOnly => Strategy::ElectricOnly,
         },
-        driver: match args.driver {
-            DriverArg::Aggressive => DriverStyle::Aggressive,
-            DriverArg::Normal => DriverStyle::Normal,
-            DriverArg::Relaxed => DriverStyle::Relaxed,
-        },
+        driver: args.driver.style(),
     };
     let (result, trace, trace_kind, driver, key_off_s) = match (&args.cycle, &args.route) {
-        (Some(spec), None) => {
-            let cycle = Cycle::resolve(spec, &args.cycles_dir)
-                .with_context(|| format!("reading cycle `{spec}`"))?;
+        (Some(spec), _) => {
+            let cycle =
+                Cycle::resolve(spec, args.cycles_dir.as_deref()).context("reading the cycle")?;
             let result = simulate_cycle(&vehicle, &cycle, args.soc0, &config)?;
             let key_off = cycle
                 .key_off_pauses
@@ -128,8 +114,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             )
         }
         (None, Some(path)) => {
-            let route = Route::from_file(path)
-                .with_context(|| format!("reading route {}", path.display()))?;
+            let route = args::load_route(path)?;
             let result = simulate_route(&vehicle, &route, args.soc0, &config)?;
             (
                 result,
@@ -139,13 +124,13 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
                 0.0,
             )
         }
-        _ => bail!("give exactly one of --cycle or --route"),
+        (None, None) => anyhow::bail!("give --cycle <name or CSV> or --route <file>"),
     };
-    if let Some(out) = &args.out {
-        result
-            .series
-            .write_csv(out)
-            .with_context(|| format!("writing {}", out.display()))?;
+    let summary_to_stderr = out.as_ref().is_some_and(OutputFile::is_stdout);
+    if let Some(out) = out {
+        let mut bytes = Vec::new();
+        result.series.write_csv(&mut bytes)?;
+        out.write(&bytes)?;
     }
     let summary = SimSummary::new(
         RunLabels {
@@ -161,19 +146,28 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         },
         &result.metrics,
     );
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+    let text = if args.json {
+        serde_json::to_string_pretty(&summary)?
     } else {
-        print_table(&summary);
+        table(&summary)
+    };
+    if summary_to_stderr {
+        eprintln!("{text}");
+    } else {
+        say!("{text}");
     }
     Ok(())
 }
 
-fn print_table(s: &SimSummary) {
+/// The summary as a readable table.
+fn table(s: &SimSummary) -> String {
+    use std::fmt::Write as _;
+    let mut text = String::new();
     let opt = |x: Option<f64>, digits: usize| {
         x.map_or_else(|| "—".to_owned(), |v| format!("{v:.digits$}"))
     };
-    println!(
+    let _ = write!(
+        text,
         "{} `{}` — {} ({}), driver {}, {:.0} kg, aux {:.0} W, Δt {} s",
         s.trace_kind, s.trace, s.vehicle, s.strategy, s.driver, s.mass_kg, s.aux_w, s.dt_s
     );
@@ -207,8 +201,20 @@ fn print_table(s: &SimSummary) {
             "travel time",
             format!("{:.0} s (+{:.0} s key-off)", s.travel_time_s, s.key_off_s),
         ),
-        ("fuel economy", format!("{} mpg", opt(s.mpg, 1))),
-        ("energy economy", format!("{} MPGe", opt(s.mpge, 1))),
+        (
+            "fuel-only economy",
+            format!(
+                "{} mpg (miles per gallon of fuel alone; battery energy not counted)",
+                opt(s.mpg, 1)
+            ),
+        ),
+        (
+            "energy economy",
+            format!(
+                "{} MPGe (fuel and battery energy, 33.705 kWh a gallon)",
+                opt(s.mpge, 1)
+            ),
+        ),
         (
             "tracking error max / rms",
             format!(
@@ -227,6 +233,7 @@ fn print_table(s: &SimSummary) {
         ),
     ];
     for (name, value) in rows {
-        println!("  {name:<30} {value}");
+        let _ = write!(text, "\n  {name:<30} {value}");
     }
+    text
 }

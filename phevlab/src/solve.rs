@@ -1,14 +1,14 @@
 //! `phevlab solve`: co-optimise speed and power split over a route (thesis ch. 3).
 
-use std::path::{Path, PathBuf};
+use std::path::PathBuf;
 use std::time::Instant;
 
-use anyhow::{bail, Context};
-use shared::dp::problem::{CostSettings, GridSpec};
-use shared::dp::{self, Course, Problem, Storage};
-use shared::route::Route;
+use anyhow::Context;
+use shared::dp::{self, Storage};
 
-use crate::vehicle_cmd::load_vehicle;
+use crate::args::{self, load_problem, CommonArgs};
+use crate::output::{check_folder, Format, OutputFile};
+use crate::say;
 
 #[derive(Debug, clap::Args)]
 pub struct SolveArgs {
@@ -16,10 +16,10 @@ pub struct SolveArgs {
     #[arg(long)]
     pub route: PathBuf,
     /// γ of Eq. (3.4): weight of energy against travel time, in [0, 1].
-    #[arg(long, allow_negative_numbers = true)]
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::GAMMA.parse(s))]
     pub gamma: f64,
-    /// Initial SoC, 0..1.
-    #[arg(long, allow_negative_numbers = true)]
+    /// Initial SoC, a fraction on the SoC grid.
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::SOC.parse(s))]
     pub soc0: f64,
     /// Grid file (default: the thesis grid, campaigns/grids/thesis.yaml).
     #[arg(long)]
@@ -29,82 +29,46 @@ pub struct SolveArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Write the per-stage trajectory (.csv or .json by extension).
+    /// Write the per-stage trajectory (.csv or .json by extension; - for standard output as CSV,
+    /// the summary then goes to standard error).
     #[arg(long)]
     pub out: Option<PathBuf>,
-    /// Write the discretised problem (grids and per-condition transition tables) to this folder.
+    /// Write the discretised problem (grids and per-condition transition tables) to this folder
+    /// (created if missing).
     #[arg(long)]
     pub export_problem: Option<PathBuf>,
-    /// Draw the trajectory (speed against the limit, SoC, engine and battery power) as SVG.
+    /// Draw the trajectory (speed against the limit, SoC, engine and battery power) as SVG (.svg,
+    /// or - for standard output).
     #[arg(long)]
     pub svg: Option<PathBuf>,
 }
 
-/// Options shared by the solver commands.
-#[derive(Debug, Clone, clap::Args)]
-pub struct CommonArgs {
-    /// Vehicle file (default: the built-in 2017 Pacifica Hybrid).
-    #[arg(long)]
-    pub vehicle: Option<PathBuf>,
-    /// Terminal SoC constraint SoC_T of Eq. (3.6), 0..1.
-    #[arg(long, default_value_t = dp::problem::DEFAULT_SOC_TERMINAL)]
-    pub soc_terminal: f64,
-    /// ṁ_norm of Eq. (3.4), g/s.
-    #[arg(long, default_value_t = dp::problem::DEFAULT_FUEL_NORM_GPS)]
-    pub fuel_norm_gps: f64,
-    /// Auxiliary power P_aux, W.
-    #[arg(long, default_value_t = dp::problem::DEFAULT_AUX_POWER_W)]
-    pub aux_w: f64,
-    /// Memory for stored cost-to-go tables, MiB; beyond it the forward pass recomputes from checkpoints.
-    #[arg(long, default_value_t = 1024)]
-    pub memory_mib: usize,
-}
-
-impl CommonArgs {
-    pub fn cost(&self, gamma: f64) -> CostSettings {
-        CostSettings {
-            gamma,
-            fuel_norm_gps: self.fuel_norm_gps,
-            soc_terminal: self.soc_terminal,
-            aux_power_w: self.aux_w,
-        }
-    }
-}
-
-pub fn load_grid(path: Option<&Path>) -> anyhow::Result<GridSpec> {
-    match path {
-        Some(p) => GridSpec::from_file(p).with_context(|| format!("loading grid {}", p.display())),
-        None => Ok(GridSpec::thesis()),
-    }
-}
-
-pub fn load_problem(
-    route: &Path,
-    grid: Option<&Path>,
-    common: &CommonArgs,
-    gamma: f64,
-) -> anyhow::Result<Problem> {
-    let vehicle = load_vehicle(common.vehicle.as_deref())?;
-    let route =
-        Route::from_file(route).with_context(|| format!("loading route {}", route.display()))?;
-    let spec = load_grid(grid)?;
-    let course = Course::from_route(&route, spec.ds_m)?;
-    Ok(Problem::new(
-        vehicle,
-        course,
-        spec.grid,
-        common.cost(gamma),
-    )?)
-}
-
 pub fn run(args: SolveArgs) -> anyhow::Result<()> {
-    if !(0.0..=1.0).contains(&args.soc0) {
-        bail!("--soc0 must be in [0, 1], got {}", args.soc0);
+    // Every output is checked before the work starts.
+    let out = args
+        .out
+        .as_deref()
+        .map(|p| OutputFile::check("--out", p, &[Format::Csv, Format::Json]))
+        .transpose()?;
+    let svg = args
+        .svg
+        .as_deref()
+        .map(|p| OutputFile::check("--svg", p, &[Format::Svg]))
+        .transpose()?;
+    if out.as_ref().is_some_and(OutputFile::is_stdout)
+        && svg.as_ref().is_some_and(OutputFile::is_stdout)
+    {
+        anyhow::bail!("--out - and --svg - cannot both take standard output");
     }
+    let export_dir = args
+        .export_problem
+        .as_deref()
+        .map(|p| check_folder("--export-problem", p))
+        .transpose()?;
     let problem = load_problem(&args.route, args.grid.as_deref(), &args.common, args.gamma)?;
-    if let Some(dir) = &args.export_problem {
+    if let Some(dir) = &export_dir {
         let files = dp::export::export(&problem, dir)
-            .with_context(|| format!("exporting the problem to {}", dir.display()))?;
+            .with_context(|| format!("--export-problem {}: writing", dir.display()))?;
         eprintln!(
             "exported the discretised problem to {} ({} files)",
             dir.display(),
@@ -112,30 +76,37 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         );
     }
     let storage = Storage::within(&problem, args.common.memory_mib << 20);
+    let spinner = crate::progress::spinner(&format!(
+        "solving {} stages of {} states × {} controls",
+        problem.course.n_stages(),
+        problem.grid.n_states(),
+        problem.grid.n_controls()
+    ));
     let started = Instant::now();
     let (ctg, trajectory) = dp::solve(&problem, args.soc0, storage)?;
     let solve_s = started.elapsed().as_secs_f64();
+    spinner.finish_and_clear();
     let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
-    if let Some(out) = &args.out {
-        let text = if out.extension().is_some_and(|e| e == "json") {
-            serde_json::to_string_pretty(&trajectory.points)?
-        } else {
-            trajectory.to_csv()
+    let summary_to_stderr = out.as_ref().is_some_and(OutputFile::is_stdout)
+        || svg.as_ref().is_some_and(OutputFile::is_stdout);
+    if let Some(out) = out {
+        let text = match out.format() {
+            Format::Json => serde_json::to_string_pretty(&trajectory.points)?,
+            _ => trajectory.to_csv(),
         };
-        std::fs::write(out, text).with_context(|| format!("writing {}", out.display()))?;
+        out.write(text.as_bytes())?;
     }
-    if let Some(svg) = &args.svg {
+    if let Some(svg) = svg {
         let title = format!(
             "{}: γ = {}, SoC0 = {:.1} %",
             problem.course.name,
             problem.cost.gamma,
             100.0 * args.soc0
         );
-        std::fs::write(
-            svg,
-            crate::plot::trajectory_svg(&title, &trajectory.points, &problem.course.limit_mps),
-        )
-        .with_context(|| format!("writing {}", svg.display()))?;
+        svg.write(
+            crate::plot::trajectory_svg(&title, &trajectory.points, &problem.course.limit_mps)
+                .as_bytes(),
+        )?;
     }
     let summary = serde_json::json!({
         "route": problem.course.name,
@@ -158,33 +129,47 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         "solve_s": solve_s,
         "cost_to_go_mib": ctg.bytes() as f64 / (1u64 << 20) as f64,
     });
-    if args.json {
-        println!("{}", serde_json::to_string_pretty(&summary)?);
+    let text = if args.json {
+        serde_json::to_string_pretty(&summary)?
     } else {
-        println!(
-            "route            {}  ({} stages of {:.2} m)",
-            problem.course.name,
-            problem.course.n_stages(),
-            problem.course.ds_m
-        );
-        println!("gamma            {}", problem.cost.gamma);
-        println!("fuel             {:.1} g", totals.fuel_g);
-        println!("battery energy   {:.3} kWh", totals.battery_kwh);
-        println!("total energy     {:.2} MJ", totals.total_mj);
-        println!("travel time      {:.1} s", totals.travel_time_s);
-        println!(
-            "SoC              {:.2} % -> {:.2} %",
-            100.0 * totals.soc_initial,
-            100.0 * totals.soc_final
-        );
-        println!(
-            "cost J           {:.3} s (backward value at the start {:.3} s)",
-            trajectory.cost, trajectory.backward_value
-        );
-        println!(
-            "solve            {:.2} s (backward {:.2} s, forward {:.2} s)",
-            solve_s, ctg.stats.wall_s, trajectory.forward_wall_s
-        );
+        let gap_pct = 100.0 * (trajectory.cost - trajectory.backward_value)
+            / trajectory.backward_value.abs().max(f64::MIN_POSITIVE);
+        [
+            format!(
+                "route            {}  ({} stages of {:.2} m)",
+                problem.course.name,
+                problem.course.n_stages(),
+                problem.course.ds_m
+            ),
+            format!("gamma            {}", problem.cost.gamma),
+            format!("fuel             {:.1} g", totals.fuel_g),
+            format!("battery energy   {:.3} kWh", totals.battery_kwh),
+            format!("total energy     {:.2} MJ", totals.total_mj),
+            format!("travel time      {:.1} s", totals.travel_time_s),
+            format!(
+                "SoC              {:.2} % -> {:.2} %",
+                100.0 * totals.soc_initial,
+                100.0 * totals.soc_final
+            ),
+            format!(
+                "cost J           {:.3} s: Eq. (3.4) summed along the trajectory driven above (the forward pass, at the exact state)",
+                trajectory.cost
+            ),
+            format!(
+                "backward value   {:.3} s: what the backward pass predicted from the start, interpolated on the grid ({gap_pct:+.2} % from J; finer grids close the gap)",
+                trajectory.backward_value
+            ),
+            format!(
+                "solve            {:.2} s (backward {:.2} s, forward {:.2} s)",
+                solve_s, ctg.stats.wall_s, trajectory.forward_wall_s
+            ),
+        ]
+        .join("\n")
+    };
+    if summary_to_stderr {
+        eprintln!("{text}");
+    } else {
+        say!("{text}");
     }
     Ok(())
 }

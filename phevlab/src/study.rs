@@ -3,17 +3,16 @@
 
 use std::path::{Path, PathBuf};
 
-use anyhow::{bail, Context};
+use anyhow::Context;
 use shared::dp::studies::{
     self, CompareSettings, DpLimits, Front, TimeBasis, TABLE31_GAMMAS, TABLE31_SOC0,
 };
 use shared::dp::Problem;
 use shared::protocol::study::{Comparison, Reach, Table31Cell};
-use shared::route::Route;
-use shared::sim::DriverStyle;
 
-use crate::simulate::DriverArg;
-use crate::solve::{load_problem, CommonArgs};
+use crate::args::{self, load_problem, load_route, CommonArgs, DriverArg};
+use crate::output::{Format, OutputFile};
+use crate::say;
 
 mod svg;
 
@@ -22,14 +21,18 @@ pub struct ParetoArgs {
     /// Route file (.yaml or .csv).
     #[arg(long)]
     pub route: PathBuf,
-    /// Initial SoC(s), 0..1; several (comma-separated) draw one front each, as Figs. 3.7/3.12/3.17.
-    #[arg(long, value_delimiter = ',', required = true)]
+    /// Initial SoC(s), fractions on the SoC grid; several (comma-separated) draw one front each,
+    /// as Figs. 3.7/3.12/3.17.
+    #[arg(long, value_delimiter = ',', required = true, allow_negative_numbers = true,
+          value_parser = |s: &str| args::SOC.parse(s))]
     pub soc0: Vec<f64>,
     /// γ's of Eq. (3.4), comma-separated, each in [0, 1].
     #[arg(
         long,
         value_delimiter = ',',
-        default_value = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9"
+        default_value = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9",
+        allow_negative_numbers = true,
+        value_parser = |s: &str| args::GAMMA.parse(s)
     )]
     pub gammas: Vec<f64>,
     /// Grid file (default: the thesis grid).
@@ -40,7 +43,8 @@ pub struct ParetoArgs {
     /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
-    /// Write the fronts as an SVG picture (travel time vs total energy, fuel, battery energy).
+    /// Write the fronts as an SVG picture (travel time vs total energy, fuel, battery energy);
+    /// .svg, or - for standard output.
     #[arg(long)]
     pub svg: Option<PathBuf>,
 }
@@ -56,10 +60,12 @@ pub struct Table31Args {
     /// Route file (.yaml or .csv).
     #[arg(long)]
     pub route: PathBuf,
+    /// Grid file (default: the thesis grid).
     #[arg(long)]
     pub grid: Option<PathBuf>,
     #[command(flatten)]
     pub common: CommonArgs,
+    /// Print one JSON object instead of tables.
     #[arg(long)]
     pub json: bool,
 }
@@ -85,8 +91,8 @@ pub struct CompareArgs {
     /// Route file (.yaml or .csv), driven by the baseline and optimised by the DP.
     #[arg(long)]
     pub route: PathBuf,
-    /// Initial SoC, 0..1.
-    #[arg(long)]
+    /// Initial SoC, a fraction on the SoC grid and within the battery's window.
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::SOC.parse(s))]
     pub soc0: f64,
     /// Baseline route driver (IDM) style.
     #[arg(long, value_enum, default_value_t = DriverArg::Normal)]
@@ -99,25 +105,22 @@ pub struct CompareArgs {
     pub dp_limits: DpLimitsArg,
     /// Time step of the baseline simulation, s (0.1 s by default: the closer match to the DP's
     /// space-discretised model, see shared::dp::studies::DEFAULT_BASELINE_DT_S).
-    #[arg(long, default_value_t = studies::DEFAULT_BASELINE_DT_S)]
+    #[arg(long, default_value_t = studies::DEFAULT_BASELINE_DT_S, allow_negative_numbers = true,
+          value_parser = |s: &str| args::DT_S.parse(s))]
     pub baseline_dt_s: f64,
     /// Travel-time tolerance of the γ bisection, s.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true,
+          value_parser = |s: &str| args::TOLERANCE_S.parse(s))]
     pub tol_s: f64,
+    /// Grid file (default: the thesis grid).
     #[arg(long)]
     pub grid: Option<PathBuf>,
     /// (--aux-w also sets the baseline drive's auxiliary power, so both draw the same P_aux.)
     #[command(flatten)]
     pub common: CommonArgs,
+    /// Print one JSON object instead of a table.
     #[arg(long)]
     pub json: bool,
-}
-
-fn check_soc0(soc0: f64) -> anyhow::Result<()> {
-    if !(0.0..=1.0).contains(&soc0) {
-        bail!("--soc0 {soc0} is out of range; give a fraction in [0, 1] (e.g. 0.35 for 35 %)");
-    }
-    Ok(())
 }
 
 fn template(route: &Path, grid: Option<&Path>, common: &CommonArgs) -> anyhow::Result<Problem> {
@@ -126,24 +129,34 @@ fn template(route: &Path, grid: Option<&Path>, common: &CommonArgs) -> anyhow::R
 }
 
 pub fn run_pareto(args: ParetoArgs) -> anyhow::Result<()> {
-    for &soc0 in &args.soc0 {
-        check_soc0(soc0)?;
-    }
-    if let Some(g) = args.gammas.iter().find(|g| !(0.0..=1.0).contains(*g)) {
-        bail!("--gammas: {g} is out of range; each γ must be in [0, 1]");
-    }
+    let svg_out = args
+        .svg
+        .as_deref()
+        .map(|p| OutputFile::check("--svg", p, &[Format::Svg]))
+        .transpose()?;
     let problem = template(&args.route, args.grid.as_deref(), &args.common)?;
     let mut fronts = Vec::with_capacity(args.soc0.len());
+    let bar = crate::progress::bar(
+        (args.soc0.len() * args.gammas.len()) as u64,
+        "γ sweep, solves",
+    );
     for &soc0 in &args.soc0 {
-        eprintln!("solving {} γ's from SoC0 = {soc0} ...", args.gammas.len());
-        let points = studies::gamma_sweep(&problem, soc0, &args.gammas)
-            .with_context(|| format!("γ sweep from SoC0 = {soc0}"))?;
+        let mut points = Vec::with_capacity(args.gammas.len());
+        for &gamma in &args.gammas {
+            bar.set_message(format!("γ sweep: SoC0 {soc0}, γ {gamma}"));
+            points.extend(
+                studies::gamma_sweep(&problem, soc0, &[gamma])
+                    .with_context(|| format!("γ sweep from SoC0 = {soc0}"))?,
+            );
+            bar.inc(1);
+        }
         fronts.push(Front { soc0, points });
     }
-    if let Some(path) = &args.svg {
-        std::fs::write(path, svg::pareto_svg(&problem.course.name, &fronts))
-            .with_context(|| format!("writing {}", path.display()))?;
-        eprintln!("wrote {}", path.display());
+    bar.finish_and_clear();
+    if let Some(out) = svg_out {
+        let target = out.describe();
+        out.write(svg::pareto_svg(&problem.course.name, &fronts).as_bytes())?;
+        eprintln!("wrote {target}");
     }
     if args.json {
         let points: Vec<_> = fronts
@@ -159,10 +172,10 @@ pub fn run_pareto(args: ParetoArgs) -> anyhow::Result<()> {
             "fronts": fronts,
             "points": points,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        say!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    println!(
+    say!(
         "Pareto fronts of {} (ṁ_norm {} g/s, SoC_T {:.1} %, P_aux {:.0} W)",
         problem.course.name,
         problem.cost.fuel_norm_gps,
@@ -170,9 +183,9 @@ pub fn run_pareto(args: ParetoArgs) -> anyhow::Result<()> {
         problem.cost.aux_power_w
     );
     for front in &fronts {
-        println!();
-        println!("SoC0 = {:.1} %", 100.0 * front.soc0);
-        println!(
+        say!();
+        say!("SoC0 = {:.1} %", 100.0 * front.soc0);
+        say!(
             "  {:>5}  {:>15}  {:>8}  {:>13}  {:>14}  {:>13}  {:>8}  {:>9}",
             "γ",
             "travel time [s]",
@@ -184,7 +197,7 @@ pub fn run_pareto(args: ParetoArgs) -> anyhow::Result<()> {
             "engine on"
         );
         for p in &front.points {
-            println!(
+            say!(
                 "  {:>5}  {:>15.1}  {:>8.1}  {:>13.3}  {:>14.2}  {:>13.2}  {:>8.2}  {:>9}",
                 p.gamma,
                 p.travel_time_s,
@@ -221,28 +234,30 @@ fn run_table31(args: Table31Args) -> anyhow::Result<()> {
         TABLE31_SOC0.len(),
         TABLE31_GAMMAS.len()
     );
+    let spinner = crate::progress::spinner("Table 3.1: 9 solves");
     let cells: Vec<Table31Cell> = studies::table31(&problem).context("Table 3.1")?;
+    spinner.finish_and_clear();
     if args.json {
         let out = serde_json::json!({
             "route": problem.course.name,
             "reference_note": "thesis_reference holds the thesis's Table 3.1 values for its surveyed Route 19, not results on this route",
             "cells": cells,
         });
-        println!("{}", serde_json::to_string_pretty(&out)?);
+        say!("{}", serde_json::to_string_pretty(&out)?);
         return Ok(());
     }
-    println!(
+    say!(
         "Table 3.1 layout — OURS: DP on {} ({} stages of {:.2} m)",
         problem.course.name,
         problem.course.n_stages(),
         problem.course.ds_m
     );
-    println!("REFERENCE: the thesis's Table 3.1 values, for ITS surveyed Route 19 (not this route, not our results)");
+    say!("REFERENCE: the thesis's Table 3.1 values, for ITS surveyed Route 19 (not this route, not our results)");
     let titles = ["Charge-Depleting", "CD-CS", "Charge-Sustaining"];
     for (row, (soc0, title)) in TABLE31_SOC0.iter().zip(titles).enumerate() {
-        println!();
-        println!("{title} (initial SoC = {:.0} %)", 100.0 * soc0);
-        println!(
+        say!();
+        say!("{title} (initial SoC = {:.0} %)", 100.0 * soc0);
+        say!(
             "  {:<18} | {:>8} {:>13} {:>15} {:>13} | {:>8} {:>13} {:>15} {:>13}",
             "γ – driver",
             "fuel [g]",
@@ -256,7 +271,7 @@ fn run_table31(args: Table31Args) -> anyhow::Result<()> {
         );
         for cell in &cells[row * TABLE31_GAMMAS.len()..(row + 1) * TABLE31_GAMMAS.len()] {
             let (o, t) = (&cell.ours, &cell.thesis_reference);
-            println!(
+            say!(
                 "  {:<18} | {:>8.1} {:>13.2} {:>15.1} {:>13.2} | {:>8.1} {:>13.2} {:>15.1} {:>13.2}",
                 format!("{} – {}", o.gamma, driver_of_gamma(o.gamma)),
                 o.fuel_g,
@@ -278,15 +293,9 @@ fn pct(x: Option<f64>) -> String {
 }
 
 pub fn run_compare(args: CompareArgs) -> anyhow::Result<()> {
-    check_soc0(args.soc0)?;
     let problem = template(&args.route, args.grid.as_deref(), &args.common)?;
-    let route = Route::from_file(&args.route)
-        .with_context(|| format!("loading route {}", args.route.display()))?;
-    let driver = match args.driver {
-        DriverArg::Aggressive => DriverStyle::Aggressive,
-        DriverArg::Normal => DriverStyle::Normal,
-        DriverArg::Relaxed => DriverStyle::Relaxed,
-    };
+    let route = load_route(&args.route)?;
+    let driver = args.driver.style();
     let basis = match args.time_basis {
         TimeBasisArg::Moving => TimeBasis::Moving,
         TimeBasisArg::Total => TimeBasis::Total,
@@ -318,57 +327,64 @@ pub fn run_compare(args: CompareArgs) -> anyhow::Result<()> {
         );
     }
     if args.json {
-        println!("{}", serde_json::to_string_pretty(&c)?);
+        say!("{}", serde_json::to_string_pretty(&c)?);
     } else {
-        print_comparison(&c, &problem);
+        print_comparison(&c, &problem)?;
     }
     Ok(())
 }
 
-fn print_comparison(c: &Comparison, problem: &Problem) {
+fn print_comparison(c: &Comparison, problem: &Problem) -> anyhow::Result<()> {
     let (b, d) = (&c.baseline, &c.dp);
-    println!("Table 3.2 layout — {}, driver {}, SoC0 {:.2} %, P_aux {:.0} W, ṁ_norm {} g/s, SoC_T {:.1} %", c.route, c.driver, 100.0 * c.soc0, problem.cost.aux_power_w, problem.cost.fuel_norm_gps, 100.0 * problem.cost.soc_terminal);
-    println!("  baseline: simulator + production-like CD-CS + IDM {} driver; Δt {} s; DP: γ matched to the baseline's {} time, {} speed limits", c.driver, c.baseline_dt_s, c.time_basis, c.dp_limits);
-    println!(
+    say!("Table 3.2 layout — {}, driver {}, SoC0 {:.2} %, P_aux {:.0} W, ṁ_norm {} g/s, SoC_T {:.1} %", c.route, c.driver, 100.0 * c.soc0, problem.cost.aux_power_w, problem.cost.fuel_norm_gps, 100.0 * problem.cost.soc_terminal);
+    say!("  baseline: simulator + production-like CD-CS + IDM {} driver; Δt {} s; DP: γ matched to the baseline's {} time, {} speed limits", c.driver, c.baseline_dt_s, c.time_basis, c.dp_limits);
+    say!(
         "  {:<22} {:>14} {:>14} {:>10}",
-        "", "baseline", "DP", "change"
+        "",
+        "baseline",
+        "DP",
+        "change"
     );
-    println!(
+    say!(
         "  {:<22} {:>14.1} {:>14.1}",
-        "travel time [s]", b.travel_time_s, d.travel_time_s
+        "travel time [s]",
+        b.travel_time_s,
+        d.travel_time_s
     );
-    println!(
+    say!(
         "  {:<22} {:>14.1} {:>14.1}",
-        "moving time [s]", b.moving_time_s, d.moving_time_s
+        "moving time [s]",
+        b.moving_time_s,
+        d.moving_time_s
     );
-    println!(
+    say!(
         "  {:<22} {:>14.1} {:>14.1} {:>10}",
         "fuel [g]",
         b.fuel_g,
         d.fuel_g,
         pct(c.savings.fuel_pct)
     );
-    println!(
+    say!(
         "  {:<22} {:>14.3} {:>14.3} {:>10}",
         "battery energy [kWh]",
         b.battery_kwh,
         d.battery_kwh,
         pct(c.savings.battery_pct)
     );
-    println!(
+    say!(
         "  {:<22} {:>14.2} {:>14.2} {:>10}",
         "total energy [MJ]",
         b.total_mj,
         d.total_mj,
         pct(c.savings.total_pct)
     );
-    println!(
+    say!(
         "  {:<22} {:>14.2} {:>14.2}",
         "final SoC [%]",
         100.0 * b.soc_final,
         100.0 * d.soc_final
     );
-    println!(
+    say!(
         "  {:<22} {:>14.2} {:>14.2} {:>10}",
         "J under γ [s]",
         c.baseline_cost,
@@ -397,8 +413,11 @@ fn print_comparison(c: &Comparison, problem: &Problem) {
             c.target_travel_time_s, c.travel_time_miss_s
         ),
     };
-    println!(
+    say!(
         "  {:<22} {:>14.4}   {reach}; {} solves",
-        "γ", c.gamma, c.solves
+        "γ",
+        c.gamma,
+        c.solves
     );
+    Ok(())
 }

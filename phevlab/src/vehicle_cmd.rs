@@ -5,6 +5,9 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use shared::vehicle::Vehicle;
 
+use crate::output::check_folder;
+use crate::say;
+
 #[derive(Debug, clap::Subcommand)]
 pub enum VehicleCommand {
     /// Write every map as CSV, every scalar as JSON, and a vehicle.yaml that reads them back.
@@ -21,9 +24,7 @@ pub enum VehicleCommand {
 /// Loads `--vehicle`, or the built-in Pacifica Hybrid when none is given.
 pub fn load_vehicle(path: Option<&Path>) -> anyhow::Result<Vehicle> {
     match path {
-        Some(p) => {
-            Vehicle::from_file(p).with_context(|| format!("loading vehicle {}", p.display()))
-        }
+        Some(p) => Vehicle::from_file(p).context("reading the vehicle"),
         None => Ok(Vehicle::pacifica_hybrid()),
     }
 }
@@ -31,12 +32,13 @@ pub fn load_vehicle(path: Option<&Path>) -> anyhow::Result<Vehicle> {
 pub fn run(cmd: VehicleCommand) -> anyhow::Result<()> {
     match cmd {
         VehicleCommand::Export { vehicle, out } => {
+            let out = check_folder("--out", &out)?;
             let v = load_vehicle(vehicle.as_deref())?;
             let files = shared::vehicle::export::export(&v, &out)
-                .with_context(|| format!("writing to {}", out.display()))?;
-            println!("exported {} to {}", v.name, out.display());
+                .with_context(|| format!("--out {}: writing", out.display()))?;
+            say!("exported {} to {}", v.name, out.display());
             for f in files {
-                println!("  {:<28} {}", f.file_name, f.what);
+                say!("  {:<28} {}", f.file_name, f.what);
             }
             Ok(())
         }

@@ -9,6 +9,9 @@
 //! - the EPA/FASTSim form `cycSecs,cycMps,cycGrade,cycRoadType` (grade in rad);
 //! - a plain `time_s,speed_mps[,grade_rad]`.
 //!
+//! The EPA schedules UDDS, HWFET and US06 are built in (`shared/data/cycles/`, public US-government
+//! data; its README names the origin), so the named cycles need no file at run time.
+//!
 //! Composition (see `ftp75` and `modified_mct`):
 //! - FTP-75 = UDDS (0-1,369 s) + a 10-minute hot soak + the first 505 s of UDDS. The soak is a
 //!   key-off pause (engine off, vehicle parked, no auxiliary load): nothing the energy model
@@ -24,8 +27,15 @@
 
 use std::path::{Path, PathBuf};
 
-/// The cycle names `--cycle` resolves inside a cycles folder.
+/// The cycle names `--cycle` resolves: built in, or inside a cycles folder when one is given.
 pub const NAMED_CYCLES: [&str; 5] = ["ftp75", "mct", "udds", "hwfet", "us06"];
+
+/// The built-in EPA schedules (`shared/data/cycles/*.csv`, see its README): name and CSV text.
+const BUILT_IN: [(&str, &str); 3] = [
+    ("udds", include_str!("../data/cycles/udds.csv")),
+    ("hwfet", include_str!("../data/cycles/hwfet.csv")),
+    ("us06", include_str!("../data/cycles/us06.csv")),
+];
 
 /// Duration of the FTP-75 hot soak between bag 2 and bag 3, s.
 pub const FTP_SOAK_S: f64 = 600.0;
@@ -87,7 +97,7 @@ pub enum CycleError {
         name: String,
         known: [&'static str; 5],
     },
-    #[error("cycles folder {dir} not found (needed for cycle `{name}`); pass --cycles-dir <dir> holding udds.csv, hwfet.csv, us06.csv, or give a CSV path")]
+    #[error("cycles folder {dir} not found (needed for cycle `{name}`); give --cycles-dir a folder holding udds.csv, hwfet.csv, us06.csv, or leave it out to use the built-in EPA schedules")]
     MissingDir { dir: String, name: String },
 }
 
@@ -238,8 +248,17 @@ impl Cycle {
         Ok(cycle)
     }
 
-    /// Resolves `--cycle`: one of [`NAMED_CYCLES`] inside `cycles_dir`, otherwise a CSV path.
-    pub fn resolve(spec: &str, cycles_dir: &Path) -> Result<Cycle, CycleError> {
+    /// One of the built-in EPA schedules (`udds`, `hwfet`, `us06`), or `None` for another name.
+    pub fn built_in(name: &str) -> Option<Result<Cycle, CycleError>> {
+        BUILT_IN
+            .iter()
+            .find(|(n, _)| *n == name)
+            .map(|(n, text)| Cycle::from_csv_str(text, &format!("built-in {n}.csv"), n))
+    }
+
+    /// Resolves `--cycle`: one of [`NAMED_CYCLES`] (built in, or read from `cycles_dir` when one
+    /// is given), otherwise a CSV path.
+    pub fn resolve(spec: &str, cycles_dir: Option<&Path>) -> Result<Cycle, CycleError> {
         if !NAMED_CYCLES.contains(&spec) {
             let path = Path::new(spec);
             if path.extension().is_none() && !path.exists() {
@@ -250,13 +269,19 @@ impl Cycle {
             }
             return Cycle::from_csv(path);
         }
-        if !cycles_dir.is_dir() {
-            return Err(CycleError::MissingDir {
-                dir: cycles_dir.display().to_string(),
+        let read = |stem: &str| match cycles_dir {
+            Some(dir) if !dir.is_dir() => Err(CycleError::MissingDir {
+                dir: dir.display().to_string(),
                 name: spec.to_owned(),
-            });
-        }
-        let read = |stem: &str| Cycle::from_csv(&cycle_path(cycles_dir, stem));
+            }),
+            Some(dir) => Cycle::from_csv(&cycle_path(dir, stem)),
+            None => Cycle::built_in(stem).unwrap_or_else(|| {
+                Err(CycleError::UnknownName {
+                    name: stem.to_owned(),
+                    known: NAMED_CYCLES,
+                })
+            }),
+        };
         match spec {
             "ftp75" => Ok(ftp75(&read("udds")?)),
             "mct" => Ok(modified_mct(&read("udds")?, &read("hwfet")?)),
@@ -446,12 +471,29 @@ mod tests {
     }
 
     #[test]
+    fn the_built_in_schedules_have_their_regulatory_lengths() {
+        for (name, duration_s, distance_m) in [
+            ("udds", 1369.0, 11_990.0),
+            ("hwfet", 765.0, 16_500.0),
+            ("us06", 600.0, 12_890.0),
+        ] {
+            let c = Cycle::resolve(name, None).unwrap();
+            assert_eq!(c.duration_s(), duration_s, "{name}");
+            assert!(
+                (c.distance_m() - distance_m).abs() < 0.01 * distance_m,
+                "{name}: {} m",
+                c.distance_m()
+            );
+        }
+        assert_eq!(Cycle::resolve("mct", None).unwrap().duration_s(), 2149.0);
+        assert_eq!(Cycle::resolve("ftp75", None).unwrap().duration_s(), 1874.0);
+    }
+
+    #[test]
     fn an_unknown_name_and_a_missing_folder_say_what_to_do() {
-        let e = Cycle::resolve("nyc", Path::new("."))
-            .unwrap_err()
-            .to_string();
+        let e = Cycle::resolve("nyc", None).unwrap_err().to_string();
         assert!(e.contains("ftp75") && e.contains("nyc"), "{e}");
-        let e = Cycle::resolve("udds", Path::new("/nonexistent/cycles"))
+        let e = Cycle::resolve("udds", Some(Path::new("/nonexistent/cycles")))
             .unwrap_err()
             .to_string();
         assert!(

@@ -3,7 +3,9 @@
 //! Invariant: a [`Route`] read from a file has passed validation — `length_m` finite and > 0;
 //! speed-limit segments piecewise constant, the first starting at 0, starts strictly increasing
 //! and below `length_m`, every limit finite in (0, [`MAX_SPEED_LIMIT_MPS`]]; stops sorted, strictly
-//! increasing, within (0, `length_m`], dwell finite in [0, [`MAX_DWELL_S`]]; grade points strictly
+//! increasing, within (0, `length_m`], at least [`MIN_STOP_SPACING_M`] from each other and from
+//! the start and the end (a stop listed at the end itself excepted; the length is at least that
+//! too), dwell finite in [0, [`MAX_DWELL_S`]]; grade points strictly
 //! increasing within [0, `length_m`] and within ±30 % ([`MAX_GRADE_RAD`]). The route begins and
 //! ends at rest: the stops at 0 and at `length_m` are implicit (the one at `length_m` may also be
 //! listed). Queries ([`Route::speed_limit_mps`], [`Route::grade_rad`]) never fail: positions
@@ -42,6 +44,11 @@ pub const MAX_DWELL_S: f64 = 3600.0;
 pub const MAX_GRADE_RAD: f64 = 0.291_456_794_477_867_1;
 /// The longest route accepted, m (a concatenated week of driving is far shorter).
 pub const MAX_LENGTH_M: f64 = 1.0e7;
+/// The least distance between consecutive stops, the route's start and its end counting as
+/// stops, m: between two places where it stands, the van must start and stop again. Two of the
+/// thesis's DP stages (ds = 10 m, §3.2), so every route a file can hold is one that both
+/// `simulate` and `solve` accept on the default grid.
+pub const MIN_STOP_SPACING_M: f64 = 20.0;
 
 /// A distance-indexed route.
 #[derive(Debug, Clone, PartialEq)]
@@ -163,7 +170,7 @@ impl Route {
     pub fn from_yaml_str(text: &str, file: &str) -> Result<Route, RouteError> {
         let parsed: RouteFile = serde_saphyr::from_str(text).map_err(|e| RouteError::Parse {
             file: file.to_owned(),
-            message: e.to_string(),
+            message: crate::protocol::yaml_error(&e, file),
         })?;
         Route::from_parsed(&parsed, file)
     }
@@ -267,6 +274,7 @@ impl Route {
 
         let mut speed_limits: Vec<SpeedLimitSegment> = Vec::new();
         let mut stops = Vec::new();
+        let mut stop_lines = Vec::new();
         let mut grade = Vec::new();
         let mut previous_m = f64::NEG_INFINITY;
         let last = rows.len() - 1;
@@ -327,6 +335,7 @@ impl Route {
                     dwell_s,
                     kind,
                 });
+                stop_lines.push(line);
             }
 
             if !record[3].is_empty() {
@@ -354,7 +363,7 @@ impl Route {
             message,
         };
         check_speed_limits(&speed_limits, length_m).map_err(|(_, m)| whole(m))?;
-        check_stops(&stops, length_m).map_err(|(_, m)| whole(m))?;
+        check_stops(&stops, length_m).map_err(|(i, m)| err(stop_lines[i], format!("stop: {m}")))?;
         check_grade(&grade, length_m).map_err(|(_, m)| whole(m))?;
         Ok(Route {
             name: name.to_owned(),
@@ -563,7 +572,12 @@ impl Route {
 fn check_length(length_m: f64) -> Result<(), String> {
     if !length_m.is_finite() || length_m <= 0.0 || length_m > MAX_LENGTH_M {
         return Err(format!(
-            "the route's length must be finite and in (0, {MAX_LENGTH_M}] m, got {length_m} m"
+            "the route's length must be finite and in [{MIN_STOP_SPACING_M}, {MAX_LENGTH_M}] m, got {length_m} m"
+        ));
+    }
+    if length_m < MIN_STOP_SPACING_M {
+        return Err(format!(
+            "the route is {length_m} m long; allowed [{MIN_STOP_SPACING_M}, {MAX_LENGTH_M}] m: it starts and ends at rest, and the van needs room to start and stop again"
         ));
     }
     Ok(())
@@ -654,6 +668,25 @@ fn check_stops(stops: &[Stop], length_m: f64) -> Result<(), (usize, String)> {
         }
         if i > 0 && s <= stops[i - 1].position_m {
             return Err((i, format!("stops must be listed at strictly increasing positions, but {s} m does not exceed the previous stop at {} m", stops[i - 1].position_m)));
+        }
+        let (previous_m, previous) = match i {
+            0 => (0.0, "the route's start".to_owned()),
+            _ => (
+                stops[i - 1].position_m,
+                format!("the previous stop at {} m", stops[i - 1].position_m),
+            ),
+        };
+        let spacing = |gap_m: f64, what: String| {
+            format!("stop at {s} m is {gap_m} m from {what}; stops, the route's start and its end must be at least {MIN_STOP_SPACING_M} m apart, so the van can start and stop again between them")
+        };
+        if s - previous_m < MIN_STOP_SPACING_M {
+            return Err((i, spacing(s - previous_m, previous)));
+        }
+        if s < length_m && length_m - s < MIN_STOP_SPACING_M {
+            return Err((
+                i,
+                spacing(length_m - s, format!("the route's end at {length_m} m")),
+            ));
         }
         if !stop.dwell_s.is_finite() || !(0.0..=MAX_DWELL_S).contains(&stop.dwell_s) {
             return Err((

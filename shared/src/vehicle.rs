@@ -89,7 +89,7 @@ impl Vehicle {
         let parsed: VehicleFile =
             serde_saphyr::from_str(text).map_err(|e| VehicleError::Parse {
                 file: file.to_owned(),
-                message: read::with_yaml_path(text, e.to_string()),
+                message: read::with_yaml_path(text, crate::protocol::yaml_error(&e, file)),
             })?;
         Vehicle::from_parsed(parsed, file, base_dir)
     }

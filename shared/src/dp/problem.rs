@@ -400,12 +400,25 @@ impl GridSpec {
 
     pub fn from_yaml_str(text: &str, file: &str) -> Result<GridSpec, SolveError> {
         use crate::protocol::grid_file::{AxisFile, GridFile};
-        let f: GridFile =
-            serde_saphyr::from_str(text).map_err(|e| SolveError::Grid(format!("{file}: {e}")))?;
+        let f: GridFile = serde_saphyr::from_str(text).map_err(|e| {
+            SolveError::Grid(format!("{file}: {}", crate::protocol::yaml_error(&e, file)))
+        })?;
         let in_file = |e: SolveError| match e {
             SolveError::Grid(m) => SolveError::Grid(format!("{file}: {m}")),
             other => other,
         };
+        // Checked in the file's unit (percent) first, so the message speaks it.
+        let p = &f.soc;
+        if !(p.min_percent >= 0.0
+            && p.min_percent < p.max_percent
+            && p.max_percent <= 100.0
+            && p.step_percent > 0.0)
+        {
+            return Err(SolveError::Grid(format!(
+                "{file}: soc: need 0 ≤ min_percent < max_percent ≤ 100 % and step_percent > 0 %, got min_percent {}, max_percent {}, step_percent {}",
+                p.min_percent, p.max_percent, p.step_percent
+            )));
+        }
         let soc = SocAxis::new(
             f.soc.min_percent / 100.0,
             f.soc.max_percent / 100.0,

@@ -5,7 +5,6 @@
 //! series was made with the run's step count, so the hot loop does not allocate.
 
 use std::io::Write;
-use std::path::Path;
 
 use super::step::StepSignals;
 
@@ -107,10 +106,8 @@ impl SimSeries {
         self.charge_limited.push(s.charge_limited);
     }
 
-    /// Writes the series as CSV with [`CSV_HEADER`].
-    pub fn write_csv(&self, path: &Path) -> std::io::Result<()> {
-        let file = std::fs::File::create(path)?;
-        let mut out = std::io::BufWriter::new(file);
+    /// Writes the series as CSV with [`CSV_HEADER`] to `out` (a buffered writer: one write per value).
+    pub fn write_csv(&self, out: &mut impl Write) -> std::io::Result<()> {
         writeln!(out, "{CSV_HEADER}")?;
         for i in 0..self.len() {
             let cols = [

@@ -115,19 +115,29 @@ impl FieldReader<'_> {
             .to_si(q.value, &q.unit)
             .map_err(|m| self.error(field, m))?;
         if !range.contains(si) {
-            // Show the SI value only when the file used another unit.
-            let converted = if q.unit.trim() == dim.si_unit() {
-                String::new()
-            } else {
-                format!(" (= {si} {})", dim.si_unit())
+            // The range in the file's own unit (units are linear: SI = value × factor), and in SI
+            // beside it only when the file used another unit.
+            let unit = q.unit.trim();
+            let allowed = match dim.to_si(1.0, unit) {
+                Ok(factor) if unit != dim.si_unit() && factor > 0.0 => {
+                    let in_file_unit = Range {
+                        min: round_sig(range.min / factor),
+                        max: round_sig(range.max / factor),
+                        ..range
+                    };
+                    format!(
+                        "{} (= {})",
+                        in_file_unit.describe(unit),
+                        range.describe(dim.si_unit())
+                    )
+                }
+                _ => range.describe(dim.si_unit()),
             };
             return Err(self.error(
                 field,
                 format!(
-                    "value {} {}{converted} is out of range; allowed {}",
-                    q.value,
-                    q.unit,
-                    range.describe(dim.si_unit())
+                    "value {} {} is out of range; allowed {allowed}",
+                    q.value, q.unit
                 ),
             ));
         }
@@ -260,4 +270,14 @@ fn yaml_path_at(text: &str, line: usize, column: usize) -> String {
     }
     keys.reverse();
     keys.join(".")
+}
+
+/// `x` to 6 significant digits, so a converted bound prints as 2777.78, not 2777.7777777777778.
+fn round_sig(x: f64) -> f64 {
+    if x == 0.0 || !x.is_finite() {
+        return x;
+    }
+    let digits = 6 - 1 - x.abs().log10().floor() as i32;
+    let scale = 10f64.powi(digits);
+    (x * scale).round() / scale
 }

@@ -1,0 +1,240 @@
+//! Arguments that several subcommands share, and the one definition of every numeric flag's
+//! allowed range: a quantity (SoC, γ, P_aux, Δt, …) is checked against the same range, with the
+//! same message, in every command, before any file is read or any computation starts.
+//!
+//! Every numeric flag parses through one of the ranges below and accepts a leading minus sign
+//! (`allow_negative_numbers`), so `--aux-w -6` gets "-6 is out of range; allowed [0, 20000] W"
+//! rather than clap's "unexpected argument '-6'". A test walks the whole command tree to hold this.
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use shared::dp::problem::{CostSettings, GridSpec};
+use shared::dp::{self, Course, Problem};
+use shared::route::Route;
+use shared::sim::DriverStyle;
+
+use crate::vehicle_cmd::load_vehicle;
+
+/// An allowed interval of a real-valued flag, in the flag's unit.
+#[derive(Debug, Clone, Copy)]
+pub struct Range {
+    pub min: f64,
+    pub max: f64,
+    /// The minimum itself is not allowed: (min, max].
+    pub min_open: bool,
+    /// Unit as printed after the interval (empty for a fraction).
+    pub unit: &'static str,
+}
+
+impl Range {
+    const fn closed(min: f64, max: f64, unit: &'static str) -> Range {
+        Range {
+            min,
+            max,
+            min_open: false,
+            unit,
+        }
+    }
+    const fn open_below(min: f64, max: f64, unit: &'static str) -> Range {
+        Range {
+            min,
+            max,
+            min_open: true,
+            unit,
+        }
+    }
+
+    pub fn contains(&self, value: f64) -> bool {
+        let above = if self.min_open {
+            value > self.min
+        } else {
+            value >= self.min
+        };
+        above && value <= self.max
+    }
+
+    /// The interval as printed in messages: `[0, 20000] W`, `(0, 2] s`.
+    pub fn describe(&self) -> String {
+        let open = if self.min_open { '(' } else { '[' };
+        let unit = if self.unit.is_empty() {
+            String::new()
+        } else {
+            format!(" {}", self.unit)
+        };
+        format!("{open}{}, {}]{unit}", self.min, self.max)
+    }
+
+    /// The clap value parser: a finite number within the range.
+    pub fn parse(&self, text: &str) -> Result<f64, String> {
+        let value: f64 = text
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{text}` is not a number; allowed {}", self.describe()))?;
+        if !value.is_finite() || !self.contains(value) {
+            return Err(format!(
+                "{value} is out of range; allowed {}",
+                self.describe()
+            ));
+        }
+        Ok(value)
+    }
+}
+
+/// An allowed interval of a count flag.
+#[derive(Debug, Clone, Copy)]
+pub struct Count {
+    pub min: usize,
+    pub max: usize,
+    pub unit: &'static str,
+}
+
+impl Count {
+    pub fn parse(&self, text: &str) -> Result<usize, String> {
+        let allowed = format!("allowed [{}, {}] {}", self.min, self.max, self.unit);
+        // A negative or fractional count gets the same answer as one out of range.
+        let value: f64 = text
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{text}` is not a number; {allowed}"))?;
+        if value.fract() != 0.0 || !(self.min as f64..=self.max as f64).contains(&value) {
+            return Err(format!(
+                "{value} is out of range; {allowed} (a whole number)"
+            ));
+        }
+        Ok(value as usize)
+    }
+}
+
+/// A state of charge, as a fraction (0.35 for 35 %); the battery window or the SoC grid narrows
+/// it further once the vehicle or grid is known.
+pub const SOC: Range = Range::closed(0.0, 1.0, "(a fraction: 0.35 for 35 %)");
+/// γ of Eq. (3.4).
+pub const GAMMA: Range = Range::closed(0.0, 1.0, "");
+/// Auxiliary electrical load P_aux, W (simulator and DP alike).
+pub const AUX_W: Range = Range::closed(0.0, 20_000.0, "W");
+/// Test mass, kg (the vehicle's own check, `Vehicle::with_mass_kg`, uses the same bounds).
+pub const MASS_KG: Range = Range::closed(300.0, 20_000.0, "kg");
+/// Simulator time step, s: beyond 2 s the driver and the explicit Euler steps of Eqs. 2.3 and
+/// 2.19 stop tracking the trace.
+pub const DT_S: Range = Range::open_below(0.0, 2.0, "s");
+/// ṁ_norm of Eq. (3.4), g/s.
+pub const FUEL_NORM_GPS: Range = Range::open_below(0.0, 100.0, "g/s");
+/// Travel-time tolerance of a bisection, s.
+pub const TOLERANCE_S: Range = Range::open_below(0.0, 600.0, "s");
+/// Memory for stored cost-to-go tables, MiB (1 TiB at most).
+pub const MEMORY_MIB: Count = Count {
+    min: 1,
+    max: 1 << 20,
+    unit: "MiB",
+};
+/// Timed runs of a benchmark.
+pub const RUNS: Count = Count {
+    min: 1,
+    max: 10_000_000,
+    unit: "runs",
+};
+/// Stages of the DP benchmark route.
+pub const BENCH_STAGES: Count = Count {
+    min: 10,
+    max: 1_000_000,
+    unit: "stages",
+};
+/// Stages the naive reference solver runs in the DP benchmark.
+pub const NAIVE_STAGES: Count = Count {
+    min: 1,
+    max: 10_000,
+    unit: "stages",
+};
+
+/// Route driver style (IDM parameters of `shared::sim::driver`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum DriverArg {
+    /// Quick launches, hard braking, 8 % above the limit.
+    Aggressive,
+    /// The default driver.
+    Normal,
+    /// Gentle launches, early braking, 8 % below the limit.
+    Relaxed,
+}
+
+impl DriverArg {
+    pub fn style(self) -> DriverStyle {
+        match self {
+            DriverArg::Aggressive => DriverStyle::Aggressive,
+            DriverArg::Normal => DriverStyle::Normal,
+            DriverArg::Relaxed => DriverStyle::Relaxed,
+        }
+    }
+}
+
+/// Options shared by the solver commands (`solve`, `pareto`, `study`, `compare`).
+#[derive(Debug, Clone, clap::Args)]
+pub struct CommonArgs {
+    /// Vehicle file (default: the built-in 2017 Pacifica Hybrid).
+    #[arg(long)]
+    pub vehicle: Option<PathBuf>,
+    /// Terminal SoC constraint SoC_T of Eq. (3.6), a fraction within the SoC grid.
+    #[arg(long, default_value_t = dp::problem::DEFAULT_SOC_TERMINAL,
+          allow_negative_numbers = true, value_parser = |s: &str| SOC.parse(s))]
+    pub soc_terminal: f64,
+    /// ṁ_norm of Eq. (3.4), g/s.
+    #[arg(long, default_value_t = dp::problem::DEFAULT_FUEL_NORM_GPS,
+          allow_negative_numbers = true, value_parser = |s: &str| FUEL_NORM_GPS.parse(s))]
+    pub fuel_norm_gps: f64,
+    /// Auxiliary power P_aux, W.
+    #[arg(long, default_value_t = dp::problem::DEFAULT_AUX_POWER_W,
+          allow_negative_numbers = true, value_parser = |s: &str| AUX_W.parse(s))]
+    pub aux_w: f64,
+    /// Memory for stored cost-to-go tables, MiB; beyond it the forward pass recomputes from
+    /// checkpoints.
+    #[arg(long, default_value_t = 1024,
+          allow_negative_numbers = true, value_parser = |s: &str| MEMORY_MIB.parse(s))]
+    pub memory_mib: usize,
+}
+
+impl CommonArgs {
+    pub fn cost(&self, gamma: f64) -> CostSettings {
+        CostSettings {
+            gamma,
+            fuel_norm_gps: self.fuel_norm_gps,
+            soc_terminal: self.soc_terminal,
+            aux_power_w: self.aux_w,
+        }
+    }
+}
+
+/// `--grid`, or the thesis grid when none is given.
+pub fn load_grid(path: Option<&Path>) -> anyhow::Result<GridSpec> {
+    match path {
+        // Its errors say "grid: <file>: …" already.
+        Some(p) => Ok(GridSpec::from_file(p)?),
+        None => Ok(GridSpec::thesis()),
+    }
+}
+
+/// A route file, read and validated (its errors name the file).
+pub fn load_route(path: &Path) -> anyhow::Result<Route> {
+    Route::from_file(path).context("reading the route")
+}
+
+/// The DP problem of `route` on `grid` with the common settings and `gamma`.
+pub fn load_problem(
+    route: &Path,
+    grid: Option<&Path>,
+    common: &CommonArgs,
+    gamma: f64,
+) -> anyhow::Result<Problem> {
+    let vehicle = load_vehicle(common.vehicle.as_deref())?;
+    let route_file = route;
+    let route = load_route(route)?;
+    let spec = load_grid(grid)?;
+    let course = Course::from_route(&route, spec.ds_m)
+        .with_context(|| format!("cutting {} into stages", route_file.display()))?;
+    Ok(Problem::new(
+        vehicle,
+        course,
+        spec.grid,
+        common.cost(gamma),
+    )?)
+}
