@@ -134,7 +134,6 @@ mod tests {
     #[test]
     fn every_numeric_flag_takes_a_negative_number_and_answers_with_its_range() {
         use std::any::TypeId;
-        let cmd = Cli::command();
         let mut numeric = 0;
         for (path, arg) in all_args() {
             let parser = arg.get_value_parser();
@@ -148,12 +147,19 @@ mod tests {
                 arg.is_allow_negative_numbers_set(),
                 "{flag} refuses a negative number as an unknown argument"
             );
+            let long = arg.get_long().expect("numeric flags are long flags");
             for bad in ["-6", "1e300"] {
-                let err = parser
-                    .parse_ref(&cmd, Some(&arg), std::ffi::OsStr::new(bad))
-                    .expect_err(&format!("{flag} {bad} must be refused"))
-                    .to_string();
-                assert!(err.contains("allowed"), "{flag} {bad}: {err}");
+                let mut words: Vec<String> = path.split_whitespace().map(str::to_owned).collect();
+                words.push(format!("--{long}"));
+                words.push(bad.to_owned());
+                let err = Cli::try_parse_from(&words)
+                    .expect_err(&format!("{flag} {bad} must be refused"));
+                assert_eq!(
+                    err.kind(),
+                    clap::error::ErrorKind::ValueValidation,
+                    "{flag} {bad}: {err}"
+                );
+                assert!(err.to_string().contains("allowed"), "{flag} {bad}: {err}");
             }
         }
         assert!(numeric >= 25, "only {numeric} numeric flags found");

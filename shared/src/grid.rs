@@ -516,8 +516,8 @@ mod tests {
 
     #[test]
     fn csv_round_trip_is_exact() {
-        let dir = std::env::temp_dir().join(format!("phevlab-grid-{}", std::process::id()));
-        std::fs::create_dir_all(&dir).unwrap();
+        let temp = tempfile::tempdir().unwrap();
+        let dir = temp.path();
         let t = Table2::from_fn("t", axis(&[0.0, 1.5, 3.0]), axis(&[-1.0, 0.1]), |x, y| {
             x / 3.0 + y * 7.1
         })

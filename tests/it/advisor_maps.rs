@@ -127,7 +127,11 @@ fn low_load_profile(map: &EngineMap) -> Vec<(f64, Vec<f64>)> {
 
 #[test]
 fn our_engine_map_has_the_shape_of_the_measured_advisor_engine_maps() {
-    let Some(data) = reference_data() else { return };
+    let Some(data) = reference_data(
+        "advisor_maps::our_engine_map_has_the_shape_of_the_measured_advisor_engine_maps",
+    ) else {
+        return;
+    };
     let v = Vehicle::pacifica_hybrid();
     let e = &v.engine;
 
@@ -274,7 +278,11 @@ fn compare_motor(m: &Motor, map: &MotorMap) -> MotorComparison {
 
 #[test]
 fn our_motor_maps_have_the_shape_of_the_measured_advisor_pm_motor_maps() {
-    let Some(data) = reference_data() else { return };
+    let Some(data) = reference_data(
+        "advisor_maps::our_motor_maps_have_the_shape_of_the_measured_advisor_pm_motor_maps",
+    ) else {
+        return;
+    };
     let v = Vehicle::pacifica_hybrid();
     let mut results = Vec::new();
     for file in ["MC_PM49.m", "MC_PM58.m"] {

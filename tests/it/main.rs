@@ -1,7 +1,9 @@
 //! phevlab's one integration-test binary: drives the real `phevlab` binary and the `shared`
-//! library end to end. Tests that compare against `../shared/data` skip, saying so, when it is absent.
+//! library end to end. Tests that compare against `../shared/data` skip where it is absent, with a
+//! `SKIP:` line in the default output (and fail instead under `CI=true`, which has the data).
 
 mod advisor_maps;
+mod cli;
 mod simulate;
 mod solve;
 mod studies;

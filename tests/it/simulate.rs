@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use crate::support::{phevlab, reference_data, temp_dir};
+use crate::support::{phevlab, reference_data, repo_root, temp_dir};
 
 /// A small urban trace: two launches to 15 m/s and back, 1 Hz.
 fn write_synthetic_cycle(dir: &Path) -> std::path::PathBuf {
@@ -49,7 +49,7 @@ fn num(v: &serde_json::Value, key: &str) -> f64 {
 #[test]
 fn json_summary_has_every_field_and_they_agree_with_each_other() {
     let dir = temp_dir("sim-json");
-    let cycle = write_synthetic_cycle(&dir);
+    let cycle = write_synthetic_cycle(dir.path());
     // From the set point, so the engine runs and mpg exists.
     let v = json_of(&[
         "simulate",
@@ -102,7 +102,7 @@ fn json_summary_has_every_field_and_they_agree_with_each_other() {
 #[test]
 fn charge_depleting_from_a_full_pack_uses_no_fuel_and_reports_no_mpg() {
     let dir = temp_dir("sim-cd");
-    let cycle = write_synthetic_cycle(&dir);
+    let cycle = write_synthetic_cycle(dir.path());
     let v = json_of(&[
         "simulate",
         "--cycle",
@@ -121,8 +121,8 @@ fn charge_depleting_from_a_full_pack_uses_no_fuel_and_reports_no_mpg() {
 #[test]
 fn the_time_series_is_written_with_one_row_per_step() {
     let dir = temp_dir("sim-out");
-    let cycle = write_synthetic_cycle(&dir);
-    let out_csv = dir.join("series.csv");
+    let cycle = write_synthetic_cycle(dir.path());
+    let out_csv = dir.path().join("series.csv");
     let out = phevlab(&[
         "simulate",
         "--cycle",
@@ -180,7 +180,7 @@ fn a_bad_cycle_is_refused_naming_the_file_and_line() {
             "line 4",
         ),
     ] {
-        let path = dir.join(name);
+        let path = dir.path().join(name);
         std::fs::write(&path, body).unwrap();
         let out = phevlab(&[
             "simulate",
@@ -202,7 +202,7 @@ fn a_bad_cycle_is_refused_naming_the_file_and_line() {
 #[test]
 fn bad_arguments_are_refused_with_the_allowed_range() {
     let dir = temp_dir("sim-args");
-    let cycle = write_synthetic_cycle(&dir);
+    let cycle = write_synthetic_cycle(dir.path());
     let c = cycle.to_str().unwrap();
     let out = phevlab(&["simulate", "--cycle", c, "--soc0", "1.2"]);
     assert!(!out.status.success() && String::from_utf8_lossy(&out.stderr).contains("[0, 1]"));
@@ -232,7 +232,7 @@ fn bad_arguments_are_refused_with_the_allowed_range() {
 #[test]
 fn a_route_is_driven_to_its_end_and_the_aggressive_driver_is_quicker() {
     let dir = temp_dir("sim-route");
-    let route = dir.join("route.csv");
+    let route = dir.path().join("route.csv");
     std::fs::write(
         &route,
         "distance_m,speed_limit_mps,stop,grade_rad\n0,13.4,,\n600,,stop_sign:2,\n1500,22.4,,\n2600,,traffic_light:5,\n3200,13.4,,\n4000,,,\n",
@@ -261,20 +261,8 @@ fn a_route_is_driven_to_its_end_and_the_aggressive_driver_is_quicker() {
 }
 
 #[test]
-fn epa_cycles_are_tracked_closely_and_composed_to_the_documented_lengths() {
-    let Some(data) = reference_data() else { return };
-    let dir = data.join("cycles");
-    let d = dir.to_str().unwrap();
-    let udds = json_of(&[
-        "simulate",
-        "--cycle",
-        "udds",
-        "--cycles-dir",
-        d,
-        "--soc0",
-        "0.6",
-        "--json",
-    ]);
+fn the_built_in_epa_cycles_are_tracked_closely_and_composed_to_the_documented_lengths() {
+    let udds = json_of(&["simulate", "--cycle", "udds", "--soc0", "0.6", "--json"]);
     assert!(
         num(&udds, "tracking_error_max_mps") < 0.2,
         "UDDS max error {}",
@@ -286,29 +274,11 @@ fn epa_cycles_are_tracked_closely_and_composed_to_the_documented_lengths() {
         "{}",
         num(&udds, "distance_m")
     );
-    let ftp = json_of(&[
-        "simulate",
-        "--cycle",
-        "ftp75",
-        "--cycles-dir",
-        d,
-        "--soc0",
-        "0.6",
-        "--json",
-    ]);
+    let ftp = json_of(&["simulate", "--cycle", "ftp75", "--soc0", "0.6", "--json"]);
     assert_eq!(num(&ftp, "travel_time_s"), 1874.0);
     assert_eq!(num(&ftp, "key_off_s"), 600.0);
     let mct = json_of(&[
-        "simulate",
-        "--cycle",
-        "mct",
-        "--cycles-dir",
-        d,
-        "--soc0",
-        "0.2643",
-        "--aux-w",
-        "35",
-        "--json",
+        "simulate", "--cycle", "mct", "--soc0", "0.2643", "--aux-w", "35", "--json",
     ]);
     assert_eq!(num(&mct, "travel_time_s"), 2149.0);
     // Charge sustaining: the SoC stays within a point of where it started.
@@ -318,4 +288,38 @@ fn epa_cycles_are_tracked_closely_and_composed_to_the_documented_lengths() {
         num(&mct, "soc_final")
     );
     assert!(num(&mct, "fuel_g") > 500.0);
+}
+
+#[test]
+fn the_built_in_cycles_are_the_reference_schedules_byte_for_byte() {
+    let Some(data) =
+        reference_data("simulate::the_built_in_cycles_are_the_reference_schedules_byte_for_byte")
+    else {
+        return;
+    };
+    for name in ["udds", "hwfet", "us06"] {
+        let shipped = std::fs::read(repo_root().join(format!("shared/data/cycles/{name}.csv")))
+            .expect("shipped cycle");
+        let reference =
+            std::fs::read(data.join(format!("cycles/{name}.csv"))).expect("reference cycle");
+        assert!(
+            shipped == reference,
+            "{name}.csv differs from the reference"
+        );
+    }
+    // --cycles-dir still reads a folder of schedules, and gives the same run.
+    let dir = data.join("cycles");
+    let from_dir = json_of(&[
+        "simulate",
+        "--cycle",
+        "udds",
+        "--cycles-dir",
+        dir.to_str().unwrap(),
+        "--soc0",
+        "0.6",
+        "--json",
+    ]);
+    let built_in = json_of(&["simulate", "--cycle", "udds", "--soc0", "0.6", "--json"]);
+    assert_eq!(from_dir["fuel_g"], built_in["fuel_g"]);
+    assert_eq!(from_dir["battery_kwh"], built_in["battery_kwh"]);
 }

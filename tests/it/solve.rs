@@ -62,7 +62,7 @@ fn the_json_summary_has_every_field_and_its_totals_agree() {
 #[test]
 fn trajectories_are_written_as_csv_and_json_with_a_row_per_node() {
     let dir = temp_dir("solve-out");
-    let (csv, js) = (dir.join("t.csv"), dir.join("t.json"));
+    let (csv, js) = (dir.path().join("t.csv"), dir.path().join("t.json"));
     for path in [&csv, &js] {
         let out = phevlab(&[
             "solve",
@@ -103,7 +103,7 @@ fn the_exported_problem_is_complete_and_its_stage_costs_follow_the_documented_fo
         "--soc0",
         "0.5",
         "--export-problem",
-        dir.to_str().unwrap(),
+        dir.path().to_str().unwrap(),
     ]);
     assert!(
         out.status.success(),
@@ -111,7 +111,8 @@ fn the_exported_problem_is_complete_and_its_stage_costs_follow_the_documented_fo
         String::from_utf8_lossy(&out.stderr)
     );
     let problem: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("problem.json")).unwrap()).unwrap();
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("problem.json")).unwrap())
+            .unwrap();
     assert_eq!(problem["soc_nodes"].as_array().unwrap().len(), 57);
     assert_eq!(problem["speed_nodes_mps"].as_array().unwrap().len(), 31);
     let (gamma, norm, lhv) = (
@@ -119,7 +120,7 @@ fn the_exported_problem_is_complete_and_its_stage_costs_follow_the_documented_fo
         problem["fuel_norm_gps"].as_f64().unwrap(),
         problem["fuel_lhv_jpg"].as_f64().unwrap(),
     );
-    let stages = std::fs::read_to_string(dir.join("stages.csv")).unwrap();
+    let stages = std::fs::read_to_string(dir.path().join("stages.csv")).unwrap();
     assert_eq!(stages.lines().count(), 1 + 150);
     let conditions: std::collections::BTreeSet<&str> = stages
         .lines()
@@ -128,7 +129,7 @@ fn the_exported_problem_is_complete_and_its_stage_costs_follow_the_documented_fo
         .collect();
     let mut feasible = 0;
     for c in conditions {
-        let text = std::fs::read_to_string(dir.join(format!("transitions_{c}.csv")))
+        let text = std::fs::read_to_string(dir.path().join(format!("transitions_{c}.csv")))
             .expect("a table per condition");
         for line in text.lines().skip(1) {
             let f: Vec<&str> = line.split(',').collect();
@@ -152,9 +153,9 @@ fn the_exported_problem_is_complete_and_its_stage_costs_follow_the_documented_fo
 #[test]
 fn bad_inputs_are_refused_with_what_and_where() {
     let dir = temp_dir("solve-bad");
-    let beyond = dir.join("beyond.yaml");
+    let beyond = dir.path().join("beyond.yaml");
     std::fs::write(&beyond, "name: beyond\nlength_m: 500\nspeed_limits:\n  - {from_m: 0, limit_mph: 25}\nstops:\n  - {at_m: 700, kind: stop_sign}\n").unwrap();
-    let negative = dir.join("negative.yaml");
+    let negative = dir.path().join("negative.yaml");
     std::fs::write(
         &negative,
         "name: negative\nlength_m: 500\nspeed_limits:\n  - {from_m: 0, limit_mph: -25}\n",
@@ -233,7 +234,7 @@ fn bad_inputs_are_refused_with_what_and_where() {
 #[test]
 fn the_trajectory_picture_is_a_standalone_svg_with_four_panels_and_the_limit() {
     let dir = temp_dir("solve-svg");
-    let svg = dir.join("t.svg");
+    let svg = dir.path().join("t.svg");
     let out = phevlab(&[
         "solve",
         "--route",

@@ -18,7 +18,7 @@ fn json_of(args: &[&str]) -> serde_json::Value {
 #[test]
 fn pareto_prints_one_point_per_gamma_and_draws_them() {
     let dir = temp_dir("pareto");
-    let svg_path = dir.join("front.svg");
+    let svg_path = dir.path().join("front.svg");
     let svg_arg = svg_path.to_str().unwrap();
     let v = json_of(&[
         "pareto",

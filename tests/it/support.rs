@@ -12,31 +12,56 @@ pub fn repo_root() -> PathBuf {
 }
 
 /// `../shared/data` beside the repository, when present (CI has it; a fresh clone may not).
-pub fn reference_data() -> Option<PathBuf> {
+///
+/// Where it is absent, `check` is skipped visibly: a `SKIP:` line naming it goes straight to the
+/// process's standard error, which the test harness does not capture, so it shows in the default
+/// `cargo test` output. Under CI (`CI=true`), which has the data, a missing copy fails instead.
+pub fn reference_data(check: &str) -> Option<PathBuf> {
     let p = repo_root().join("../shared/data");
     if p.is_dir() {
-        Some(p)
-    } else {
-        eprintln!(
-            "SKIP: ../shared/data is absent, so this comparison with reference data did not run"
-        );
-        None
+        return Some(p);
     }
+    assert!(
+        std::env::var("CI").map_or(true, |v| v != "true"),
+        "{check}: CI=true but ../shared/data is absent; CI must run the comparisons with reference data, not skip them"
+    );
+    skip(check, "../shared/data is absent beside the repository");
+    None
 }
 
-/// A fresh temporary folder for one test.
-pub fn temp_dir(name: &str) -> PathBuf {
-    let p = std::env::temp_dir().join(format!("phevlab-it-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&p);
-    std::fs::create_dir_all(&p).expect("create temp dir");
-    p
+/// Announces a skipped check on the real standard error (not the harness's captured one).
+pub fn skip(check: &str, reason: &str) {
+    use std::io::Write as _;
+    let _ = writeln!(std::io::stderr().lock(), "SKIP: {check}: {reason}");
 }
 
-/// Runs the real binary with `args`.
+/// A fresh temporary folder for one test, removed with everything in it when dropped.
+pub fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("phevlab-it-{name}-"))
+        .tempdir()
+        .expect("create temp dir")
+}
+
+/// Runs the real binary with `args` in the repository root.
 pub fn phevlab(args: &[&str]) -> Output {
+    phevlab_in(&repo_root(), args)
+}
+
+/// Runs the real binary with `args` in `dir`.
+pub fn phevlab_in(dir: &std::path::Path, args: &[&str]) -> Output {
     Command::new(env!("CARGO_BIN_EXE_phevlab"))
         .args(args)
-        .current_dir(repo_root())
+        .current_dir(dir)
         .output()
         .expect("run phevlab")
+}
+
+/// Standard error of a run that must fail (exit code 1 or clap's 2), checked for no panic.
+pub fn failure(args: &[&str]) -> String {
+    let out = phevlab(args);
+    let err = String::from_utf8_lossy(&out.stderr).into_owned();
+    assert!(!out.status.success(), "phevlab {args:?} must fail");
+    assert!(!err.contains("panicked"), "phevlab {args:?}: {err}");
+    err
 }

@@ -6,14 +6,15 @@ use shared::vehicle::Vehicle;
 #[test]
 fn exported_maps_rebuild_exactly_the_same_vehicle() {
     let dir = temp_dir("export");
-    let out = phevlab(&["vehicle", "export", "--out", dir.to_str().unwrap()]);
+    let out = phevlab(&["vehicle", "export", "--out", dir.path().to_str().unwrap()]);
     assert!(
         out.status.success(),
         "{}",
         String::from_utf8_lossy(&out.stderr)
     );
     let original = Vehicle::pacifica_hybrid();
-    let rebuilt = Vehicle::from_file(&dir.join("vehicle.yaml")).expect("exported vehicle loads");
+    let rebuilt =
+        Vehicle::from_file(&dir.path().join("vehicle.yaml")).expect("exported vehicle loads");
     assert_eq!(rebuilt.engine.fuel_map, original.engine.fuel_map);
     assert_eq!(rebuilt.engine.max_torque, original.engine.max_torque);
     assert_eq!(
@@ -37,7 +38,7 @@ fn exported_maps_rebuild_exactly_the_same_vehicle() {
     assert_eq!(rebuilt.ev_split.mga_torque, original.ev_split.mga_torque);
     assert_eq!(rebuilt.equivalent_mass_kg(), original.equivalent_mass_kg());
     let params: serde_json::Value =
-        serde_json::from_str(&std::fs::read_to_string(dir.join("parameters.json")).unwrap())
+        serde_json::from_str(&std::fs::read_to_string(dir.path().join("parameters.json")).unwrap())
             .unwrap();
     assert_eq!(
         params["body"]["mass_kg"].as_f64(),

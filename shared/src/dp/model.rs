@@ -266,3 +266,39 @@ impl<'v> StageModel<'v> {
         hi
     }
 }
+
+/// The trajectory row of a transition (the wire type stays free of the model).
+impl crate::protocol::trajectory::TrajectoryPoint {
+    pub fn new(
+        s_m: f64,
+        soc: f64,
+        v_mps: f64,
+        a_mps2: f64,
+        p_ice_w: f64,
+        tr: &Transition,
+        stage_cost: f64,
+    ) -> Self {
+        Self {
+            s_m,
+            v_mps,
+            soc,
+            a_mps2,
+            p_ice_w,
+            mode: match tr.mode {
+                Mode::Ev => "ev",
+                Mode::Hev => "hev",
+            },
+            engine_speed_radps: tr.engine_speed_radps,
+            engine_torque_nm: tr.engine_torque_nm,
+            mga_speed_radps: tr.mga_speed_radps,
+            mga_torque_nm: tr.mga_torque_nm,
+            mgb_speed_radps: tr.mgb_speed_radps,
+            mgb_torque_nm: tr.mgb_torque_nm,
+            fuel_gps: tr.fuel_gps,
+            p_batt_w: tr.p_batt_w,
+            dt_s: tr.dt_s,
+            brake_force_n: tr.brake_force_n,
+            stage_cost,
+        }
+    }
+}

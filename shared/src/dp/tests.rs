@@ -482,13 +482,15 @@ fn an_impossible_start_is_rejected_with_the_least_feasible_soc() {
 
 #[test]
 fn stops_closer_than_two_stages_are_rejected_with_their_positions() {
+    // 30 m apart is a valid route (`route::MIN_STOP_SPACING_M` is 20 m) but less than two
+    // stages of a coarse 25 m grid.
     let route = Route::from_yaml_str(
-        "name: close stops\nlength_m: 500\nspeed_limits:\n  - {from_m: 0, limit_mph: 25}\nstops:\n  - {at_m: 200, kind: stop_sign}\n  - {at_m: 208, kind: stop_sign}\n",
+        "name: close stops\nlength_m: 500\nspeed_limits:\n  - {from_m: 0, limit_mph: 25}\nstops:\n  - {at_m: 200, kind: stop_sign}\n  - {at_m: 230, kind: stop_sign}\n",
         "close stops",
     )
     .unwrap();
-    let err = Course::from_route(&route, 10.0).unwrap_err().to_string();
-    assert!(err.contains("200.0 m") && err.contains("210.0 m"), "{err}");
+    let err = Course::from_route(&route, 25.0).unwrap_err().to_string();
+    assert!(err.contains("200.0 m") && err.contains("225.0 m"), "{err}");
 }
 
 #[test]

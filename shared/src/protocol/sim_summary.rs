@@ -1,9 +1,9 @@
 //! The JSON summary `phevlab simulate --json` prints: one object per run, SI plus the report
 //! units named in each field (kWh, MJ, mpg, MPGe). Scripts read these names; keep them stable.
+//! Plain data: the summary of a run is built beside the metrics (`sim::metrics`), so this module
+//! depends on nothing above `units`.
 
 use serde::Serialize;
-
-use crate::sim::metrics::SimMetrics;
 
 #[derive(Debug, Clone, PartialEq, Serialize)]
 pub struct SimSummary {
@@ -56,38 +56,4 @@ pub struct RunLabels {
     pub aux_w: f64,
     pub dt_s: f64,
     pub key_off_s: f64,
-}
-
-impl SimSummary {
-    pub fn new(labels: RunLabels, m: &SimMetrics) -> SimSummary {
-        let finite = |x: f64| x.is_finite().then_some(x);
-        SimSummary {
-            trace: labels.trace,
-            trace_kind: labels.trace_kind,
-            vehicle: labels.vehicle,
-            strategy: labels.strategy,
-            driver: labels.driver,
-            mass_kg: labels.mass_kg,
-            aux_w: labels.aux_w,
-            dt_s: labels.dt_s,
-            soc_initial: m.soc_initial,
-            soc_final: m.soc_final,
-            fuel_g: m.fuel_g,
-            battery_kwh: m.battery_kwh,
-            total_mj: m.total_mj,
-            distance_m: m.distance_m,
-            travel_time_s: m.travel_time_s,
-            key_off_s: labels.key_off_s,
-            mpg: m.mpg,
-            mpge: m.mpge,
-            fuel_gallons: m.fuel_g / crate::units::G_PER_GALLON_GASOLINE,
-            tracking_error_max_mps: finite(m.tracking_error_max_mps),
-            tracking_error_rms_mps: finite(m.tracking_error_rms_mps),
-            engine_on_time_s: m.engine_on_time_s,
-            engine_starts: m.engine_starts,
-            discharge_limit_steps: m.discharge_limit_steps,
-            charge_limit_steps: m.charge_limit_steps,
-            friction_brake_kwh: m.friction_brake_j / crate::units::J_PER_KWH,
-        }
-    }
 }

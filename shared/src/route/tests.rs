@@ -83,7 +83,7 @@ fn a_valid_route_reads_into_si() {
 
 #[test]
 fn limits_in_mph_and_kmh_convert_to_mps() {
-    let r = Route::from_yaml_str("name: t\nlength_m: 10\nspeed_limits: [{from_m: 0, limit_mph: 25}, {from_m: 5, limit_kmh: 36}]\n", "t").unwrap();
+    let r = Route::from_yaml_str("name: t\nlength_m: 40\nspeed_limits: [{from_m: 0, limit_mph: 25}, {from_m: 5, limit_kmh: 36}]\n", "t").unwrap();
     assert!((r.speed_limit_mps(1.0) - 11.176).abs() < 1e-9);
     assert!((r.speed_limit_mps(6.0) - 10.0).abs() < 1e-12);
 }
@@ -250,7 +250,7 @@ fn a_length_that_is_not_positive_is_refused() {
     for length in ["0", "-5", ".inf", ".nan"] {
         check(
             &format!("name: t\nlength_m: {length}\nspeed_limits: [{{from_m: 0, limit_mps: 10}}]\n"),
-            Err(&["length_m", "(0, 10000000] m"]),
+            Err(&["length_m", "[20, 10000000] m"]),
         );
     }
 }

@@ -7,6 +7,7 @@
 
 use super::series::SimSeries;
 use super::step::PlantState;
+use crate::protocol::sim_summary::{RunLabels, SimSummary};
 use crate::units::{G_PER_GALLON_GASOLINE, J_PER_KWH, KWH_PER_GALLON_EQUIVALENT, M_PER_MILE};
 use crate::vehicle::Vehicle;
 
@@ -100,6 +101,41 @@ impl SimMetrics {
             discharge_limit_steps: s.discharge_limited.iter().filter(|&&b| b).count(),
             charge_limit_steps: s.charge_limited.iter().filter(|&&b| b).count(),
             friction_brake_j,
+        }
+    }
+}
+
+/// The JSON summary of a run (the wire type stays free of the simulator).
+impl SimSummary {
+    pub fn new(labels: RunLabels, m: &SimMetrics) -> SimSummary {
+        let finite = |x: f64| x.is_finite().then_some(x);
+        SimSummary {
+            trace: labels.trace,
+            trace_kind: labels.trace_kind,
+            vehicle: labels.vehicle,
+            strategy: labels.strategy,
+            driver: labels.driver,
+            mass_kg: labels.mass_kg,
+            aux_w: labels.aux_w,
+            dt_s: labels.dt_s,
+            soc_initial: m.soc_initial,
+            soc_final: m.soc_final,
+            fuel_g: m.fuel_g,
+            battery_kwh: m.battery_kwh,
+            total_mj: m.total_mj,
+            distance_m: m.distance_m,
+            travel_time_s: m.travel_time_s,
+            key_off_s: labels.key_off_s,
+            mpg: m.mpg,
+            mpge: m.mpge,
+            fuel_gallons: m.fuel_g / crate::units::G_PER_GALLON_GASOLINE,
+            tracking_error_max_mps: finite(m.tracking_error_max_mps),
+            tracking_error_rms_mps: finite(m.tracking_error_rms_mps),
+            engine_on_time_s: m.engine_on_time_s,
+            engine_starts: m.engine_starts,
+            discharge_limit_steps: m.discharge_limit_steps,
+            charge_limit_steps: m.charge_limit_steps,
+            friction_brake_kwh: m.friction_brake_j / crate::units::J_PER_KWH,
         }
     }
 }

@@ -47,12 +47,12 @@ fn check(yaml: &str, fragments: &[&str]) {
     check_in(yaml, Path::new("."), fragments);
 }
 
-/// A fresh folder for one test's CSV files.
-fn temp_dir(name: &str) -> std::path::PathBuf {
-    let p = std::env::temp_dir().join(format!("phevlab-vehicle-{}-{name}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&p);
-    std::fs::create_dir_all(&p).expect("create temp dir");
-    p
+/// A fresh folder for one test's CSV files, removed when dropped.
+fn temp_dir(name: &str) -> tempfile::TempDir {
+    tempfile::Builder::new()
+        .prefix(&format!("phevlab-vehicle-{name}-"))
+        .tempdir()
+        .expect("create temp dir")
 }
 
 /// The shipped file with the engine's Willans fuel-map block replaced by `csv: <file>`.
@@ -108,8 +108,8 @@ fn a_negative_value_is_refused_with_the_allowed_range() {
         &edited("capacity: {value: 47.7,", "capacity: {value: -47.7,"),
         &[
             "field `battery.capacity`",
-            "-47.7 Ah (= -171720 C)",
-            "allowed (0, 10000000] C",
+            "-47.7 Ah is out of range; allowed (0, 2777.78] Ah (= (0, 10000000] C)",
+            "(= (0, 10000000] C)",
         ],
     );
 }
@@ -154,8 +154,8 @@ fn an_out_of_range_value_is_refused_with_the_allowed_range() {
         ),
         &[
             "field `battery.soc_min`",
-            "125.83 % (= 1.2583 1)",
-            "allowed [0, 1]",
+            "125.83 % is out of range; allowed [0, 100] % (= [0, 1])",
+            "(= [0, 1])",
         ],
     );
     check(
@@ -311,10 +311,14 @@ fn a_fuel_map_csv_not_monotone_in_torque_is_refused_naming_the_csv_line() {
     z[3 * ny + 6] = z[3 * ny + 5] * 0.5;
     let bad =
         crate::grid::Table2::new("bad", map.x_axis().clone(), map.y_axis().clone(), z).unwrap();
-    std::fs::write(dir.join("fuel.csv"), bad.to_csv(engine::FUEL_MAP_CORNER)).unwrap();
+    std::fs::write(
+        dir.path().join("fuel.csv"),
+        bad.to_csv(engine::FUEL_MAP_CORNER),
+    )
+    .unwrap();
     check_in(
         &with_fuel_map_csv("fuel.csv"),
-        &dir,
+        dir.path(),
         &[
             "field `engine.fuel_map`",
             "must not decrease with torque",
@@ -322,8 +326,14 @@ fn a_fuel_map_csv_not_monotone_in_torque_is_refused_naming_the_csv_line() {
         ],
     );
     // The unedited map loads from CSV (so it is the edit that is refused).
-    std::fs::write(dir.join("good.csv"), map.to_csv(engine::FUEL_MAP_CORNER)).unwrap();
-    assert!(Vehicle::from_yaml_str(&with_fuel_map_csv("good.csv"), "good.yaml", &dir).is_ok());
+    std::fs::write(
+        dir.path().join("good.csv"),
+        map.to_csv(engine::FUEL_MAP_CORNER),
+    )
+    .unwrap();
+    assert!(
+        Vehicle::from_yaml_str(&with_fuel_map_csv("good.csv"), "good.yaml", dir.path()).is_ok()
+    );
 }
 
 #[test]
@@ -334,10 +344,14 @@ fn a_negative_fuel_rate_in_a_csv_is_refused_naming_its_line() {
     z[0] = -0.1;
     let bad =
         crate::grid::Table2::new("bad", map.x_axis().clone(), map.y_axis().clone(), z).unwrap();
-    std::fs::write(dir.join("fuel.csv"), bad.to_csv(engine::FUEL_MAP_CORNER)).unwrap();
+    std::fs::write(
+        dir.path().join("fuel.csv"),
+        bad.to_csv(engine::FUEL_MAP_CORNER),
+    )
+    .unwrap();
     check_in(
         &with_fuel_map_csv("fuel.csv"),
-        &dir,
+        dir.path(),
         &[
             "field `engine.fuel_map`",
             "≥ 0 g/s",
@@ -352,13 +366,13 @@ fn a_csv_map_with_a_wrong_corner_header_is_refused_naming_the_expected_one() {
     let dir = temp_dir("corner");
     let v = Vehicle::pacifica_hybrid();
     std::fs::write(
-        dir.join("fuel.csv"),
+        dir.path().join("fuel.csv"),
         v.engine.fuel_map.to_csv("torque_nm\\speed_radps:fuel_gps"),
     )
     .unwrap();
     check_in(
         &with_fuel_map_csv("fuel.csv"),
-        &dir,
+        dir.path(),
         &[
             "field `engine.fuel_map.csv`",
             "fuel.csv",
@@ -368,13 +382,13 @@ fn a_csv_map_with_a_wrong_corner_header_is_refused_naming_the_expected_one() {
         ],
     );
     std::fs::write(
-        dir.join("mga.csv"),
+        dir.path().join("mga.csv"),
         v.mga.loss_map.to_csv("speed_rpm\\torque_nm:loss_w"),
     )
     .unwrap();
     let mut file = v.file.clone();
     file.mga.loss_map = MotorLossFile::Csv("mga.csv".into());
-    let result = Vehicle::from_parsed(file, "bad.yaml", &dir);
+    let result = Vehicle::from_parsed(file, "bad.yaml", dir.path());
     let message = result.map(|_| ()).unwrap_err().to_string();
     assert!(
         message.contains("field `mga.loss_map.csv`")
@@ -389,17 +403,17 @@ fn a_missing_or_malformed_csv_is_refused_naming_the_file() {
     let dir = temp_dir("malformed");
     check_in(
         &with_fuel_map_csv("nowhere.csv"),
-        &dir,
+        dir.path(),
         &["field `engine.fuel_map.csv`", "nowhere.csv"],
     );
     std::fs::write(
-        dir.join("fuel.csv"),
+        dir.path().join("fuel.csv"),
         format!("{},0,10\n100,0.1,abc\n", engine::FUEL_MAP_CORNER),
     )
     .unwrap();
     check_in(
         &with_fuel_map_csv("fuel.csv"),
-        &dir,
+        dir.path(),
         &["fuel.csv", "line 2, column 3", "`abc` is not a number"],
     );
 }
