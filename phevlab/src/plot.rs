@@ -68,6 +68,9 @@ pub(crate) fn escape(s: &str) -> String {
         .replace('"', "&quot;")
 }
 
+/// One panel of the trajectory figure: its axis label, colour and the value it draws.
+type Panel = (&'static str, &'static str, fn(&TrajectoryPoint) -> f64);
+
 /// The trajectory figure: four stacked panels against distance.
 pub fn trajectory_svg(title: &str, points: &[TrajectoryPoint], limit_mps: &[f64]) -> String {
     const W: f64 = 960.0;
@@ -78,23 +81,11 @@ pub fn trajectory_svg(title: &str, points: &[TrajectoryPoint], limit_mps: &[f64]
     const GAP: f64 = 40.0;
     let plot_w = W - LEFT - RIGHT;
     let inner_h = PANEL_H - GAP;
-    let panels: [(&str, &str, Box<dyn Fn(&TrajectoryPoint) -> f64>); 4] = [
-        (
-            "speed [m/s] (grey: limit)",
-            "#1f77b4",
-            Box::new(|p| p.v_mps),
-        ),
-        ("SoC [%]", "#2ca02c", Box::new(|p| 100.0 * p.soc)),
-        (
-            "engine power [kW]",
-            "#d62728",
-            Box::new(|p| p.p_ice_w / 1e3),
-        ),
-        (
-            "battery power [kW]",
-            "#9467bd",
-            Box::new(|p| p.p_batt_w / 1e3),
-        ),
+    let panels: [Panel; 4] = [
+        ("speed [m/s] (grey: limit)", "#1f77b4", |p| p.v_mps),
+        ("SoC [%]", "#2ca02c", |p| 100.0 * p.soc),
+        ("engine power [kW]", "#d62728", |p| p.p_ice_w / 1e3),
+        ("battery power [kW]", "#9467bd", |p| p.p_batt_w / 1e3),
     ];
     let height = TOP + PANEL_H * panels.len() as f64 + 30.0;
     let s_max = points.last().map_or(1.0, |p| p.s_m).max(1.0);
@@ -113,7 +104,7 @@ pub fn trajectory_svg(title: &str, points: &[TrajectoryPoint], limit_mps: &[f64]
     let x_of = |s: f64| LEFT + xt.frac(s) * plot_w;
     for (k, (label, colour, value)) in panels.iter().enumerate() {
         let y0 = TOP + PANEL_H * k as f64;
-        let mut values: Vec<f64> = points.iter().map(|p| value(p)).collect();
+        let mut values: Vec<f64> = points.iter().map(value).collect();
         if k == 0 {
             values.extend(limit_mps.iter().copied());
         }

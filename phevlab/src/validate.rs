@@ -172,7 +172,11 @@ fn table_2_2(vehicle: &Vehicle, ftp: &Cycle, mct: &Cycle) -> anyhow::Result<()> 
                 m.travel_time_s, row.time_s, m.travel_time_s, m.travel_time_s - row.time_s
             ));
         }
-        if row.fuel_g > 1.25 * m.fuel_g.max(1.0) {
+        let relative = |model: f64, thesis: f64| (model - thesis) / thesis.abs().max(1e-9);
+        let mut explained_fuel = false;
+        let mut explained_battery = false;
+        if m.fuel_g > 0.0 && row.fuel_g > 1.25 * m.fuel_g {
+            explained_fuel = true;
             let thesis_mpg = miles / (row.fuel_g / G_PER_GALLON_GASOLINE);
             reasons.push(format!(
                 "{label}: fuel {:.1} g against {:.1} g. The thesis's {:.1} g over these {:.1} km ({:.1} mi) is {thesis_mpg:.1} mpg from fuel alone{}, while EPA measured 42-43 mpg unadjusted charge sustaining for this van on the same schedules (section 2); phevlab is calibrated to EPA's results, not to these.",
@@ -189,6 +193,8 @@ fn table_2_2(vehicle: &Vehicle, ftp: &Cycle, mct: &Cycle) -> anyhow::Result<()> 
             ));
         }
         if row.battery_kwh > 1.5 * m.battery_kwh.max(0.1) {
+            explained_battery = true;
+            explained_fuel |= m.fuel_g == 0.0;
             reasons.push(format!(
                 "{label}: battery energy {:.2} kWh against {:.2} kWh. The thesis's {:.2} kWh over {:.1} mi is {:.0} Wh/mi, {:.1}× the model's {:.0} Wh/mi on the same cycle (section 3 has the model's consumption); with the model's consumption the pack ends at {:.1} % instead of {:.1} % and {}.",
                 m.battery_kwh,
@@ -201,11 +207,34 @@ fn table_2_2(vehicle: &Vehicle, ftp: &Cycle, mct: &Cycle) -> anyhow::Result<()> 
                 100.0 * m.soc_final,
                 row.soc_final_pct,
                 if m.fuel_g == 0.0 {
-                    "never reaches charge sustaining, so no fuel is burnt"
+                    format!(
+                        "never reaches charge sustaining, so it burns no fuel (the thesis: {:.1} g)",
+                        row.fuel_g
+                    )
                 } else {
-                    "charge sustaining starts later"
+                    "charge sustaining starts later".to_owned()
                 }
             ));
+        }
+        // Unexplained differences beyond 10 % and beyond the noise of a small number.
+        for (what, model, thesis, unit, floor, explained) in [
+            ("fuel", m.fuel_g, row.fuel_g, "g", 20.0, explained_fuel),
+            (
+                "battery energy",
+                m.battery_kwh,
+                row.battery_kwh,
+                "kWh",
+                0.2,
+                explained_battery,
+            ),
+        ] {
+            if !explained && (model - thesis).abs() > floor && relative(model, thesis).abs() > 0.10
+            {
+                reasons.push(format!(
+                    "{label}: {what} {model:.2} {unit} against {thesis:.2} {unit} ({:+.0} %): no specific cause identified; the unpublished component maps and calibrations are assumptions (ARCHITECTURE.md, \"The default vehicle\").",
+                    100.0 * relative(model, thesis)
+                ));
+            }
         }
     }
     if !reasons.is_empty() {

@@ -205,22 +205,6 @@ impl Table1 {
         self.y[i] + w * (self.y[i + 1] - self.y[i])
     }
 
-    /// Ok when y never decreases along x; `what` names the curve in the error.
-    pub fn check_non_decreasing(&self, what: &str) -> Result<(), String> {
-        for i in 1..self.y.len() {
-            if self.y[i] < self.y[i - 1] {
-                return Err(format!(
-                    "{what} must not decrease, but falls from {} at {} to {} at {}",
-                    self.y[i - 1],
-                    self.x.values()[i - 1],
-                    self.y[i],
-                    self.x.values()[i]
-                ));
-            }
-        }
-        Ok(())
-    }
-
     pub fn to_csv(&self, header_x: &str, header_y: &str) -> String {
         let mut out = format!("{header_x},{header_y}\n");
         for (x, y) in self.x.values().iter().zip(&self.y) {

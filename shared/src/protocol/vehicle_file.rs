@@ -87,6 +87,10 @@ pub struct EngineFile {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "snake_case")]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "a file's parsed form, read once: boxing would only complicate the schema"
+)]
 pub enum FuelMapFile {
     /// Generated from a Willans-line model (see `vehicle::engine`).
     Willans(WillansFile),
@@ -149,6 +153,10 @@ pub struct MotorFile {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "snake_case")]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "a file's parsed form, read once: boxing would only complicate the schema"
+)]
 pub enum MotorLossFile {
     /// P_loss = k_cu·T² + k_fe·|ω|^1.5 + k_mech·ω² + P_0 (copper, iron, mechanical, inverter).
     Physical(MotorLossModelFile),
@@ -182,6 +190,10 @@ pub struct TransmissionFile {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "snake_case")]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "a file's parsed form, read once: boxing would only complicate the schema"
+)]
 pub enum MeshLossFile {
     /// P_mesh = (1 − η_mesh)·|P_OUT,IDEAL| + T_drag·ω_wheel·|P|/(|P| + P_ref): load-dependent friction.
     Model {
@@ -197,6 +209,10 @@ pub enum MeshLossFile {
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields, rename_all = "snake_case")]
+#[expect(
+    clippy::large_enum_variant,
+    reason = "a file's parsed form, read once: boxing would only complicate the schema"
+)]
 pub enum SpinLossFile {
     /// P_spin = (c0 + c1·ω_wheel)·ω_wheel + (d0 + d1·ω_ICE)·ω_ICE.
     Model {

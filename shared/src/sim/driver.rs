@@ -6,7 +6,7 @@
 //!   (transmission losses the EMS underestimates, saturation).
 //! - [`RouteDriver`] makes its own reference on a route (speed limits, stops; traffic lights are
 //!   stop signs as in thesis §2.3.3) with an Intelligent-Driver-Model law, the basis of the
-//!   thesis's Enhanced Driver Model [81]:
+//!   thesis's Enhanced Driver Model \[81\]:
 //!   a = a_max·[1 − (v/v_0)^δ − (s*/gap)²], s* = s_0 + v·T_h + v·Δv/(2√(a_max·b)),
 //!   with the next stop line as a standing leader (Δv = v) and v_0 the style's share of the speed
 //!   limit, lowered ahead of a lower limit to √(v_lim² + 2·b·d) so the limit is met at its start.

@@ -194,7 +194,8 @@ impl<'a> CdCsController<'a> {
             Strategy::ElectricOnly => false,
             Strategy::CdCs if !self.charge_sustaining => !ev_capable,
             Strategy::CdCs if self.engine_on => {
-                !ev_capable || !(p_wheel < cal.cs_engine_off_power_w && x.soc >= cal.cs_soc_target)
+                // Stays on unless EV can carry the request, it is light and the SoC is at target.
+                !(ev_capable && p_wheel < cal.cs_engine_off_power_w && x.soc >= cal.cs_soc_target)
             }
             Strategy::CdCs => {
                 !ev_capable || p_wheel > cal.cs_engine_on_power_w || x.soc < cal.cs_soc_target

@@ -297,6 +297,10 @@ pub fn simulate_open_loop(
 /// request into plant inputs at the current state, the plant advances by dt, and the series
 /// records the step with the reference speed and grade it was driven at. `time` is (t, dt),
 /// `reference` is (grade, v_ref).
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the loop's parts (plant, EMS, state, series) are borrowed separately, as each loop owns them"
+)]
 fn close_loop(
     plant: &Plant,
     ems: &mut CdCsController<'_>,

@@ -10,7 +10,7 @@
 //! (Eq. 2.30 / 3.29); P_BATT,new respects the discharge limits of Eqs. (2.25)-(2.27) and the
 //! charge limit, so that with P_AUX = 0 the SoC never falls below SoC_min (to rounding, ~1e-15)
 //! nor V_BATT below V_min. Eqs. (2.25) and (2.26) are applied in their exact form for the circuit
-//! of Eq. (2.2) (see [`soc_discharge_limit_w`], [`terminal_power_at_current_w`]),
+//! of Eq. (2.2) (see `soc_discharge_limit_w`, `terminal_power_at_current_w`),
 //! and the corrected torques of Eq. (2.29) are solved exactly, not by a few fixed-point passes.
 //! A machine whose torque cannot bring P_BATT within the limit (at standstill, or so slow that its
 //! constant inverter loss exceeds what it can regenerate) is switched off: zero torque and power,

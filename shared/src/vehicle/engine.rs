@@ -43,6 +43,10 @@ pub struct EnginePoint {
 }
 
 impl Engine {
+    #[expect(
+        clippy::too_many_arguments,
+        reason = "the engine's physical parameters, each validated here once"
+    )]
     pub fn new(
         fuel_map: Table2,
         max_torque: Table1,
