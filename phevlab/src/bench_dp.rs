@@ -83,7 +83,7 @@ pub fn week_course(dir: &std::path::Path, stages: usize) -> anyhow::Result<Cours
 
 /// The naive reference's time per stage over the fast solver's, roughly (for the estimate only;
 /// the run measures the real ratio).
-const NAIVE_OVER_FAST: f64 = 100.0;
+const NAIVE_OVER_FAST: usize = 100;
 
 /// Peak resident memory of this process, MiB (Linux), if known.
 fn peak_rss_mib() -> Option<f64> {
@@ -112,30 +112,35 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     let threads = rayon::current_num_threads();
     let storage = Storage::within(&problem, args.memory_mib << 20);
 
-    // How long it will take, from a short pass over the week's first stages.
-    let sample = problem.course.n_stages().min(200);
-    let mut sample_course = problem.course.slice(0, sample);
-    if let Some(end) = sample_course.limit_mps.last_mut() {
-        *end = 0.0;
-    }
-    let sample_problem = Problem::new(
-        problem.vehicle.clone(),
-        sample_course,
-        problem.grid.clone(),
-        problem.cost,
-    )?;
+    // How long it will take, from short passes over four windows spread over the week (the
+    // routes differ: urban stages are cheaper than 65-mph ones), extrapolated to every stage.
+    let n = problem.course.n_stages();
+    let window = (n / 4).clamp(1, 50);
     let t = Instant::now();
-    dp::backward(
-        &sample_problem,
-        Terminal::SocAtLeast(problem.cost.soc_terminal),
-        Storage::within(&sample_problem, args.memory_mib << 20),
-    )?;
-    let per_stage_s = t.elapsed().as_secs_f64() / sample as f64;
-    let estimate_s = per_stage_s * problem.course.n_stages() as f64 * 1.1
-        + NAIVE_OVER_FAST * per_stage_s * args.naive_stages as f64;
+    let mut sampled = 0;
+    for quarter in 0..4 {
+        let start = (n * quarter / 4).min(n - window);
+        let mut course = problem.course.slice(start, start + window);
+        if let Some(end) = course.limit_mps.last_mut() {
+            *end = 0.0;
+        }
+        let sample = Problem::new(
+            problem.vehicle.clone(),
+            course,
+            problem.grid.clone(),
+            problem.cost,
+        )?;
+        dp::backward(
+            &sample,
+            Terminal::SocAtLeast(problem.cost.soc_terminal),
+            Storage::within(&sample, args.memory_mib << 20),
+        )?;
+        sampled += window;
+    }
+    let per_stage_s = t.elapsed().as_secs_f64() / sampled as f64;
+    let estimate_s = per_stage_s * (n + NAIVE_OVER_FAST * args.naive_stages) as f64;
     eprintln!(
-        "bench dp: {} stages on {threads} threads; about {estimate_s:.0} s (from {sample} stages at {:.2} ms a stage)",
-        problem.course.n_stages(),
+        "bench dp: {n} stages on {threads} threads; about {estimate_s:.0} s (from {sampled} stages in four windows at {:.2} ms a stage)",
         per_stage_s * 1e3
     );
 
@@ -159,7 +164,6 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     // quarters in), each started from the fast solver's table at the window's end: same problem,
     // same inputs, so the tables must agree. The fast solver's time on the same stages comes from
     // the week's pass, so the ratio compares like with like.
-    let n = problem.course.n_stages();
     let per_window = args.naive_stages.div_ceil(3).max(1);
     let mut naive_s = 0.0;
     let mut fast_window_s = 0.0;

@@ -30,7 +30,8 @@ pub struct SimSummary {
     pub travel_time_s: f64,
     /// Key-off soaks of the procedure not simulated (FTP-75: 600 s).
     pub key_off_s: f64,
-    /// miles / gallons; null without fuel.
+    /// Fuel-only economy: miles / gallons of fuel, battery energy not counted (read it beside
+    /// `mpge`); null without fuel.
     pub mpg: Option<f64>,
     /// miles / (gallons + kWh/33.705); null when no energy was used.
     pub mpge: Option<f64>,
