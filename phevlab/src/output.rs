@@ -101,6 +101,13 @@ impl OutputFile {
             bail!("{flag} {}: is a folder; give a file name", path.display());
         }
         let parent = parent_of(path);
+        if let Some(file) = parent.ancestors().find(|a| a.is_file()) {
+            bail!(
+                "{flag} {}: cannot create its folder: {} is a file",
+                path.display(),
+                file.display()
+            );
+        }
         std::fs::create_dir_all(parent)
             .with_context(|| format!("{flag} {}: cannot create its folder", path.display()))?;
         let mut builder = tempfile::Builder::new();
@@ -164,8 +171,12 @@ pub fn check_folder(flag: &'static str, path: &Path) -> anyhow::Result<PathBuf> 
     if path == Path::new("-") {
         bail!("{flag}: writes several files, so it needs a folder, not standard output");
     }
-    if path.exists() && !path.is_dir() {
-        bail!("{flag} {}: is a file; give a folder", path.display());
+    if let Some(file) = path.ancestors().find(|a| a.is_file()) {
+        bail!(
+            "{flag} {}: {} is a file; give a folder",
+            path.display(),
+            file.display()
+        );
     }
     std::fs::create_dir_all(path)
         .with_context(|| format!("{flag} {}: cannot create the folder", path.display()))?;

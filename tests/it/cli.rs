@@ -388,6 +388,14 @@ fn validate_prints_the_table_and_why_its_numbers_differ_from_the_thesis() {
         .find(|l| l.contains("mct CS") && l.contains("mpg from fuel alone"))
         .expect("a reason for the MCT CS fuel");
     assert!(reason.contains("16."), "{reason}");
+    // With the reference data, EPA's measured results are compared (section 2).
+    if crate::support::reference_data(
+        "cli::validate_prints_the_table_and_why_its_numbers_differ_from_the_thesis (EPA part)",
+    )
+    .is_some()
+    {
+        assert_eq!(stdout.matches("against EPA").count(), 3, "{stdout}");
+    }
 }
 
 #[test]
@@ -426,4 +434,26 @@ fn test_folders_remove_themselves() {
     std::fs::write(path.join("x"), "x").unwrap();
     drop(dir);
     assert!(!path.exists(), "{} left behind", path.display());
+}
+
+#[test]
+fn progress_is_not_drawn_when_standard_error_is_not_a_terminal() {
+    let dir = temp_dir("progress");
+    let route = tiny_route(dir.path());
+    let out = phevlab(&[
+        "pareto",
+        "--route",
+        route.to_str().unwrap(),
+        "--soc0",
+        "0.5",
+        "--gammas",
+        "0.2,0.8",
+    ]);
+    assert!(out.status.success(), "{}", text(&out.stderr));
+    let stderr = text(&out.stderr);
+    assert!(
+        !stderr.contains('\u{1b}') && !stderr.contains("left"),
+        "a bar was drawn into a pipe: {stderr:?}"
+    );
+    assert!(text(&out.stdout).contains("SoC0 = 50.0 %"));
 }
