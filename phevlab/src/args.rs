@@ -150,11 +150,11 @@ pub const NAIVE_STAGES: Count = Count {
 /// Route driver style (IDM parameters of `shared::sim::driver`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum DriverArg {
-    /// Quick launches, hard braking, 8 % above the limit.
+    /// 8 % over the limit, accelerating up to 2.0 m/s², braking at 2.5 m/s².
     Aggressive,
-    /// The default driver.
+    /// At the limit, 1.4 m/s² and 1.8 m/s².
     Normal,
-    /// Gentle launches, early braking, 8 % below the limit.
+    /// 8 % under the limit, 0.9 m/s² and 1.2 m/s².
     Relaxed,
 }
 

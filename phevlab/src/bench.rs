@@ -23,8 +23,9 @@ pub enum BenchCommand {
     /// seconds with the default 2,000 runs).
     Sim(SimBenchArgs),
     /// Time the DP solver on the thesis grid over a week-long route, against the naive reference
-    /// solver run in the same process (about a minute on two cores with the defaults; it prints
-    /// its own estimate before it starts).
+    /// solver run in the same process (about a minute on two cores with the defaults, and up to
+    /// three when they are shared: 0.9-3.8 ms a stage were measured; it prints its own estimate
+    /// before it starts).
     Dp(DpBenchArgs),
 }
 

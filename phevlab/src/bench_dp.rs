@@ -140,7 +140,7 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     let per_stage_s = t.elapsed().as_secs_f64() / sampled as f64;
     let estimate_s = per_stage_s * (n + NAIVE_OVER_FAST * args.naive_stages) as f64;
     eprintln!(
-        "bench dp: {n} stages on {threads} threads; about {estimate_s:.0} s (from {sampled} stages in four windows at {:.2} ms a stage)",
+        "bench dp: {n} stages on {threads} threads; about {estimate_s:.0} s at the present load (from {sampled} stages in four windows at {:.2} ms a stage; a busier machine takes longer)",
         per_stage_s * 1e3
     );
 

@@ -155,7 +155,12 @@ pub fn run_pareto(args: ParetoArgs) -> anyhow::Result<()> {
     bar.finish_and_clear();
     if let Some(out) = svg_out {
         let target = out.describe();
+        let to_stdout = out.is_stdout();
         out.write(svg::pareto_svg(&problem.course.name, &fronts).as_bytes())?;
+        if to_stdout {
+            eprintln!("the table is left out: --svg - took standard output");
+            return Ok(());
+        }
         eprintln!("wrote {target}");
     }
     if args.json {
