@@ -36,8 +36,8 @@ pub struct DpBenchArgs {
     /// γ of the benchmark problem.
     #[arg(long, default_value_t = 0.5)]
     pub gamma: f64,
-    /// Initial SoC of the forward pass.
-    #[arg(long, default_value_t = 0.9)]
+    /// Initial SoC of the forward pass (70 %: where the campaigns and Table 3.1's CD runs start).
+    #[arg(long, default_value_t = 0.7)]
     pub soc0: f64,
     /// Folder of the shipped routes the week is built from.
     #[arg(long, default_value = "campaigns/routes")]

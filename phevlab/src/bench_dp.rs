@@ -62,12 +62,8 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     }
     let vehicle = load_vehicle(None)?;
     let course = week_course(&args.routes_dir, args.stages)?;
-    let problem = Problem::new(
-        vehicle,
-        course,
-        DpGrid::thesis(),
-        CostSettings::new(args.gamma),
-    )?;
+    let cost = CostSettings::for_vehicle(args.gamma, &vehicle);
+    let problem = Problem::new(vehicle, course, DpGrid::thesis(), cost)?;
     let threads = rayon::current_num_threads();
     let storage = Storage::within(&problem, args.memory_mib << 20);
 
@@ -127,6 +123,8 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     let out = serde_json::json!({
         "route": problem.course.name,
         "stages": n,
+        "soc0": args.soc0,
+        "gamma": problem.cost.gamma,
         "threads": threads,
         "grid": "thesis (§3.2): 57 SoC × 31 speed states, 28 accelerations (+ exact stop) × 20 engine powers",
         "wall_s": wall_s,
@@ -156,7 +154,12 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     if args.json {
         println!("{}", serde_json::to_string_pretty(&out)?);
     } else {
-        println!("{}", problem.course.name);
+        println!(
+            "{}: γ {}, from rest at SoC0 {:.0} % (where campaigns start)",
+            problem.course.name,
+            problem.cost.gamma,
+            100.0 * args.soc0
+        );
         println!("  threads                {threads}");
         println!(
             "  wall                   {wall_s:.2} s (backward {backward_s:.2} s, forward {:.2} s)",

@@ -52,21 +52,22 @@ pub struct CommonArgs {
     /// ṁ_norm of Eq. (3.4), g/s.
     #[arg(long, default_value_t = dp::problem::DEFAULT_FUEL_NORM_GPS)]
     pub fuel_norm_gps: f64,
-    /// Auxiliary power P_aux, W.
-    #[arg(long, default_value_t = dp::problem::DEFAULT_AUX_POWER_W)]
-    pub aux_w: f64,
+    /// Auxiliary power P_aux, W (default: the vehicle file's).
+    #[arg(long)]
+    pub aux_w: Option<f64>,
     /// Memory for stored cost-to-go tables, MiB; beyond it the forward pass recomputes from checkpoints.
     #[arg(long, default_value_t = 1024)]
     pub memory_mib: usize,
 }
 
 impl CommonArgs {
-    pub fn cost(&self, gamma: f64) -> CostSettings {
+    /// The cost settings, with P_aux from `--aux-w` or else the vehicle file.
+    pub fn cost(&self, gamma: f64, vehicle: &shared::vehicle::Vehicle) -> CostSettings {
         CostSettings {
             gamma,
             fuel_norm_gps: self.fuel_norm_gps,
             soc_terminal: self.soc_terminal,
-            aux_power_w: self.aux_w,
+            aux_power_w: self.aux_w.unwrap_or(vehicle.aux_power_w),
         }
     }
 }
@@ -89,12 +90,8 @@ pub fn load_problem(
         Route::from_file(route).with_context(|| format!("loading route {}", route.display()))?;
     let spec = load_grid(grid)?;
     let course = Course::from_route(&route, spec.ds_m)?;
-    Ok(Problem::new(
-        vehicle,
-        course,
-        spec.grid,
-        common.cost(gamma),
-    )?)
+    let cost = common.cost(gamma, &vehicle);
+    Ok(Problem::new(vehicle, course, spec.grid, cost)?)
 }
 
 pub fn run(args: SolveArgs) -> anyhow::Result<()> {

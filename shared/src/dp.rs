@@ -43,12 +43,10 @@ pub fn solve(
     soc0: f64,
     storage: Storage,
 ) -> Result<(CostToGo, Trajectory), SolveError> {
-    let g = &problem.grid.soc;
-    if !(soc0 >= g.min && soc0 <= g.max()) {
+    let (floor, top) = problem.soc_window();
+    if !(soc0 >= floor - 1e-12 && soc0 <= top + 1e-12) {
         return Err(SolveError::Settings(format!(
-            "initial SoC {soc0} lies outside the SoC grid [{:.4}, {:.4}]",
-            g.min,
-            g.max()
+            "initial SoC {soc0} lies outside the SoC window [{floor:.4}, {top:.4}] (the battery's SoC_min and SoC_max, Eq. 3.6, within the SoC grid)"
         )));
     }
     let ctg = backward(

@@ -16,8 +16,9 @@
 //! SoC coordinates here are fractional grid indices x = (SoC − SoC_min)/ΔSoC.
 
 use super::problem::Problem;
+use super::solver::{arc_battery, NodeCircuit};
 use super::table::SNAP;
-use crate::vehicle::battery::{current_from, Battery};
+use crate::vehicle::battery::Battery;
 
 /// Tolerance of the boundary test in grid-index units (1e-12 in SoC on the thesis grid is 8e-11).
 pub(crate) const BOUNDARY_TOLERANCE_INDEX: f64 = 1e-10;
@@ -60,18 +61,21 @@ pub(crate) fn soc_to_x(problem: &Problem, soc: f64) -> f64 {
     (soc - problem.grid.soc.min) * (1.0 / problem.grid.soc.step)
 }
 
-/// J_N for the terminal rule of Eq. (3.6): 0 at rest with SoC ≥ SoC_T, infinite elsewhere, with
-/// the knot (SoC_T, 0) on the rest row so that SoC_N ≥ SoC_T is checked exactly.
+/// J_N for the terminal rule of Eq. (3.6): 0 at rest with SoC ≥ SoC_T within the window,
+/// infinite elsewhere, with the knot (max(SoC_T, floor), 0) on the rest row so that
+/// SoC_N ≥ SoC_T is checked exactly.
 pub(crate) fn terminal_table(problem: &Problem, soc_terminal: f64) -> Vec<f64> {
     let g = &problem.grid.soc;
     let n_v = problem.grid.speed_mps.len();
+    let (floor, top) = problem.soc_window();
+    let least = soc_terminal.max(floor);
     let mut t = vec![f64::INFINITY; table_len(problem)];
-    for i in 0..g.n {
-        if g.value(i) >= soc_terminal - 1e-12 {
-            t[i] = 0.0;
+    for (i, value) in t.iter_mut().enumerate().take(g.n) {
+        if g.value(i) >= least - 1e-12 && g.value(i) <= top + 1e-12 {
+            *value = 0.0;
         }
     }
-    t[g.n * n_v] = soc_terminal;
+    t[g.n * n_v] = least;
     t[g.n * n_v + n_v] = 0.0;
     t
 }
@@ -173,36 +177,53 @@ pub(crate) fn slice_knot(
     }
 }
 
-/// The least SoC from which one of `arcs` (stage cost, battery power, dt/C_nom) lands exactly on
-/// the next slice's boundary `soc_boundary`, with that arc's cost: SoC = B + I(SoC)·dt/C_nom,
-/// solved by one fixed-point step from I at B (a second step changes it by under 1e-9 SoC).
+/// One arc as the boundary search sees it (see `table::Entry`).
+#[derive(Debug, Clone, Copy)]
+pub(crate) struct BoundaryArc {
+    pub cost: f64,
+    pub p_batt_w: f64,
+    pub p_floor_w: f64,
+    pub dt_over_c: f64,
+    pub cost_per_w: f64,
+}
+
+/// The least SoC from which one of `arcs` lands exactly on the next slice's boundary
+/// `soc_boundary`, with that arc's stage cost: SoC = B + I(SoC)·dt/C_nom, with the battery rule
+/// of `solver::arc_battery` (regeneration the battery may not take is cut), solved by one
+/// fixed-point step from I at B (a second step changes it by under 1e-9 SoC).
 /// Returns (SoC, stage cost of the arc), or None.
 pub(crate) fn arcs_boundary(
     battery: &Battery,
     soc_boundary: f64,
-    arcs: impl Iterator<Item = (f64, f64, f64)>,
+    soc_top: f64,
+    arcs: impl Iterator<Item = BoundaryArc>,
 ) -> Option<(f64, f64)> {
     if soc_boundary == f64::INFINITY {
         return None;
     }
-    let (voc, r0) = (battery.voc_v(soc_boundary), battery.r0_ohm(soc_boundary));
-    let (i_min, i_max) = battery.current_window_a(voc, r0);
-    let mut best: Option<(f64, f64, f64, f64)> = None;
-    for (cost, p_batt_w, dt_over_c) in arcs {
-        let Some(i) = current_from(voc, r0, p_batt_w) else {
+    // The current an arc draws from `soc` under the battery rule, and the power taken.
+    let current_at = |c: &NodeCircuit, soc: f64, a: &BoundaryArc| {
+        arc_battery(c, soc, soc_top, a.dt_over_c, a.p_batt_w, a.p_floor_w)
+            .map(|(next, p_eff)| ((soc - next) / a.dt_over_c, p_eff))
+    };
+    let at_b = NodeCircuit::at(battery, soc_boundary, f64::NAN);
+    let mut best: Option<(f64, f64, BoundaryArc)> = None;
+    for a in arcs {
+        let Some((i, p_eff)) = current_at(&at_b, soc_boundary, &a) else {
             continue;
         };
-        if i > i_max || i < i_min {
-            continue;
-        }
-        let s = soc_boundary + i * dt_over_c;
+        let s = soc_boundary + i * a.dt_over_c;
+        let cost = a.cost + a.cost_per_w * (p_eff - a.p_batt_w);
         if best.is_none_or(|b| s < b.0 || (s == b.0 && cost < b.1)) {
-            best = Some((s, cost, p_batt_w, dt_over_c));
+            best = Some((s, cost, a));
         }
     }
-    let (s, cost, p_batt_w, dt_over_c) = best?;
-    let i = current_from(battery.voc_v(s), battery.r0_ohm(s), p_batt_w)?;
-    Some((soc_boundary + i * dt_over_c, cost))
+    let (s, _, a) = best?;
+    let (i, p_eff) = current_at(&NodeCircuit::at(battery, s, f64::NAN), s, &a)?;
+    Some((
+        soc_boundary + i * a.dt_over_c,
+        a.cost + a.cost_per_w * (p_eff - a.p_batt_w),
+    ))
 }
 
 /// Folds a candidate row boundary (SoC, value) into the running least one.
@@ -215,15 +236,19 @@ pub(crate) fn fold_boundary(best: &mut Option<(f64, f64)>, candidate: Option<(f6
     }
 }
 
-/// The row's stored boundary and knot value from its least boundary: above the SoC grid's top,
-/// infeasible; at or below its floor, the first finite node (the row's own value there), so that
-/// a knot is finite whenever its boundary is (the invariant [`interp_slice`] relies on).
+/// The row's stored boundary and knot value from its least boundary: above the window's top,
+/// infeasible; at or below the window's floor (SoC_min, Eq. 3.6), the floor with the row's value
+/// there (`floor_value`, every arc evaluated at the floor), or, where that is infinite, the first
+/// finite node, so that a knot is finite whenever its boundary is (the invariant
+/// [`interp_slice`] relies on) and never lies below the floor.
 pub(crate) fn finish_boundary(
     problem: &Problem,
     best: Option<(f64, f64)>,
     row: &[f64],
+    floor_value: impl FnOnce() -> f64,
 ) -> (f64, f64) {
     let g = &problem.grid.soc;
+    let (floor, top) = problem.soc_window();
     let first_finite = || {
         row.iter()
             .position(|v| *v != f64::INFINITY)
@@ -231,8 +256,15 @@ pub(crate) fn finish_boundary(
     };
     match best {
         None => (f64::INFINITY, f64::INFINITY),
-        Some((b, _)) if b > g.max() + 1e-12 => (f64::INFINITY, f64::INFINITY),
-        Some((b, _)) if b <= g.min => first_finite(),
+        Some((b, _)) if b > top + 1e-12 => (f64::INFINITY, f64::INFINITY),
+        Some((b, _)) if b <= floor + 1e-12 => {
+            let v = floor_value();
+            if v < f64::INFINITY {
+                (floor, v)
+            } else {
+                first_finite()
+            }
+        }
         Some((b, v)) if v == f64::INFINITY || v.is_nan() => {
             let (fb, fv) = first_finite();
             if fb >= b {
@@ -248,15 +280,23 @@ pub(crate) fn finish_boundary(
 /// Bilinear interpolation of a stored table at (soc, v) under the boundary rule, with the same
 /// arithmetic as the backward pass (combine speed rows, then SoC); infinite outside the grid.
 pub(crate) fn interp_table(problem: &Problem, table: &[f64], soc: f64, v: f64) -> f64 {
+    let x = soc_to_x(problem, soc);
+    if v > problem.grid.speed_mps.last() + 1e-9 || v < 0.0 {
+        return f64::INFINITY;
+    }
+    let (lo, w) = super::table::locate_speed(problem, v);
+    interp_table_x(problem, table, x, lo, w)
+}
+
+/// [`interp_table`] at fractional SoC index x and located speed (lower row, weight).
+pub(crate) fn interp_table_x(problem: &Problem, table: &[f64], x: f64, lo: usize, w: f64) -> f64 {
     let g = &problem.grid.soc;
     let n = g.n;
     let top = (n - 1) as f64;
-    let x = soc_to_x(problem, soc);
-    if !(x >= -SNAP && x <= top + SNAP) || v > problem.grid.speed_mps.last() + 1e-9 || v < 0.0 {
+    if !(x >= -SNAP && x <= top + SNAP) {
         return f64::INFINITY;
     }
     let x = x.clamp(0.0, top);
-    let (lo, w) = super::table::locate_speed(problem, v);
     let (rows, bounds, knots) = split_table(problem, table);
     let knot = slice_knot(problem, rows, bounds, knots, lo, w);
     let row = |j: usize| &rows[j * n..(j + 1) * n];

@@ -69,6 +69,10 @@ pub struct Transition {
     pub brake_force_n: f64,
     pub fuel_gps: f64,
     pub p_batt_w: f64,
+    /// The battery power with MGB's regeneration removed (T_MGB raised to 0, the difference to
+    /// the friction brake), ≥ `p_batt_w`; equal to it when MGB does not regenerate. Every power in
+    /// [p_batt_w, p_floor_w] is reachable by less regeneration: the top of the SoC window uses it.
+    pub p_floor_w: f64,
 }
 
 /// The vehicle seen stage by stage.
@@ -79,7 +83,9 @@ pub struct StageModel<'v> {
     pub aux_power_w: f64,
     equivalent_mass_kg: f64,
     /// Most negative battery power regeneration may reach (charge-current limit at the lowest
-    /// grid SoC, where it is tightest): beyond it the friction brake takes over.
+    /// SoC of the window, where it is tightest): beyond it the friction brake takes over. The
+    /// SoC-dependent limits (V_BATT ≤ V_max, SoC ≤ the window's top) are applied per state by the
+    /// solver, which lowers the regeneration further through [`StageModel::with_battery_power`].
     charge_limit_w: f64,
     /// Optimal-operating-line points of the engine-power grid, computed once.
     ool_cache: Vec<(f64, Option<crate::vehicle::engine::EnginePoint>)>,
@@ -202,10 +208,20 @@ impl<'v> StageModel<'v> {
         let mut p_batt_w = p_mga_w + p_mgb_w + self.aux_power_w; // Eq. (2.5)
         if p_batt_w < self.charge_limit_w && mgb_torque_nm < 0.0 {
             // Regeneration beyond the charge-current limit: less MGB braking, more friction.
-            mgb_torque_nm = self.regen_torque_for_limit(mgb_speed_radps, mgb_torque_nm, p_mga_w);
+            mgb_torque_nm = self.regen_torque_for(
+                mgb_speed_radps,
+                mgb_torque_nm,
+                self.charge_limit_w - p_mga_w - self.aux_power_w,
+            );
             p_mgb_w = veh.mgb.electric_power_w(mgb_speed_radps, mgb_torque_nm);
             p_batt_w = p_mga_w + p_mgb_w + self.aux_power_w;
         }
+        let p_floor_w = if mgb_torque_nm < 0.0 {
+            p_mga_w + veh.mgb.electric_power_w(mgb_speed_radps, 0.0) + self.aux_power_w
+        } else {
+            p_batt_w
+        }
+        .max(p_batt_w);
         let achieved_nm = tr.ideal_output_torque_nm(mga_torque_nm, mgb_torque_nm);
         let brake_force_n = ((achieved_nm - output_torque_nm) / r_wheel).max(0.0);
         Ok(Transition {
@@ -223,13 +239,43 @@ impl<'v> StageModel<'v> {
             brake_force_n,
             fuel_gps,
             p_batt_w,
+            p_floor_w,
         })
     }
 
-    /// The regenerative MGB torque in [t_regen, 0] at which the battery power meets the charge
-    /// limit (P_MGB rises with torque at positive speed): bracketed secant (Illinois), to 1 mW.
-    fn regen_torque_for_limit(&self, mgb_speed_radps: f64, t_regen_nm: f64, p_mga_w: f64) -> f64 {
-        let target = self.charge_limit_w - p_mga_w - self.aux_power_w;
+    /// The same stage with MGB's regeneration lowered so that the battery takes `target_w`
+    /// (clamped to [p_batt_w, p_floor_w]); the torque MGB no longer absorbs goes to the friction
+    /// brake, as Eq. (3.30) does at T_MGB^min. Used where the battery may not take all the
+    /// regeneration (V_BATT ≤ V_max, the top of the SoC window).
+    pub fn with_battery_power(&self, tr: &Transition, target_w: f64) -> Transition {
+        let target_w = target_w.clamp(tr.p_batt_w, tr.p_floor_w);
+        if target_w == tr.p_batt_w || tr.mgb_torque_nm >= 0.0 {
+            return *tr;
+        }
+        let veh = self.vehicle;
+        let p_mga_w = veh
+            .mga
+            .electric_power_w(tr.mga_speed_radps, tr.mga_torque_nm);
+        let mgb_torque_nm = self.regen_torque_for(
+            tr.mgb_speed_radps,
+            tr.mgb_torque_nm,
+            target_w - p_mga_w - self.aux_power_w,
+        );
+        let p_mgb_w = veh.mgb.electric_power_w(tr.mgb_speed_radps, mgb_torque_nm);
+        let achieved_nm = veh
+            .transmission
+            .ideal_output_torque_nm(tr.mga_torque_nm, mgb_torque_nm);
+        Transition {
+            mgb_torque_nm,
+            p_batt_w: p_mga_w + p_mgb_w + self.aux_power_w,
+            brake_force_n: ((achieved_nm - tr.output_torque_nm) / veh.body.wheel_radius_m).max(0.0),
+            ..*tr
+        }
+    }
+
+    /// The regenerative MGB torque in [t_regen, 0] at which MGB's electrical power is `target`
+    /// (P_MGB rises with torque at positive speed): bracketed secant (Illinois), to 1 mW.
+    fn regen_torque_for(&self, mgb_speed_radps: f64, t_regen_nm: f64, target: f64) -> f64 {
         let mgb = &self.vehicle.mgb;
         let f = |t: f64| mgb.electric_power_w(mgb_speed_radps, t) - target;
         let (mut lo, mut hi) = (t_regen_nm, 0.0);

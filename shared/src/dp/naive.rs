@@ -10,10 +10,12 @@ use std::time::Instant;
 
 use super::costfn::{
     arcs_boundary, finish_boundary, fold_boundary, interp_table, slice_knot, split_table,
-    table_len, terminal_table,
+    table_len, terminal_table, BoundaryArc,
 };
 use super::problem::Problem;
-use super::solver::{stage_model, BackwardStats, CostToGo, SocNodes, Storage, Terminal};
+use super::solver::{
+    arc_battery, stage_model, BackwardStats, CostToGo, NodeCircuit, SocNodes, Storage, Terminal,
+};
 use super::table::accel_of_slot;
 use super::table::locate_speed;
 use super::SolveError;
@@ -45,6 +47,8 @@ pub fn backward_window(
     let soc_terminal = problem.cost.soc_terminal;
     let model = stage_model(problem);
     let nodes = SocNodes::new(problem);
+    let battery = &problem.vehicle.battery;
+    let (floor_soc, top_soc) = problem.soc_window();
     let mut tables: HashMap<usize, Vec<f64>> = HashMap::new();
     let mut stats = BackwardStats::default();
     let n_q = grid.accel_mps2.len() + 1;
@@ -82,15 +86,19 @@ pub fn backward_window(
                         let Ok(tr) = model.transition(v, a, power, grade) else {
                             continue;
                         };
-                        let Some(soc_next) = nodes.next_soc(
+                        if i < nodes.first || i > nodes.top {
+                            continue;
+                        }
+                        let Some((soc_next, p_eff)) = nodes.next_soc(
                             i,
                             tr.p_batt_w,
+                            tr.p_floor_w,
                             tr.dt_s / problem.vehicle.battery.capacity_c,
                         ) else {
                             continue;
                         };
                         let value = interp_table(problem, &next, soc_next, v_next);
-                        let total = problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s) + value;
+                        let total = problem.stage_cost(tr.fuel_gps, p_eff, tr.dt_s) + value;
                         if total < best {
                             best = total;
                         }
@@ -116,26 +124,66 @@ pub fn backward_window(
                 if knot.x == f64::INFINITY {
                     continue;
                 }
-                let arcs: Vec<(f64, f64, f64)> = grid
+                let arcs: Vec<BoundaryArc> = grid
                     .engine_power_w
                     .iter()
                     .filter_map(|&power| model.transition(v, a, power, grade).ok())
-                    .map(|tr| {
-                        (
-                            problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s),
-                            tr.p_batt_w,
-                            tr.dt_s / problem.vehicle.battery.capacity_c,
-                        )
+                    .map(|tr| BoundaryArc {
+                        cost: problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s),
+                        p_batt_w: tr.p_batt_w,
+                        p_floor_w: tr.p_floor_w,
+                        dt_over_c: tr.dt_s / battery.capacity_c,
+                        cost_per_w: problem.cost_per_battery_joule() * tr.dt_s,
                     })
                     .collect();
                 let soc_b = grid.soc.min + knot.x * grid.soc.step;
                 fold_boundary(
                     &mut least,
-                    arcs_boundary(&problem.vehicle.battery, soc_b, arcs.into_iter())
+                    arcs_boundary(battery, soc_b, top_soc, arcs.into_iter())
                         .map(|(s, c)| (s, c + knot.value)),
                 );
             }
-            let (b, value) = finish_boundary(problem, least, &current[j * n_soc..(j + 1) * n_soc]);
+            // The value at the window's floor, every control evaluated there.
+            let floor_value = || {
+                let circuit = NodeCircuit::at(battery, floor_soc, f64::NAN);
+                let mut best = f64::INFINITY;
+                for q in 0..n_q {
+                    let Some(a) = accel_of_slot(problem, &model, q, v, next_limit) else {
+                        continue;
+                    };
+                    let Some(v_next) = model.next_speed_mps(v, a) else {
+                        continue;
+                    };
+                    if v_next > next_limit + 1e-9 || v_next > grid.speed_mps.last() + 1e-9 {
+                        continue;
+                    }
+                    for &power in &grid.engine_power_w {
+                        let Ok(tr) = model.transition(v, a, power, grade) else {
+                            continue;
+                        };
+                        let dt_over_c = tr.dt_s / battery.capacity_c;
+                        let Some((soc_next, p_eff)) = arc_battery(
+                            &circuit,
+                            floor_soc,
+                            top_soc,
+                            dt_over_c,
+                            tr.p_batt_w,
+                            tr.p_floor_w,
+                        ) else {
+                            continue;
+                        };
+                        let value = interp_table(problem, &next, soc_next, v_next);
+                        best = best.min(problem.stage_cost(tr.fuel_gps, p_eff, tr.dt_s) + value);
+                    }
+                }
+                best
+            };
+            let (b, value) = finish_boundary(
+                problem,
+                least,
+                &current[j * n_soc..(j + 1) * n_soc],
+                floor_value,
+            );
             current[n_states + j] = b;
             current[n_states + n_v + j] = value;
         }

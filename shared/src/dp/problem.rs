@@ -39,7 +39,7 @@ impl SocAxis {
                 max - min
             )));
         }
-        if n < 2 || n > 10_000 {
+        if !(2..=10_000).contains(&n) {
             return Err(SolveError::Grid(format!(
                 "soc: {n} points; allowed [2, 10000]"
             )));
@@ -89,7 +89,7 @@ impl DpGrid {
         let soc = SocAxis::new(soc.0, soc.1, soc.2)?;
         let speeds = steps("speed", speed.0, speed.1, speed.2)?;
         let accels = steps("accel", accel.0, accel.1, accel.2)?;
-        if engine.1 < 1 || !(engine.0 >= 0.0) {
+        if engine.1 < 1 || engine.0.is_nan() || engine.0 < 0.0 {
             return Err(SolveError::Grid(format!(
                 "engine_power: need max ≥ 0 and ≥ 1 point, got {} W in {} points",
                 engine.0, engine.1
@@ -124,7 +124,7 @@ impl DpGrid {
         }
         if accel_mps2.is_empty()
             || accel_mps2.len() > 1000
-            || accel_mps2.windows(2).any(|w| !(w[1] > w[0]))
+            || accel_mps2.windows(2).any(|w| w[1] <= w[0])
             || accel_mps2.iter().any(|a| !a.is_finite())
         {
             return Err(SolveError::Grid(
@@ -134,7 +134,7 @@ impl DpGrid {
         if engine_power_w.is_empty()
             || engine_power_w.len() > 255
             || engine_power_w[0] != 0.0
-            || engine_power_w.windows(2).any(|w| !(w[1] > w[0]))
+            || engine_power_w.windows(2).any(|w| w[1] <= w[0])
             || engine_power_w.iter().any(|p| !p.is_finite())
         {
             return Err(SolveError::Grid("engine_power: need 1 to 255 finite, strictly increasing values starting at 0 W (EV mode)".into()));
@@ -249,8 +249,8 @@ impl Course {
             }
         }
         // Nodes next to a stop must allow some speed, or the stop cannot be left or reached.
-        for k in 1..n {
-            if limit_mps[k] == 0.0 && !stop_nodes.contains(&k) {
+        for (k, &limit) in limit_mps.iter().enumerate().take(n).skip(1) {
+            if limit == 0.0 && !stop_nodes.contains(&k) {
                 return Err(SolveError::Route(format!(
                     "{}: speed limit 0 at {:.1} m outside a stop: the van could never pass",
                     route.name,
@@ -308,12 +308,24 @@ pub const DEFAULT_SOC_TERMINAL: f64 = 0.26;
 pub const DEFAULT_AUX_POWER_W: f64 = 600.0;
 
 impl CostSettings {
+    /// The defaults of Table 3.1 with the thesis's P_aux of 600 W (§3.1.2). A vehicle file's own
+    /// auxiliary power is taken by [`CostSettings::for_vehicle`].
     pub fn new(gamma: f64) -> CostSettings {
         CostSettings {
             gamma,
             fuel_norm_gps: DEFAULT_FUEL_NORM_GPS,
             soc_terminal: DEFAULT_SOC_TERMINAL,
             aux_power_w: DEFAULT_AUX_POWER_W,
+        }
+    }
+}
+
+impl CostSettings {
+    /// The defaults of Table 3.1 with the vehicle file's auxiliary power.
+    pub fn for_vehicle(gamma: f64, vehicle: &Vehicle) -> CostSettings {
+        CostSettings {
+            aux_power_w: vehicle.aux_power_w,
+            ..CostSettings::new(gamma)
         }
     }
 }
@@ -354,6 +366,12 @@ impl Problem {
                 grid.soc.max()
             )));
         }
+        if cost.soc_terminal > vehicle.battery.soc_max {
+            return Err(SolveError::Settings(format!(
+                "terminal SoC {} lies above the battery's SoC_max {:.4}",
+                cost.soc_terminal, vehicle.battery.soc_max
+            )));
+        }
         if !(cost.aux_power_w >= 0.0 && cost.aux_power_w.is_finite()) {
             return Err(SolveError::Settings(format!(
                 "auxiliary power must be ≥ 0 W, got {}",
@@ -366,6 +384,32 @@ impl Problem {
             grid,
             cost,
         })
+    }
+
+    /// The SoC window of Eq. (3.6) on this grid: [SoC_min, SoC_max] of the battery (the
+    /// manufacturer's limits the simulator enforces, Eq. 2.25) within the grid. The floor is
+    /// max(grid min, SoC_min), a continuous value (the cost-to-go's boundary knot holds it); the
+    /// top is the highest SoC node at or below min(grid max, SoC_max), so that the top of the
+    /// window is a node. States outside are infeasible.
+    pub fn soc_window(&self) -> (f64, f64) {
+        let g = &self.grid.soc;
+        let b = &self.vehicle.battery;
+        let floor = g.min.max(b.soc_min);
+        (floor, g.value(self.soc_top_index()))
+    }
+
+    /// Index of the top SoC node of the window (see [`Problem::soc_window`]).
+    pub fn soc_top_index(&self) -> usize {
+        let g = &self.grid.soc;
+        let cap = g.max().min(self.vehicle.battery.soc_max);
+        (((cap - g.min) / g.step + 1e-9).floor().max(0.0) as usize).min(g.n - 1)
+    }
+
+    /// γ/(ṁ_norm·LHV): the stage cost of one joule drawn from the battery (Eqs. 3.4-3.5), per s
+    /// of stage time and W of battery power.
+    #[inline]
+    pub fn cost_per_battery_joule(&self) -> f64 {
+        self.cost.gamma / (self.cost.fuel_norm_gps * self.vehicle.engine.fuel_lhv_jpg)
     }
 
     /// The stage cost of Eqs. (3.4)-(3.5), seconds-equivalent.
@@ -424,7 +468,10 @@ impl GridSpec {
             }
             AxisFile::Values(v) => v.values.clone(),
         };
-        if f.engine_power.points < 1 || !(f.engine_power.max_kw >= 0.0) {
+        if f.engine_power.points < 1
+            || f.engine_power.max_kw.is_nan()
+            || f.engine_power.max_kw < 0.0
+        {
             return Err(SolveError::Grid(format!(
                 "{file}: engine_power: need max_kw ≥ 0 and points ≥ 1"
             )));

@@ -25,16 +25,16 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
-pub(crate) use super::costfn::interp_table;
 use super::costfn::{
     arcs_boundary, combine_rows, finish_boundary, fold_boundary, interp_slice, slice_knot,
-    split_table, table_len, terminal_table, Knot, BOUNDARY_TOLERANCE_INDEX,
+    split_table, table_len, terminal_table, BoundaryArc, Knot, BOUNDARY_TOLERANCE_INDEX,
 };
+pub(crate) use super::costfn::{interp_table, interp_table_x};
 use super::model::StageModel;
 use super::problem::Problem;
 use super::table::{accel_of_slot, Condition, Entry, StageTable, SNAP};
 use super::{SolveError, Trajectory, TrajectoryPoint};
-use crate::vehicle::battery::current_from;
+use crate::vehicle::battery::{current_from, terminal_power_at_current_w};
 
 /// What the last stage's cost-to-go is.
 #[derive(Debug, Clone, PartialEq)]
@@ -82,6 +82,11 @@ pub(crate) struct SocNodes {
     pub i_max: Vec<f64>,
     /// Largest charge current (negative): the current limit and V_BATT ≤ V_max.
     pub i_min: Vec<f64>,
+    /// The terminal power at `i_min` (negative): an arc charging harder at this node has its
+    /// regeneration cut to it (the rest to the friction brake), or is infeasible.
+    pub p_lo: Vec<f64>,
+    /// max over the nodes of `p_lo`: arcs charging harder than this need the per-node rule.
+    pub p_lo_max: f64,
     pub inv_step: f64,
     /// Node indices as floats (the inner loop's SoC coordinate).
     pub index: Vec<f64>,
@@ -90,6 +95,11 @@ pub(crate) struct SocNodes {
     /// Extremes of V_oc and R_0 over the nodes, to bound an arc's current over the whole row.
     pub voc_range: (f64, f64),
     pub r0_range: (f64, f64),
+    /// The SoC window (see [`Problem::soc_window`]) as node indices: the first node at or above
+    /// the floor, the top node, and the floor as a fractional index.
+    pub first: usize,
+    pub top: usize,
+    pub floor_x: f64,
 }
 
 /// One SoC node's circuit values; `index` is the node index as a float.
@@ -102,6 +112,73 @@ pub(crate) struct NodeCircuit {
     pub i_max: f64,
     pub i_min: f64,
     pub index: f64,
+}
+
+impl NodeCircuit {
+    /// The circuit at a continuous SoC (the forward pass, the boundary knots).
+    pub fn at(battery: &crate::vehicle::battery::Battery, soc: f64, index: f64) -> NodeCircuit {
+        let (voc, r0) = (battery.voc_v(soc), battery.r0_ohm(soc));
+        let (i_min, i_max) = battery.current_window_a(voc, r0);
+        NodeCircuit {
+            voc,
+            voc2: voc * voc,
+            r0x4: 4.0 * r0,
+            inv_2r0: 1.0 / (2.0 * r0),
+            i_max,
+            i_min,
+            index,
+        }
+    }
+}
+
+/// The battery over one arc (Eqs. 2.2-2.3 with the limits of Eqs. 2.25-2.27 and the charge
+/// limit), in a position coordinate `pos` (SoC, or a fractional grid index) that moves by
+/// −I·`scale` (scale = dt/C_nom in SoC, dt/(C_nom·ΔSoC) in index units); `top` is the window's
+/// top in the same coordinate. Returns (next position, battery power taken), or None:
+///
+/// - the circuit cannot deliver `p_w` (V_oc² < 4·P·R_0), or its current exceeds `i_max`;
+/// - the arc charges harder than the battery may take here — below `i_min` (charge-current and
+///   V_max limits) or beyond the top of the window — and cutting MGB's regeneration (down to
+///   `p_floor_w`, the rest to the friction brake) cannot bring it within: then the current is
+///   the most the battery may take, I_low = max(i_min, −(top − pos)/scale), and the power its
+///   terminal power V_oc·I_low − R_0·I_low².
+///
+/// The floor of the window (SoC ≥ SoC_min, the exact Eq. 2.25 over the stage) is not checked
+/// here: the cost-to-go is infinite below its boundary knot, which never lies below the floor.
+#[inline(always)]
+pub(crate) fn arc_battery(
+    c: &NodeCircuit,
+    pos: f64,
+    top: f64,
+    scale: f64,
+    p_w: f64,
+    p_floor_w: f64,
+) -> Option<(f64, f64)> {
+    let current = current_of(c, p_w)?;
+    if current > c.i_max {
+        return None;
+    }
+    let next = pos - current * scale;
+    if current >= c.i_min && next <= top {
+        return Some((next, p_w));
+    }
+    if p_floor_w <= p_w {
+        return None;
+    }
+    let i_low = c.i_min.max(-(top - pos) / scale).min(0.0);
+    if current_of(c, p_floor_w).is_none_or(|i_floor| i_floor < i_low) {
+        return None;
+    }
+    let r0 = 0.25 * c.r0x4;
+    let p_eff = terminal_power_at_current_w(c.voc, r0, i_low);
+    Some(((pos - i_low * scale).min(top), p_eff.max(p_w)))
+}
+
+/// I_BATT of Eq. (2.2) at a node's circuit, or None when the power cannot be delivered.
+#[inline(always)]
+fn current_of(c: &NodeCircuit, p_w: f64) -> Option<f64> {
+    let disc = c.voc2 - c.r0x4 * p_w;
+    (disc >= 0.0).then(|| (c.voc - disc.sqrt()) * c.inv_2r0)
 }
 
 impl SocNodes {
@@ -117,6 +194,16 @@ impl SocNodes {
                     (lo.min(x), hi.max(x))
                 })
         };
+        let i_min: Vec<f64> = voc
+            .iter()
+            .zip(&r0)
+            .map(|(v, r)| b.current_window_a(*v, *r).0)
+            .collect();
+        let p_lo: Vec<f64> = (0..g.n)
+            .map(|i| terminal_power_at_current_w(voc[i], r0[i], i_min[i]))
+            .collect();
+        let (floor, _) = problem.soc_window();
+        let floor_x = (floor - g.min) / g.step;
         let mut nodes = SocNodes {
             index: (0..g.n).map(|i| i as f64).collect(),
             voc_range: extremes(&voc),
@@ -130,14 +217,15 @@ impl SocNodes {
                 .zip(&r0)
                 .map(|(v, r)| b.current_window_a(*v, *r).1)
                 .collect(),
-            i_min: voc
-                .iter()
-                .zip(&r0)
-                .map(|(v, r)| b.current_window_a(*v, *r).0)
-                .collect(),
+            p_lo_max: p_lo.iter().fold(f64::NEG_INFINITY, |a, &p| a.max(p)),
+            p_lo,
+            i_min,
             voc,
             soc,
             inv_step: 1.0 / g.step,
+            first: ((floor_x - BOUNDARY_TOLERANCE_INDEX).ceil().max(0.0) as usize).min(g.n - 1),
+            top: problem.soc_top_index(),
+            floor_x,
         };
         nodes.circuit = (0..g.n)
             .map(|i| NodeCircuit {
@@ -153,33 +241,39 @@ impl SocNodes {
         nodes
     }
 
-    /// SoC_{k+1} from node i under battery power p over dt (Eqs. 2.2-2.3), or None when the
-    /// circuit cannot deliver it or a current limit is exceeded.
+    /// SoC_{k+1} from node i under battery power p (regeneration down to p_floor) over dt
+    /// (Eqs. 2.2-2.3, [`arc_battery`]), with the battery power taken; None when infeasible.
     #[inline(always)]
-    pub fn next_soc(&self, i: usize, p_batt_w: f64, dt_over_c: f64) -> Option<f64> {
-        let disc = self.voc2[i] - self.r0x4[i] * p_batt_w;
-        if disc < 0.0 {
-            return None;
-        }
-        let current = (self.voc[i] - disc.sqrt()) * self.inv_2r0[i];
-        if current > self.i_max[i] || current < self.i_min[i] {
-            return None;
-        }
-        Some(self.soc[i] - current * dt_over_c)
+    pub fn next_soc(
+        &self,
+        i: usize,
+        p_batt_w: f64,
+        p_floor_w: f64,
+        dt_over_c: f64,
+    ) -> Option<(f64, f64)> {
+        arc_battery(
+            &self.circuit[i],
+            self.soc[i],
+            self.soc[self.top],
+            dt_over_c,
+            p_batt_w,
+            p_floor_w,
+        )
     }
 }
 
 /// The inner loop: relaxes one speed node's SoC row with the feasible arcs of one (j, q).
 ///
 /// SoC is handled in grid-index units: the next state's fractional index is
-/// x = i − I·dt/(C_nom·ΔSoC).
+/// x = i − I·dt/(C_nom·ΔSoC). Only the window's nodes (`first..=top`) are relaxed; the rest stay
+/// infinite.
 #[inline(always)]
 fn relax(row: &mut [f64], nodes: &SocNodes, entries: &[Entry], slice: &[f64], knot: Knot) {
     if slice.iter().all(|v| *v == f64::INFINITY) && knot.value == f64::INFINITY {
         return;
     }
     for e in entries {
-        relax_nodes(row, 0..row.len(), nodes, e, slice, knot);
+        relax_nodes(row, nodes.first..nodes.top + 1, nodes, e, slice, knot);
     }
 }
 
@@ -221,8 +315,9 @@ impl Scratch {
 /// [`current_bounds`]). When that spans at most one cell, every node's next state falls in the
 /// cell [i − m − 1, i − m] with the same m: the interpolation needs no gather and the loop over the
 /// nodes is straight-line arithmetic the compiler vectorises (square roots included). Nodes
-/// whose cell touches an infeasible node, nodes whose cell would leave the grid, and arcs whose
-/// shift spans more than one cell take the scalar path with the full boundary rule.
+/// whose cell touches an infeasible node, nodes whose cell would leave the window, nodes where
+/// the arc charges harder than the battery may take, and arcs whose shift spans more than one
+/// cell take the scalar path with the full rule ([`arc_battery`], [`interp_slice`]).
 #[inline(always)]
 fn relax_nodes(
     row: &mut [f64],
@@ -232,7 +327,7 @@ fn relax_nodes(
     slice: &[f64],
     knot: Knot,
 ) {
-    let n = row.len();
+    let n = nodes.top + 1;
     let p = e.p_batt_w;
     let di = e.dt_over_c * nodes.inv_step;
     let window = current_bounds(nodes, p).and_then(|(i_lo, i_hi)| {
@@ -245,7 +340,7 @@ fn relax_nodes(
         }
         return;
     };
-    // Nodes whose cell [i − m − 1, i − m] lies on the grid.
+    // Nodes whose cell [i − m − 1, i − m] lies within the window's nodes.
     let first = ((m + 1).max(range.start as i64) as usize).min(range.end);
     let last_excl = ((n as i64 + m).min(range.end as i64).max(first as i64)) as usize;
     for i in range.start..first {
@@ -273,7 +368,7 @@ fn relax_nodes(
             &nodes.i_min[range_v.clone()],
         );
         let index = &nodes.index[range_v.clone()];
-        let best = &mut row[range_v];
+        let best = &mut row[range_v.clone()];
         for k in 0..len {
             let disc = voc2[k] - r0x4[k] * p;
             let current = (voc[k] - disc.sqrt()) * inv_2r0[k]; // NaN when disc < 0
@@ -291,13 +386,22 @@ fn relax_nodes(
                 relax_node_scalar(row, first + k, nodes, e, slice, knot);
             }
         }
+        // Nodes where the arc charges harder than the battery may take: regeneration is cut.
+        if p < nodes.p_lo_max && e.p_floor_w > p {
+            let p_lo = &nodes.p_lo[range_v];
+            for k in 0..len {
+                if p < p_lo[k] && lows[k] != f64::INFINITY && highs[k] != f64::INFINITY {
+                    relax_node_scalar(row, first + k, nodes, e, slice, knot);
+                }
+            }
+        }
     }
     for i in last_excl.max(first)..range.end {
         relax_node_scalar(row, i, nodes, e, slice, knot);
     }
 }
 
-/// One node, one arc, with the full boundary rule of [`interp_slice`].
+/// One node, one arc, with the full rule of [`arc_battery`] and [`interp_slice`].
 #[inline]
 fn relax_node_scalar(
     row: &mut [f64],
@@ -307,17 +411,24 @@ fn relax_node_scalar(
     slice: &[f64],
     knot: Knot,
 ) {
-    let n = row.len();
-    let top = (n - 1) as f64;
+    let top = nodes.top as f64;
     let c = &nodes.circuit[i];
-    let disc = c.voc2 - c.r0x4 * e.p_batt_w;
-    let current = (c.voc - disc.sqrt()) * c.inv_2r0;
-    let x = c.index - current * e.dt_over_c * nodes.inv_step;
+    let Some((x, p_eff)) = arc_battery(
+        c,
+        c.index,
+        top,
+        e.dt_over_c * nodes.inv_step,
+        e.p_batt_w,
+        e.p_floor_w,
+    ) else {
+        return;
+    };
     let x_low = knot.x.max(0.0) - BOUNDARY_TOLERANCE_INDEX.max(SNAP);
-    if !(current <= c.i_max && current >= c.i_min && x >= x_low && x <= top + SNAP) {
+    if !(x >= x_low && x <= top + SNAP) {
         return;
     }
-    let total = e.cost + interp_slice(slice, x.clamp(0.0, top), knot);
+    let total =
+        e.cost + e.cost_per_w * (p_eff - e.p_batt_w) + interp_slice(slice, x.clamp(0.0, top), knot);
     if total < row[i] {
         row[i] = total;
     }
@@ -410,7 +521,7 @@ pub(crate) fn stage_model(problem: &Problem) -> StageModel<'_> {
         &problem.vehicle,
         problem.course.ds_m,
         problem.cost.aux_power_w,
-        problem.grid.soc.min,
+        problem.soc_window().0,
         &problem.grid.engine_power_w,
     )
 }
@@ -448,6 +559,7 @@ fn backward_range(
     let n_states = n_v * n_soc;
     let battery = &problem.vehicle.battery;
     let nodes = SocNodes::new(problem);
+    let (floor_soc, top_soc) = problem.soc_window();
     let mut next = j_end.to_vec();
     let mut current = vec![f64::INFINITY; table_len(problem)];
     let mut scratch: Vec<Scratch> = (0..n_v).map(|_| Scratch::new(n_soc)).collect();
@@ -498,9 +610,14 @@ fn backward_range(
                     let arc = arcs_boundary(
                         battery,
                         soc_b,
-                        t.entries(jq)
-                            .iter()
-                            .map(|e| (e.cost, e.p_batt_w, e.dt_over_c)),
+                        top_soc,
+                        t.entries(jq).iter().map(|e| BoundaryArc {
+                            cost: e.cost,
+                            p_batt_w: e.p_batt_w,
+                            p_floor_w: e.p_floor_w,
+                            dt_over_c: e.dt_over_c,
+                            cost_per_w: e.cost_per_w,
+                        }),
                     );
                     fold_boundary(&mut least, arc.map(|(s, cost)| (s, cost + knot.value)));
                 }
@@ -526,7 +643,31 @@ fn backward_range(
                     let slice = slice_of(slice_buf, next_rows, n_soc, lo, w);
                     relax(row, &nodes, entries, slice, knot);
                 }
-                let (b, value) = finish_boundary(problem, least, row);
+                let floor_value = || {
+                    // The row's value at the floor of the window, every arc, the full rule.
+                    let c = NodeCircuit::at(battery, floor_soc, nodes.floor_x);
+                    let top = nodes.top as f64;
+                    let mut best = f64::INFINITY;
+                    for q in 0..t.n_q {
+                        let jq = j * t.n_q + q;
+                        if !t.next_ok[jq] {
+                            continue;
+                        }
+                        let (lo, w) = (t.next_lo[jq] as usize, t.next_w[jq]);
+                        for e in t.entries(jq) {
+                            let scale = e.dt_over_c * nodes.inv_step;
+                            let Some((x, p_eff)) =
+                                arc_battery(&c, nodes.floor_x, top, scale, e.p_batt_w, e.p_floor_w)
+                            else {
+                                continue;
+                            };
+                            let value = interp_table_x(problem, &next, x, lo, w);
+                            best = best.min(e.cost + e.cost_per_w * (p_eff - e.p_batt_w) + value);
+                        }
+                    }
+                    best
+                };
+                let (b, value) = finish_boundary(problem, least, row, floor_value);
                 *bound = b;
                 *knot_value = value;
                 count * n_soc as u64
@@ -638,8 +779,8 @@ fn candidates(
     let grid = &problem.grid;
     let next_limit = problem.course.limit_mps[k + 1];
     let grade = problem.course.grade_rad[k];
-    let (voc, r0) = (battery.voc_v(soc), battery.r0_ohm(soc));
-    let (i_min, i_max) = battery.current_window_a(voc, r0);
+    let circuit = NodeCircuit::at(battery, soc, f64::NAN);
+    let top = problem.soc_window().1;
     out.clear();
     out.par_extend(
         (0..=grid.accel_mps2.len())
@@ -657,22 +798,7 @@ fn candidates(
                     .filter_map(move |&power| {
                         let a = a?;
                         let tr = model.transition(v, a, power, grade).ok()?;
-                        let current = current_from(voc, r0, tr.p_batt_w)?;
-                        if current > i_max || current < i_min {
-                            return None;
-                        }
-                        let soc_next = soc - current * tr.dt_s / battery.capacity_c;
-                        let value = interp_table(problem, j_next, soc_next, tr.next_speed_mps);
-                        let stage_cost = problem.stage_cost(tr.fuel_gps, tr.p_batt_w, tr.dt_s);
-                        let total = stage_cost + value;
-                        (total < f64::INFINITY).then_some(Candidate {
-                            total,
-                            stage_cost,
-                            accel_mps2: a,
-                            engine_power_w: power,
-                            transition: tr,
-                            soc_next,
-                        })
+                        candidate(problem, model, &circuit, soc, top, j_next, a, power, tr)
                     })
             }),
     );
@@ -686,6 +812,45 @@ fn candidates(
         out.swap(0, best);
         out.truncate(1);
     }
+}
+
+/// One control from the continuous state: the battery rule of [`arc_battery`] (regeneration
+/// the battery may not take goes to the friction brake), the stage cost, and the interpolated
+/// cost-to-go of the next state; None when infeasible or of infinite value.
+#[expect(
+    clippy::too_many_arguments,
+    reason = "the state, the control and its transition"
+)]
+#[inline]
+fn candidate(
+    problem: &Problem,
+    model: &StageModel<'_>,
+    circuit: &NodeCircuit,
+    soc: f64,
+    top: f64,
+    j_next: &[f64],
+    accel_mps2: f64,
+    engine_power_w: f64,
+    tr: super::model::Transition,
+) -> Option<Candidate> {
+    let dt_over_c = tr.dt_s / problem.vehicle.battery.capacity_c;
+    let (soc_next, p_eff) = arc_battery(circuit, soc, top, dt_over_c, tr.p_batt_w, tr.p_floor_w)?;
+    let mut transition = tr;
+    if p_eff != tr.p_batt_w {
+        transition = model.with_battery_power(&tr, p_eff);
+        transition.p_batt_w = p_eff;
+    }
+    let value = interp_table(problem, j_next, soc_next, tr.next_speed_mps);
+    let stage_cost = problem.stage_cost(tr.fuel_gps, p_eff, tr.dt_s);
+    let total = stage_cost + value;
+    (total < f64::INFINITY).then_some(Candidate {
+        total,
+        stage_cost,
+        accel_mps2,
+        engine_power_w,
+        transition,
+        soc_next,
+    })
 }
 
 /// Most dead ends the forward pass backs out of before giving up.

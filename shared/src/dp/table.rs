@@ -19,8 +19,12 @@ pub(crate) struct Entry {
     /// Stage cost of Eqs. (3.4)-(3.5).
     pub cost: f64,
     pub p_batt_w: f64,
+    /// The battery power with MGB's regeneration removed (see `Transition::p_floor_w`).
+    pub p_floor_w: f64,
     /// dt / C_nom, so that SoC_{k+1} = SoC_k − I·dt_over_c (Eq. 2.3, explicit Euler).
     pub dt_over_c: f64,
+    /// ∂(stage cost)/∂P_batt = γ·dt/(ṁ_norm·LHV): what cutting regeneration costs.
+    pub cost_per_w: f64,
 }
 
 /// The stage condition a table is built for; bit patterns so that equal floats share a table.
@@ -152,7 +156,9 @@ impl StageTable {
                                                 tr.dt_s,
                                             ),
                                             p_batt_w: tr.p_batt_w,
+                                            p_floor_w: tr.p_floor_w,
                                             dt_over_c: tr.dt_s / c_nom,
+                                            cost_per_w: problem.cost_per_battery_joule() * tr.dt_s,
                                         });
                                     }
                                 }

@@ -98,6 +98,7 @@ fn exhaustive_optimum(p: &Problem, soc0: f64) -> (f64, Vec<(f64, f64)>) {
     let battery = &p.vehicle.battery;
     let n = p.course.n_stages();
     let mut best = (f64::INFINITY, Vec::new());
+    #[expect(clippy::too_many_arguments, reason = "a plain recursive search")]
     fn recurse(
         p: &Problem,
         model: &model::StageModel<'_>,
@@ -239,9 +240,12 @@ fn assert_constraints_hold(p: &Problem, traj: &Trajectory) {
         if limit == 0.0 {
             assert!(pt.v_mps <= 1e-9, "node {k} is a stop but v = {}", pt.v_mps);
         }
+        // Eq. (3.6): the battery's window (SoC_min of Eq. 2.25 that the simulator enforces),
+        // not the grid's edge.
+        let (floor, top) = p.soc_window();
         assert!(
-            pt.soc >= p.grid.soc.min - 1e-12 && pt.soc <= p.grid.soc.max() + 1e-12,
-            "node {k}: SoC {}",
+            pt.soc >= v.battery.soc_min.max(floor) - 1e-12 && pt.soc <= top + 1e-12,
+            "node {k}: SoC {} outside the window [{floor}, {top}]",
             pt.soc
         );
         if k == n {
@@ -305,10 +309,16 @@ fn route_19_solutions_obey_every_constraint_from_cd_and_cs_starts() {
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns/routes/route19.yaml"),
     )
     .unwrap();
-    for (gamma, soc0) in [(0.4, 0.70), (0.7, 0.26)] {
+    // The CS and blended cases used to dip to 23-25 % (below SoC_min = 25.83 %).
+    for (gamma, soc0) in [(0.4, 0.70), (0.1, 0.26), (0.7, 0.26), (0.4, 0.35)] {
         let p = problem(&route, DpGrid::thesis(), gamma);
         let (_, traj) = solve(&p, soc0, Storage::All).unwrap();
         assert_constraints_hold(&p, &traj);
+        let lowest = traj.points.iter().map(|pt| pt.soc).fold(1.0, f64::min);
+        assert!(
+            lowest >= p.vehicle.battery.soc_min - 1e-12,
+            "γ {gamma}, SoC0 {soc0}: the plan dips to {lowest}"
+        );
         let totals = traj.totals(p.vehicle.engine.fuel_lhv_jpg);
         assert!((totals.distance_m - 8700.0).abs() < 1e-6);
     }
@@ -510,4 +520,201 @@ fn gamma_outside_the_unit_interval_and_grids_that_miss_the_terminal_soc_are_refu
         .unwrap_err()
         .to_string();
     assert!(err.contains("outside the SoC grid"), "{err}");
+}
+
+/// The shipped vehicle file with the `value:` of the scalar at `path` (keys from the top, e.g.
+/// `battery.soc_min`) replaced by `value`.
+fn vehicle_yaml_with(path: &str, value: f64) -> String {
+    let text = crate::vehicle::PACIFICA_HYBRID_YAML;
+    let target: Vec<&str> = path.split('.').collect();
+    let mut stack: Vec<(usize, String)> = Vec::new();
+    let mut out = String::new();
+    let mut hits = 0;
+    for line in text.lines() {
+        let indent = line.len() - line.trim_start().len();
+        let trimmed = line.trim_start();
+        let key = trimmed.split(':').next().unwrap_or("");
+        let is_key = !trimmed.starts_with('#')
+            && !trimmed.starts_with('-')
+            && trimmed.contains(':')
+            && key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+            && !key.is_empty();
+        if is_key {
+            while stack.last().is_some_and(|(i, _)| *i >= indent) {
+                stack.pop();
+            }
+            stack.push((indent, key.to_owned()));
+            let here: Vec<&str> = stack.iter().map(|(_, k)| k.as_str()).collect();
+            if here == target {
+                let start = line.find("value: ").expect("a scalar line") + "value: ".len();
+                let end = start + line[start..].find(',').expect("value, unit");
+                out.push_str(&format!("{}{value}{}\n", &line[..start], &line[end..]));
+                hits += 1;
+                continue;
+            }
+        }
+        out.push_str(line);
+        out.push('\n');
+    }
+    assert_eq!(hits, 1, "{path} occurs {hits} times in the vehicle file");
+    out
+}
+
+#[test]
+fn every_scalar_of_the_vehicle_file_that_the_stage_model_uses_moves_the_optimum() {
+    // Three short problems on a coarse grid: the fastest drive (γ = 0, engine and motors at their
+    // limits), a charge-sustaining drive at the floor of the SoC window, and a drive from the top
+    // of a lowered window (regeneration cut). A change of any scalar the optimiser uses must move
+    // one of the three costs; the file is edited as text, so the whole path from the file counts.
+    let route = Route::from_yaml_str(
+        "name: scalars\nlength_m: 700\nspeed_limits:\n  - {from_m: 0, limit_mps: 28}\n  - {from_m: 450, limit_mps: 12}\nstops:\n  - {at_m: 450, kind: stop_sign}\n",
+        "scalars",
+    )
+    .unwrap();
+    let grid = DpGrid::uniform(
+        (0.2, 0.9, 0.025),
+        (0.0, 28.0, 2.0),
+        (-3.0, 2.4, 0.2),
+        (133e3, 20),
+    )
+    .unwrap();
+    let scenarios = [(0.0, 0.5), (0.5, 0.262), (0.5, 0.6)];
+    let costs = |yaml: &str| -> Vec<f64> {
+        let vehicle = Vehicle::from_yaml_str(yaml, "edited", std::path::Path::new(".")).unwrap();
+        scenarios
+            .iter()
+            .map(|&(gamma, soc0)| {
+                let course = Course::from_route(&route, 10.0).unwrap();
+                let cost = CostSettings::for_vehicle(gamma, &vehicle);
+                let p = Problem::new(vehicle.clone(), course, grid.clone(), cost).unwrap();
+                solve(&p, soc0, Storage::All).map_or(f64::INFINITY, |(_, t)| t.cost)
+            })
+            .collect()
+    };
+    let base = costs(crate::vehicle::PACIFICA_HYBRID_YAML);
+    assert!(base.iter().all(|c| c.is_finite()), "{base:?}");
+    // (path, new value). Not here, because the stage model does not use them: the battery's
+    // nominal energy and cell count (checks of the file only), the CD-CS controller's
+    // calibration (the baseline EMS), and tables (maps and curves, not scalars).
+    let edits: &[(&str, f64)] = &[
+        ("body.mass", 2900.0),
+        ("body.road_load_a", 60.0),
+        ("body.road_load_b", 1.0),
+        ("body.road_load_c", 0.04),
+        ("body.wheel_radius", 0.37),
+        ("body.wheel_inertia", 4.0),
+        ("engine.displacement", 3.0),
+        ("engine.idle_speed", 1600.0),
+        ("engine.max_speed", 3000.0),
+        ("engine.inertia", 1.0),
+        ("engine.fuel_lhv", 40000.0),
+        ("engine.fuel_gain", 1.3),
+        ("engine.fuel_map.willans.peak_indicated_efficiency", 0.42),
+        ("engine.fuel_map.willans.best_efficiency_speed", 3000.0),
+        ("engine.fuel_map.willans.efficiency_speed_curvature", 0.12),
+        ("engine.fuel_map.willans.fmep_0", 1.5),
+        ("engine.fuel_map.willans.fmep_1", 0.3),
+        ("engine.fuel_map.willans.fmep_2", 0.08),
+        ("engine.fuel_map.willans.enrichment_onset", 0.7),
+        ("engine.fuel_map.willans.enrichment_loss", 0.2),
+        ("engine.fuel_map.willans.torque_step", 25.0),
+        ("battery.capacity", 40.0),
+        ("battery.v_min", 315.0),
+        ("battery.v_max", 352.0),
+        ("battery.soc_min", 22.0),
+        ("battery.soc_max", 60.0),
+        ("battery.max_charge_current", 60.0),
+        ("battery.max_discharge_current", 120.0),
+        ("mga.peak_power", 30.0),
+        ("mga.peak_torque", 90.0),
+        ("mga.max_speed", 9000.0),
+        ("mga.inertia", 0.3),
+        ("mga.loss_map.physical.copper", 0.3),
+        ("mga.loss_map.physical.iron", 0.2),
+        ("mga.loss_map.physical.mechanical", 0.002),
+        ("mga.loss_map.physical.constant", 600.0),
+        ("mgb.peak_power", 50.0),
+        ("mgb.peak_torque", 200.0),
+        ("mgb.max_speed", 7000.0),
+        ("mgb.inertia", 0.3),
+        ("mgb.loss_map.physical.copper", 0.3),
+        ("mgb.loss_map.physical.iron", 0.07),
+        ("mgb.loss_map.physical.mechanical", 0.001),
+        ("mgb.loss_map.physical.constant", 900.0),
+        ("transmission.sun_teeth", 33.0),
+        ("transmission.ring_teeth", 60.0),
+        ("transmission.ring_outer_teeth", 66.0),
+        ("transmission.transfer_teeth", 55.0),
+        ("transmission.mgb_gear_teeth", 27.0),
+        ("transmission.final_drive", 3.2),
+        ("transmission.mesh_loss.model.efficiency", 0.94),
+        ("transmission.mesh_loss.model.load_drag_torque", 5.0),
+        ("transmission.mesh_loss.model.reference_power", 30.0),
+        ("transmission.mesh_loss.model.max_power", 60.0),
+        ("transmission.mesh_loss.model.max_wheel_speed", 40.0),
+        ("transmission.spin_loss.model.wheel_drag_torque", 3.0),
+        ("transmission.spin_loss.model.wheel_viscous", 0.02),
+        ("transmission.spin_loss.model.carrier_drag_torque", 2.0),
+        ("transmission.spin_loss.model.carrier_viscous", 0.006),
+        ("transmission.spin_loss.model.max_wheel_speed", 60.0),
+        ("transmission.spin_loss.model.max_engine_speed", 300.0),
+        ("auxiliary_power", 35.0),
+    ];
+    let mut still = Vec::new();
+    for &(path, value) in edits {
+        let edited = costs(&vehicle_yaml_with(path, value));
+        let moved = edited
+            .iter()
+            .zip(&base)
+            .any(|(e, b)| (e - b).abs() > 1e-9 * b.abs() || e.is_nan());
+        if !moved {
+            still.push(format!("{path} = {value}: {edited:?}"));
+        }
+    }
+    assert!(
+        still.is_empty(),
+        "these scalars do not reach the optimiser (base {base:?}):\n{}",
+        still.join("\n")
+    );
+}
+
+#[test]
+fn a_start_below_soc_min_is_refused_with_the_window() {
+    let p = problem(&short_route(), DpGrid::thesis(), 0.5);
+    let err = solve(&p, 0.25, Storage::All).unwrap_err().to_string();
+    assert!(
+        err.contains("outside the SoC window [0.2583, 0.9000]"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_start_at_the_top_of_the_soc_window_is_never_slower_than_one_just_below() {
+    // Regeneration the battery may not take at the top goes to the friction brake, as Eq. (3.30)
+    // does at T_MGB^min: from 90 % the van drives as from 89 % (it used to crawl: 1,016 s on
+    // Route 19 at γ 0.4, 419 s on the short urban route at γ 0). At γ = 0 the cost is the time
+    // alone, so the top may not be slower at all; at γ = 0.4 braking energy that cannot be stored
+    // may make slightly slower driving optimal (a genuine trade, bounded here by 1 %).
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns/routes");
+    for name in ["route19.yaml", "short-urban.yaml"] {
+        let route = Route::from_file(&dir.join(name)).unwrap();
+        for gamma in [0.0, 0.4] {
+            let p = problem(&route, DpGrid::thesis(), gamma);
+            let ctg = backward(&p, Terminal::SocAtLeast(0.26), Storage::All).unwrap();
+            let time = |soc0: f64| {
+                let t = forward(&p, &ctg, soc0).unwrap();
+                assert_constraints_hold(&p, &t);
+                (
+                    t.totals(p.vehicle.engine.fuel_lhv_jpg).travel_time_s,
+                    t.cost,
+                )
+            };
+            let (top, below) = (time(p.soc_window().1), time(0.89));
+            let slack = if gamma == 0.0 { 1e-9 } else { 0.01 };
+            assert!(
+                top.0 <= below.0 * (1.0 + slack) && top.1 <= below.1 * 1.01,
+                "{name}, γ {gamma}: from the top {top:?} (time, cost), from 89 % {below:?}"
+            );
+        }
+    }
 }

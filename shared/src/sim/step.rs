@@ -10,7 +10,8 @@
 //! (Eq. 2.30 / 3.29); P_BATT,new respects the discharge limits of Eqs. (2.25)-(2.27) and the
 //! charge limit, so that with P_AUX = 0 the SoC never falls below SoC_min (to rounding, ~1e-15)
 //! nor V_BATT below V_min. Eqs. (2.25) and (2.26) are applied in their exact form for the circuit
-//! of Eq. (2.2) (see [`soc_discharge_limit_w`], [`terminal_power_at_current_w`]),
+//! of Eq. (2.2) (see [`soc_discharge_limit_w`] and `vehicle::battery::terminal_power_at_current_w`,
+//! which the DP's stage constraint shares),
 //! and the corrected torques of Eq. (2.29) are solved exactly, not by a few fixed-point passes.
 //! A machine whose torque cannot bring P_BATT within the limit (at standstill, or so slow that its
 //! constant inverter loss exceeds what it can regenerate) is switched off: zero torque and power,
@@ -22,6 +23,7 @@
 //! draws the pack below SoC_min; only an EMS that never starts the engine (`ElectricOnly`, a test
 //! strategy) can get there, and tests of the SoC guarantee run it with P_AUX = 0.
 
+use crate::vehicle::battery::terminal_power_at_current_w;
 use crate::vehicle::motor::Motor;
 use crate::vehicle::Vehicle;
 
@@ -339,7 +341,7 @@ impl<'a> Plant<'a> {
         // Eq. 2.25's approximation of the terminal voltage and lets the SoC overshoot SoC_min
         // whenever this step's current exceeds the previous one's).
         let soc_limit_w =
-            soc_discharge_limit_w(voc_v, r0_ohm, soc - bat.soc_min, bat.capacity_c, dt_s);
+            soc_discharge_limit_w(voc_v, r0_ohm, bat.soc_headroom_current_a(soc, dt_s));
         // Eq. (2.26), P_disc^OCV, in the same exact form: the current at which V_BATT of Eq. (2.4)
         // reaches V_min, then its terminal power (I·V_min), not × V_BATT(t−1). The printed form
         // lets V_BATT fall below V_min whenever this step's current exceeds the previous one's,
@@ -521,24 +523,8 @@ struct OverStep {
 /// circuit's maximum power V_oc²/(4R_0) (at I = V_oc/(2R_0)), P_BATT ≤ P gives I ≤ I_max and
 /// SoC(t) ≥ SoC_min. Beyond that current every deliverable power is within the headroom.
 #[inline]
-fn soc_discharge_limit_w(
-    voc_v: f64,
-    r0_ohm: f64,
-    soc_headroom: f64,
-    capacity_c: f64,
-    dt_s: f64,
-) -> f64 {
-    terminal_power_at_current_w(voc_v, r0_ohm, soc_headroom * capacity_c / dt_s)
-}
-
-/// The terminal power V_oc·I − R_0·I² of the circuit of Eq. (2.2) at the current limit `max_current_a`:
-/// the largest P_BATT whose current (Eq. 2.2) stays within it. Beyond the circuit's peak current
-/// V_oc/(2R_0) every deliverable power is within the limit, so the peak power is returned.
-#[inline]
-fn terminal_power_at_current_w(voc_v: f64, r0_ohm: f64, max_current_a: f64) -> f64 {
-    let peak_current_a = voc_v / (2.0 * r0_ohm);
-    let i = max_current_a.min(peak_current_a);
-    voc_v * i - r0_ohm * i * i
+fn soc_discharge_limit_w(voc_v: f64, r0_ohm: f64, headroom_current_a: f64) -> f64 {
+    terminal_power_at_current_w(voc_v, r0_ohm, headroom_current_a)
 }
 
 /// Bisection steps of the torque solvers: halves a bracket of at most 2·T_peak each time, far

@@ -73,6 +73,14 @@ impl Battery {
         (i_min, i_max)
     }
 
+    /// The SoC headroom of Eq. (2.25) as a current: the largest discharge current that keeps
+    /// SoC ≥ SoC_min over a step of `dt_s` (explicit Euler on Eq. 2.3). Used in its exact form by
+    /// the simulator (through [`terminal_power_at_current_w`]) and by the DP's stage constraint.
+    #[inline]
+    pub fn soc_headroom_current_a(&self, soc: f64, dt_s: f64) -> f64 {
+        (soc - self.soc_min) * self.capacity_c / dt_s
+    }
+
     /// Largest charging power (negative) the current limit allows at this SoC.
     pub fn max_charge_power_w(&self, soc: f64) -> f64 {
         let i = -self.max_charge_current_a;
@@ -103,4 +111,16 @@ impl DischargeLimits {
     pub fn apply(self, demand_w: f64) -> f64 {
         demand_w.min(self.soc_w).min(self.ocv_w)
     }
+}
+
+/// The terminal power V_oc·I − R_0·I² of the circuit of Eq. (2.2) at the current limit
+/// `max_current_a`: the largest P_BATT whose current (Eq. 2.2) stays within it (I rises
+/// monotonically with P up to the circuit's peak current V_oc/(2R_0)). Beyond that peak every
+/// deliverable power is within the limit, so the peak power is returned. For a negative (charge)
+/// current it is the (negative) terminal power of that current.
+#[inline]
+pub fn terminal_power_at_current_w(voc_v: f64, r0_ohm: f64, max_current_a: f64) -> f64 {
+    let peak_current_a = voc_v / (2.0 * r0_ohm);
+    let i = max_current_a.min(peak_current_a);
+    voc_v * i - r0_ohm * i * i
 }
