@@ -99,8 +99,14 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         bail!("--soc0 must be in [0, 1], got {}", args.soc0);
     }
     let problem = load_problem(&args.route, args.grid.as_deref(), &args.common, args.gamma)?;
+    let storage = Storage::within(&problem, args.common.memory_mib << 20);
+    let started = Instant::now();
+    let solved = dp::solve(&problem, args.soc0, storage);
+    let solve_s = started.elapsed().as_secs_f64();
     if let Some(dir) = &args.export_problem {
-        let files = dp::export::export(&problem, dir)
+        // With the solution's boundary knots when there is one (the problem alone otherwise).
+        let ctg = solved.as_ref().ok().map(|(ctg, _)| ctg);
+        let files = dp::export::export(&problem, ctg, dir)
             .with_context(|| format!("exporting the problem to {}", dir.display()))?;
         eprintln!(
             "exported the discretised problem to {} ({} files)",
@@ -108,10 +114,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             files
         );
     }
-    let storage = Storage::within(&problem, args.common.memory_mib << 20);
-    let started = Instant::now();
-    let (ctg, trajectory) = dp::solve(&problem, args.soc0, storage)?;
-    let solve_s = started.elapsed().as_secs_f64();
+    let (ctg, trajectory) = solved?;
     let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
     if let Some(out) = &args.out {
         let text = if out.extension().is_some_and(|e| e == "json") {
