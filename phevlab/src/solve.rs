@@ -38,6 +38,10 @@ pub struct SolveArgs {
     /// Draw the trajectory (speed against the limit, SoC, engine and battery power) as SVG.
     #[arg(long)]
     pub svg: Option<PathBuf>,
+    /// Also solve on a SoC grid this many times finer (same range) and report how far the plan
+    /// is from that optimum (the convergence check of the optimality gap); 0 = off.
+    #[arg(long, default_value_t = 0)]
+    pub check_gap: usize,
 }
 
 /// Options shared by the solver commands.
@@ -137,7 +141,24 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         )
         .with_context(|| format!("writing {}", svg.display()))?;
     }
+    // The gap the solve certifies by itself: the plan's cost (exact dynamics, forward) against
+    // the backward pass's interpolated value at the start.
+    let certified_gap = (trajectory.cost - trajectory.backward_value).abs() / trajectory.cost;
+    let check = if args.check_gap > 1 {
+        Some(check_gap(&problem, args.soc0, args.check_gap, storage)?)
+    } else {
+        None
+    };
     let summary = serde_json::json!({
+        "certified_gap": certified_gap,
+        "min_soc": trajectory.points.iter().map(|p| p.soc).fold(f64::INFINITY, f64::min),
+        "check_gap": check.as_ref().map(|c| serde_json::json!({
+            "refinement": args.check_gap,
+            "soc_step": c.soc_step,
+            "fine_cost": c.fine_cost,
+            "fine_backward_value": c.fine_backward_value,
+            "plan_excess": (trajectory.cost - c.fine_cost) / c.fine_cost,
+        })),
         "route": problem.course.name,
         "gamma": problem.cost.gamma,
         "fuel_g": totals.fuel_g,
@@ -182,9 +203,64 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             trajectory.cost, trajectory.backward_value
         );
         println!(
+            "optimality gap   {:.3} % certified (forward cost against backward value)",
+            100.0 * certified_gap
+        );
+        if let Some(c) = &check {
+            println!(
+                "check-gap        {:.3} % above the optimum on a {}× finer SoC grid (step {:.4} %: cost {:.3} s, backward value {:.3} s)",
+                100.0 * (trajectory.cost - c.fine_cost) / c.fine_cost,
+                args.check_gap,
+                100.0 * c.soc_step,
+                c.fine_cost,
+                c.fine_backward_value
+            );
+        }
+        println!(
             "solve            {:.2} s (backward {:.2} s, forward {:.2} s)",
             solve_s, ctg.stats.wall_s, trajectory.forward_wall_s
         );
     }
     Ok(())
+}
+
+/// The same problem solved on a SoC grid `refinement` times finer over the same range.
+struct GapCheck {
+    soc_step: f64,
+    fine_cost: f64,
+    fine_backward_value: f64,
+}
+
+fn check_gap(
+    problem: &Problem,
+    soc0: f64,
+    refinement: usize,
+    storage: Storage,
+) -> anyhow::Result<GapCheck> {
+    let g = &problem.grid.soc;
+    let step = g.step / refinement as f64;
+    let soc = dp::problem::SocAxis::new(g.min, g.max(), step)
+        .context("--check-gap: the finer SoC grid")?;
+    let grid = dp::DpGrid::new(
+        soc,
+        problem.grid.speed_mps.values().to_vec(),
+        problem.grid.accel_mps2.clone(),
+        problem.grid.engine_power_w.clone(),
+    )?;
+    let fine = Problem::new(
+        problem.vehicle.clone(),
+        problem.course.clone(),
+        grid,
+        problem.cost,
+    )?;
+    let storage = match storage {
+        Storage::All => Storage::All,
+        Storage::Checkpoints { .. } => Storage::within(&fine, 1 << 30),
+    };
+    let (_, t) = dp::solve(&fine, soc0, storage).context("--check-gap: the finer solve")?;
+    Ok(GapCheck {
+        soc_step: step,
+        fine_cost: t.cost,
+        fine_backward_value: t.backward_value,
+    })
 }

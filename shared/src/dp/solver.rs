@@ -853,6 +853,83 @@ fn candidate(
     })
 }
 
+/// Golden-section steps of the forward pass's engine-power refinement (the bracket shrinks to
+/// 0.618^40 ≈ 4e-9 of a grid step).
+const REFINE_STEPS: usize = 40;
+
+/// The best grid control refined at the continuous state: with the engine on, the engine power
+/// between the neighbouring grid powers that minimises stage cost + interpolated cost-to-go
+/// (golden section on the same objective the grid control minimised; kept only if better). The
+/// stage model takes any power on the optimal operating line, so this is the same problem with
+/// a finer control, not an approximation; it lowers the forward cost by what the 7 kW grid
+/// step of P_ICE costs.
+fn refine(
+    problem: &Problem,
+    model: &StageModel<'_>,
+    k: usize,
+    soc: f64,
+    v: f64,
+    j_next: &[f64],
+    best: Candidate,
+) -> Candidate {
+    if best.engine_power_w <= 0.0 {
+        return best;
+    }
+    let powers = &problem.grid.engine_power_w;
+    let Some(i) = powers.iter().position(|&p| p == best.engine_power_w) else {
+        return best;
+    };
+    let lo = if i > 1 {
+        powers[i - 1]
+    } else {
+        0.5 * powers[i]
+    };
+    let hi = powers.get(i + 1).copied().unwrap_or(powers[i]);
+    let circuit = NodeCircuit::at(&problem.vehicle.battery, soc, f64::NAN);
+    let top = problem.soc_window().1;
+    let grade = problem.course.grade_rad[k];
+    let a = best.accel_mps2;
+    let eval = |p: f64| {
+        model
+            .transition(v, a, p, grade)
+            .ok()
+            .and_then(|tr| candidate(problem, model, &circuit, soc, top, j_next, a, p, tr))
+    };
+    let total = |c: &Option<Candidate>| c.as_ref().map_or(f64::INFINITY, |c| c.total);
+    const INV_PHI: f64 = 0.618_033_988_749_894_9;
+    let (mut x0, mut x1) = (lo, hi);
+    let mut c = x1 - INV_PHI * (x1 - x0);
+    let mut d = x0 + INV_PHI * (x1 - x0);
+    let (mut fc, mut fd) = (eval(c), eval(d));
+    let mut found = best;
+    for _ in 0..REFINE_STEPS {
+        for cand in [&fc, &fd].into_iter().flatten() {
+            if cand.total < found.total {
+                found = *cand;
+            }
+        }
+        if total(&fc) <= total(&fd) {
+            x1 = d;
+            d = c;
+            fd = fc;
+            c = x1 - INV_PHI * (x1 - x0);
+            fc = eval(c);
+        } else {
+            x0 = c;
+            c = d;
+            fc = fd;
+            d = x0 + INV_PHI * (x1 - x0);
+            fd = eval(d);
+        }
+    }
+    for cand in [&fc, &fd].into_iter().flatten() {
+        if cand.total < found.total {
+            found = *cand;
+        }
+    }
+    found
+}
+
 /// Most dead ends the forward pass backs out of before giving up.
 const MAX_BACKTRACKS: usize = 100_000;
 
@@ -986,6 +1063,9 @@ pub fn forward_from(
                     forced.accel_mps2, forced.engine_power_w
                 )));
             }
+        }
+        if rank == 0 && forced.is_none() && !buf.is_empty() {
+            buf[0] = refine(problem, &model, k, soc, v, table, buf[0]);
         }
         if let Some(c) = buf.get(rank) {
             chosen.push(*c);
