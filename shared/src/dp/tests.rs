@@ -253,10 +253,10 @@ fn assert_constraints_hold(p: &Problem, traj: &Trajectory) {
             assert!(pt.v_mps <= 1e-9, "node {k} is a stop but v = {}", pt.v_mps);
         }
         // Eq. (3.6): the battery's window (SoC_min of Eq. 2.25 that the simulator enforces),
-        // not the grid's edge.
+        // not the grid's edge; to the boundary test's tolerance (1e-10 of a grid step).
         let (floor, top) = p.soc_window();
         assert!(
-            pt.soc >= v.battery.soc_min.max(floor) - 1e-12 && pt.soc <= top + 1e-12,
+            pt.soc >= v.battery.soc_min.max(floor) - 1e-11 && pt.soc <= top + 1e-12,
             "node {k}: SoC {} outside the window [{floor}, {top}]",
             pt.soc
         );
@@ -330,7 +330,7 @@ fn route_19_solutions_obey_every_constraint_from_cd_and_cs_starts() {
         assert_constraints_hold(&p, &traj);
         let lowest = traj.points.iter().map(|pt| pt.soc).fold(1.0, f64::min);
         assert!(
-            lowest >= p.vehicle.battery.soc_min - 1e-12,
+            lowest >= p.vehicle.battery.soc_min - 1e-11,
             "γ {gamma}, SoC0 {soc0}: the plan dips to {lowest}"
         );
         let totals = traj.totals(p.vehicle.engine.fuel_lhv_jpg);
