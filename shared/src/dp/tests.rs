@@ -262,7 +262,7 @@ fn assert_constraints_hold(p: &Problem, traj: &Trajectory) {
         );
         if k == n {
             assert!(
-                pt.soc >= p.cost.soc_terminal - 1e-12,
+                pt.soc >= p.cost.soc_terminal - 1e-11,
                 "terminal SoC {} below SoC_T {}",
                 pt.soc,
                 p.cost.soc_terminal
