@@ -67,6 +67,11 @@ pub struct SimulateArgs {
     /// Write the per-step signals as CSV.
     #[arg(long)]
     pub out: Option<PathBuf>,
+    /// Replay a solved plan (`phevlab solve --out plan.csv|json`) on --route in the time-domain
+    /// plant, instead of the CD-CS controller, and report it beside the plan's own totals
+    /// (--soc0 must be the plan's; steps of at most 0.1 s, so that every stop node is met).
+    #[arg(long, requires = "route")]
+    pub plan: Option<PathBuf>,
 }
 
 pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
@@ -110,6 +115,9 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             DriverArg::Relaxed => DriverStyle::Relaxed,
         },
     };
+    if let (Some(plan), Some(route)) = (&args.plan, &args.route) {
+        return replay(&args, &vehicle, plan, route, config.aux_w);
+    }
     let (result, trace, trace_kind, driver, key_off_s) = match (&args.cycle, &args.route) {
         (Some(spec), None) => {
             let cycle = Cycle::resolve(spec, &args.cycles_dir)
@@ -229,4 +237,95 @@ fn print_table(s: &SimSummary) {
     for (name, value) in rows {
         println!("  {name:<30} {value}");
     }
+}
+
+/// `simulate --plan`: the plan driven in the plant, beside the plan's own totals.
+fn replay(
+    args: &SimulateArgs,
+    vehicle: &shared::vehicle::Vehicle,
+    plan_path: &std::path::Path,
+    route_path: &std::path::Path,
+    aux_w: f64,
+) -> anyhow::Result<()> {
+    use shared::sim::replay::{replay_plan, Plan};
+    let text = std::fs::read_to_string(plan_path)
+        .with_context(|| format!("reading plan {}", plan_path.display()))?;
+    let name = plan_path.display().to_string();
+    let plan = if plan_path.extension().is_some_and(|e| e == "json") {
+        Plan::from_json_str(&text, &name)?
+    } else {
+        Plan::from_csv_str(&text, &name)?
+    };
+    let want = plan.totals();
+    if (want.soc_initial - args.soc0).abs() > 1e-6 {
+        bail!(
+            "--soc0 {} differs from the plan's initial SoC {:.6}",
+            args.soc0,
+            want.soc_initial
+        );
+    }
+    let route = Route::from_file(route_path)
+        .with_context(|| format!("reading route {}", route_path.display()))?;
+    let ds = plan.nodes[1].s_m - plan.nodes[0].s_m;
+    let course = shared::dp::Course::from_route(&route, ds)?;
+    // A 10 m stage lasts 0.4-3 s: the replay steps at most 0.1 s so that it meets every stop node.
+    let dt_s = args.dt_s.min(0.1);
+    let run = replay_plan(vehicle, &course, &plan, aux_w, dt_s)?;
+    let got = &run.metrics;
+    if let Some(out) = &args.out {
+        run.series
+            .write_csv(out)
+            .with_context(|| format!("writing {}", out.display()))?;
+    }
+    if args.json {
+        let out = serde_json::json!({
+            "route": route.name,
+            "dt_s": dt_s,
+            "aux_w": aux_w,
+            "replay": {
+                "fuel_g": got.fuel_g,
+                "battery_kwh": got.battery_kwh,
+                "soc_final": got.soc_final,
+                "travel_time_s": got.travel_time_s,
+                "discharge_limit_steps": got.discharge_limit_steps,
+                "charge_limit_steps": got.charge_limit_steps,
+            },
+            "plan": {
+                "fuel_g": want.fuel_g,
+                "battery_kwh": want.battery_kwh,
+                "soc_final": want.soc_final,
+                "travel_time_s": want.travel_time_s,
+            },
+        });
+        println!("{}", serde_json::to_string_pretty(&out)?);
+    } else {
+        println!(
+            "plan `{}` on `{}` replayed in the plant (Δt {} s, aux {:.0} W)",
+            name, route.name, dt_s, aux_w
+        );
+        println!("  {:<22} {:>12} {:>12}", "", "replay", "plan");
+        println!(
+            "  {:<22} {:>12.1} {:>12.1}",
+            "fuel, g", got.fuel_g, want.fuel_g
+        );
+        println!(
+            "  {:<22} {:>12.4} {:>12.4}",
+            "battery energy, kWh", got.battery_kwh, want.battery_kwh
+        );
+        println!(
+            "  {:<22} {:>12.3} {:>12.3}",
+            "final SoC, %",
+            100.0 * got.soc_final,
+            100.0 * want.soc_final
+        );
+        println!(
+            "  {:<22} {:>12.1} {:>12.1}",
+            "travel time, s", got.travel_time_s, want.travel_time_s
+        );
+        println!(
+            "  limit steps            discharge {}, charge {}",
+            got.discharge_limit_steps, got.charge_limit_steps
+        );
+    }
+    Ok(())
 }

@@ -322,3 +322,67 @@ fn an_evaluator_written_from_the_export_alone_reproduces_the_backward_value() {
         let _ = std::fs::remove_dir_all(&dir);
     }
 }
+
+#[test]
+fn simulate_replays_a_solved_plan_beside_the_plans_own_totals() {
+    let dir = temp_dir("replay-plan");
+    let plan = dir.join("plan.json");
+    let route = "campaigns/routes/short-urban.yaml";
+    let out = phevlab(&[
+        "solve",
+        "--route",
+        route,
+        "--gamma",
+        "0.4",
+        "--soc0",
+        "0.5",
+        "--out",
+        plan.to_str().unwrap(),
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let out = phevlab(&[
+        "simulate",
+        "--plan",
+        plan.to_str().unwrap(),
+        "--route",
+        route,
+        "--soc0",
+        "0.5",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let d: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let (got, want) = (&d["replay"], &d["plan"]);
+    let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
+    assert!(
+        (f(got, "battery_kwh") - f(want, "battery_kwh")).abs() <= 0.01 * f(want, "battery_kwh"),
+        "{d}"
+    );
+    assert!(
+        (f(got, "soc_final") - f(want, "soc_final")).abs() <= 0.002,
+        "{d}"
+    );
+    let out = phevlab(&[
+        "simulate",
+        "--plan",
+        plan.to_str().unwrap(),
+        "--route",
+        route,
+        "--soc0",
+        "0.6",
+    ]);
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        !out.status.success() && err.contains("plan's initial SoC"),
+        "{err}"
+    );
+    let _ = std::fs::remove_dir_all(&dir);
+}
