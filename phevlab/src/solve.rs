@@ -42,6 +42,12 @@ pub struct SolveArgs {
     /// is from that optimum (the convergence check of the optimality gap); 0 = off.
     #[arg(long, default_value_t = 0)]
     pub check_gap: usize,
+    /// Re-solve on a SoC grid this many times finer over the band the plan lives in (from the
+    /// window's floor to the plan's highest SoC plus 2.5 %) and keep that plan when it is cheaper
+    /// and stays clear of the band's top: the same problem on a finer grid where it matters, at
+    /// the cost of about one more solve; 1 = off (and off with --export-problem).
+    #[arg(long, default_value_t = 10)]
+    pub refine: usize,
 }
 
 /// Options shared by the solver commands.
@@ -118,7 +124,18 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             files
         );
     }
-    let (ctg, trajectory) = solved?;
+    let (ctg, mut trajectory) = solved?;
+    let coarse_cost = trajectory.cost;
+    let mut refined_grid: Option<dp::DpGrid> = None;
+    // The exported problem is the one solved: no refinement with --export-problem.
+    if args.refine > 1 && args.export_problem.is_none() {
+        if let Some((grid, t)) = refine_in_band(&problem, args.soc0, args.refine, &trajectory)? {
+            if t.cost < trajectory.cost {
+                trajectory = t;
+                refined_grid = Some(grid);
+            }
+        }
+    }
     let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
     if let Some(out) = &args.out {
         let text = if out.extension().is_some_and(|e| e == "json") {
@@ -151,6 +168,10 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     };
     let summary = serde_json::json!({
         "certified_gap": certified_gap,
+        "coarse_cost": coarse_cost,
+        "refined_soc_grid": refined_grid.as_ref().map(|g| serde_json::json!({
+            "min": g.soc.min, "max": g.soc.max(), "step": g.soc.step,
+        })),
         "min_soc": trajectory.points.iter().map(|p| p.soc).fold(f64::INFINITY, f64::min),
         "check_gap": check.as_ref().map(|c| serde_json::json!({
             "refinement": args.check_gap,
@@ -202,6 +223,15 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             "cost J           {:.3} s (backward value at the start {:.3} s)",
             trajectory.cost, trajectory.backward_value
         );
+        if let Some(g) = &refined_grid {
+            println!(
+                "refined          on SoC {:.2}-{:.2} % every {:.4} % (thesis-grid plan {:.3} s)",
+                100.0 * g.soc.min,
+                100.0 * g.soc.max(),
+                100.0 * g.soc.step,
+                coarse_cost
+            );
+        }
         println!(
             "optimality gap   {:.3} % certified (forward cost against backward value)",
             100.0 * certified_gap
@@ -263,4 +293,51 @@ fn check_gap(
         fine_cost: t.cost,
         fine_backward_value: t.backward_value,
     })
+}
+
+/// The problem re-solved on a SoC grid `refinement` times finer over the band the plan lives in:
+/// from the window's floor (a node of the finer grid at or below it) to the plan's highest SoC
+/// plus two coarse steps. Returned only when the plan found stays below the band's top by at
+/// least one coarse step (or the band reaches the grid's own top): the band's ceiling is then
+/// inactive and the plan is one of the original problem.
+fn refine_in_band(
+    problem: &Problem,
+    soc0: f64,
+    refinement: usize,
+    plan: &dp::Trajectory,
+) -> anyhow::Result<Option<(dp::DpGrid, dp::Trajectory)>> {
+    let g = &problem.grid.soc;
+    let step = g.step / refinement as f64;
+    let (floor, _) = problem.soc_window();
+    let highest = plan.points.iter().map(|p| p.soc).fold(soc0, f64::max);
+    let lo_i = ((floor - g.min) / step + 1e-9).floor().max(0.0);
+    let hi_i = ((highest + 2.0 * g.step - g.min) / step - 1e-9).ceil();
+    let max_i = ((g.max() - g.min) / step).round();
+    let hi_i = hi_i.min(max_i);
+    if hi_i - lo_i < 2.0 {
+        return Ok(None);
+    }
+    let (lo, hi) = (g.min + lo_i * step, g.min + hi_i * step);
+    let soc = dp::problem::SocAxis::new(lo, hi, step).context("--refine: the band's SoC grid")?;
+    let grid = dp::DpGrid::new(
+        soc,
+        problem.grid.speed_mps.values().to_vec(),
+        problem.grid.accel_mps2.clone(),
+        problem.grid.engine_power_w.clone(),
+    )?;
+    let Ok(fine) = Problem::new(
+        problem.vehicle.clone(),
+        problem.course.clone(),
+        grid.clone(),
+        problem.cost,
+    ) else {
+        return Ok(None);
+    };
+    let storage = Storage::within(&fine, 1 << 30);
+    let Ok((_, t)) = dp::solve(&fine, soc0, storage) else {
+        return Ok(None);
+    };
+    let top = t.points.iter().map(|p| p.soc).fold(soc0, f64::max);
+    let clear = hi_i == max_i || top <= hi - g.step;
+    Ok(clear.then_some((grid, t)))
 }

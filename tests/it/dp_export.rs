@@ -386,3 +386,36 @@ fn simulate_replays_a_solved_plan_beside_the_plans_own_totals() {
     );
     let _ = std::fs::remove_dir_all(&dir);
 }
+
+#[test]
+fn solve_reports_its_certified_gap_and_the_gap_to_a_finer_grid() {
+    let out = phevlab(&[
+        "solve",
+        "--route",
+        "campaigns/routes/short-urban.yaml",
+        "--gamma",
+        "0.5",
+        "--soc0",
+        "0.3",
+        "--check-gap",
+        "4",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let d: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
+    let f = |k: &str| d[k].as_f64().unwrap_or_else(|| panic!("{k} in {d}"));
+    let (cost, back, gap) = (f("cost"), f("backward_value"), f("certified_gap"));
+    assert!((gap - (cost - back).abs() / cost).abs() < 1e-12, "{d}");
+    // The band refinement keeps a plan only when it is cheaper than the thesis-grid one.
+    assert!(cost <= f("coarse_cost") + 1e-9, "{d}");
+    assert!(f("min_soc") >= 0.2583 - 1e-11, "{d}");
+    let excess = d["check_gap"]["plan_excess"].as_f64().unwrap();
+    assert!(
+        excess.abs() < 0.01,
+        "the plan is {excess} from the 4× finer optimum: {d}"
+    );
+}
