@@ -147,6 +147,13 @@ pub const NAIVE_STAGES: Count = Count {
     unit: "stages",
 };
 
+/// SoC-grid refinement factor of `solve --check-gap` (0 = off) and `solve --refine` (1 = off).
+pub const REFINEMENT: Count = Count {
+    min: 0,
+    max: 100,
+    unit: "(times finer)",
+};
+
 /// Route driver style (IDM parameters of `shared::sim::driver`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum DriverArg {
@@ -182,10 +189,9 @@ pub struct CommonArgs {
     #[arg(long, default_value_t = dp::problem::DEFAULT_FUEL_NORM_GPS,
           allow_negative_numbers = true, value_parser = |s: &str| FUEL_NORM_GPS.parse(s))]
     pub fuel_norm_gps: f64,
-    /// Auxiliary power P_aux, W.
-    #[arg(long, default_value_t = dp::problem::DEFAULT_AUX_POWER_W,
-          allow_negative_numbers = true, value_parser = |s: &str| AUX_W.parse(s))]
-    pub aux_w: f64,
+    /// Auxiliary power P_aux, W (default: the vehicle file's).
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| AUX_W.parse(s))]
+    pub aux_w: Option<f64>,
     /// Memory for stored cost-to-go tables, MiB; beyond it the forward pass recomputes from
     /// checkpoints.
     #[arg(long, default_value_t = 1024,
@@ -194,12 +200,13 @@ pub struct CommonArgs {
 }
 
 impl CommonArgs {
-    pub fn cost(&self, gamma: f64) -> CostSettings {
+    /// The cost settings, with P_aux from `--aux-w` or else the vehicle file.
+    pub fn cost(&self, gamma: f64, vehicle: &shared::vehicle::Vehicle) -> CostSettings {
         CostSettings {
             gamma,
             fuel_norm_gps: self.fuel_norm_gps,
             soc_terminal: self.soc_terminal,
-            aux_power_w: self.aux_w,
+            aux_power_w: self.aux_w.unwrap_or(vehicle.aux_power_w),
         }
     }
 }
@@ -231,10 +238,6 @@ pub fn load_problem(
     let spec = load_grid(grid)?;
     let course = Course::from_route(&route, spec.ds_m)
         .with_context(|| format!("cutting {} into stages", route_file.display()))?;
-    Ok(Problem::new(
-        vehicle,
-        course,
-        spec.grid,
-        common.cost(gamma),
-    )?)
+    let cost = common.cost(gamma, &vehicle);
+    Ok(Problem::new(vehicle, course, spec.grid, cost)?)
 }

@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use shared::dp::{self, Storage};
+use shared::dp::{self, Problem, Storage};
 
 use crate::args::{self, load_problem, CommonArgs};
 use crate::output::{check_folder, Format, OutputFile};
@@ -41,6 +41,18 @@ pub struct SolveArgs {
     /// or - for standard output).
     #[arg(long)]
     pub svg: Option<PathBuf>,
+    /// Also solve on a SoC grid this many times finer (same range) and report how far the plan
+    /// is from that optimum (the convergence check of the optimality gap); 0 = off.
+    #[arg(long, default_value_t = 0, allow_negative_numbers = true,
+          value_parser = |s: &str| args::REFINEMENT.parse(s))]
+    pub check_gap: usize,
+    /// Re-solve on a SoC grid this many times finer over the band the plan lives in (from the
+    /// window's floor to the plan's highest SoC plus 2.5 %) and keep that plan when it is cheaper
+    /// and stays clear of the band's top: the same problem on a finer grid where it matters, at
+    /// the cost of about one more solve; 1 = off (and off with --export-problem).
+    #[arg(long, default_value_t = 10, allow_negative_numbers = true,
+          value_parser = |s: &str| args::REFINEMENT.parse(s))]
+    pub refine: usize,
 }
 
 pub fn run(args: SolveArgs) -> anyhow::Result<()> {
@@ -66,15 +78,6 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         .map(|p| check_folder("--export-problem", p))
         .transpose()?;
     let problem = load_problem(&args.route, args.grid.as_deref(), &args.common, args.gamma)?;
-    if let Some(dir) = &export_dir {
-        let files = dp::export::export(&problem, dir)
-            .with_context(|| format!("--export-problem {}: writing", dir.display()))?;
-        eprintln!(
-            "exported the discretised problem to {} ({} files)",
-            dir.display(),
-            files
-        );
-    }
     let storage = Storage::within(&problem, args.common.memory_mib << 20);
     let spinner = crate::progress::spinner(&format!(
         "solving {} stages of {} states × {} controls",
@@ -83,9 +86,32 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         problem.grid.n_controls()
     ));
     let started = Instant::now();
-    let (ctg, trajectory) = dp::solve(&problem, args.soc0, storage)?;
+    let solved = dp::solve(&problem, args.soc0, storage);
     let solve_s = started.elapsed().as_secs_f64();
     spinner.finish_and_clear();
+    if let Some(dir) = &export_dir {
+        // With the solution's boundary knots when there is one (the problem alone otherwise).
+        let ctg = solved.as_ref().ok().map(|(ctg, _)| ctg);
+        let files = dp::export::export(&problem, ctg, dir)
+            .with_context(|| format!("--export-problem {}: writing", dir.display()))?;
+        eprintln!(
+            "exported the discretised problem to {} ({} files)",
+            dir.display(),
+            files
+        );
+    }
+    let (ctg, mut trajectory) = solved?;
+    let coarse_cost = trajectory.cost;
+    let mut refined_grid: Option<dp::DpGrid> = None;
+    // The exported problem is the one solved: no refinement with --export-problem.
+    if args.refine > 1 && export_dir.is_none() {
+        if let Some((grid, t)) = refine_in_band(&problem, args.soc0, args.refine, &trajectory)? {
+            if t.cost < trajectory.cost {
+                trajectory = t;
+                refined_grid = Some(grid);
+            }
+        }
+    }
     let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
     let summary_to_stderr = out.as_ref().is_some_and(OutputFile::is_stdout)
         || svg.as_ref().is_some_and(OutputFile::is_stdout);
@@ -108,7 +134,28 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
                 .as_bytes(),
         )?;
     }
+    // The gap the solve certifies by itself: the plan's cost (exact dynamics, forward) against
+    // the backward pass's interpolated value at the start.
+    let certified_gap = (trajectory.cost - trajectory.backward_value).abs() / trajectory.cost;
+    let check = if args.check_gap > 1 {
+        Some(check_gap(&problem, args.soc0, args.check_gap, storage)?)
+    } else {
+        None
+    };
     let summary = serde_json::json!({
+        "certified_gap": certified_gap,
+        "coarse_cost": coarse_cost,
+        "refined_soc_grid": refined_grid.as_ref().map(|g| serde_json::json!({
+            "min": g.soc.min, "max": g.soc.max(), "step": g.soc.step,
+        })),
+        "min_soc": trajectory.points.iter().map(|p| p.soc).fold(f64::INFINITY, f64::min),
+        "check_gap": check.as_ref().map(|c| serde_json::json!({
+            "refinement": args.check_gap,
+            "soc_step": c.soc_step,
+            "fine_cost": c.fine_cost,
+            "fine_backward_value": c.fine_backward_value,
+            "plan_excess": (trajectory.cost - c.fine_cost) / c.fine_cost,
+        })),
         "route": problem.course.name,
         "gamma": problem.cost.gamma,
         "fuel_g": totals.fuel_g,
@@ -132,9 +179,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     let text = if args.json {
         serde_json::to_string_pretty(&summary)?
     } else {
-        let gap_pct = 100.0 * (trajectory.cost - trajectory.backward_value)
-            / trajectory.backward_value.abs().max(f64::MIN_POSITIVE);
-        [
+        let mut lines = vec![
             format!(
                 "route            {}  ({} stages of {:.2} m)",
                 problem.course.name,
@@ -156,15 +201,38 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
                 trajectory.cost
             ),
             format!(
-                "backward value   {:.3} s: what the backward pass predicted from the start, interpolated on the grid ({gap_pct:+.2} % from J; finer grids close the gap)",
+                "backward value   {:.3} s: what the backward pass predicted from the start, interpolated on the grid",
                 trajectory.backward_value
             ),
-            format!(
-                "solve            {:.2} s (backward {:.2} s, forward {:.2} s)",
-                solve_s, ctg.stats.wall_s, trajectory.forward_wall_s
-            ),
-        ]
-        .join("\n")
+        ];
+        if let Some(g) = &refined_grid {
+            lines.push(format!(
+                "refined          on SoC {:.2}-{:.2} % every {:.4} % (thesis-grid plan {:.3} s)",
+                100.0 * g.soc.min,
+                100.0 * g.soc.max(),
+                100.0 * g.soc.step,
+                coarse_cost
+            ));
+        }
+        lines.push(format!(
+            "optimality gap   {:.3} % certified (|J - backward value| / J)",
+            100.0 * certified_gap
+        ));
+        if let Some(c) = &check {
+            lines.push(format!(
+                "check-gap        {:.3} % above the optimum on a {}× finer SoC grid (step {:.4} %: cost {:.3} s, backward value {:.3} s)",
+                100.0 * (trajectory.cost - c.fine_cost) / c.fine_cost,
+                args.check_gap,
+                100.0 * c.soc_step,
+                c.fine_cost,
+                c.fine_backward_value
+            ));
+        }
+        lines.push(format!(
+            "solve            {:.2} s (backward {:.2} s, forward {:.2} s)",
+            solve_s, ctg.stats.wall_s, trajectory.forward_wall_s
+        ));
+        lines.join("\n")
     };
     if summary_to_stderr {
         eprintln!("{text}");
@@ -172,4 +240,92 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         say!("{text}");
     }
     Ok(())
+}
+
+/// The same problem solved on a SoC grid `refinement` times finer over the same range.
+struct GapCheck {
+    soc_step: f64,
+    fine_cost: f64,
+    fine_backward_value: f64,
+}
+
+fn check_gap(
+    problem: &Problem,
+    soc0: f64,
+    refinement: usize,
+    storage: Storage,
+) -> anyhow::Result<GapCheck> {
+    let g = &problem.grid.soc;
+    let step = g.step / refinement as f64;
+    let soc = dp::problem::SocAxis::new(g.min, g.max(), step)
+        .context("--check-gap: the finer SoC grid")?;
+    let grid = dp::DpGrid::new(
+        soc,
+        problem.grid.speed_mps.values().to_vec(),
+        problem.grid.accel_mps2.clone(),
+        problem.grid.engine_power_w.clone(),
+    )?;
+    let fine = Problem::new(
+        problem.vehicle.clone(),
+        problem.course.clone(),
+        grid,
+        problem.cost,
+    )?;
+    let storage = match storage {
+        Storage::All => Storage::All,
+        Storage::Checkpoints { .. } => Storage::within(&fine, 1 << 30),
+    };
+    let (_, t) = dp::solve(&fine, soc0, storage).context("--check-gap: the finer solve")?;
+    Ok(GapCheck {
+        soc_step: step,
+        fine_cost: t.cost,
+        fine_backward_value: t.backward_value,
+    })
+}
+
+/// The problem re-solved on a SoC grid `refinement` times finer over the band the plan lives in:
+/// from the window's floor (a node of the finer grid at or below it) to the plan's highest SoC
+/// plus two coarse steps. Returned only when the plan found stays below the band's top by at
+/// least one coarse step (or the band reaches the grid's own top): the band's ceiling is then
+/// inactive and the plan is one of the original problem.
+fn refine_in_band(
+    problem: &Problem,
+    soc0: f64,
+    refinement: usize,
+    plan: &dp::Trajectory,
+) -> anyhow::Result<Option<(dp::DpGrid, dp::Trajectory)>> {
+    let g = &problem.grid.soc;
+    let step = g.step / refinement as f64;
+    let (floor, _) = problem.soc_window();
+    let highest = plan.points.iter().map(|p| p.soc).fold(soc0, f64::max);
+    let lo_i = ((floor - g.min) / step + 1e-9).floor().max(0.0);
+    let hi_i = ((highest + 2.0 * g.step - g.min) / step - 1e-9).ceil();
+    let max_i = ((g.max() - g.min) / step).round();
+    let hi_i = hi_i.min(max_i);
+    if hi_i - lo_i < 2.0 {
+        return Ok(None);
+    }
+    let (lo, hi) = (g.min + lo_i * step, g.min + hi_i * step);
+    let soc = dp::problem::SocAxis::new(lo, hi, step).context("--refine: the band's SoC grid")?;
+    let grid = dp::DpGrid::new(
+        soc,
+        problem.grid.speed_mps.values().to_vec(),
+        problem.grid.accel_mps2.clone(),
+        problem.grid.engine_power_w.clone(),
+    )?;
+    let Ok(fine) = Problem::new(
+        problem.vehicle.clone(),
+        problem.course.clone(),
+        grid.clone(),
+        problem.cost,
+    ) else {
+        return Ok(None);
+    };
+    let storage = Storage::within(&fine, 1 << 30);
+    let Ok((_, t)) = dp::solve(&fine, soc0, storage) else {
+        return Ok(None);
+    };
+    let top = t.points.iter().map(|p| p.soc).fold(soc0, f64::max);
+    let clear = hi_i == max_i || top <= hi - g.step;
+    Ok(clear.then_some((grid, t)))
 }

@@ -4,6 +4,7 @@
 
 mod advisor_maps;
 mod cli;
+mod dp_export;
 mod simulate;
 mod solve;
 mod studies;
