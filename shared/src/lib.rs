@@ -13,3 +13,4 @@ pub mod route;
 pub mod sim;
 pub mod units;
 pub mod vehicle;
+pub mod diagnose;

@@ -1,0 +1,589 @@
+//! Fitting candidate terms by nonlinear least squares (Levenberg-Marquardt on nalgebra) to the
+//! calibration recordings, judging them on recordings they were not fitted on (a likelihood-ratio
+//! test with the residuals' autocorrelation accounted for), and the parameters' confidence
+//! intervals and identifiable combinations from the Jacobian.
+//!
+//! Guarantees: parameters stay inside their bounds (a tanh map); a fit that fails numerically is
+//! reported as such, never as an improvement; acceptance depends only on held-out data.
+
+use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
+use nalgebra::{storage::Owned, DMatrix, DVector, Dyn};
+
+use super::library::{self, Candidate};
+use super::model::{self, Channels, Prepared, Terms};
+use super::recording::Recording;
+use crate::vehicle::Vehicle;
+
+/// Least noise scale of each channel (sensor resolution), in the channel's unit.
+pub const SIGMA_FLOOR: [f64; 5] = [0.2, 0.05, 2e-4, 0.005, 0.02];
+/// χ² quantile for the held-out likelihood-ratio test (p = 0.001).
+const LR_P_VALUE_Z: f64 = 3.09;
+/// Least relative reduction of the held-out normalised sum of squares a term must bring.
+pub const MIN_HELD_OUT_GAIN: f64 = 0.02;
+/// Most knots of a grade profile.
+const MAX_GRADE_KNOTS: usize = 40;
+
+/// Recordings made ready for replay.
+#[derive(Debug)]
+pub struct Set<'a> {
+    pub recs: Vec<(&'a Recording, Prepared)>,
+}
+
+impl<'a> Set<'a> {
+    pub fn new(vehicle: &Vehicle, recs: &'a [Recording]) -> Set<'a> {
+        Set {
+            recs: recs.iter().map(|r| (r, Prepared::new(vehicle, r))).collect(),
+        }
+    }
+    pub fn samples(&self) -> usize {
+        self.recs.iter().map(|r| r.1.n).sum()
+    }
+    pub fn has_temperature(&self) -> bool {
+        !self.recs.is_empty() && self.recs.iter().all(|r| r.0.temp_c.is_some())
+    }
+    pub fn max_distance_m(&self) -> f64 {
+        self.recs
+            .iter()
+            .map(|r| r.1.distance_m.last().copied().unwrap_or(0.0))
+            .fold(0.0, f64::max)
+    }
+}
+
+/// Replays every recording of `set` under `terms`.
+pub fn replay(vehicle: &Vehicle, set: &Set, terms: &Terms) -> Vec<Channels> {
+    set.recs
+        .iter()
+        .map(|(r, p)| {
+            let mut c = Channels::default();
+            model::components(vehicle, r, p, terms, &mut c);
+            c
+        })
+        .collect()
+}
+
+/// Per channel: Σ residual², sample count, and Σ r_k·r_k+1 (for the lag-1 autocorrelation).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct ChannelStats {
+    pub ssr: [f64; 5],
+    pub n: [usize; 5],
+    pub lag1: [f64; 5],
+    pub sum: [f64; 5],
+}
+
+pub fn stats(set: &Set, out: &[Channels]) -> ChannelStats {
+    let mut s = ChannelStats::default();
+    for ((rec, _), ch) in set.recs.iter().zip(out) {
+        for c in 0..5 {
+            let (m, d) = (ch.get(c), model::recorded(rec, c));
+            let mut prev = f64::NAN;
+            for k in 0..m.len() {
+                let r = d[k] - m[k];
+                s.ssr[c] += r * r;
+                s.sum[c] += r;
+                if prev.is_finite() {
+                    s.lag1[c] += r * prev;
+                }
+                prev = r;
+            }
+            s.n[c] += m.len();
+        }
+    }
+    s
+}
+
+impl ChannelStats {
+    pub fn rmse(&self, c: usize) -> f64 {
+        (self.ssr[c] / self.n[c].max(1) as f64).sqrt()
+    }
+    /// Lag-1 autocorrelation of the residual (about zero, not the mean), clamped to [0, 0.999].
+    pub fn rho(&self, c: usize) -> f64 {
+        if self.ssr[c] <= 0.0 {
+            return 0.0;
+        }
+        (self.lag1[c] / self.ssr[c]).clamp(0.0, 0.999)
+    }
+    /// Effective number of independent samples of an AR(1) residual, n·(1−ρ)/(1+ρ).
+    pub fn n_eff(&self, c: usize) -> f64 {
+        let r = self.rho(c);
+        (self.n[c] as f64 * (1.0 - r) / (1.0 + r)).max(1.0)
+    }
+    /// Σ_c SSR_c/σ_c².
+    pub fn weighted(&self, sigma: &[f64; 5]) -> f64 {
+        (0..5).map(|c| self.ssr[c] / (sigma[c] * sigma[c])).sum()
+    }
+}
+
+/// The noise scale of each channel from the baseline residual: the MAD of its first differences
+/// (slow model errors cancel there), with the sensor-resolution floor.
+pub fn noise_scale(set: &Set, out: &[Channels]) -> [f64; 5] {
+    let mut sigma = SIGMA_FLOOR;
+    for (c, s) in sigma.iter_mut().enumerate() {
+        let mut d: Vec<f64> = Vec::new();
+        for ((rec, _), ch) in set.recs.iter().zip(out) {
+            let (m, x) = (ch.get(c), model::recorded(rec, c));
+            for k in 1..m.len() {
+                d.push(((x[k] - m[k]) - (x[k - 1] - m[k - 1])).abs());
+            }
+        }
+        if d.is_empty() {
+            continue;
+        }
+        d.sort_by(f64::total_cmp);
+        let mad = d[d.len() / 2];
+        *s = s.max(1.4826 * mad / std::f64::consts::SQRT_2);
+    }
+    sigma
+}
+
+/// One term (or two) being fitted: which candidates, where their parameters sit in the vector,
+/// and their bounds.
+#[derive(Debug, Clone)]
+pub struct Spec {
+    pub candidates: Vec<&'static Candidate>,
+    pub lo: Vec<f64>,
+    pub hi: Vec<f64>,
+    pub names: Vec<String>,
+    pub units: Vec<String>,
+    /// Parameter index range per candidate.
+    pub ranges: Vec<(usize, usize)>,
+    pub grade_spacing_m: f64,
+}
+
+impl Spec {
+    pub fn new(cands: &[&'static Candidate], vehicle: &Vehicle, cal: &Set) -> Spec {
+        let mut s = Spec {
+            candidates: cands.to_vec(),
+            lo: Vec::new(),
+            hi: Vec::new(),
+            names: Vec::new(),
+            units: Vec::new(),
+            ranges: Vec::new(),
+            grade_spacing_m: 250.0,
+        };
+        for c in cands {
+            let start = s.lo.len();
+            if c.profile {
+                let length = cal.max_distance_m();
+                let spacing = (length / (MAX_GRADE_KNOTS - 1) as f64).max(250.0);
+                s.grade_spacing_m = spacing;
+                let knots = ((length / spacing).floor() as usize + 1).max(2);
+                for i in 0..knots {
+                    s.lo.push(-0.1);
+                    s.hi.push(0.1);
+                    s.names.push(format!("grade_at_{:.0}_m", i as f64 * spacing));
+                    s.units.push("rad".into());
+                }
+            } else {
+                for p in c.params {
+                    let (lo, hi) = match (c.id, p.name) {
+                        ("battery_power_limit", "v_min") => {
+                            let v = vehicle.battery.v_min;
+                            (0.9 * v, 1.1 * v)
+                        }
+                        _ => (p.lo, p.hi),
+                    };
+                    s.lo.push(lo);
+                    s.hi.push(hi);
+                    s.names.push(p.name.to_owned());
+                    s.units.push(p.unit.to_owned());
+                }
+            }
+            s.ranges.push((start, s.lo.len()));
+        }
+        s
+    }
+    pub fn len(&self) -> usize {
+        self.lo.len()
+    }
+    pub fn is_empty(&self) -> bool {
+        self.lo.is_empty()
+    }
+    pub fn nominal(&self, vehicle: &Vehicle) -> Vec<f64> {
+        let mut x = Vec::new();
+        for (c, &(a, b)) in self.candidates.iter().zip(&self.ranges) {
+            if c.profile {
+                x.extend(std::iter::repeat_n(0.0, b - a));
+            } else {
+                x.extend(library::nominal(c, vehicle));
+            }
+        }
+        x.iter()
+            .zip(self.lo.iter().zip(&self.hi))
+            .map(|(&v, (&lo, &hi))| v.clamp(lo, hi))
+            .collect()
+    }
+    pub fn terms(&self, base: &Terms, x: &[f64]) -> Terms {
+        let mut t = base.clone();
+        for (c, &(a, b)) in self.candidates.iter().zip(&self.ranges) {
+            if c.profile {
+                t.grade_spacing_m = self.grade_spacing_m;
+            }
+            library::apply(c, &x[a..b], &mut t);
+        }
+        t
+    }
+    fn to_theta(&self, z: &[f64]) -> Vec<f64> {
+        z.iter()
+            .enumerate()
+            .map(|(i, &z)| {
+                let (lo, hi) = (self.lo[i], self.hi[i]);
+                lo + (hi - lo) * 0.5 * (1.0 + z.tanh())
+            })
+            .collect()
+    }
+    fn to_z(&self, x: &[f64]) -> Vec<f64> {
+        x.iter()
+            .enumerate()
+            .map(|(i, &x)| {
+                let (lo, hi) = (self.lo[i], self.hi[i]);
+                let u = (2.0 * (x - lo) / (hi - lo) - 1.0).clamp(-0.999_999, 0.999_999);
+                u.atanh()
+            })
+            .collect()
+    }
+}
+
+/// The weighted residual vector of all channels over a set.
+fn residual_vector(vehicle: &Vehicle, set: &Set, terms: &Terms, sigma: &[f64; 5], out: &mut Vec<f64>) {
+    out.clear();
+    let mut ch = Channels::default();
+    for (rec, p) in &set.recs {
+        model::components(vehicle, rec, p, terms, &mut ch);
+        for (c, s) in sigma.iter().enumerate() {
+            let (m, d) = (ch.get(c), model::recorded(rec, c));
+            out.extend(m.iter().zip(d).map(|(m, d)| (d - m) / s));
+        }
+    }
+}
+
+struct Problem<'a> {
+    vehicle: &'a Vehicle,
+    set: &'a Set<'a>,
+    base: &'a Terms,
+    spec: &'a Spec,
+    sigma: [f64; 5],
+    z: DVector<f64>,
+    evaluations: std::cell::Cell<usize>,
+}
+
+impl Problem<'_> {
+    fn residuals_at(&self, z: &[f64]) -> Vec<f64> {
+        self.evaluations.set(self.evaluations.get() + 1);
+        let t = self.spec.terms(self.base, &self.spec.to_theta(z));
+        let mut r = Vec::new();
+        residual_vector(self.vehicle, self.set, &t, &self.sigma, &mut r);
+        r
+    }
+}
+
+impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
+    type ResidualStorage = Owned<f64, Dyn>;
+    type JacobianStorage = Owned<f64, Dyn, Dyn>;
+    type ParameterStorage = Owned<f64, Dyn>;
+
+    fn set_params(&mut self, x: &DVector<f64>) {
+        self.z.copy_from(x);
+    }
+    fn params(&self) -> DVector<f64> {
+        self.z.clone()
+    }
+    fn residuals(&self) -> Option<DVector<f64>> {
+        let r = self.residuals_at(self.z.as_slice());
+        r.iter().all(|x| x.is_finite()).then(|| DVector::from_vec(r))
+    }
+    fn jacobian(&self) -> Option<DMatrix<f64>> {
+        let z0: Vec<f64> = self.z.as_slice().to_vec();
+        let r0 = self.residuals_at(&z0);
+        let mut j = DMatrix::zeros(r0.len(), z0.len());
+        for i in 0..z0.len() {
+            let h = 1e-4 * (1.0 + z0[i].abs());
+            let mut z = z0.clone();
+            z[i] += h;
+            let r = self.residuals_at(&z);
+            for (row, (a, b)) in r.iter().zip(&r0).enumerate() {
+                j[(row, i)] = (a - b) / h;
+            }
+        }
+        j.iter().all(|x| x.is_finite()).then_some(j)
+    }
+}
+
+/// A fitted term (or pair).
+#[derive(Debug, Clone)]
+pub struct Fit {
+    pub spec: Spec,
+    pub x: Vec<f64>,
+    /// 95 % half-widths (∞ where the data does not identify the parameter alone).
+    pub half_width: Vec<f64>,
+    pub identified: Vec<bool>,
+    /// Identifiable combinations where single parameters are not: (coefficients, value, half-width).
+    pub combinations: Vec<(Vec<f64>, f64, f64)>,
+    pub terms: Terms,
+    pub cal_before: ChannelStats,
+    pub cal_after: ChannelStats,
+    pub evaluations: usize,
+    pub converged: bool,
+}
+
+/// Fits `spec` on `cal` starting from `base` (the model with terms already accepted).
+pub fn fit(vehicle: &Vehicle, cal: &Set, base: &Terms, spec: Spec, sigma: &[f64; 5], start: Option<&[f64]>) -> Fit {
+    let cal_before = stats(cal, &replay(vehicle, cal, base));
+    let cost = |x: &[f64]| stats(cal, &replay(vehicle, cal, &spec.terms(base, x))).weighted(sigma);
+    // Start: the given point, the nominal, and a coarse grid over the box for small terms.
+    let mut best = start.map_or_else(|| spec.nominal(vehicle), <[f64]>::to_vec);
+    let mut best_cost = cost(&best);
+    let p = spec.len();
+    let mut evaluations = 1;
+    if p <= 2 && start.is_none() {
+        let mut grid = vec![Vec::new()];
+        for i in 0..p {
+            let mut next = Vec::new();
+            for g in &grid {
+                for l in start_levels(&spec, i, cal, vehicle) {
+                    let mut g2: Vec<f64> = g.clone();
+                    g2.push(l);
+                    next.push(g2);
+                }
+            }
+            grid = next;
+        }
+        for x in grid {
+            let c = cost(&x);
+            evaluations += 1;
+            if c < best_cost {
+                best_cost = c;
+                best = x;
+            }
+        }
+    }
+    let problem = Problem {
+        vehicle,
+        set: cal,
+        base,
+        spec: &spec,
+        sigma: *sigma,
+        z: DVector::from_vec(spec.to_z(&best)),
+        evaluations: std::cell::Cell::new(0),
+    };
+    let (problem, report) = LevenbergMarquardt::new()
+        .with_patience(30)
+        .with_ftol(1e-8)
+        .with_xtol(1e-8)
+        .minimize(problem);
+    evaluations += problem.evaluations.get();
+    let mut x = spec.to_theta(problem.z.as_slice());
+    let mut converged = report.termination.was_successful();
+    if !x.iter().all(|v| v.is_finite()) || cost(&x) > best_cost {
+        x = best;
+        converged = false;
+    }
+    let terms = spec.terms(base, &x);
+    let after = replay(vehicle, cal, &terms);
+    let cal_after = stats(cal, &after);
+    let (half_width, identified, combinations) = intervals(vehicle, cal, base, &spec, &x, sigma, &cal_after);
+    Fit {
+        spec,
+        x,
+        half_width,
+        identified,
+        combinations,
+        terms,
+        cal_before,
+        cal_after,
+        evaluations,
+        converged,
+    }
+}
+
+/// Starting values of parameter `i`: evenly over the box, except for thresholds that only act
+/// within the data's range (SoC_min and V_min of a discharge limit: near the least recorded SoC
+/// and voltage; a charge-power cap: log-spaced).
+fn start_levels(spec: &Spec, i: usize, cal: &Set, vehicle: &Vehicle) -> Vec<f64> {
+    let (lo, hi) = (spec.lo[i], spec.hi[i]);
+    let even = || [0.02, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9, 0.98].map(|l| lo + l * (hi - lo)).to_vec();
+    let least = |f: &dyn Fn(&Recording) -> f64| cal.recs.iter().map(|r| f(r.0)).fold(f64::INFINITY, f64::min);
+    let name = spec.names[i].as_str();
+    let mut v = match name {
+        "soc_min" => {
+            let s_min = least(&|r| r.soc.iter().copied().fold(f64::INFINITY, f64::min));
+            let mut v: Vec<f64> = (0..32).map(|j| s_min - 0.01 + j as f64 * 0.001).collect();
+            v.push(vehicle.battery.soc_min);
+            v
+        }
+        "v_min" => {
+            let v_least = least(&|r| r.voltage_v.iter().copied().fold(f64::INFINITY, f64::min));
+            vec![vehicle.battery.v_min, v_least - 20.0, v_least - 5.0, v_least]
+        }
+        "max_charge_power" => (0..12).map(|j| lo * (hi / lo).powf(j as f64 / 11.0)).collect(),
+        _ => even(),
+    };
+    v.retain(|x| x.is_finite() && *x >= lo && *x <= hi);
+    if v.is_empty() {
+        v = even();
+    }
+    v
+}
+
+/// Effective number of independent samples of channel `c`'s residual (Geyer's initial positive
+/// sequence of autocorrelations, per recording, up to 200 lags).
+pub fn n_eff(set: &Set, out: &[Channels], c: usize) -> f64 {
+    let mut total = 0.0;
+    for ((rec, _), ch) in set.recs.iter().zip(out) {
+        let (m, d) = (ch.get(c), model::recorded(rec, c));
+        let r: Vec<f64> = m.iter().zip(d).map(|(m, d)| d - m).collect();
+        let n = r.len();
+        let mean = r.iter().sum::<f64>() / n.max(1) as f64;
+        let c0: f64 = r.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>();
+        if n < 3 || c0 <= 0.0 {
+            total += n as f64;
+            continue;
+        }
+        let rho = |lag: usize| -> f64 {
+            (0..n - lag).map(|k| (r[k] - mean) * (r[k + lag] - mean)).sum::<f64>() / c0
+        };
+        let mut sum = 0.0;
+        let mut lag = 1;
+        while lag + 1 < n.min(400) {
+            let pair = rho(lag) + rho(lag + 1);
+            if pair <= 0.0 {
+                break;
+            }
+            sum += pair;
+            lag += 2;
+        }
+        total += (n as f64 / (1.0 + 2.0 * sum)).max(1.0);
+    }
+    total.max(1.0)
+}
+
+/// 95 % intervals from J (in parameter units) at the optimum: Cov = s²·(JᵀJ)⁻¹, inflated by
+/// n/n_eff for the residuals' autocorrelation. Directions of JᵀJ whose interval exceeds the
+/// parameter box are not identified; the others are reported as combinations.
+#[expect(clippy::type_complexity, reason = "three parallel results, named at the one caller")]
+fn intervals(
+    vehicle: &Vehicle,
+    cal: &Set,
+    base: &Terms,
+    spec: &Spec,
+    x: &[f64],
+    sigma: &[f64; 5],
+    after: &ChannelStats,
+) -> (Vec<f64>, Vec<bool>, Vec<(Vec<f64>, f64, f64)>) {
+    let p = x.len();
+    let mut r0 = Vec::new();
+    residual_vector(vehicle, cal, &spec.terms(base, x), sigma, &mut r0);
+    let m = r0.len();
+    // Columns scaled by the box width so that singular values compare across units.
+    let mut j = DMatrix::zeros(m, p);
+    let mut r = Vec::new();
+    for i in 0..p {
+        let w = spec.hi[i] - spec.lo[i];
+        let h = 1e-4 * w;
+        let mut xp = x.to_vec();
+        let sign = if xp[i] + h > spec.hi[i] { -1.0 } else { 1.0 };
+        xp[i] += sign * h;
+        residual_vector(vehicle, cal, &spec.terms(base, &xp), sigma, &mut r);
+        for row in 0..m {
+            j[(row, i)] = (r[row] - r0[row]) / (sign * h) * w;
+        }
+    }
+    let ssr: f64 = r0.iter().map(|v| v * v).sum();
+    let s2 = ssr / (m.saturating_sub(p)).max(1) as f64;
+    let n_eff: f64 = (0..5).map(|c| after.n_eff(c)).sum::<f64>();
+    let n: f64 = (0..5).map(|c| after.n[c] as f64).sum::<f64>();
+    let inflation = (n / n_eff.max(1.0)).max(1.0);
+    let jtj = j.transpose() * &j;
+    let eig = nalgebra::SymmetricEigen::new(jtj);
+    let mut cov: DMatrix<f64> = DMatrix::zeros(p, p);
+    let mut combos = Vec::new();
+    let mut weak = vec![false; p];
+    for k in 0..p {
+        let lam = eig.eigenvalues[k];
+        let v = eig.eigenvectors.column(k);
+        // Half-width of this direction in box units.
+        let hw = if lam > 0.0 { 1.96 * (s2 * inflation / lam).sqrt() } else { f64::INFINITY };
+        if hw > 0.25 {
+            for i in 0..p {
+                if v[i].abs() > 0.3 {
+                    weak[i] = true;
+                }
+            }
+        } else {
+            for a in 0..p {
+                for b in 0..p {
+                    cov[(a, b)] += v[a] * v[b] / lam;
+                }
+            }
+            if p > 1 && p <= 4 {
+                // The combination in parameter units: Σ v_i·x_i/w_i.
+                let coef: Vec<f64> = (0..p).map(|i| v[i] / (spec.hi[i] - spec.lo[i])).collect();
+                let value: f64 = (0..p).map(|i| coef[i] * x[i]).sum();
+                combos.push((coef, value, hw));
+            }
+        }
+    }
+    let mut half = Vec::with_capacity(p);
+    let mut ident = Vec::with_capacity(p);
+    for i in 0..p {
+        let w = spec.hi[i] - spec.lo[i];
+        if weak[i] {
+            half.push(f64::INFINITY);
+            ident.push(false);
+        } else {
+            let hw = 1.96 * (s2 * inflation * cov[(i, i)]).sqrt() * w;
+            half.push(hw);
+            ident.push(hw.is_finite() && hw < 0.25 * w);
+        }
+    }
+    if ident.iter().all(|&b| b) {
+        combos.clear();
+    }
+    (half, ident, combos)
+}
+
+/// The held-out verdict on a fitted term against the model it extends.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HeldOut {
+    pub before: ChannelStats,
+    pub after: ChannelStats,
+    /// Λ = N_eff·ln(W_before/W_after) (see [`held_out`]).
+    pub lr: f64,
+    pub threshold: f64,
+    /// 1 − Σ(SSR_after/σ²)/Σ(SSR_before/σ²).
+    pub gain: f64,
+    pub accepted: bool,
+}
+
+/// χ²_p quantile at p = 0.001 (Wilson-Hilferty).
+pub fn chi2_threshold(dof: usize) -> f64 {
+    let k = dof.max(1) as f64;
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + LR_P_VALUE_Z * a.sqrt()).powi(3)
+}
+
+pub fn held_out(vehicle: &Vehicle, val: &Set, base: &Terms, fitted: &Terms, dof: usize, sigma: &[f64; 5]) -> HeldOut {
+    let before = stats(val, &replay(vehicle, val, base));
+    let after_out = replay(vehicle, val, fitted);
+    let after = stats(val, &after_out);
+    // One Gaussian likelihood with the calibration's channel weights and a common scale:
+    // Λ = N_eff·ln(W_before/W_after), W = Σ_c SSR_c/σ_c², N_eff the channels' effective sample
+    // sizes weighted by their share of what the extended model leaves.
+    let wb = before.weighted(sigma);
+    let wa = after.weighted(sigma);
+    let gain = if wb > 0.0 { 1.0 - wa / wb } else { 0.0 };
+    let mut n_eff_pooled = 0.0;
+    for c in 0..5 {
+        let share = if wa > 0.0 { after.ssr[c] / (sigma[c] * sigma[c]) / wa } else { 0.2 };
+        n_eff_pooled += share * n_eff(val, &after_out, c);
+    }
+    let lr = if wa > 0.0 && wb > 0.0 { n_eff_pooled * (wb / wa).ln() } else { 0.0 };
+    let threshold = chi2_threshold(dof);
+    HeldOut {
+        before,
+        after,
+        lr,
+        threshold,
+        gain,
+        accepted: lr > threshold && gain >= MIN_HELD_OUT_GAIN,
+    }
+}

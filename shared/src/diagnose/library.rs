@@ -1,0 +1,188 @@
+//! The candidate library: each term the vehicle model may have left out, as a model extension
+//! with named parameters, bounds and a one-line physical description, and the map from its
+//! parameters onto the extended model's [`Terms`].
+//!
+//! Guarantee: every identifier the diagnosis can name is in [`CANDIDATES`]; a term's nominal
+//! parameters reproduce the unextended model exactly (the term is then absent).
+
+use super::model::Terms;
+use crate::vehicle::Vehicle;
+
+/// One parameter of a candidate term.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ParamSpec {
+    pub name: &'static str,
+    pub unit: &'static str,
+    /// Bounds as absolute values, or relative to the vehicle where `relative` says so.
+    pub lo: f64,
+    pub hi: f64,
+}
+
+/// A candidate missing-physics term.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Candidate {
+    pub id: &'static str,
+    pub description: &'static str,
+    pub params: &'static [ParamSpec],
+    /// Needs the optional `temp_c` column.
+    pub needs_temperature: bool,
+    /// A distance-indexed profile rather than fixed parameters (its knots are added per fit).
+    pub profile: bool,
+}
+
+const fn p(name: &'static str, unit: &'static str, lo: f64, hi: f64) -> ParamSpec {
+    ParamSpec { name, unit, lo, hi }
+}
+
+/// Every candidate, in a fixed order (reports list them so).
+pub const CANDIDATES: [Candidate; 14] = [
+    Candidate {
+        id: "battery_power_limit",
+        description: "the BMS caps discharge power near minimum SoC and minimum voltage (Eqs. 2.25-2.33); the logged MGA torque is the request before that cap",
+        params: &[p("soc_min", "fraction", 0.0, 0.6), p("v_min", "V", 150.0, 450.0)],
+        needs_temperature: false,
+        profile: false,
+    },
+    Candidate {
+        id: "fuel_map_scale",
+        description: "the engine burns a constant factor more (or less) fuel than its map (Eq. 2.35 fuel gain)",
+        params: &[p("fuel_gain", "1", 0.5, 2.0)],
+        needs_temperature: false,
+        profile: false,
+    },
+    Candidate {
+        id: "hidden_aux_load",
+        description: "an electrical load on the pack (HVAC, heater) missing from the logged auxiliary power",
+        params: &[p("power", "W", -2_000.0, 8_000.0)],
+        needs_temperature: false,
+        profile: false,
+    },
+    Candidate {
+        id: "capacity_fade",
+        description: "the pack holds less charge than its nominal capacity, so SoC moves faster per ampere (Eq. 2.3)",
+        params: &[p("capacity_factor", "1", 0.4, 1.3)],
+        needs_temperature: false,
+        profile: false,
+    },
+    Candidate {
+        id: "resistance_scale",
+        description: "the pack's internal resistance is a constant factor off its map (ageing), Eqs. 2.2, 2.4",
+        params: &[p("resistance_factor", "1", 0.2, 5.0)],
+        needs_temperature: false,
+        profile: false,
+    },
+    Candidate {
+        id: "resistance_temperature",
+        description: "the internal resistance rises as the pack gets colder: R0·(1 + β·(25 °C − T))",
+        params: &[p("beta", "1/K", -0.02, 0.2)],
+        needs_temperature: true,
+        profile: false,
+    },
+    Candidate {
+        id: "ocv_offset",
+        description: "the open-circuit voltage curve is shifted by a constant (cell chemistry, calibration)",
+        params: &[p("offset", "V", -40.0, 40.0)],
+        needs_temperature: false,
+        profile: false,
+    },
+    Candidate {
+        id: "regen_limit",
+        description: "regeneration is capped at a charge power below the model's current limit; the rest goes to the friction brake",
+        params: &[p("max_charge_power", "W", 1_000.0, 200_000.0)],
+        needs_temperature: false,
+        profile: false,
+    },
+    Candidate {
+        id: "road_grade",
+        description: "the road is not level: a grade profile along the distance driven (Eq. 2.22), restricted to covered distances",
+        params: &[],
+        needs_temperature: false,
+        profile: true,
+    },
+    Candidate {
+        id: "mass_error",
+        description: "the vehicle is heavier or lighter than its file says (passengers, cargo), Eqs. 2.19-2.22",
+        params: &[p("mass_delta", "kg", -800.0, 2_000.0)],
+        needs_temperature: false,
+        profile: false,
+    },
+    Candidate {
+        id: "road_load_error",
+        description: "the rolling (A + B·v) and aerodynamic (C·v²) road-load terms are off by factors, Eq. 2.23",
+        params: &[p("rolling_factor", "1", 0.3, 3.0), p("aero_factor", "1", 0.3, 3.0)],
+        needs_temperature: false,
+        profile: false,
+    },
+    Candidate {
+        id: "motor_loss_scale",
+        description: "both machines and inverters lose a constant factor more than their loss maps, Eqs. 2.6-2.7",
+        params: &[p("loss_factor", "1", 0.2, 4.0)],
+        needs_temperature: false,
+        profile: false,
+    },
+    Candidate {
+        id: "engine_warmup",
+        description: "a cold engine burns extra fuel that decays as it warms: ṁ·(1 + a·e^(−t/τ))",
+        params: &[p("extra_fraction", "1", 0.0, 1.5), p("tau", "s", 20.0, 3_000.0)],
+        needs_temperature: false,
+        profile: false,
+    },
+    Candidate {
+        id: "current_sensor_bias",
+        description: "the logged battery current carries a constant offset from the current that moves the SoC",
+        params: &[p("bias", "A", -15.0, 15.0)],
+        needs_temperature: false,
+        profile: false,
+    },
+];
+
+/// The candidate with identifier `id`.
+pub fn candidate(id: &str) -> Option<&'static Candidate> {
+    CANDIDATES.iter().find(|c| c.id == id)
+}
+
+/// The nominal value of each parameter of `c` (the unextended model).
+pub fn nominal(c: &Candidate, vehicle: &Vehicle) -> Vec<f64> {
+    match c.id {
+        "battery_power_limit" => vec![vehicle.battery.soc_min, vehicle.battery.v_min],
+        "fuel_map_scale" => vec![1.0],
+        "hidden_aux_load" => vec![0.0],
+        "capacity_fade" | "resistance_scale" | "motor_loss_scale" => vec![1.0],
+        "resistance_temperature" | "ocv_offset" | "current_sensor_bias" => vec![0.0],
+        "regen_limit" => vec![c.params[0].hi],
+        "mass_error" => vec![0.0],
+        "road_load_error" => vec![1.0, 1.0],
+        "engine_warmup" => vec![0.0, 300.0],
+        _ => vec![0.0; c.params.len()],
+    }
+}
+
+/// Writes the parameters `x` of candidate `c` into `terms`.
+pub fn apply(c: &Candidate, x: &[f64], terms: &mut Terms) {
+    match c.id {
+        "battery_power_limit" => {
+            terms.soc_min = x[0];
+            terms.v_min_v = x[1];
+        }
+        "fuel_map_scale" => terms.fuel_scale = x[0],
+        "hidden_aux_load" => terms.hidden_aux_w = x[0],
+        "capacity_fade" => terms.capacity_scale = x[0],
+        "resistance_scale" => terms.resistance_scale = x[0],
+        "resistance_temperature" => terms.resistance_beta_per_k = x[0],
+        "ocv_offset" => terms.ocv_offset_v = x[0],
+        "regen_limit" => terms.regen_max_w = x[0],
+        "road_grade" => terms.grade_knots_rad = x.to_vec(),
+        "mass_error" => terms.mass_delta_kg = x[0],
+        "road_load_error" => {
+            terms.rolling_scale = x[0];
+            terms.aero_scale = x[1];
+        }
+        "motor_loss_scale" => terms.motor_loss_scale = x[0],
+        "engine_warmup" => {
+            terms.warmup_fraction = x[0];
+            terms.warmup_tau_s = x[1];
+        }
+        "current_sensor_bias" => terms.current_bias_a = x[0],
+        _ => {}
+    }
+}

@@ -1,0 +1,760 @@
+//! Concealed-effect scenarios: recordings made by a truth vehicle (see [`truth`]) with one or two
+//! hidden effects, sensor noise that is not white (white plus first-order coloured) and
+//! quantisation, and the thesis's concealment (the logged machine torques are the requests
+//! before the pack's limits, the logged brake force is the driver's command before blending, the
+//! grade is not logged, the HVAC load is missing from the logged auxiliary power), over several
+//! drives, with a manifest of what is hidden.
+//!
+//! Guarantee: the effects' parameters are drawn from the seed (the same seed gives the same
+//! files); the truth plant shares no code with the candidate terms of [`super::library`].
+
+pub mod truth;
+
+use std::collections::BTreeMap;
+use std::path::{Path, PathBuf};
+
+use truth::{Effects, TruthPlant, TruthState};
+
+use super::recording::Recording;
+use crate::cycle::Cycle;
+use crate::protocol::diagnosis::{Manifest, ManifestCase};
+use crate::route::Route;
+use crate::sim::driver::{DriverStyle, RouteDriver, TraceDriver};
+use crate::sim::ems::{CdCsController, EmsInputs, EmsTables, Strategy};
+use crate::vehicle::Vehicle;
+
+/// Why scenarios could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum ScenarioError {
+    #[error("{path}: {source}")]
+    Io {
+        path: String,
+        source: std::io::Error,
+    },
+    #[error("route {path}: {message}")]
+    Route { path: String, message: String },
+    #[error("vehicle for case {case}: {message}")]
+    Vehicle { case: String, message: String },
+}
+
+/// A small deterministic generator (SplitMix64) with normal deviates.
+#[derive(Debug, Clone)]
+pub struct Rng(u64);
+
+impl Rng {
+    pub fn new(seed: u64) -> Rng {
+        Rng(seed ^ 0x9E37_79B9_7F4A_7C15)
+    }
+    pub fn next_u64(&mut self) -> u64 {
+        self.0 = self.0.wrapping_add(0x9E37_79B9_7F4A_7C15);
+        let mut z = self.0;
+        z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+        z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+        z ^ (z >> 31)
+    }
+    pub fn uniform(&mut self) -> f64 {
+        (self.next_u64() >> 11) as f64 / (1u64 << 53) as f64
+    }
+    pub fn range(&mut self, lo: f64, hi: f64) -> f64 {
+        lo + (hi - lo) * self.uniform()
+    }
+    pub fn normal(&mut self) -> f64 {
+        let u1 = self.uniform().max(1e-300);
+        let u2 = self.uniform();
+        (-2.0 * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).cos()
+    }
+}
+
+/// Sensor noise of one logged signal: white σ, coloured σ (first order, ρ = 0.95 per second),
+/// quantum.
+#[derive(Debug, Clone, Copy)]
+struct Sensor {
+    white: f64,
+    coloured: f64,
+    quantum: f64,
+}
+
+const SENSORS: [(&str, Sensor); 14] = [
+    ("v", Sensor { white: 0.02, coloured: 0.01, quantum: 0.01 }),
+    ("w_ice", Sensor { white: 0.5, coloured: 0.3, quantum: 0.1 }),
+    ("t_mga", Sensor { white: 0.3, coloured: 0.2, quantum: 0.1 }),
+    ("t_mgb", Sensor { white: 0.5, coloured: 0.3, quantum: 0.1 }),
+    ("brake", Sensor { white: 10.0, coloured: 5.0, quantum: 1.0 }),
+    ("aux", Sensor { white: 10.0, coloured: 10.0, quantum: 1.0 }),
+    ("soc", Sensor { white: 1e-4, coloured: 2e-4, quantum: 5e-4 }),
+    ("i", Sensor { white: 0.3, coloured: 0.3, quantum: 0.1 }),
+    ("v_batt", Sensor { white: 0.1, coloured: 0.1, quantum: 0.05 }),
+    ("fuel", Sensor { white: 0.01, coloured: 0.01, quantum: 0.001 }),
+    ("p_m", Sensor { white: 60.0, coloured: 40.0, quantum: 10.0 }),
+    ("w_m", Sensor { white: 0.5, coloured: 0.3, quantum: 0.1 }),
+    ("temp", Sensor { white: 0.1, coloured: 0.2, quantum: 0.1 }),
+    ("p_m2", Sensor { white: 60.0, coloured: 40.0, quantum: 10.0 }),
+];
+
+fn sensor(name: &str) -> Sensor {
+    SENSORS.iter().find(|s| s.0 == name).map_or(SENSORS[0].1, |s| s.1)
+}
+
+/// Adds noise to a clean signal and quantises it.
+fn noisy(clean: &[f64], s: Sensor, level: f64, rng: &mut Rng, floor: Option<f64>) -> Vec<f64> {
+    let rho: f64 = 0.95;
+    let mut c = 0.0;
+    clean
+        .iter()
+        .map(|&x| {
+            c = rho * c + (1.0 - rho * rho).sqrt() * rng.normal();
+            let y = x + level * (s.white * rng.normal() + s.coloured * c);
+            let y = (y / s.quantum).round() * s.quantum;
+            floor.map_or(y, |f| y.max(f))
+        })
+        .collect()
+}
+
+/// Noise on a signal that reads exactly zero when its source is off (wheel speed at rest, no
+/// brake pressure, injectors off), never below zero.
+fn gated(clean: &[f64], s: Sensor, level: f64, rng: &mut Rng) -> Vec<f64> {
+    let n = noisy(clean, s, level, rng, Some(0.0));
+    n.iter().zip(clean).map(|(&n, &c)| if c > 0.0 { n } else { 0.0 }).collect()
+}
+
+/// A drive: a speed trace or a route with a driver style, and its initial SoC.
+#[derive(Debug, Clone)]
+pub enum Drive {
+    Cycle(Cycle),
+    Route(Route, DriverStyle),
+}
+
+impl Drive {
+    fn name(&self) -> String {
+        match self {
+            Drive::Cycle(c) => c.name.clone(),
+            Drive::Route(r, d) => format!("{}-{}", r.name.replace(' ', "-"), d.name()),
+        }
+    }
+}
+
+/// The drives available: the FTP-75 and modified MCT when the EPA cycles are in `cycles_dir`,
+/// and the routes of `routes_dir`.
+#[derive(Debug, Clone)]
+pub struct Drives {
+    pub ftp: Option<Cycle>,
+    pub mct: Option<Cycle>,
+    pub route19: Route,
+    pub highway: Route,
+    pub urban: Route,
+}
+
+impl Drives {
+    pub fn load(routes_dir: &Path, cycles_dir: Option<&Path>) -> Result<Drives, ScenarioError> {
+        let route = |n: &str| {
+            let p = routes_dir.join(n);
+            Route::from_file(&p).map_err(|e| ScenarioError::Route {
+                path: p.display().to_string(),
+                message: e.to_string(),
+            })
+        };
+        let (ftp, mct) = match cycles_dir {
+            Some(d) => (Cycle::resolve("ftp75", d).ok(), Cycle::resolve("mct", d).ok()),
+            None => (None, None),
+        };
+        Ok(Drives {
+            ftp,
+            mct,
+            route19: route("route19.yaml")?,
+            highway: route("mixed-highway.yaml")?,
+            urban: route("short-urban.yaml")?,
+        })
+    }
+}
+
+/// The suite's noise levels (multiples of each sensor's base noise).
+pub const NOISE_LEVELS: [f64; 3] = [0.5, 1.0, 2.0];
+
+/// A case to generate.
+#[derive(Debug, Clone)]
+pub struct CaseSpec {
+    pub name: String,
+    pub hidden: Vec<&'static str>,
+    pub noise_level: f64,
+    /// The thesis's case: the model vehicle is the given one without its calibration (SoC_min
+    /// 15 %, fuel gain 1), the truth has the published SoC_min and gain.
+    pub thesis: bool,
+}
+
+/// The full suite: every library effect alone, four pairs, the thesis's case and three null
+/// cases, each at `noise_level`.
+pub fn suite(noise_level: f64) -> Vec<CaseSpec> {
+    let mut v = vec![CaseSpec {
+        name: "thesis".into(),
+        hidden: vec!["battery_power_limit", "fuel_map_scale"],
+        noise_level,
+        thesis: true,
+    }];
+    for c in super::library::CANDIDATES {
+        v.push(CaseSpec {
+            name: c.id.into(),
+            hidden: vec![c.id],
+            noise_level,
+            thesis: false,
+        });
+    }
+    for pair in [
+        ["battery_power_limit", "fuel_map_scale"],
+        ["hidden_aux_load", "fuel_map_scale"],
+        ["mass_error", "capacity_fade"],
+        ["resistance_scale", "engine_warmup"],
+    ] {
+        v.push(CaseSpec {
+            name: pair.join("+"),
+            hidden: pair.to_vec(),
+            noise_level,
+            thesis: false,
+        });
+    }
+    for i in 1..=3 {
+        v.push(CaseSpec {
+            name: format!("null{i}"),
+            hidden: Vec::new(),
+            noise_level,
+            thesis: false,
+        });
+    }
+    v
+}
+
+/// What the generator made of one case.
+#[derive(Debug, Clone)]
+pub struct CaseOut {
+    pub manifest: ManifestCase,
+    pub calibrate: Vec<Recording>,
+    pub validate: Vec<Recording>,
+    /// The model vehicle for this case, when it is not the given one.
+    pub model_vehicle: Option<Vehicle>,
+}
+
+type ParamMap = BTreeMap<String, BTreeMap<String, f64>>;
+
+fn put(m: &mut ParamMap, id: &str, name: &str, v: f64) {
+    m.entry(id.to_owned()).or_default().insert(name.to_owned(), v);
+}
+
+/// The thesis's uncalibrated model: the given vehicle with SoC_min 15 % and fuel gain 1.
+pub fn uncalibrated(vehicle: &Vehicle) -> Result<Vehicle, String> {
+    let mut f = vehicle.file.clone();
+    f.engine.fuel_gain.value = 1.0;
+    f.engine.fuel_gain.unit = "1".into();
+    f.engine.fuel_gain.source = "uncalibrated (before Eq. 2.35)".into();
+    f.battery.soc_min.value = 15.0;
+    f.battery.soc_min.unit = "%".into();
+    f.battery.soc_min.source = "uncalibrated (before Eqs. 2.25-2.33)".into();
+    f.name = format!("{} (uncalibrated)", f.name);
+    Vehicle::from_parsed(f, "uncalibrated model", Path::new(".")).map_err(|e| e.to_string())
+}
+
+/// Draws the truth effects of `spec` from `rng`, relative to the model vehicle.
+fn draw(spec: &CaseSpec, model: &Vehicle, rng: &mut Rng) -> (Effects, ParamMap, ParamMap, BTreeMap<String, String>, f64) {
+    let mut fx = Effects::default();
+    let (mut truep, mut equiv) = (ParamMap::new(), ParamMap::new());
+    let mut form = BTreeMap::new();
+    let mut ems_target = model.controller.cs_soc_target;
+    for &id in &spec.hidden {
+        let sign = if rng.uniform() < 0.5 { -1.0 } else { 1.0 };
+        match id {
+            "battery_power_limit" => {
+                let (s0, w) = if spec.thesis {
+                    (0.2583, 0.02)
+                } else {
+                    (model.battery.soc_min + rng.range(0.01, 0.03), rng.range(0.02, 0.035))
+                };
+                fx.power_taper = Some((s0, w));
+                ems_target = s0 + 0.003;
+                put(&mut truep, id, "soc_zero_power", s0);
+                put(&mut truep, id, "taper_width", w);
+                put(&mut equiv, id, "soc_min", s0);
+                form.insert(id.into(), "discharge power tapers smoothly (smoothstep) from the pack's current-limited peak to zero over the taper width above soc_zero_power".into());
+            }
+            "fuel_map_scale" => {
+                let g = if spec.thesis { 1.155 } else { 1.0 + sign * rng.range(0.07, 0.18) };
+                fx.fuel_gain = Some((g, 0.03));
+                put(&mut truep, id, "gain", g);
+                put(&mut truep, id, "load_slope", 0.03);
+                put(&mut equiv, id, "fuel_gain", g);
+                form.insert(id.into(), "fuel × gain × (1 + 0.03·(T/T_max − ½))".into());
+            }
+            "hidden_aux_load" => {
+                let m = rng.range(800.0, 2500.0);
+                let per = rng.range(200.0, 400.0);
+                fx.hvac = Some((m, 0.3, per));
+                put(&mut truep, id, "mean_w", m);
+                put(&mut truep, id, "period_s", per);
+                put(&mut equiv, id, "power", m);
+                form.insert(id.into(), "HVAC compressor cycling ±30 % about its mean, missing from the logged P_AUX".into());
+            }
+            "capacity_fade" => {
+                let f = rng.range(0.75, 0.9);
+                fx.capacity = Some(f);
+                put(&mut truep, id, "capacity_factor", f);
+                put(&mut equiv, id, "capacity_factor", f);
+                form.insert(id.into(), "capacity × factor".into());
+            }
+            "resistance_scale" => {
+                let f = rng.range(1.5, 2.2);
+                fx.resistance = Some((f, 0.02));
+                put(&mut truep, id, "factor", f);
+                put(&mut truep, id, "rise_per_100a", 0.02);
+                form.insert(id.into(), "R0 × factor × (1 + 0.02·|I|/100 A)".into());
+            }
+            "resistance_temperature" => {
+                let ea = rng.range(2500.0, 4000.0);
+                let t0 = rng.range(-5.0, 8.0);
+                let tau = rng.range(800.0, 1500.0);
+                fx.arrhenius = Some((ea, t0, 25.0, tau));
+                put(&mut truep, id, "activation_k", ea);
+                put(&mut truep, id, "start_c", t0);
+                form.insert(id.into(), "R0 × exp(E/R·(1/T − 1/298 K)), pack warming from start_c to 25 °C".into());
+            }
+            "ocv_offset" => {
+                let o = sign * rng.range(3.0, 8.0);
+                fx.ocv = Some((o, 0.1));
+                put(&mut truep, id, "offset_v", o);
+                put(&mut truep, id, "slope", 0.1);
+                form.insert(id.into(), "V_oc + offset·(1 + 0.1·(SoC − ½))".into());
+            }
+            "regen_limit" => {
+                let cap = rng.range(15_000.0, 30_000.0);
+                fx.regen_cap_w = Some(cap);
+                put(&mut truep, id, "soft_cap_w", cap);
+                form.insert(id.into(), "charge power saturates softly: −cap·tanh(−P/cap)".into());
+            }
+            "road_grade" => {
+                let hills: Vec<(f64, f64, f64)> = (0..4)
+                    .map(|i| {
+                        let l = [900.0, 1700.0, 2900.0, 4700.0][i] * rng.range(0.8, 1.25);
+                        let a = l * rng.range(0.002, 0.0045);
+                        (a, l, rng.range(0.0, 6.283))
+                    })
+                    .collect();
+                for (i, h) in hills.iter().enumerate() {
+                    put(&mut truep, id, &format!("hill{i}_amplitude_m"), h.0);
+                    put(&mut truep, id, &format!("hill{i}_wavelength_m"), h.1);
+                }
+                fx.hills = Some(hills);
+                form.insert(id.into(), "elevation Σ aᵢ·sin(2πs/λᵢ + φᵢ), grade = atan(dh/ds), not logged".into());
+            }
+            "mass_error" => {
+                let dm = rng.range(250.0, 600.0);
+                fx.mass_delta_kg = Some(dm);
+                put(&mut truep, id, "mass_delta_kg", dm);
+                put(&mut equiv, id, "mass_delta", dm);
+                form.insert(id.into(), "extra mass (passengers, cargo)".into());
+            }
+            "road_load_error" => {
+                let kr = 1.0 + sign * rng.range(0.15, 0.3);
+                let ka = 1.0 + rng.range(0.15, 0.35);
+                fx.road_load = Some((kr, ka, 1.0));
+                put(&mut truep, id, "rolling_factor", kr);
+                put(&mut truep, id, "aero_factor", ka);
+                put(&mut truep, id, "gust_sigma_mps", 1.0);
+                put(&mut equiv, id, "rolling_factor", kr);
+                put(&mut equiv, id, "aero_factor", ka);
+                form.insert(id.into(), "rolling × factor, aero × factor on (v + gusting wind)²".into());
+            }
+            "motor_loss_scale" => {
+                let f = rng.range(1.4, 2.0);
+                fx.motor_loss = Some((f, 0.0));
+                put(&mut truep, id, "loss_factor", f);
+                put(&mut equiv, id, "loss_factor", f);
+                form.insert(id.into(), "machine losses × factor".into());
+            }
+            "engine_warmup" => {
+                let a = rng.range(0.25, 0.5);
+                let tau = rng.range(150.0, 400.0);
+                fx.warmup = Some((a, tau));
+                put(&mut truep, id, "extra_fraction", a);
+                put(&mut truep, id, "engine_on_tau_s", tau);
+                form.insert(id.into(), "fuel × (1 + a·exp(−engine-on time/τ)): decays with the engine's own running time".into());
+            }
+            "current_sensor_bias" => {
+                let b = sign * rng.range(1.0, 3.0);
+                let d = rng.range(-0.3, 0.3);
+                fx.current_bias = Some((b, d));
+                put(&mut truep, id, "bias_a", b);
+                put(&mut truep, id, "drift_a_per_h", d);
+                form.insert(id.into(), "logged current = true + bias + drift·t".into());
+            }
+            _ => {}
+        }
+    }
+    (fx, truep, equiv, form, ems_target)
+}
+
+/// Closed-loop truth run of one drive: the CD-CS controller on the truth plant, logged with
+/// noise and concealment.
+#[expect(clippy::too_many_arguments, reason = "one run's settings")]
+fn run_drive(
+    model: &Vehicle,
+    controller: &Vehicle,
+    fx: &Effects,
+    drive: &Drive,
+    soc0: f64,
+    level: f64,
+    rng: &mut Rng,
+    log_machines: bool,
+) -> (Recording, Vec<bool>) {
+    let plant = TruthPlant::new(model, fx.clone());
+    let tables = EmsTables::new(controller);
+    let mut ems = CdCsController::new(controller, &tables, Strategy::CdCs, soc0);
+    let m_eq = model.equivalent_mass_kg();
+    let r_w = model.body.wheel_radius_m;
+    let dt = 1.0;
+    let mut x = TruthState {
+        t_s: 0.0,
+        soc: soc0,
+        v_mps: 0.0,
+        s_m: 0.0,
+        v_batt_v: model.battery.voc_v(soc0),
+        engine_on_s: 0.0,
+        wind_mps: 0.0,
+    };
+    let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
+    let mut active = Vec::new();
+    let push = |cols: &mut BTreeMap<&'static str, Vec<f64>>, k: &'static str, v: f64| cols.entry(k).or_default().push(v);
+    let aux_w = model.aux_power_w;
+    let (n_max, mut trace, mut route) = match drive {
+        Drive::Cycle(c) => ((c.duration_s() / dt).ceil() as usize, Some((TraceDriver::new(m_eq, r_w), c)), None),
+        Drive::Route(r, style) => {
+            let limit = r.length_m / 2.0 + 1200.0;
+            (limit as usize, None, Some(RouteDriver::new(r, *style, m_eq, r_w)))
+        }
+    };
+    let mut cursor = 0usize;
+    for k in 0..n_max {
+        let t = k as f64 * dt;
+        let rl = model.body.road_load_n(x.v_mps, 0.0, m_eq);
+        let wheel = if let Some((drv, c)) = trace.as_mut() {
+            let at = |tq: f64, cursor: &mut usize| {
+                let n = c.time_s.len();
+                if tq >= c.time_s[n - 1] {
+                    return c.speed_mps[n - 1];
+                }
+                while *cursor + 1 < n && c.time_s[*cursor + 1] <= tq {
+                    *cursor += 1;
+                }
+                let (t0, t1) = (c.time_s[*cursor], c.time_s[*cursor + 1]);
+                let w = ((tq - t0) / (t1 - t0)).clamp(0.0, 1.0);
+                c.speed_mps[*cursor] + w * (c.speed_mps[*cursor + 1] - c.speed_mps[*cursor])
+            };
+            let now = at(t, &mut cursor);
+            let mut c2 = cursor;
+            let next = at(t + dt, &mut c2);
+            drv.wheel_torque_nm(now, next, x.v_mps, rl, dt)
+        } else if let Some(drv) = route.as_mut() {
+            let (a, _) = drv.reference(x.s_m, x.v_mps, dt);
+            if drv.finished {
+                break;
+            }
+            drv.wheel_torque_nm(a, x.v_mps, rl)
+        } else {
+            0.0
+        };
+        let u = ems.command(
+            &EmsInputs {
+                time_s: t,
+                speed_mps: x.v_mps,
+                soc: x.soc,
+                v_batt_prev_v: x.v_batt_v,
+                wheel_torque_nm: wheel,
+                aux_w,
+                grade_rad: 0.0,
+            },
+            dt,
+        );
+        let (soc, v, on) = (x.soc, x.v_mps, x.engine_on_s);
+        let sig = plant.step(&mut x, u.engine_radps, u.mga_torque_nm, u.mgb_torque_nm, u.brake_n, aux_w, dt, rng.normal());
+        push(&mut cols, "t", t);
+        push(&mut cols, "v", v);
+        push(&mut cols, "w_ice", if u.engine_radps > 0.1 { u.engine_radps } else { 0.0 });
+        push(&mut cols, "t_mga", u.mga_torque_nm);
+        push(&mut cols, "t_mgb", u.mgb_torque_nm);
+        push(&mut cols, "brake", u.brake_n);
+        push(&mut cols, "aux", aux_w);
+        push(&mut cols, "soc", soc);
+        let bias = fx.current_bias.map_or(0.0, |(b, d)| b + d * t / 3600.0);
+        push(&mut cols, "i", sig.current_a + bias);
+        push(&mut cols, "v_batt", sig.voltage_v);
+        push(&mut cols, "fuel", sig.fuel_gps);
+        push(&mut cols, "p_mga", sig.mga_power_w);
+        push(&mut cols, "p_mgb", sig.mgb_power_w);
+        push(&mut cols, "w_mga", sig.mga_radps);
+        push(&mut cols, "w_mgb", sig.mgb_radps);
+        push(&mut cols, "temp", sig.temp_c);
+        // Where a hidden effect acts on what it touches first.
+        let v_b = sig.voltage_v.max(1.0);
+        let mut act = false;
+        if fx.power_taper.is_some() && sig.cut_w / v_b > 1.0 {
+            act = true;
+        }
+        if fx.regen_cap_w.is_some() && -sig.cut_w / v_b > 1.0 {
+            act = true;
+        }
+        if let Some((g, _)) = fx.fuel_gain {
+            if sig.fuel_gps * (1.0 - 1.0 / g).abs() > 0.02 {
+                act = true;
+            }
+        }
+        if let Some((a, tau)) = fx.warmup {
+            let m = a * (-on / tau).exp();
+            if sig.fuel_gps * m / (1.0 + m) > 0.02 {
+                act = true;
+            }
+        }
+        if fx.hvac.is_some() || fx.capacity.is_some() || fx.resistance.is_some() || fx.arrhenius.is_some()
+            || fx.ocv.is_some() || fx.hills.is_some() || fx.mass_delta_kg.is_some() || fx.road_load.is_some()
+            || fx.motor_loss.is_some() || fx.current_bias.is_some()
+        {
+            act = true;
+        }
+        active.push(act);
+    }
+    let c = |k: &str| cols.get(k).cloned().unwrap_or_default();
+    let temp_varies = fx.arrhenius.is_some();
+    let rec = Recording {
+        name: drive.name(),
+        dt_s: dt,
+        time_s: c("t"),
+        speed_mps: gated(&c("v"), sensor("v"), level, rng),
+        engine_radps: {
+            let clean = c("w_ice");
+            let n = noisy(&clean, sensor("w_ice"), level, rng, Some(0.0));
+            n.iter().zip(&clean).map(|(&n, &c)| if c > 0.0 { n } else { 0.0 }).collect()
+        },
+        mga_torque_nm: noisy(&c("t_mga"), sensor("t_mga"), level, rng, None),
+        mgb_torque_nm: noisy(&c("t_mgb"), sensor("t_mgb"), level, rng, None),
+        brake_n: gated(&c("brake"), sensor("brake"), level, rng),
+        aux_w: noisy(&c("aux"), sensor("aux"), level, rng, Some(0.0)),
+        soc: noisy(&c("soc"), sensor("soc"), level, rng, None),
+        current_a: noisy(&c("i"), sensor("i"), level, rng, None),
+        voltage_v: noisy(&c("v_batt"), sensor("v_batt"), level, rng, None),
+        fuel_gps: gated(&c("fuel"), sensor("fuel"), level, rng),
+        grade_rad: None,
+        mga_power_w: log_machines.then(|| noisy(&c("p_mga"), sensor("p_m"), level, rng, None)),
+        mgb_power_w: log_machines.then(|| noisy(&c("p_mgb"), sensor("p_m2"), level, rng, None)),
+        mga_radps: log_machines.then(|| noisy(&c("w_mga"), sensor("w_m"), level, rng, None)),
+        mgb_radps: log_machines.then(|| noisy(&c("w_mgb"), sensor("w_m"), level, rng, None)),
+        engine_torque_nm: None,
+        output_torque_nm: None,
+        temp_c: Some(if temp_varies {
+            noisy(&c("temp"), sensor("temp"), level, rng, None)
+        } else {
+            noisy(&c("temp"), sensor("temp"), level, rng, None)
+        }),
+        soc_true: Some(c("soc")),
+    };
+    (rec, active)
+}
+
+/// Merges a per-sample flag into [start, end] windows: gaps up to `gap_s` bridged, windows
+/// shorter than `min_s` dropped.
+pub fn windows_of(time_s: &[f64], flag: &[bool], gap_s: f64, min_s: f64) -> Vec<[f64; 2]> {
+    let mut w: Vec<[f64; 2]> = Vec::new();
+    let dt = if time_s.len() > 1 { time_s[1] - time_s[0] } else { 1.0 };
+    for (k, &f) in flag.iter().enumerate() {
+        if !f {
+            continue;
+        }
+        let t = time_s[k];
+        match w.last_mut() {
+            Some(last) if t - last[1] <= gap_s + dt * 1.01 => last[1] = t + dt,
+            _ => w.push([t, t + dt]),
+        }
+    }
+    w.retain(|x| x[1] - x[0] >= min_s);
+    w
+}
+
+/// Generates one case.
+pub fn generate_case(
+    given: &Vehicle,
+    drives: &Drives,
+    spec: &CaseSpec,
+    seed: u64,
+) -> Result<CaseOut, ScenarioError> {
+    let mut h: u64 = seed;
+    for b in spec.name.bytes() {
+        h = h.wrapping_mul(1_000_003).wrapping_add(u64::from(b));
+    }
+    let mut rng = Rng::new(h ^ (spec.noise_level.to_bits()));
+    let model = if spec.thesis {
+        uncalibrated(given).map_err(|message| ScenarioError::Vehicle {
+            case: spec.name.clone(),
+            message,
+        })?
+    } else {
+        given.clone()
+    };
+    let (fx, truep, mut equiv, form, ems_target) = draw(spec, &model, &mut rng);
+    let mut controller = model.clone();
+    controller.controller.cs_soc_target = ems_target;
+    let cs0 = ems_target + 0.006;
+    // Drives: calibration and validation differ, except for a grade map (distance-indexed, it
+    // only transfers along the same road).
+    let styles = [DriverStyle::Normal, DriverStyle::Aggressive, DriverStyle::Relaxed];
+    let pick = rng.next_u64() as usize;
+    let (cal, val, soc_cal, soc_val): (Drive, Drive, f64, f64) = if fx.hills.is_some() {
+        let r = if pick % 2 == 0 { drives.route19.clone() } else { drives.highway.clone() };
+        (Drive::Route(r.clone(), styles[pick % 3]), Drive::Route(r, styles[(pick + 1) % 3]), cs0, cs0)
+    } else if spec.thesis {
+        let cal = drives.mct.clone().map_or_else(|| Drive::Route(Route::concat("route19 twice", &[drives.route19.clone(), drives.route19.clone()]), DriverStyle::Normal), Drive::Cycle);
+        (cal, Drive::Route(drives.highway.clone(), DriverStyle::Normal), 0.32, cs0)
+    } else {
+        let mut pool: Vec<Drive> = vec![
+            Drive::Route(drives.route19.clone(), styles[pick % 3]),
+            Drive::Route(drives.highway.clone(), styles[(pick / 3) % 3]),
+        ];
+        if let Some(c) = &drives.ftp {
+            pool.push(Drive::Cycle(c.clone()));
+        }
+        if let Some(c) = &drives.mct {
+            pool.push(Drive::Cycle(c.clone()));
+        }
+        let a = pick % pool.len();
+        let b = (a + 1 + (pick / 7) % (pool.len() - 1)) % pool.len();
+        // Warm-up only shows from a cold start, a discharge limit only near the floor.
+        let cd = spec.hidden.iter().any(|h| ["capacity_fade", "current_sensor_bias", "ocv_offset", "resistance_scale", "resistance_temperature", "hidden_aux_load", "motor_loss_scale"].contains(h));
+        let s0 = if cd { rng.range(0.45, 0.8) } else { cs0 };
+        let s1 = if cd { rng.range(0.45, 0.8) } else { cs0 };
+        (pool[a].clone(), pool[b].clone(), s0, s1)
+    };
+    let log_machines = spec.thesis || rng.uniform() < 0.5;
+    let (mut c_rec, c_act) = run_drive(&model, &controller, &fx, &cal, soc_cal, spec.noise_level, &mut rng, log_machines);
+    let (mut v_rec, v_act) = run_drive(&model, &controller, &fx, &val, soc_val, spec.noise_level, &mut rng, log_machines);
+    c_rec.name = format!("{}-cal-{}.csv", spec.name.replace('+', "-"), c_rec.name);
+    v_rec.name = format!("{}-val-{}.csv", spec.name.replace('+', "-"), v_rec.name);
+    let mut truth_windows = BTreeMap::new();
+    truth_windows.insert(c_rec.name.clone(), windows_of(&c_rec.time_s, &c_act, 10.0, 3.0));
+    truth_windows.insert(v_rec.name.clone(), windows_of(&v_rec.time_s, &v_act, 10.0, 3.0));
+    // Library equivalents that depend on the run.
+    if let Some((f, c)) = fx.resistance {
+        let mean_i = c_rec.current_a.iter().map(|i| i.abs()).sum::<f64>() / c_rec.len() as f64;
+        put(&mut equiv, "resistance_scale", "resistance_factor", f * (1.0 + c * mean_i / 100.0));
+    }
+    if let Some((o, s)) = fx.ocv {
+        let mean_soc = c_rec.soc.iter().sum::<f64>() / c_rec.len() as f64;
+        put(&mut equiv, "ocv_offset", "offset", o * (1.0 + s * (mean_soc - 0.5)));
+    }
+    if let Some((b, d)) = fx.current_bias {
+        let t_end = c_rec.time_s.last().copied().unwrap_or(0.0);
+        put(&mut equiv, "current_sensor_bias", "bias", b + d * t_end / 2.0 / 3600.0);
+    }
+    if let Some((ea, ..)) = fx.arrhenius {
+        // The least-squares β of 1 + β(25 − T) against the Arrhenius factor over the recorded temperatures.
+        let (mut num, mut den) = (0.0, 0.0);
+        for k in 0..c_rec.len() {
+            let t = fx.temperature_c(c_rec.time_s[k]);
+            let x = 25.0 - t;
+            let y = (ea * (1.0 / (t + 273.15) - 1.0 / 298.15)).exp() - 1.0;
+            num += x * y;
+            den += x * x;
+        }
+        if den > 0.0 {
+            put(&mut equiv, "resistance_temperature", "beta", num / den);
+        }
+    }
+    let manifest = ManifestCase {
+        case: spec.name.clone(),
+        hidden: spec.hidden.iter().map(|s| (*s).to_owned()).collect(),
+        calibrate: vec![c_rec.name.clone()],
+        validate: vec![v_rec.name.clone()],
+        vehicle: spec.thesis.then(|| "thesis-model-vehicle/vehicle.yaml".to_owned()),
+        noise_level: spec.noise_level,
+        true_parameters: truep,
+        library_equivalent: equiv,
+        truth_form: form,
+        truth_windows,
+    };
+    Ok(CaseOut {
+        manifest,
+        calibrate: vec![c_rec],
+        validate: vec![v_rec],
+        model_vehicle: spec.thesis.then_some(model),
+    })
+}
+
+/// Writes the cases' recordings, the thesis model vehicle (exported) and `manifest.json`.
+pub fn write(dir: &Path, given: &Vehicle, seed: u64, cases: &[CaseOut]) -> Result<PathBuf, ScenarioError> {
+    let io = |p: &Path| {
+        let path = p.display().to_string();
+        move |source| ScenarioError::Io { path, source }
+    };
+    std::fs::create_dir_all(dir).map_err(io(dir))?;
+    for c in cases {
+        for r in c.calibrate.iter().chain(&c.validate) {
+            let p = dir.join(&r.name);
+            std::fs::write(&p, r.to_csv()).map_err(io(&p))?;
+        }
+        if let Some(v) = &c.model_vehicle {
+            let d = dir.join("thesis-model-vehicle");
+            crate::vehicle::export::export(v, &d).map_err(io(&d))?;
+        }
+    }
+    let manifest = Manifest {
+        seed,
+        vehicle: given.name.clone(),
+        cases: cases.iter().map(|c| c.manifest.clone()).collect(),
+    };
+    let p = dir.join("manifest.json");
+    let text = serde_json::to_string_pretty(&manifest).unwrap_or_default();
+    std::fs::write(&p, text).map_err(io(&p))?;
+    Ok(p)
+}
+
+#[cfg(test)]
+mod probe {
+    use super::*;
+    use crate::diagnose::fit::Set;
+    use crate::diagnose::select::select;
+
+    #[test]
+    fn probe_suite() {
+        let v = Vehicle::pacifica_hybrid();
+        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+        let drives = Drives::load(&root.join("campaigns/routes"), Some(&root.join("../shared/data/cycles"))).unwrap();
+        let only = std::env::var("PROBE").unwrap_or_default();
+        for spec in suite(1.0) {
+            if !only.is_empty() && !spec.name.contains(&only) {
+                continue;
+            }
+            let t0 = std::time::Instant::now();
+            let out = generate_case(&v, &drives, &spec, 1).unwrap();
+            let model = out.model_vehicle.clone().unwrap_or_else(|| v.clone());
+            let tg = t0.elapsed().as_secs_f64();
+            let cal = Set::new(&model, &out.calibrate);
+            let val = Set::new(&model, &out.validate);
+            let s = select(&model, &cal, &val);
+            let names: Vec<String> = s.accepted.iter().map(|t| format!("{}{:?} lr={:.0}", t.fit.spec.candidates.last().unwrap().id, t.fit.x.iter().take(3).map(|x| (x*1e4).round()/1e4).collect::<Vec<_>>(), t.held_out.lr)).collect();
+            let act: f64 = out.manifest.truth_windows.values().flatten().map(|w| w[1]-w[0]).sum();
+            let smin = out.calibrate[0].soc.iter().cloned().fold(1.0, f64::min);
+            println!("   active={act} socmin_cal={smin} truth={:?}", out.manifest.true_parameters);
+            println!("{:28} hidden={:?} named={:?} n={} gen={:.2}s diag={:.2}s sigma={:?}", spec.name, spec.hidden, names, out.calibrate[0].len(), tg, t0.elapsed().as_secs_f64() - tg, s.sigma);
+            if std::env::var("DEBUGLIM").is_ok() {
+                if let Some((_, Some(t), _)) = s.singles.iter().find(|x| x.0.id == "battery_power_limit") {
+                    let ch = crate::diagnose::fit::replay(&model, &val, &t.fit.terms);
+                    let (r, p) = &val.recs[0];
+                    for k in 0..p.n {
+                        if ch[0].discharge_limited[k] && (ch[0].fuel_gps[k] - r.fuel_gps[k]).abs() > 0.1 {
+                            println!("k={k} soc={:.4} e={:.0} wa={:.0} treq={:.1} tmod={:.1} fuel_rec={:.3} fuel_mod={:.3} i_rec={:.1} i_mod={:.1} v={:.1}", p.soc[k], p.engine_radps[k], p.mga_radps[k], r.mga_torque_nm[k], ch[0].mga_torque_nm[k], r.fuel_gps[k], ch[0].fuel_gps[k], r.current_a[k], ch[0].current_a[k], r.speed_mps[k]);
+                        }
+                    }
+                }
+            }
+            if std::env::var("VERBOSE").is_ok() {
+                for (c, t, n) in &s.singles {
+                    if let Some(t) = t {
+                        println!("      val before={:?} after={:?}", t.held_out.before.ssr, t.held_out.after.ssr);
+                        println!("    {:24} x={:?} cal_gain={:.3} lr={:.1} thr={:.1} gain={:.3} acc={}", c.id, t.fit.x.iter().take(3).collect::<Vec<_>>(), t.calibration_gain(&s.sigma), t.held_out.lr, t.held_out.threshold, t.held_out.gain, t.held_out.accepted);
+                    } else { println!("    {:24} {n}", c.id); }
+                }
+            }
+        }
+    }
+}

@@ -1,0 +1,120 @@
+//! Naming the missing physics: every candidate fitted alone on the calibration recordings and
+//! tested on held-out ones; the strongest accepted term is kept, then every other candidate is
+//! fitted jointly with it and kept only if the pair beats the single on held-out data.
+//!
+//! Guarantee: a term is named only if it passed the held-out test against the model it extends.
+
+use rayon::prelude::*;
+
+use super::fit::{self, Fit, HeldOut, Set, Spec};
+use super::library::{Candidate, CANDIDATES};
+use super::model::Terms;
+use crate::vehicle::Vehicle;
+
+/// One candidate's fit and held-out test.
+#[derive(Debug, Clone)]
+pub struct Tried {
+    pub fit: Fit,
+    pub held_out: HeldOut,
+    pub note: String,
+}
+
+impl Tried {
+    pub fn calibration_gain(&self, sigma: &[f64; 5]) -> f64 {
+        let b = self.fit.cal_before.weighted(sigma);
+        if b > 0.0 {
+            1.0 - self.fit.cal_after.weighted(sigma) / b
+        } else {
+            0.0
+        }
+    }
+}
+
+/// The outcome of selection.
+#[derive(Debug, Clone)]
+pub struct Selection {
+    pub sigma: [f64; 5],
+    pub singles: Vec<(&'static Candidate, Option<Tried>, String)>,
+    /// Accepted terms in order (first: the strongest single; second: the pair's partner).
+    pub accepted: Vec<Tried>,
+    /// The model with every accepted term.
+    pub terms: Terms,
+}
+
+fn dof(c: &Candidate, spec: &Spec) -> usize {
+    if c.profile {
+        spec.len()
+    } else {
+        c.params.len()
+    }
+}
+
+pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
+    let base = Terms::nominal(vehicle);
+    let sigma = fit::noise_scale(cal, &fit::replay(vehicle, cal, &base));
+    let singles: Vec<(&'static Candidate, Option<Tried>, String)> = CANDIDATES
+        .par_iter()
+        .map(|c| {
+            if c.needs_temperature && !(cal.has_temperature() && val.has_temperature()) {
+                return (c, None, "not applicable: temp_c not recorded".to_owned());
+            }
+            let spec = Spec::new(&[c], vehicle, cal);
+            let d = dof(c, &spec);
+            let f = fit::fit(vehicle, cal, &base, spec, &sigma, None);
+            let h = fit::held_out(vehicle, val, &base, &f.terms, d, &sigma);
+            (c, Some(Tried { fit: f, held_out: h, note: String::new() }), String::new())
+        })
+        .collect();
+    let mut best: Option<&Tried> = None;
+    for (_, t, _) in &singles {
+        if let Some(t) = t {
+            if t.held_out.accepted && best.is_none_or(|b| t.held_out.lr > b.held_out.lr) {
+                best = Some(t);
+            }
+        }
+    }
+    let Some(first) = best.cloned() else {
+        return Selection {
+            sigma,
+            singles,
+            accepted: Vec::new(),
+            terms: base,
+        };
+    };
+    let first_c = first.fit.spec.candidates[0];
+    let pairs: Vec<Tried> = singles
+        .par_iter()
+        .filter_map(|(c, t, _)| {
+            let t = t.as_ref()?;
+            if c.id == first_c.id {
+                return None;
+            }
+            let spec = Spec::new(&[first_c, c], vehicle, cal);
+            let mut start = first.fit.x.clone();
+            start.extend_from_slice(&t.fit.x);
+            let d = dof(c, &Spec::new(&[c], vehicle, cal));
+            let f = fit::fit(vehicle, cal, &base, spec, &sigma, Some(&start));
+            let h = fit::held_out(vehicle, val, &first.fit.terms, &f.terms, d, &sigma);
+            Some(Tried { fit: f, held_out: h, note: String::new() })
+        })
+        .collect();
+    let second = pairs
+        .into_iter()
+        .filter(|p| p.held_out.accepted)
+        .max_by(|a, b| a.held_out.lr.total_cmp(&b.held_out.lr));
+    let mut accepted = vec![first.clone()];
+    let terms = match second {
+        Some(p) => {
+            let t = p.fit.terms.clone();
+            accepted.push(p);
+            t
+        }
+        None => first.fit.terms.clone(),
+    };
+    Selection {
+        sigma,
+        singles,
+        accepted,
+        terms,
+    }
+}

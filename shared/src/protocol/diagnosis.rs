@@ -1,0 +1,182 @@
+//! The files the diagnosis writes and reads: the JSON report of `phevlab diagnose --json` and the
+//! `manifest.json` of `phevlab scenarios`. Scripts read these names; keep them stable.
+
+use std::collections::BTreeMap;
+
+use serde::{Deserialize, Serialize};
+
+/// `phevlab diagnose --json`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct DiagnosisReport {
+    pub vehicle: String,
+    pub calibrate: Vec<String>,
+    pub validate: Vec<String>,
+    /// How held-out data was obtained: `validation recordings`, `leave-one-out`, `time halves`.
+    pub held_out: String,
+    /// `no_mismatch` | `explained` | `unexplained`.
+    pub verdict: String,
+    pub mismatches: Vec<Mismatch>,
+    pub located: Located,
+    /// Accepted terms, strongest first.
+    pub effects: Vec<Effect>,
+    /// Every candidate fitted alone, with its held-out test.
+    pub candidates: Vec<CandidateResult>,
+    /// Sparse regression of the remaining residual on physical features (a hint of the missing
+    /// term's form when nothing in the library explains it).
+    pub residual_hints: Vec<ResidualHint>,
+    /// Table 2.4 layout, before and after the accepted terms, per recording.
+    pub table: Vec<TableRow>,
+    /// Per signal and recording, the comparison metrics before and after.
+    pub signals: Vec<SignalMetrics>,
+    pub elapsed_s: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Mismatch {
+    pub signal: String,
+    pub recording: String,
+    /// [start_s, end_s] windows where the residual departs.
+    pub windows: Vec<[f64; 2]>,
+    pub conditions: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Located {
+    /// The most upstream component whose output disagrees while its inputs agree (or `none`).
+    pub component: String,
+    /// The causal walk, one line per node checked.
+    pub evidence: Vec<String>,
+    /// The chain from the observed mismatch to the located component.
+    pub trace: Vec<String>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Parameter {
+    pub name: String,
+    pub unit: String,
+    pub value: f64,
+    /// 95 % interval; null where the data does not identify the parameter alone.
+    pub ci_low: Option<f64>,
+    pub ci_high: Option<f64>,
+    pub identified: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Combination {
+    /// Σ coefficient·parameter, in the parameters' units.
+    pub coefficients: BTreeMap<String, f64>,
+    pub value: f64,
+    pub half_width: f64,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Effect {
+    pub name: String,
+    pub description: String,
+    pub parameters: Vec<Parameter>,
+    pub combinations: Vec<Combination>,
+    /// Per fitted channel, RMSE before/after on the calibration and held-out recordings.
+    pub rmse_calibration: BTreeMap<String, [f64; 2]>,
+    pub rmse_validation: BTreeMap<String, [f64; 2]>,
+    pub held_out_lr: f64,
+    pub held_out_threshold: f64,
+    pub held_out_gain: f64,
+    /// [start_s, end_s] per recording where the term changes its channel beyond the noise.
+    pub windows: BTreeMap<String, Vec<[f64; 2]>>,
+    pub channel: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CandidateResult {
+    pub name: String,
+    pub parameters: Vec<Parameter>,
+    /// Relative drop of the calibration weighted sum of squares.
+    pub calibration_gain: f64,
+    pub held_out_lr: f64,
+    pub held_out_threshold: f64,
+    pub held_out_gain: f64,
+    pub accepted: bool,
+    pub note: String,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ResidualHint {
+    pub signal: String,
+    /// Features kept by the sparse regression, with coefficients (residual units per feature unit).
+    pub terms: BTreeMap<String, f64>,
+    /// Held-out likelihood-ratio statistic of the regression.
+    pub held_out_lr: f64,
+    pub held_out_threshold: f64,
+    pub significant: bool,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct TableRow {
+    pub recording: String,
+    /// `calibration` or `validation`.
+    pub role: String,
+    pub distance_m: f64,
+    pub travel_time_s: f64,
+    pub fuel_g: f64,
+    pub battery_kwh: f64,
+    pub total_mj: f64,
+    pub final_soc_pct: f64,
+    /// Open-loop model before and after the accepted terms: [fuel g, battery kWh, total MJ, final SoC %].
+    pub model_before: [f64; 4],
+    pub model_after: [f64; 4],
+    /// Mean |Eq. 2.24 error| in % of SoC, current, voltage, fuel: before, after.
+    pub error_before: [f64; 4],
+    pub error_after: [f64; 4],
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SignalMetrics {
+    pub recording: String,
+    pub signal: String,
+    /// `open_loop` or `component`.
+    pub replay: String,
+    pub before: Metrics,
+    pub after: Metrics,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Metrics {
+    pub rmse: f64,
+    pub bias: f64,
+    pub correlation: f64,
+    /// Mean and mean-absolute Eq. (2.24) error, %.
+    pub error_mean_pct: f64,
+    pub error_abs_mean_pct: f64,
+    /// Histogram of the Eq. (2.24) error: counts in 10 bins over [-50, 50] % (outer bins open).
+    pub error_histogram: Vec<u32>,
+    pub final_data: f64,
+    pub final_model: f64,
+}
+
+/// `<dir>/manifest.json` of `phevlab scenarios`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct Manifest {
+    pub seed: u64,
+    pub vehicle: String,
+    pub cases: Vec<ManifestCase>,
+}
+
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ManifestCase {
+    pub case: String,
+    /// Effect identifiers hidden in the truth; empty for a null case.
+    pub hidden: Vec<String>,
+    pub calibrate: Vec<String>,
+    pub validate: Vec<String>,
+    /// The vehicle file the diagnosis must use (relative to the manifest), when not the default.
+    pub vehicle: Option<String>,
+    pub noise_level: f64,
+    /// The truth's own parameters, per effect.
+    pub true_parameters: BTreeMap<String, BTreeMap<String, f64>>,
+    /// The library parameter each truth corresponds to, where the forms allow a comparison.
+    pub library_equivalent: BTreeMap<String, BTreeMap<String, f64>>,
+    /// The truth's functional form, per effect.
+    pub truth_form: BTreeMap<String, String>,
+    /// [start_s, end_s] per recording where a hidden effect acts.
+    pub truth_windows: BTreeMap<String, Vec<[f64; 2]>>,
+}
