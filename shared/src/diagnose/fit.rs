@@ -18,8 +18,12 @@ use crate::vehicle::Vehicle;
 pub const SIGMA_FLOOR: [f64; 5] = [0.2, 0.05, 2e-4, 0.005, 0.02];
 /// χ² quantile for the held-out likelihood-ratio test (p = 0.001).
 const LR_P_VALUE_Z: f64 = 3.09;
-/// Least relative reduction of the held-out normalised sum of squares a term must bring.
-pub const MIN_HELD_OUT_GAIN: f64 = 0.02;
+/// Least relative reduction of one channel's held-out sum of squares a term must bring.
+pub const MIN_HELD_OUT_GAIN: f64 = 0.05;
+/// The second term of a pair is tested at p = 1e-4 (thirteen partners are tried) ...
+const PAIR_P_VALUE_Z: f64 = 3.72;
+/// ... and must bring at least this much.
+pub const MIN_PAIR_GAIN: f64 = 0.10;
 /// Most knots of a grade profile.
 const MAX_GRADE_KNOTS: usize = 40;
 
@@ -546,44 +550,63 @@ fn intervals(
 pub struct HeldOut {
     pub before: ChannelStats,
     pub after: ChannelStats,
-    /// Λ = N_eff·ln(W_before/W_after) (see [`held_out`]).
+    /// Λ = Σ_c ΔSSR_c/(σ_c²·κ_c) (see [`held_out`]).
     pub lr: f64,
     pub threshold: f64,
-    /// 1 − Σ(SSR_after/σ²)/Σ(SSR_before/σ²).
+    /// The largest relative drop of one channel's held-out sum of squares.
     pub gain: f64,
     pub accepted: bool,
 }
 
 /// χ²_p quantile at p = 0.001 (Wilson-Hilferty).
 pub fn chi2_threshold(dof: usize) -> f64 {
-    let k = dof.max(1) as f64;
-    let a = 2.0 / (9.0 * k);
-    k * (1.0 - a + LR_P_VALUE_Z * a.sqrt()).powi(3)
+    chi2_threshold_at(dof, LR_P_VALUE_Z)
 }
 
-pub fn held_out(vehicle: &Vehicle, val: &Set, base: &Terms, fitted: &Terms, dof: usize, sigma: &[f64; 5]) -> HeldOut {
+fn chi2_threshold_at(dof: usize, z: f64) -> f64 {
+    let k = dof.max(1) as f64;
+    let a = 2.0 / (9.0 * k);
+    k * (1.0 - a + z * a.sqrt()).powi(3)
+}
+
+pub fn held_out(
+    vehicle: &Vehicle,
+    val: &Set,
+    base: &Terms,
+    fitted: &Terms,
+    dof: usize,
+    sigma: &[f64; 5],
+    strict: bool,
+) -> HeldOut {
     let before = stats(val, &replay(vehicle, val, base));
     let after_out = replay(vehicle, val, fitted);
     let after = stats(val, &after_out);
-    // One Gaussian likelihood with the calibration's channel weights and a common scale:
-    // Λ = N_eff·ln(W_before/W_after), W = Σ_c SSR_c/σ_c², N_eff the channels' effective sample
-    // sizes weighted by their share of what the extended model leaves.
-    let wb = before.weighted(sigma);
-    let wa = after.weighted(sigma);
-    let gain = if wb > 0.0 { 1.0 - wa / wb } else { 0.0 };
-    let mut n_eff_pooled = 0.0;
+    // Gaussian likelihood with each channel's noise scale σ_c known from calibration:
+    // Λ = Σ_c (SSR_before,c − SSR_after,c)/(σ_c²·κ_c), with κ_c = n_c/N_eff,c the variance
+    // inflation of the extended model's (autocorrelated) residual.
+    let mut lr = 0.0;
+    let mut gain: f64 = 0.0;
     for c in 0..5 {
-        let share = if wa > 0.0 { after.ssr[c] / (sigma[c] * sigma[c]) / wa } else { 0.2 };
-        n_eff_pooled += share * n_eff(val, &after_out, c);
+        if before.n[c] == 0 || (before.ssr[c] - after.ssr[c]).abs() <= 1e-12 * before.ssr[c].max(1e-300) {
+            continue;
+        }
+        let kappa = (after.n[c] as f64 / n_eff(val, &after_out, c)).max(1.0);
+        lr += (before.ssr[c] - after.ssr[c]) / (sigma[c] * sigma[c] * kappa);
+        if before.ssr[c] > 0.0 {
+            gain = gain.max(1.0 - after.ssr[c] / before.ssr[c]);
+        }
     }
-    let lr = if wa > 0.0 && wb > 0.0 { n_eff_pooled * (wb / wa).ln() } else { 0.0 };
-    let threshold = chi2_threshold(dof);
+    let (threshold, min_gain) = if strict {
+        (chi2_threshold_at(dof, PAIR_P_VALUE_Z), MIN_PAIR_GAIN)
+    } else {
+        (chi2_threshold(dof), MIN_HELD_OUT_GAIN)
+    };
     HeldOut {
         before,
         after,
         lr,
         threshold,
         gain,
-        accepted: lr > threshold && gain >= MIN_HELD_OUT_GAIN,
+        accepted: lr > threshold && gain >= min_gain,
     }
 }

@@ -620,7 +620,8 @@ pub fn generate_case(
         let a = pick % pool.len();
         let b = (a + 1 + (pick / 7) % (pool.len() - 1)) % pool.len();
         // Warm-up only shows from a cold start, a discharge limit only near the floor.
-        let cd = spec.hidden.iter().any(|h| ["capacity_fade", "current_sensor_bias", "ocv_offset", "resistance_scale", "resistance_temperature", "hidden_aux_load", "motor_loss_scale"].contains(h));
+        let needs_engine = spec.hidden.iter().any(|h| ["fuel_map_scale", "engine_warmup", "battery_power_limit", "regen_limit"].contains(h));
+        let cd = !needs_engine && spec.hidden.iter().any(|h| ["capacity_fade", "current_sensor_bias", "ocv_offset", "resistance_scale", "resistance_temperature", "hidden_aux_load", "motor_loss_scale"].contains(h));
         let s0 = if cd { rng.range(0.45, 0.8) } else { cs0 };
         let s1 = if cd { rng.range(0.45, 0.8) } else { cs0 };
         (pool[a].clone(), pool[b].clone(), s0, s1)

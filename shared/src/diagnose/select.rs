@@ -41,6 +41,19 @@ pub struct Selection {
     pub terms: Terms,
 }
 
+/// Accepted on held-out data, and no parameter pinned to its bound (a term used as a patch for
+/// something else, not a physical estimate).
+fn credible(t: &Tried) -> bool {
+    let s = &t.fit.spec;
+    let nominal_at_bound = |i: usize| t.fit.x[i] == s.hi[i] && s.names[i] == "max_charge_power";
+    t.held_out.accepted
+        && (0..s.len()).all(|i| {
+            let w = s.hi[i] - s.lo[i];
+            let inside = t.fit.x[i] - s.lo[i] > 0.005 * w && s.hi[i] - t.fit.x[i] > 0.005 * w;
+            inside || nominal_at_bound(i) || s.candidates.iter().any(|c| c.profile)
+        })
+}
+
 fn dof(c: &Candidate, spec: &Spec) -> usize {
     if c.profile {
         spec.len()
@@ -61,14 +74,14 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
             let spec = Spec::new(&[c], vehicle, cal);
             let d = dof(c, &spec);
             let f = fit::fit(vehicle, cal, &base, spec, &sigma, None);
-            let h = fit::held_out(vehicle, val, &base, &f.terms, d, &sigma);
+            let h = fit::held_out(vehicle, val, &base, &f.terms, d, &sigma, false);
             (c, Some(Tried { fit: f, held_out: h, note: String::new() }), String::new())
         })
         .collect();
     let mut best: Option<&Tried> = None;
     for (_, t, _) in &singles {
         if let Some(t) = t {
-            if t.held_out.accepted && best.is_none_or(|b| t.held_out.lr > b.held_out.lr) {
+            if credible(t) && best.is_none_or(|b| t.held_out.lr > b.held_out.lr) {
                 best = Some(t);
             }
         }
@@ -94,20 +107,38 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
             start.extend_from_slice(&t.fit.x);
             let d = dof(c, &Spec::new(&[c], vehicle, cal));
             let f = fit::fit(vehicle, cal, &base, spec, &sigma, Some(&start));
-            let h = fit::held_out(vehicle, val, &first.fit.terms, &f.terms, d, &sigma);
+            let h = fit::held_out(vehicle, val, &first.fit.terms, &f.terms, d, &sigma, true);
             Some(Tried { fit: f, held_out: h, note: String::new() })
         })
         .collect();
     let second = pairs
         .into_iter()
-        .filter(|p| p.held_out.accepted)
+        .filter(credible)
         .max_by(|a, b| a.held_out.lr.total_cmp(&b.held_out.lr));
     let mut accepted = vec![first.clone()];
     let terms = match second {
         Some(p) => {
+            // Backward check: does the first term still earn its place next to the second?
+            let partner = p.fit.spec.candidates[1];
+            let alone = singles
+                .iter()
+                .find(|s| s.0.id == partner.id)
+                .and_then(|s| s.1.as_ref());
+            let keep_first = alone.is_none_or(|a| {
+                let d = dof(first_c, &first.fit.spec);
+                fit::held_out(vehicle, val, &a.fit.terms, &p.fit.terms, d, &sigma, true).accepted
+            });
             let t = p.fit.terms.clone();
-            accepted.push(p);
-            t
+            if keep_first {
+                accepted.push(p);
+                t
+            } else if let Some(a) = alone.filter(|a| credible(a)) {
+                accepted = vec![a.clone()];
+                a.fit.terms.clone()
+            } else {
+                accepted.push(p);
+                t
+            }
         }
         None => first.fit.terms.clone(),
     };
