@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod bench_dp;
+mod diagnose_cmd;
 mod plot;
 mod simulate;
 mod solve;
@@ -41,6 +42,10 @@ enum Command {
     Study(study::StudyCommand),
     /// The DP against the simulated CD-CS baseline at the γ matching its travel time (Table 3.2).
     Compare(study::CompareArgs),
+    /// Replay recordings through the model, locate the mismatch, name and fit the missing physics.
+    Diagnose(diagnose_cmd::DiagnoseArgs),
+    /// Write concealed-effect recordings (hidden effects, sensor noise) with a manifest.
+    Scenarios(diagnose_cmd::ScenariosArgs),
 }
 
 fn main() {
@@ -67,6 +72,8 @@ fn main() {
         Command::Pareto(args) => study::run_pareto(args),
         Command::Study(cmd) => study::run_study(cmd),
         Command::Compare(args) => study::run_compare(args),
+        Command::Diagnose(args) => diagnose_cmd::run_diagnose(args),
+        Command::Scenarios(args) => diagnose_cmd::run_scenarios(args),
     };
     if let Err(err) = result {
         eprintln!("error: {}", error_chain(&err));

@@ -2,11 +2,411 @@
 //! when it disagrees, name the missing physics from a library of candidate terms fitted on
 //! calibration recordings and accepted only if they improve held-out recordings, and say so
 //! honestly when nothing in the library explains the mismatch.
+//!
+//! Guarantees: the verdict is `explained` only when a library term passed the held-out test,
+//! `unexplained` only when a residual is predictable on held-out data but no term is, and
+//! `no_mismatch` otherwise; bad input is an error naming the file and line, never a panic.
 
 pub mod compare;
 pub mod fit;
 pub mod library;
+pub mod locate;
 pub mod model;
 pub mod recording;
+pub mod report;
 pub mod scenarios;
 pub mod select;
+pub mod sparse;
+pub mod suite;
+
+use std::collections::BTreeMap;
+
+use fit::Set;
+use model::{Channels, OpenLoop, Terms};
+use recording::Recording;
+use select::Tried;
+
+use crate::protocol::diagnosis::{
+    CandidateResult, Combination, DiagnosisReport, Effect, Located, Mismatch, Parameter,
+    SignalMetrics, TableRow,
+};
+use crate::vehicle::Vehicle;
+
+/// Why a diagnosis could not be made.
+#[derive(Debug, thiserror::Error)]
+pub enum DiagnoseError {
+    #[error("no calibration recording given")]
+    NoCalibration,
+    #[error(transparent)]
+    Recording(#[from] recording::RecordingError),
+    #[error("{file}: time step {dt_s} s differs from the first calibration recording's {first_s} s")]
+    StepMismatch { file: String, dt_s: f64, first_s: f64 },
+}
+
+/// The channel each candidate acts on first (for its windows).
+pub fn primary_channel(id: &str) -> usize {
+    match id {
+        "fuel_map_scale" | "engine_warmup" => 3,
+        "capacity_fade" => 2,
+        "resistance_scale" | "resistance_temperature" | "ocv_offset" => 1,
+        "road_grade" | "mass_error" | "road_load_error" => 4,
+        _ => 0,
+    }
+}
+
+/// A finished diagnosis: the report and what the figures need.
+#[derive(Debug, Clone)]
+pub struct Diagnosis {
+    pub report: DiagnosisReport,
+    pub cal: Vec<Recording>,
+    pub val: Vec<Recording>,
+    /// Open-loop replays before/after per recording (calibration then validation).
+    pub open_before: Vec<OpenLoop>,
+    pub open_after: Vec<OpenLoop>,
+    /// Component replays before/after per recording (calibration then validation).
+    pub comp_before: Vec<Channels>,
+    pub comp_after: Vec<Channels>,
+}
+
+fn split_halves(r: &Recording) -> (Recording, Recording) {
+    let n = r.len();
+    let h = n / 2;
+    let part = |a: usize, b: usize, tag: &str| {
+        let s = |v: &Vec<f64>| v[a..b].to_vec();
+        let o = |v: &Option<Vec<f64>>| v.as_ref().map(|v| v[a..b].to_vec());
+        Recording {
+            name: format!("{} ({tag})", r.name),
+            dt_s: r.dt_s,
+            time_s: s(&r.time_s),
+            speed_mps: s(&r.speed_mps),
+            engine_radps: s(&r.engine_radps),
+            mga_torque_nm: s(&r.mga_torque_nm),
+            mgb_torque_nm: s(&r.mgb_torque_nm),
+            brake_n: s(&r.brake_n),
+            aux_w: s(&r.aux_w),
+            soc: s(&r.soc),
+            current_a: s(&r.current_a),
+            voltage_v: s(&r.voltage_v),
+            fuel_gps: s(&r.fuel_gps),
+            grade_rad: o(&r.grade_rad),
+            mga_power_w: o(&r.mga_power_w),
+            mgb_power_w: o(&r.mgb_power_w),
+            mga_radps: o(&r.mga_radps),
+            mgb_radps: o(&r.mgb_radps),
+            engine_torque_nm: o(&r.engine_torque_nm),
+            output_torque_nm: o(&r.output_torque_nm),
+            temp_c: o(&r.temp_c),
+            soc_true: o(&r.soc_true),
+        }
+    };
+    (part(0, h, "first half"), part(h, n, "second half"))
+}
+
+fn parameters(t: &Tried, range: (usize, usize)) -> Vec<Parameter> {
+    let f = &t.fit;
+    (range.0..range.1)
+        .map(|i| Parameter {
+            name: f.spec.names[i].clone(),
+            unit: f.spec.units[i].clone(),
+            value: f.x[i],
+            ci_low: f.identified[i].then(|| f.x[i] - f.half_width[i]),
+            ci_high: f.identified[i].then(|| f.x[i] + f.half_width[i]),
+            identified: f.identified[i],
+        })
+        .collect()
+}
+
+fn rmse_map(before: &fit::ChannelStats, after: &fit::ChannelStats) -> BTreeMap<String, [f64; 2]> {
+    (0..5)
+        .filter(|&c| (before.ssr[c] - after.ssr[c]).abs() > 1e-12 * before.ssr[c].max(1e-300))
+        .map(|c| (model::CHANNELS[c].to_owned(), [before.rmse(c), after.rmse(c)]))
+        .collect()
+}
+
+/// Diagnoses `cal` (and `val` as held-out recordings; without them, the last calibration
+/// recording, or the second half of a single one, is held out).
+pub fn run(vehicle: &Vehicle, cal_in: Vec<Recording>, val_in: Vec<Recording>) -> Result<Diagnosis, DiagnoseError> {
+    let t0 = std::time::Instant::now();
+    let Some(first) = cal_in.first() else {
+        return Err(DiagnoseError::NoCalibration);
+    };
+    let dt = first.dt_s;
+    for r in cal_in.iter().chain(&val_in) {
+        if (r.dt_s - dt).abs() > 1e-9 * dt {
+            return Err(DiagnoseError::StepMismatch { file: r.name.clone(), dt_s: r.dt_s, first_s: dt });
+        }
+    }
+    let (cal_v, val_v, held_out) = if !val_in.is_empty() {
+        (cal_in, val_in, "validation recordings")
+    } else if cal_in.len() >= 2 {
+        let mut c = cal_in;
+        let v = c.pop().map(|r| vec![r]).unwrap_or_default();
+        (c, v, "last calibration recording held out")
+    } else {
+        let (a, b) = split_halves(&cal_in[0]);
+        (vec![a], vec![b], "time halves (first fitted, second held out)")
+    };
+    let cal = Set::new(vehicle, &cal_v);
+    let val = Set::new(vehicle, &val_v);
+    let sel = select::select(vehicle, &cal, &val);
+    let base = Terms::nominal(vehicle);
+    let after_terms = sel.terms.clone();
+    let cb = fit::replay(vehicle, &cal, &base);
+    let ca = fit::replay(vehicle, &cal, &after_terms);
+    let vb = fit::replay(vehicle, &val, &base);
+    let va = fit::replay(vehicle, &val, &after_terms);
+    let sigma = sel.sigma;
+
+    // Accepted effects.
+    let mut effects = Vec::new();
+    let mut prev_terms = base.clone();
+    let all: Vec<(&Recording, &model::Prepared, &Channels, &Channels)> = cal
+        .recs
+        .iter()
+        .zip(cb.iter().zip(&ca))
+        .chain(val.recs.iter().zip(vb.iter().zip(&va)))
+        .map(|((r, p), (b, a))| (*r, p, b, a))
+        .collect();
+    for (i, t) in sel.accepted.iter().enumerate() {
+        let c = t.fit.spec.candidates[i.min(t.fit.spec.candidates.len() - 1)];
+        let range = t.fit.spec.ranges[i.min(t.fit.spec.ranges.len() - 1)];
+        let ch = primary_channel(c.id);
+        let mut windows = BTreeMap::new();
+        // Where this term changes its channel beyond twice the noise.
+        let with: Vec<Channels> = all
+            .iter()
+            .map(|(r, p, _, _)| {
+                let mut o = Channels::default();
+                model::components(vehicle, r, p, &t.fit.terms, &mut o);
+                o
+            })
+            .collect();
+        let without: Vec<Channels> = all
+            .iter()
+            .map(|(r, p, _, _)| {
+                let mut o = Channels::default();
+                model::components(vehicle, r, p, &prev_terms, &mut o);
+                o
+            })
+            .collect();
+        for (((r, _, _, _), w), wo) in all.iter().zip(&with).zip(&without) {
+            let d: Vec<f64> = w.get(ch).iter().zip(wo.get(ch)).map(|(a, b)| a - b).collect();
+            windows.insert(r.name.clone(), compare::departures(&r.time_s, &d, 2.0 * sigma[ch]).1);
+        }
+        let combos = t
+            .fit
+            .combinations
+            .iter()
+            .map(|(coef, value, hw)| Combination {
+                coefficients: coef.iter().enumerate().map(|(j, c)| (t.fit.spec.names[j].clone(), *c)).collect(),
+                value: *value,
+                half_width: *hw,
+            })
+            .collect();
+        let val_before = fit::stats(&val, &fit::replay(vehicle, &val, &prev_terms));
+        effects.push(Effect {
+            name: c.id.to_owned(),
+            description: c.description.to_owned(),
+            // With a pair accepted, both terms' values come from the joint fit.
+            parameters: match sel.accepted.last() {
+                Some(pair) if sel.accepted.len() == 2 => parameters(pair, pair.fit.spec.ranges[i]),
+                _ => parameters(t, range),
+            },
+            combinations: combos,
+            rmse_calibration: rmse_map(&t.fit.cal_before, &t.fit.cal_after),
+            rmse_validation: rmse_map(&val_before, &t.held_out.after),
+            held_out_lr: t.held_out.lr,
+            held_out_threshold: t.held_out.threshold,
+            held_out_gain: t.held_out.gain,
+            windows,
+            channel: model::CHANNELS[ch].to_owned(),
+        });
+        prev_terms = t.fit.terms.clone();
+    }
+
+    // Every single candidate.
+    let candidates = sel
+        .singles
+        .iter()
+        .map(|(c, t, note)| match t {
+            Some(t) => CandidateResult {
+                name: c.id.to_owned(),
+                parameters: parameters(t, t.fit.spec.ranges[0]),
+                calibration_gain: t.calibration_gain(&sigma),
+                held_out_lr: t.held_out.lr,
+                held_out_threshold: t.held_out.threshold,
+                held_out_gain: t.held_out.gain,
+                accepted: sel.accepted.iter().any(|a| a.fit.spec.candidates.iter().any(|x| x.id == c.id)),
+                note: if t.held_out.accepted { "passes the held-out test alone".into() } else { "fails the held-out test".into() },
+            },
+            None => CandidateResult {
+                name: c.id.to_owned(),
+                parameters: Vec::new(),
+                calibration_gain: 0.0,
+                held_out_lr: 0.0,
+                held_out_threshold: 0.0,
+                held_out_gain: 0.0,
+                accepted: false,
+                note: note.clone(),
+            },
+        })
+        .collect();
+
+    // Residual hints on what the accepted model leaves.
+    let hints: Vec<_> = (0..5).map(|c| sparse::hint(&cal, &ca, &val, &va, c, &sigma)).collect();
+    let verdict = if !effects.is_empty() {
+        "explained"
+    } else if hints.iter().any(|h| h.significant) {
+        "unexplained"
+    } else {
+        "no_mismatch"
+    };
+
+    // Open loop, before and after.
+    let recs: Vec<&Recording> = cal_v.iter().chain(&val_v).collect();
+    let open_before: Vec<OpenLoop> = recs.iter().map(|r| model::open_loop(vehicle, r, &base)).collect();
+    let open_after: Vec<OpenLoop> = recs.iter().map(|r| model::open_loop(vehicle, r, &after_terms)).collect();
+
+    // Mismatches: where the accepted terms act, or where a significant hint predicts the residual.
+    let mut mismatches = Vec::new();
+    for (idx, (r, p, b, _)) in all.iter().enumerate() {
+        let accel: Vec<f64> = (0..p.n)
+            .map(|k| if k + 1 < p.n { (r.speed_mps[k + 1] - r.speed_mps[k]) / p.dt_s } else { 0.0 })
+            .collect();
+        let braking: Vec<bool> = r.brake_n.iter().map(|b| *b > 0.0).collect();
+        let on: Vec<bool> = p.engine_radps.iter().map(|e| *e > 0.0).collect();
+        let iv: Vec<f64> = r.current_a.iter().zip(&r.voltage_v).map(|(i, v)| i * v).collect();
+        let mut push = |signal: &str, windows: Vec<[f64; 2]>| {
+            if windows.is_empty() {
+                return;
+            }
+            let inside: Vec<bool> = r.time_s.iter().map(|t| windows.iter().any(|w| *t >= w[0] && *t < w[1])).collect();
+            mismatches.push(Mismatch {
+                signal: signal.to_owned(),
+                recording: r.name.clone(),
+                conditions: compare::conditions(&inside, &p.soc, &r.speed_mps, &accel, &iv, &braking, &on),
+                windows,
+            });
+        };
+        if verdict == "explained" {
+            for e in &effects {
+                if let Some(w) = e.windows.get(&r.name) {
+                    push(&e.channel, w.clone());
+                }
+            }
+        } else if verdict == "unexplained" {
+            for (c, h) in hints.iter().enumerate() {
+                if h.significant {
+                    let resid: Vec<f64> = model::recorded(r, c).iter().zip(b.get(c)).map(|(d, m)| d - m).collect();
+                    push(model::CHANNELS[c], compare::departures(&r.time_s, &resid, 3.0 * sigma[c]).1);
+                }
+            }
+        }
+        let _ = idx;
+    }
+
+    // Localisation on the first calibration recording with the model before any term.
+    let located = if verdict == "no_mismatch" {
+        Located {
+            component: "none".into(),
+            evidence: vec!["no held-out-significant mismatch".into()],
+            trace: Vec::new(),
+        }
+    } else {
+        locate::walk(cal.recs[0].0, &cal.recs[0].1, &cb[0], &open_before[0])
+    };
+
+    // Table 2.4 layout and per-signal metrics.
+    let mut table = Vec::new();
+    let mut signals = Vec::new();
+    let comp_b: Vec<Channels> = cb.iter().chain(&vb).cloned().collect();
+    let comp_a: Vec<Channels> = ca.iter().chain(&va).cloned().collect();
+    for (i, r) in recs.iter().enumerate() {
+        let role = if i < cal_v.len() { "calibration" } else { "validation" };
+        let dt = r.dt_s;
+        let fuel_g = r.fuel_gps.iter().sum::<f64>() * dt;
+        let bat_j: f64 = r.current_a.iter().zip(&r.voltage_v).map(|(i, v)| i * v).sum::<f64>() * dt;
+        let lhv = vehicle.engine.fuel_lhv_jpg;
+        let summary = |o: &OpenLoop| {
+            let f = o.fuel_gps.iter().sum::<f64>() * dt;
+            let b = o.battery_power_w.iter().sum::<f64>() * dt;
+            [f, b / 3.6e6, (f * lhv + b) / 1e6, o.soc.last().copied().unwrap_or(0.0) * 100.0]
+        };
+        let errs = |o: &OpenLoop| {
+            [
+                compare::metrics(&r.soc, &o.soc).error_abs_mean_pct,
+                compare::metrics(&r.current_a, &o.current_a).error_abs_mean_pct,
+                compare::metrics(&r.voltage_v, &o.voltage_v).error_abs_mean_pct,
+                compare::metrics(&r.fuel_gps, &o.fuel_gps).error_abs_mean_pct,
+            ]
+        };
+        let distance: f64 = r.speed_mps.iter().sum::<f64>() * dt;
+        table.push(TableRow {
+            recording: r.name.clone(),
+            role: role.into(),
+            distance_m: distance,
+            travel_time_s: r.len() as f64 * dt,
+            fuel_g,
+            battery_kwh: bat_j / 3.6e6,
+            total_mj: (fuel_g * lhv + bat_j) / 1e6,
+            final_soc_pct: r.soc.last().copied().unwrap_or(0.0) * 100.0,
+            model_before: summary(&open_before[i]),
+            model_after: summary(&open_after[i]),
+            error_before: errs(&open_before[i]),
+            error_after: errs(&open_after[i]),
+        });
+        let ol = |o: &OpenLoop, c: usize| -> Vec<f64> {
+            match c {
+                0 => o.soc.clone(),
+                1 => o.current_a.clone(),
+                2 => o.voltage_v.clone(),
+                3 => o.fuel_gps.clone(),
+                _ => o.speed_mps.clone(),
+            }
+        };
+        let data = [&r.soc, &r.current_a, &r.voltage_v, &r.fuel_gps, &r.speed_mps];
+        for (c, name) in ["soc", "current", "voltage", "fuel", "speed"].iter().enumerate() {
+            signals.push(SignalMetrics {
+                recording: r.name.clone(),
+                signal: (*name).to_owned(),
+                replay: "open_loop".into(),
+                before: compare::metrics(data[c], &ol(&open_before[i], c)),
+                after: compare::metrics(data[c], &ol(&open_after[i], c)),
+            });
+        }
+        for (c, name) in model::CHANNELS.iter().enumerate() {
+            signals.push(SignalMetrics {
+                recording: r.name.clone(),
+                signal: (*name).to_owned(),
+                replay: "component".into(),
+                before: compare::metrics(model::recorded(r, c), comp_b[i].get(c)),
+                after: compare::metrics(model::recorded(r, c), comp_a[i].get(c)),
+            });
+        }
+    }
+
+    let report = DiagnosisReport {
+        vehicle: vehicle.name.clone(),
+        calibrate: cal_v.iter().map(|r| r.name.clone()).collect(),
+        validate: val_v.iter().map(|r| r.name.clone()).collect(),
+        held_out: held_out.to_owned(),
+        verdict: verdict.to_owned(),
+        mismatches,
+        located,
+        effects,
+        candidates,
+        residual_hints: hints,
+        table,
+        signals,
+        elapsed_s: t0.elapsed().as_secs_f64(),
+    };
+    Ok(Diagnosis {
+        report,
+        cal: cal_v.clone(),
+        val: val_v.clone(),
+        open_before,
+        open_after,
+        comp_before: comp_b,
+        comp_after: comp_a,
+    })
+}

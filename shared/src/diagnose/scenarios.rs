@@ -184,6 +184,14 @@ pub struct CaseSpec {
 /// The full suite: every library effect alone, four pairs, the thesis's case and three null
 /// cases, each at `noise_level`.
 pub fn suite(noise_level: f64) -> Vec<CaseSpec> {
+    let mut v = suite_cases(noise_level);
+    for c in &mut v {
+        c.name = format!("{}@noise{noise_level}", c.name);
+    }
+    v
+}
+
+fn suite_cases(noise_level: f64) -> Vec<CaseSpec> {
     let mut v = vec![CaseSpec {
         name: "thesis".into(),
         hidden: vec!["battery_power_limit", "fuel_map_scale"],
@@ -553,24 +561,7 @@ fn run_drive(
     (rec, active)
 }
 
-/// Merges a per-sample flag into [start, end] windows: gaps up to `gap_s` bridged, windows
-/// shorter than `min_s` dropped.
-pub fn windows_of(time_s: &[f64], flag: &[bool], gap_s: f64, min_s: f64) -> Vec<[f64; 2]> {
-    let mut w: Vec<[f64; 2]> = Vec::new();
-    let dt = if time_s.len() > 1 { time_s[1] - time_s[0] } else { 1.0 };
-    for (k, &f) in flag.iter().enumerate() {
-        if !f {
-            continue;
-        }
-        let t = time_s[k];
-        match w.last_mut() {
-            Some(last) if t - last[1] <= gap_s + dt * 1.01 => last[1] = t + dt,
-            _ => w.push([t, t + dt]),
-        }
-    }
-    w.retain(|x| x[1] - x[0] >= min_s);
-    w
-}
+pub use super::compare::windows_of;
 
 /// Generates one case.
 pub fn generate_case(
@@ -629,8 +620,9 @@ pub fn generate_case(
     let log_machines = spec.thesis || rng.uniform() < 0.5;
     let (mut c_rec, c_act) = run_drive(&model, &controller, &fx, &cal, soc_cal, spec.noise_level, &mut rng, log_machines);
     let (mut v_rec, v_act) = run_drive(&model, &controller, &fx, &val, soc_val, spec.noise_level, &mut rng, log_machines);
-    c_rec.name = format!("{}-cal-{}.csv", spec.name.replace('+', "-"), c_rec.name);
-    v_rec.name = format!("{}-val-{}.csv", spec.name.replace('+', "-"), v_rec.name);
+    let stem = spec.name.replace(['+', '@'], "-");
+    c_rec.name = format!("{stem}-cal-{}.csv", c_rec.name);
+    v_rec.name = format!("{stem}-val-{}.csv", v_rec.name);
     let mut truth_windows = BTreeMap::new();
     truth_windows.insert(c_rec.name.clone(), windows_of(&c_rec.time_s, &c_act, 10.0, 3.0));
     truth_windows.insert(v_rec.name.clone(), windows_of(&v_rec.time_s, &v_act, 10.0, 3.0));

@@ -1,0 +1,129 @@
+//! `phevlab diagnose` (model-vs-recording diagnosis, see `shared::diagnose`) and `phevlab
+//! scenarios` (concealed-effect recordings with a manifest; `--score` also diagnoses every case
+//! and prints the suite's table).
+
+use std::path::{Path, PathBuf};
+
+use anyhow::Context;
+use rayon::prelude::*;
+use shared::diagnose::recording::Recording;
+use shared::diagnose::scenarios::{self, CaseOut, Drives};
+use shared::diagnose::{report, suite};
+use shared::vehicle::Vehicle;
+
+use crate::simulate::DEFAULT_CYCLES_DIR;
+use crate::vehicle_cmd::load_vehicle;
+
+#[derive(Debug, clap::Args)]
+pub struct DiagnoseArgs {
+    /// Vehicle file (default: the built-in 2017 Pacifica Hybrid).
+    #[arg(long)]
+    pub vehicle: Option<PathBuf>,
+    /// Recordings the candidate terms are fitted on (CSV, see the README for the columns).
+    #[arg(long, num_args = 1.., required = true)]
+    pub calibrate: Vec<PathBuf>,
+    /// Held-out recordings the terms must improve (default: the last calibration recording, or
+    /// the second half of a single one).
+    #[arg(long, num_args = 1..)]
+    pub validate: Vec<PathBuf>,
+    /// Print the report as JSON instead of text.
+    #[arg(long)]
+    pub json: bool,
+    /// Write report.txt, report.json and one SVG figure per recording here.
+    #[arg(long)]
+    pub out: Option<PathBuf>,
+    /// Interpolate recordings with gaps or uneven steps onto a uniform grid instead of refusing them.
+    #[arg(long)]
+    pub resample: bool,
+}
+
+fn read_all(paths: &[PathBuf], resample: bool) -> anyhow::Result<Vec<Recording>> {
+    paths
+        .iter()
+        .map(|p| Recording::from_file(p, resample).with_context(|| format!("reading recording {}", p.display())))
+        .collect()
+}
+
+pub fn run_diagnose(args: DiagnoseArgs) -> anyhow::Result<()> {
+    let vehicle = load_vehicle(args.vehicle.as_deref())?;
+    let cal = read_all(&args.calibrate, args.resample)?;
+    let val = read_all(&args.validate, args.resample)?;
+    let d = shared::diagnose::run(&vehicle, cal, val).context("diagnosing")?;
+    let text = report::text(&d);
+    let json = serde_json::to_string_pretty(&d.report)?;
+    if let Some(dir) = &args.out {
+        std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+        std::fs::write(dir.join("report.txt"), &text)?;
+        std::fs::write(dir.join("report.json"), &json)?;
+        for (name, svg) in report::figures(&d) {
+            std::fs::write(dir.join(&name), svg).with_context(|| format!("writing {name}"))?;
+        }
+    }
+    if args.json {
+        println!("{json}");
+    } else {
+        print!("{text}");
+    }
+    Ok(())
+}
+
+#[derive(Debug, clap::Args)]
+pub struct ScenariosArgs {
+    /// Output folder (created if missing): recordings and manifest.json.
+    #[arg(long)]
+    pub out: PathBuf,
+    /// Seed of the hidden effects' parameters and of the sensor noise.
+    #[arg(long, default_value_t = 1)]
+    pub seed: u64,
+    /// The model vehicle the truth is derived from (default: the built-in Pacifica Hybrid).
+    #[arg(long)]
+    pub vehicle: Option<PathBuf>,
+    /// Noise levels (multiples of each sensor's base noise).
+    #[arg(long, num_args = 1.., default_values_t = scenarios::NOISE_LEVELS.to_vec())]
+    pub noise: Vec<f64>,
+    /// Folder of the route files.
+    #[arg(long, default_value = "campaigns/routes")]
+    pub routes_dir: PathBuf,
+    /// Folder of the EPA cycles (FTP-75 and the modified MCT are used when present).
+    #[arg(long, default_value = DEFAULT_CYCLES_DIR)]
+    pub cycles_dir: PathBuf,
+    /// Also diagnose every case against its manifest and print the suite's table.
+    #[arg(long)]
+    pub score: bool,
+}
+
+pub fn run_scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
+    let vehicle = load_vehicle(args.vehicle.as_deref())?;
+    let cycles = args.cycles_dir.is_dir().then_some(args.cycles_dir.as_path());
+    if cycles.is_none() {
+        eprintln!("note: {} not found: drives are routes only (no FTP-75 / MCT)", args.cycles_dir.display());
+    }
+    let drives = Drives::load(&args.routes_dir, cycles)?;
+    let specs: Vec<_> = args.noise.iter().flat_map(|&l| scenarios::suite(l)).collect();
+    let cases: Vec<CaseOut> = specs
+        .par_iter()
+        .map(|s| scenarios::generate_case(&vehicle, &drives, s, args.seed))
+        .collect::<Result<_, _>>()?;
+    let manifest = scenarios::write(&args.out, &vehicle, args.seed, &cases)?;
+    println!("wrote {} cases to {}", cases.len(), manifest.display());
+    if args.score {
+        score(&vehicle, &cases, &args.out)?;
+    }
+    Ok(())
+}
+
+fn score(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()> {
+    let mut scores = Vec::new();
+    for c in cases {
+        let v = c.model_vehicle.as_ref().unwrap_or(vehicle);
+        let d = shared::diagnose::run(v, c.calibrate.clone(), c.validate.clone())?;
+        let s = suite::score(c, &d);
+        scores.push(s);
+        std::fs::write(
+            dir.join(format!("{}.report.json", c.manifest.case.replace(['+', '@'], "-"))),
+            serde_json::to_string_pretty(&d.report)?,
+        )?;
+    }
+    print!("{}", suite::table(&scores));
+    Ok(())
+}

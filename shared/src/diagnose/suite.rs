@@ -1,0 +1,148 @@
+//! Scoring the diagnosis against the scenarios' manifest: was the hidden effect named first,
+//! was nothing claimed on a null case, are the identifiable parameters within 5 %, how much did
+//! the held-out RMSE fall, and how well do the located windows overlap the truth's (IoU).
+//!
+//! Guarantee: scores are computed from the diagnosis's report and the manifest only.
+
+use std::fmt::Write as _;
+
+use super::compare::iou;
+use super::scenarios::CaseOut;
+use super::Diagnosis;
+
+/// A parameter's relative error counts as recovered within this.
+pub const PARAMETER_TOLERANCE: f64 = 0.05;
+
+#[derive(Debug, Clone, PartialEq)]
+pub struct CaseScore {
+    pub case: String,
+    pub hidden: Vec<String>,
+    pub named: Vec<String>,
+    pub verdict: String,
+    /// The first named effect is hidden (None for a null case).
+    pub named_first: Option<bool>,
+    /// The named set equals the hidden set.
+    pub named_all: bool,
+    /// Null case: nothing claimed.
+    pub null_clean: Option<bool>,
+    /// (effect, parameter, truth, fitted, relative error).
+    pub parameters: Vec<(String, String, f64, f64, f64)>,
+    /// 1 − RMSE_after/RMSE_before on the held-out recordings, per hidden effect's channel.
+    pub held_out_reduction: Vec<(String, f64)>,
+    /// Mean IoU of the named effects' windows with the truth's, over the recordings.
+    pub iou: Option<f64>,
+    pub elapsed_s: f64,
+}
+
+pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
+    let m = &out.manifest;
+    let r = &d.report;
+    let named: Vec<String> = r.effects.iter().map(|e| e.name.clone()).collect();
+    let null = m.hidden.is_empty();
+    let mut params = Vec::new();
+    for e in &r.effects {
+        if let Some(eq) = m.library_equivalent.get(&e.name) {
+            for p in &e.parameters {
+                if let Some(truth) = eq.get(&p.name) {
+                    let rel = if truth.abs() > 1e-12 { (p.value - truth) / truth.abs() } else { p.value - truth };
+                    params.push((e.name.clone(), p.name.clone(), *truth, p.value, rel));
+                }
+            }
+        }
+    }
+    let mut reduction = Vec::new();
+    for h in &m.hidden {
+        let ch = super::model::CHANNELS[super::primary_channel(h)];
+        let (mut before, mut after, mut n) = (0.0, 0.0, 0usize);
+        for s in &r.signals {
+            if s.replay == "component" && s.signal == ch && m.validate.contains(&s.recording) {
+                before += s.before.rmse * s.before.rmse;
+                after += s.after.rmse * s.after.rmse;
+                n += 1;
+            }
+        }
+        if n > 0 && before > 0.0 {
+            reduction.push((h.clone(), 1.0 - (after / before).sqrt()));
+        }
+    }
+    let mut ious = Vec::new();
+    for e in r.effects.iter().filter(|e| m.hidden.contains(&e.name)) {
+        for (rec, truth) in &m.truth_windows {
+            if let Some(w) = e.windows.get(rec) {
+                ious.push(iou(w, truth));
+            }
+        }
+    }
+    CaseScore {
+        case: m.case.clone(),
+        hidden: m.hidden.clone(),
+        named_first: (!null).then(|| named.first().is_some_and(|n| m.hidden.contains(n))),
+        named_all: {
+            let mut a = named.clone();
+            let mut b = m.hidden.clone();
+            a.sort();
+            b.sort();
+            a == b
+        },
+        null_clean: null.then(|| named.is_empty() && r.verdict == "no_mismatch"),
+        named,
+        verdict: r.verdict.clone(),
+        parameters: params,
+        held_out_reduction: reduction,
+        iou: (!ious.is_empty()).then(|| ious.iter().sum::<f64>() / ious.len() as f64),
+        elapsed_s: r.elapsed_s,
+    }
+}
+
+/// The suite's table: one line per case and the totals the issue asks for.
+pub fn table(scores: &[CaseScore]) -> String {
+    let mut s = String::new();
+    let _ = writeln!(s, "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>6}", "case", "verdict", "named", "first", "params≤5%", "ΔRMSE", "IoU");
+    for c in scores {
+        let within = c.parameters.iter().filter(|p| p.4.abs() <= PARAMETER_TOLERANCE).count();
+        let red = c.held_out_reduction.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+        let _ = writeln!(
+            s,
+            "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>6}",
+            c.case,
+            c.verdict,
+            c.named.join("+"),
+            match (c.named_first, c.null_clean) {
+                (Some(true), _) | (_, Some(true)) => "yes",
+                _ => "NO",
+            },
+            format!("{within}/{}", c.parameters.len()),
+            if red.is_finite() { format!("{:.0}%", red * 100.0) } else { "-".into() },
+            c.iou.map_or("-".into(), |v| format!("{v:.2}")),
+        );
+    }
+    let effect_cases: Vec<&CaseScore> = scores.iter().filter(|c| c.named_first.is_some()).collect();
+    let nulls: Vec<&CaseScore> = scores.iter().filter(|c| c.null_clean.is_some()).collect();
+    let first = effect_cases.iter().filter(|c| c.named_first == Some(true)).count();
+    let all = effect_cases.iter().filter(|c| c.named_all).count();
+    let clean = nulls.iter().filter(|c| c.null_clean == Some(true)).count();
+    let ps: Vec<f64> = scores.iter().flat_map(|c| c.parameters.iter().map(|p| p.4.abs())).collect();
+    let within = ps.iter().filter(|e| **e <= PARAMETER_TOLERANCE).count();
+    let reds: Vec<f64> = effect_cases.iter().flat_map(|c| c.held_out_reduction.iter().map(|x| x.1)).collect();
+    let red_ok = reds.iter().filter(|r| **r >= 0.5).count();
+    let ious: Vec<f64> = scores.iter().filter_map(|c| c.iou).collect();
+    let iou_ok = ious.iter().filter(|v| **v >= 0.8).count();
+    let pct = |a: usize, b: usize| if b > 0 { 100.0 * a as f64 / b as f64 } else { f64::NAN };
+    let _ = writeln!(s, "\nnamed first: {first}/{} ({:.0} %); named set exact: {all}/{} ({:.0} %)", effect_cases.len(), pct(first, effect_cases.len()), effect_cases.len(), pct(all, effect_cases.len()));
+    let _ = writeln!(s, "null cases with no claim: {clean}/{}", nulls.len());
+    let _ = writeln!(s, "comparable parameters within 5 %: {within}/{} ({:.0} %)", ps.len(), pct(within, ps.len()));
+    let _ = writeln!(s, "held-out RMSE of the hidden effect's channel reduced ≥ 50 %: {red_ok}/{} ({:.0} %), median {:.0} %", reds.len(), pct(red_ok, reds.len()), median(&reds) * 100.0);
+    let _ = writeln!(s, "window IoU ≥ 0.8: {iou_ok}/{} ({:.0} %), median {:.2}", ious.len(), pct(iou_ok, ious.len()), median(&ious));
+    let t: f64 = scores.iter().map(|c| c.elapsed_s).sum();
+    let _ = writeln!(s, "diagnosis time: {t:.1} s for {} cases", scores.len());
+    s
+}
+
+fn median(v: &[f64]) -> f64 {
+    if v.is_empty() {
+        return f64::NAN;
+    }
+    let mut v = v.to_vec();
+    v.sort_by(f64::total_cmp);
+    v[v.len() / 2]
+}
