@@ -40,7 +40,10 @@ pub struct DiagnoseArgs {
 fn read_all(paths: &[PathBuf], resample: bool) -> anyhow::Result<Vec<Recording>> {
     paths
         .iter()
-        .map(|p| Recording::from_file(p, resample).with_context(|| format!("reading recording {}", p.display())))
+        .map(|p| {
+            Recording::from_file(p, resample)
+                .with_context(|| format!("reading recording {}", p.display()))
+        })
         .collect()
 }
 
@@ -94,12 +97,22 @@ pub struct ScenariosArgs {
 
 pub fn run_scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
     let vehicle = load_vehicle(args.vehicle.as_deref())?;
-    let cycles = args.cycles_dir.is_dir().then_some(args.cycles_dir.as_path());
+    let cycles = args
+        .cycles_dir
+        .is_dir()
+        .then_some(args.cycles_dir.as_path());
     if cycles.is_none() {
-        eprintln!("note: {} not found: drives are routes only (no FTP-75 / MCT)", args.cycles_dir.display());
+        eprintln!(
+            "note: {} not found: drives are routes only (no FTP-75 / MCT)",
+            args.cycles_dir.display()
+        );
     }
     let drives = Drives::load(&args.routes_dir, cycles)?;
-    let specs: Vec<_> = args.noise.iter().flat_map(|&l| scenarios::suite(l)).collect();
+    let specs: Vec<_> = args
+        .noise
+        .iter()
+        .flat_map(|&l| scenarios::suite(l))
+        .collect();
     let cases: Vec<CaseOut> = specs
         .par_iter()
         .map(|s| scenarios::generate_case(&vehicle, &drives, s, args.seed))
@@ -120,7 +133,10 @@ fn score(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()>
         let s = suite::score(c, &d);
         scores.push(s);
         std::fs::write(
-            dir.join(format!("{}.report.json", c.manifest.case.replace(['+', '@'], "-"))),
+            dir.join(format!(
+                "{}.report.json",
+                c.manifest.case.replace(['+', '@'], "-")
+            )),
             serde_json::to_string_pretty(&d.report)?,
         )?;
     }

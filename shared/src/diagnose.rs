@@ -19,6 +19,9 @@ pub mod select;
 pub mod sparse;
 pub mod suite;
 
+#[cfg(test)]
+mod tests;
+
 use std::collections::BTreeMap;
 
 use fit::Set;
@@ -39,8 +42,14 @@ pub enum DiagnoseError {
     NoCalibration,
     #[error(transparent)]
     Recording(#[from] recording::RecordingError),
-    #[error("{file}: time step {dt_s} s differs from the first calibration recording's {first_s} s")]
-    StepMismatch { file: String, dt_s: f64, first_s: f64 },
+    #[error(
+        "{file}: time step {dt_s} s differs from the first calibration recording's {first_s} s"
+    )]
+    StepMismatch {
+        file: String,
+        dt_s: f64,
+        first_s: f64,
+    },
 }
 
 /// The channel each candidate acts on first (for its windows).
@@ -119,13 +128,22 @@ fn parameters(t: &Tried, range: (usize, usize)) -> Vec<Parameter> {
 fn rmse_map(before: &fit::ChannelStats, after: &fit::ChannelStats) -> BTreeMap<String, [f64; 2]> {
     (0..5)
         .filter(|&c| (before.ssr[c] - after.ssr[c]).abs() > 1e-12 * before.ssr[c].max(1e-300))
-        .map(|c| (model::CHANNELS[c].to_owned(), [before.rmse(c), after.rmse(c)]))
+        .map(|c| {
+            (
+                model::CHANNELS[c].to_owned(),
+                [before.rmse(c), after.rmse(c)],
+            )
+        })
         .collect()
 }
 
 /// Diagnoses `cal` (and `val` as held-out recordings; without them, the last calibration
 /// recording, or the second half of a single one, is held out).
-pub fn run(vehicle: &Vehicle, cal_in: Vec<Recording>, val_in: Vec<Recording>) -> Result<Diagnosis, DiagnoseError> {
+pub fn run(
+    vehicle: &Vehicle,
+    cal_in: Vec<Recording>,
+    val_in: Vec<Recording>,
+) -> Result<Diagnosis, DiagnoseError> {
     let t0 = std::time::Instant::now();
     let Some(first) = cal_in.first() else {
         return Err(DiagnoseError::NoCalibration);
@@ -133,7 +151,11 @@ pub fn run(vehicle: &Vehicle, cal_in: Vec<Recording>, val_in: Vec<Recording>) ->
     let dt = first.dt_s;
     for r in cal_in.iter().chain(&val_in) {
         if (r.dt_s - dt).abs() > 1e-9 * dt {
-            return Err(DiagnoseError::StepMismatch { file: r.name.clone(), dt_s: r.dt_s, first_s: dt });
+            return Err(DiagnoseError::StepMismatch {
+                file: r.name.clone(),
+                dt_s: r.dt_s,
+                first_s: dt,
+            });
         }
     }
     let (cal_v, val_v, held_out) = if !val_in.is_empty() {
@@ -144,7 +166,11 @@ pub fn run(vehicle: &Vehicle, cal_in: Vec<Recording>, val_in: Vec<Recording>) ->
         (c, v, "last calibration recording held out")
     } else {
         let (a, b) = split_halves(&cal_in[0]);
-        (vec![a], vec![b], "time halves (first fitted, second held out)")
+        (
+            vec![a],
+            vec![b],
+            "time halves (first fitted, second held out)",
+        )
     };
     let cal = Set::new(vehicle, &cal_v);
     let val = Set::new(vehicle, &val_v);
@@ -190,15 +216,27 @@ pub fn run(vehicle: &Vehicle, cal_in: Vec<Recording>, val_in: Vec<Recording>) ->
             })
             .collect();
         for (((r, _, _, _), w), wo) in all.iter().zip(&with).zip(&without) {
-            let d: Vec<f64> = w.get(ch).iter().zip(wo.get(ch)).map(|(a, b)| a - b).collect();
-            windows.insert(r.name.clone(), compare::departures(&r.time_s, &d, 2.0 * sigma[ch]).1);
+            let d: Vec<f64> = w
+                .get(ch)
+                .iter()
+                .zip(wo.get(ch))
+                .map(|(a, b)| a - b)
+                .collect();
+            windows.insert(
+                r.name.clone(),
+                compare::departures(&r.time_s, &d, 2.0 * sigma[ch]).1,
+            );
         }
         let combos = t
             .fit
             .combinations
             .iter()
             .map(|(coef, value, hw)| Combination {
-                coefficients: coef.iter().enumerate().map(|(j, c)| (t.fit.spec.names[j].clone(), *c)).collect(),
+                coefficients: coef
+                    .iter()
+                    .enumerate()
+                    .map(|(j, c)| (t.fit.spec.names[j].clone(), *c))
+                    .collect(),
                 value: *value,
                 half_width: *hw,
             })
@@ -236,8 +274,15 @@ pub fn run(vehicle: &Vehicle, cal_in: Vec<Recording>, val_in: Vec<Recording>) ->
                 held_out_lr: t.held_out.lr,
                 held_out_threshold: t.held_out.threshold,
                 held_out_gain: t.held_out.gain,
-                accepted: sel.accepted.iter().any(|a| a.fit.spec.candidates.iter().any(|x| x.id == c.id)),
-                note: if t.held_out.accepted { "passes the held-out test alone".into() } else { "fails the held-out test".into() },
+                accepted: sel
+                    .accepted
+                    .iter()
+                    .any(|a| a.fit.spec.candidates.iter().any(|x| x.id == c.id)),
+                note: if t.held_out.accepted {
+                    "passes the held-out test alone".into()
+                } else {
+                    "fails the held-out test".into()
+                },
             },
             None => CandidateResult {
                 name: c.id.to_owned(),
@@ -253,7 +298,9 @@ pub fn run(vehicle: &Vehicle, cal_in: Vec<Recording>, val_in: Vec<Recording>) ->
         .collect();
 
     // Residual hints on what the accepted model leaves.
-    let hints: Vec<_> = (0..5).map(|c| sparse::hint(&cal, &ca, &val, &va, c, &sigma)).collect();
+    let hints: Vec<_> = (0..5)
+        .map(|c| sparse::hint(&cal, &ca, &val, &va, c, &sigma))
+        .collect();
     let verdict = if !effects.is_empty() {
         "explained"
     } else if hints.iter().any(|h| h.significant) {
@@ -264,27 +311,56 @@ pub fn run(vehicle: &Vehicle, cal_in: Vec<Recording>, val_in: Vec<Recording>) ->
 
     // Open loop, before and after.
     let recs: Vec<&Recording> = cal_v.iter().chain(&val_v).collect();
-    let open_before: Vec<OpenLoop> = recs.iter().map(|r| model::open_loop(vehicle, r, &base)).collect();
-    let open_after: Vec<OpenLoop> = recs.iter().map(|r| model::open_loop(vehicle, r, &after_terms)).collect();
+    let open_before: Vec<OpenLoop> = recs
+        .iter()
+        .map(|r| model::open_loop(vehicle, r, &base))
+        .collect();
+    let open_after: Vec<OpenLoop> = recs
+        .iter()
+        .map(|r| model::open_loop(vehicle, r, &after_terms))
+        .collect();
 
     // Mismatches: where the accepted terms act, or where a significant hint predicts the residual.
     let mut mismatches = Vec::new();
     for (idx, (r, p, b, _)) in all.iter().enumerate() {
         let accel: Vec<f64> = (0..p.n)
-            .map(|k| if k + 1 < p.n { (r.speed_mps[k + 1] - r.speed_mps[k]) / p.dt_s } else { 0.0 })
+            .map(|k| {
+                if k + 1 < p.n {
+                    (r.speed_mps[k + 1] - r.speed_mps[k]) / p.dt_s
+                } else {
+                    0.0
+                }
+            })
             .collect();
         let braking: Vec<bool> = r.brake_n.iter().map(|b| *b > 0.0).collect();
         let on: Vec<bool> = p.engine_radps.iter().map(|e| *e > 0.0).collect();
-        let iv: Vec<f64> = r.current_a.iter().zip(&r.voltage_v).map(|(i, v)| i * v).collect();
+        let iv: Vec<f64> = r
+            .current_a
+            .iter()
+            .zip(&r.voltage_v)
+            .map(|(i, v)| i * v)
+            .collect();
         let mut push = |signal: &str, windows: Vec<[f64; 2]>| {
             if windows.is_empty() {
                 return;
             }
-            let inside: Vec<bool> = r.time_s.iter().map(|t| windows.iter().any(|w| *t >= w[0] && *t < w[1])).collect();
+            let inside: Vec<bool> = r
+                .time_s
+                .iter()
+                .map(|t| windows.iter().any(|w| *t >= w[0] && *t < w[1]))
+                .collect();
             mismatches.push(Mismatch {
                 signal: signal.to_owned(),
                 recording: r.name.clone(),
-                conditions: compare::conditions(&inside, &p.soc, &r.speed_mps, &accel, &iv, &braking, &on),
+                conditions: compare::conditions(
+                    &inside,
+                    &p.soc,
+                    &r.speed_mps,
+                    &accel,
+                    &iv,
+                    &braking,
+                    &on,
+                ),
                 windows,
             });
         };
@@ -297,8 +373,15 @@ pub fn run(vehicle: &Vehicle, cal_in: Vec<Recording>, val_in: Vec<Recording>) ->
         } else if verdict == "unexplained" {
             for (c, h) in hints.iter().enumerate() {
                 if h.significant {
-                    let resid: Vec<f64> = model::recorded(r, c).iter().zip(b.get(c)).map(|(d, m)| d - m).collect();
-                    push(model::CHANNELS[c], compare::departures(&r.time_s, &resid, 3.0 * sigma[c]).1);
+                    let resid: Vec<f64> = model::recorded(r, c)
+                        .iter()
+                        .zip(b.get(c))
+                        .map(|(d, m)| d - m)
+                        .collect();
+                    push(
+                        model::CHANNELS[c],
+                        compare::departures(&r.time_s, &resid, 3.0 * sigma[c]).1,
+                    );
                 }
             }
         }
@@ -322,15 +405,30 @@ pub fn run(vehicle: &Vehicle, cal_in: Vec<Recording>, val_in: Vec<Recording>) ->
     let comp_b: Vec<Channels> = cb.iter().chain(&vb).cloned().collect();
     let comp_a: Vec<Channels> = ca.iter().chain(&va).cloned().collect();
     for (i, r) in recs.iter().enumerate() {
-        let role = if i < cal_v.len() { "calibration" } else { "validation" };
+        let role = if i < cal_v.len() {
+            "calibration"
+        } else {
+            "validation"
+        };
         let dt = r.dt_s;
         let fuel_g = r.fuel_gps.iter().sum::<f64>() * dt;
-        let bat_j: f64 = r.current_a.iter().zip(&r.voltage_v).map(|(i, v)| i * v).sum::<f64>() * dt;
+        let bat_j: f64 = r
+            .current_a
+            .iter()
+            .zip(&r.voltage_v)
+            .map(|(i, v)| i * v)
+            .sum::<f64>()
+            * dt;
         let lhv = vehicle.engine.fuel_lhv_jpg;
         let summary = |o: &OpenLoop| {
             let f = o.fuel_gps.iter().sum::<f64>() * dt;
             let b = o.battery_power_w.iter().sum::<f64>() * dt;
-            [f, b / 3.6e6, (f * lhv + b) / 1e6, o.soc.last().copied().unwrap_or(0.0) * 100.0]
+            [
+                f,
+                b / 3.6e6,
+                (f * lhv + b) / 1e6,
+                o.soc.last().copied().unwrap_or(0.0) * 100.0,
+            ]
         };
         let errs = |o: &OpenLoop| {
             [
@@ -364,8 +462,17 @@ pub fn run(vehicle: &Vehicle, cal_in: Vec<Recording>, val_in: Vec<Recording>) ->
                 _ => o.speed_mps.clone(),
             }
         };
-        let data = [&r.soc, &r.current_a, &r.voltage_v, &r.fuel_gps, &r.speed_mps];
-        for (c, name) in ["soc", "current", "voltage", "fuel", "speed"].iter().enumerate() {
+        let data = [
+            &r.soc,
+            &r.current_a,
+            &r.voltage_v,
+            &r.fuel_gps,
+            &r.speed_mps,
+        ];
+        for (c, name) in ["soc", "current", "voltage", "fuel", "speed"]
+            .iter()
+            .enumerate()
+        {
             signals.push(SignalMetrics {
                 recording: r.name.clone(),
                 signal: (*name).to_owned(),

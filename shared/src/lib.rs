@@ -6,6 +6,7 @@
 
 pub mod advisor;
 pub mod cycle;
+pub mod diagnose;
 pub mod dp;
 pub mod grid;
 pub mod protocol;
@@ -13,4 +14,3 @@ pub mod route;
 pub mod sim;
 pub mod units;
 pub mod vehicle;
-pub mod diagnose;

@@ -45,7 +45,11 @@ pub fn metrics(data: &[f64], model: &[f64]) -> Metrics {
     Metrics {
         rmse: (sse / nf).sqrt(),
         bias: bias / nf,
-        correlation: if sxx > 0.0 && syy > 0.0 { sxy / (sxx * syy).sqrt() } else { 0.0 },
+        correlation: if sxx > 0.0 && syy > 0.0 {
+            sxy / (sxx * syy).sqrt()
+        } else {
+            0.0
+        },
         error_mean_pct: e_mean / nf,
         error_abs_mean_pct: e_abs / nf,
         error_histogram: hist,
@@ -77,7 +81,11 @@ pub fn smooth(x: &[f64]) -> Vec<f64> {
 /// shorter than `min_s` dropped.
 pub fn windows_of(time_s: &[f64], flag: &[bool], gap_s: f64, min_s: f64) -> Vec<[f64; 2]> {
     let mut w: Vec<[f64; 2]> = Vec::new();
-    let dt = if time_s.len() > 1 { time_s[1] - time_s[0] } else { 1.0 };
+    let dt = if time_s.len() > 1 {
+        time_s[1] - time_s[0]
+    } else {
+        1.0
+    };
     for (k, &f) in flag.iter().enumerate() {
         if !f {
             continue;
@@ -152,10 +160,30 @@ pub fn conditions(
     }
     let mut out = Vec::new();
     let feats = [
-        Feature { name: "SoC", unit: "%", scale: 100.0, values: soc },
-        Feature { name: "speed", unit: "m/s", scale: 1.0, values: speed_mps },
-        Feature { name: "acceleration", unit: "m/s²", scale: 1.0, values: accel_mps2 },
-        Feature { name: "battery power", unit: "kW", scale: 1e-3, values: battery_w },
+        Feature {
+            name: "SoC",
+            unit: "%",
+            scale: 100.0,
+            values: soc,
+        },
+        Feature {
+            name: "speed",
+            unit: "m/s",
+            scale: 1.0,
+            values: speed_mps,
+        },
+        Feature {
+            name: "acceleration",
+            unit: "m/s²",
+            scale: 1.0,
+            values: accel_mps2,
+        },
+        Feature {
+            name: "battery power",
+            unit: "kW",
+            scale: 1e-3,
+            values: battery_w,
+        },
     ];
     for f in feats {
         let mut vin: Vec<f64> = (0..n).filter(|&k| inside[k]).map(|k| f.values[k]).collect();
@@ -163,21 +191,41 @@ pub fn conditions(
         let hi = vin[(0.9 * (vin.len() - 1) as f64) as usize];
         let lo = vin[(0.1 * (vin.len() - 1) as f64) as usize];
         let frac_out = |pred: &dyn Fn(f64) -> bool| {
-            let m: Vec<bool> = (0..n).filter(|&k| !inside[k]).map(|k| pred(f.values[k])).collect();
+            let m: Vec<bool> = (0..n)
+                .filter(|&k| !inside[k])
+                .map(|k| pred(f.values[k]))
+                .collect();
             m.iter().filter(|&&b| b).count() as f64 / m.len().max(1) as f64
         };
         if frac_out(&|x| x <= hi) < 0.4 {
-            out.push(format!("only below {:.1} {} {}", hi * f.scale, f.unit, f.name));
+            out.push(format!(
+                "only below {:.1} {} {}",
+                hi * f.scale,
+                f.unit,
+                f.name
+            ));
         } else if frac_out(&|x| x >= lo) < 0.4 {
-            out.push(format!("only above {:.1} {} {}", lo * f.scale, f.unit, f.name));
+            out.push(format!(
+                "only above {:.1} {} {}",
+                lo * f.scale,
+                f.unit,
+                f.name
+            ));
         }
     }
     for (flag, yes, no) in [
         (braking, "only when braking", "only when not braking"),
-        (engine_on, "only with the engine on", "only with the engine off"),
+        (
+            engine_on,
+            "only with the engine on",
+            "only with the engine off",
+        ),
     ] {
         let share = |want: bool, on: bool| {
-            let m: Vec<bool> = (0..n).filter(|&k| inside[k] == want).map(|k| flag[k] == on).collect();
+            let m: Vec<bool> = (0..n)
+                .filter(|&k| inside[k] == want)
+                .map(|k| flag[k] == on)
+                .collect();
             m.iter().filter(|&&b| b).count() as f64 / m.len().max(1) as f64
         };
         if share(true, true) >= 0.9 && share(false, true) < 0.5 {
@@ -198,10 +246,15 @@ mod tests {
         assert_eq!(eq_2_24_pct(2.0, 1.0), 50.0);
         assert_eq!(eq_2_24_pct(0.0, 0.0), 0.0);
         let t: Vec<f64> = (0..100).map(f64::from).collect();
-        let x: Vec<f64> = (0..100).map(|k| if (40..70).contains(&k) { 1.0 } else { 0.0 }).collect();
+        let x: Vec<f64> = (0..100)
+            .map(|k| if (40..70).contains(&k) { 1.0 } else { 0.0 })
+            .collect();
         let (_, w) = departures(&t, &x, 0.5);
         assert_eq!(w.len(), 1);
-        assert!((w[0][0] - 40.0).abs() <= 1.0 && (w[0][1] - 70.0).abs() <= 1.0, "{w:?}");
+        assert!(
+            (w[0][0] - 40.0).abs() <= 1.0 && (w[0][1] - 70.0).abs() <= 1.0,
+            "{w:?}"
+        );
         assert!((iou(&w, &[[40.0, 70.0]]) - 1.0).abs() < 0.1);
         let m = metrics(&[1.0, 2.0, 3.0], &[1.0, 2.0, 3.0]);
         assert_eq!(m.rmse, 0.0);
@@ -216,6 +269,10 @@ mod tests {
         let z = vec![0.0; n];
         let f = vec![false; n];
         let c = conditions(&inside, &soc, &z, &z, &z, &f, &f);
-        assert!(c.iter().any(|c| c.starts_with("only below") && c.contains("SoC")), "{c:?}");
+        assert!(
+            c.iter()
+                .any(|c| c.starts_with("only below") && c.contains("SoC")),
+            "{c:?}"
+        );
     }
 }

@@ -19,11 +19,11 @@ pub const SIGMA_FLOOR: [f64; 5] = [0.2, 0.05, 2e-4, 0.005, 0.02];
 /// χ² quantile for the held-out likelihood-ratio test (p = 0.001).
 const LR_P_VALUE_Z: f64 = 3.09;
 /// Least relative reduction of one channel's held-out sum of squares a term must bring.
-pub const MIN_HELD_OUT_GAIN: f64 = 0.05;
+pub const MIN_HELD_OUT_GAIN: f64 = 0.10;
 /// The second term of a pair is tested at p = 1e-4 (thirteen partners are tried) ...
 const PAIR_P_VALUE_Z: f64 = 3.72;
 /// ... and must bring at least this much.
-pub const MIN_PAIR_GAIN: f64 = 0.10;
+pub const MIN_PAIR_GAIN: f64 = 0.15;
 /// Most knots of a grade profile.
 const MAX_GRADE_KNOTS: usize = 40;
 
@@ -36,7 +36,10 @@ pub struct Set<'a> {
 impl<'a> Set<'a> {
     pub fn new(vehicle: &Vehicle, recs: &'a [Recording]) -> Set<'a> {
         Set {
-            recs: recs.iter().map(|r| (r, Prepared::new(vehicle, r))).collect(),
+            recs: recs
+                .iter()
+                .map(|r| (r, Prepared::new(vehicle, r)))
+                .collect(),
         }
     }
     pub fn samples(&self) -> usize {
@@ -174,7 +177,8 @@ impl Spec {
                 for i in 0..knots {
                     s.lo.push(-0.1);
                     s.hi.push(0.1);
-                    s.names.push(format!("grade_at_{:.0}_m", i as f64 * spacing));
+                    s.names
+                        .push(format!("grade_at_{:.0}_m", i as f64 * spacing));
                     s.units.push("rad".into());
                 }
             } else {
@@ -248,7 +252,13 @@ impl Spec {
 }
 
 /// The weighted residual vector of all channels over a set.
-fn residual_vector(vehicle: &Vehicle, set: &Set, terms: &Terms, sigma: &[f64; 5], out: &mut Vec<f64>) {
+fn residual_vector(
+    vehicle: &Vehicle,
+    set: &Set,
+    terms: &Terms,
+    sigma: &[f64; 5],
+    out: &mut Vec<f64>,
+) {
     out.clear();
     let mut ch = Channels::default();
     for (rec, p) in &set.recs {
@@ -293,7 +303,9 @@ impl LeastSquaresProblem<f64, Dyn, Dyn> for Problem<'_> {
     }
     fn residuals(&self) -> Option<DVector<f64>> {
         let r = self.residuals_at(self.z.as_slice());
-        r.iter().all(|x| x.is_finite()).then(|| DVector::from_vec(r))
+        r.iter()
+            .all(|x| x.is_finite())
+            .then(|| DVector::from_vec(r))
     }
     fn jacobian(&self) -> Option<DMatrix<f64>> {
         let z0: Vec<f64> = self.z.as_slice().to_vec();
@@ -330,7 +342,14 @@ pub struct Fit {
 }
 
 /// Fits `spec` on `cal` starting from `base` (the model with terms already accepted).
-pub fn fit(vehicle: &Vehicle, cal: &Set, base: &Terms, spec: Spec, sigma: &[f64; 5], start: Option<&[f64]>) -> Fit {
+pub fn fit(
+    vehicle: &Vehicle,
+    cal: &Set,
+    base: &Terms,
+    spec: Spec,
+    sigma: &[f64; 5],
+    start: Option<&[f64]>,
+) -> Fit {
     let cal_before = stats(cal, &replay(vehicle, cal, base));
     let cost = |x: &[f64]| stats(cal, &replay(vehicle, cal, &spec.terms(base, x))).weighted(sigma);
     // Start: the given point, the nominal, and a coarse grid over the box for small terms.
@@ -384,7 +403,8 @@ pub fn fit(vehicle: &Vehicle, cal: &Set, base: &Terms, spec: Spec, sigma: &[f64;
     let terms = spec.terms(base, &x);
     let after = replay(vehicle, cal, &terms);
     let cal_after = stats(cal, &after);
-    let (half_width, identified, combinations) = intervals(vehicle, cal, base, &spec, &x, sigma, &cal_after);
+    let (half_width, identified, combinations) =
+        intervals(vehicle, cal, base, &spec, &x, sigma, &cal_after);
     Fit {
         spec,
         x,
@@ -404,8 +424,17 @@ pub fn fit(vehicle: &Vehicle, cal: &Set, base: &Terms, spec: Spec, sigma: &[f64;
 /// and voltage; a charge-power cap: log-spaced).
 fn start_levels(spec: &Spec, i: usize, cal: &Set, vehicle: &Vehicle) -> Vec<f64> {
     let (lo, hi) = (spec.lo[i], spec.hi[i]);
-    let even = || [0.02, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9, 0.98].map(|l| lo + l * (hi - lo)).to_vec();
-    let least = |f: &dyn Fn(&Recording) -> f64| cal.recs.iter().map(|r| f(r.0)).fold(f64::INFINITY, f64::min);
+    let even = || {
+        [0.02, 0.15, 0.3, 0.45, 0.6, 0.75, 0.9, 0.98]
+            .map(|l| lo + l * (hi - lo))
+            .to_vec()
+    };
+    let least = |f: &dyn Fn(&Recording) -> f64| {
+        cal.recs
+            .iter()
+            .map(|r| f(r.0))
+            .fold(f64::INFINITY, f64::min)
+    };
     let name = spec.names[i].as_str();
     let mut v = match name {
         "soc_min" => {
@@ -416,9 +445,16 @@ fn start_levels(spec: &Spec, i: usize, cal: &Set, vehicle: &Vehicle) -> Vec<f64>
         }
         "v_min" => {
             let v_least = least(&|r| r.voltage_v.iter().copied().fold(f64::INFINITY, f64::min));
-            vec![vehicle.battery.v_min, v_least - 20.0, v_least - 5.0, v_least]
+            vec![
+                vehicle.battery.v_min,
+                v_least - 20.0,
+                v_least - 5.0,
+                v_least,
+            ]
         }
-        "max_charge_power" => (0..12).map(|j| lo * (hi / lo).powf(j as f64 / 11.0)).collect(),
+        "max_charge_power" => (0..12)
+            .map(|j| lo * (hi / lo).powf(j as f64 / 11.0))
+            .collect(),
         _ => even(),
     };
     v.retain(|x| x.is_finite() && *x >= lo && *x <= hi);
@@ -443,7 +479,10 @@ pub fn n_eff(set: &Set, out: &[Channels], c: usize) -> f64 {
             continue;
         }
         let rho = |lag: usize| -> f64 {
-            (0..n - lag).map(|k| (r[k] - mean) * (r[k + lag] - mean)).sum::<f64>() / c0
+            (0..n - lag)
+                .map(|k| (r[k] - mean) * (r[k + lag] - mean))
+                .sum::<f64>()
+                / c0
         };
         let mut sum = 0.0;
         let mut lag = 1;
@@ -463,7 +502,10 @@ pub fn n_eff(set: &Set, out: &[Channels], c: usize) -> f64 {
 /// 95 % intervals from J (in parameter units) at the optimum: Cov = s²·(JᵀJ)⁻¹, inflated by
 /// n/n_eff for the residuals' autocorrelation. Directions of JᵀJ whose interval exceeds the
 /// parameter box are not identified; the others are reported as combinations.
-#[expect(clippy::type_complexity, reason = "three parallel results, named at the one caller")]
+#[expect(
+    clippy::type_complexity,
+    reason = "three parallel results, named at the one caller"
+)]
 fn intervals(
     vehicle: &Vehicle,
     cal: &Set,
@@ -505,7 +547,11 @@ fn intervals(
         let lam = eig.eigenvalues[k];
         let v = eig.eigenvectors.column(k);
         // Half-width of this direction in box units.
-        let hw = if lam > 0.0 { 1.96 * (s2 * inflation / lam).sqrt() } else { f64::INFINITY };
+        let hw = if lam > 0.0 {
+            1.96 * (s2 * inflation / lam).sqrt()
+        } else {
+            f64::INFINITY
+        };
         if hw > 0.25 {
             for i in 0..p {
                 if v[i].abs() > 0.3 {
@@ -556,6 +602,8 @@ pub struct HeldOut {
     /// The largest relative drop of one channel's held-out sum of squares.
     pub gain: f64,
     pub accepted: bool,
+    /// RMS change of each channel's model output the term makes on the held-out recordings.
+    pub effect_rms: [f64; 5],
 }
 
 /// χ²_p quantile at p = 0.001 (Wilson-Hilferty).
@@ -578,20 +626,34 @@ pub fn held_out(
     sigma: &[f64; 5],
     strict: bool,
 ) -> HeldOut {
-    let before = stats(val, &replay(vehicle, val, base));
+    let before_out = replay(vehicle, val, base);
+    let before = stats(val, &before_out);
     let after_out = replay(vehicle, val, fitted);
+    let mut effect_rms = [0.0; 5];
+    for (c, e) in effect_rms.iter_mut().enumerate() {
+        let (mut ss, mut n) = (0.0, 0usize);
+        for (b, a) in before_out.iter().zip(&after_out) {
+            for (x, y) in b.get(c).iter().zip(a.get(c)) {
+                ss += (x - y) * (x - y);
+                n += 1;
+            }
+        }
+        *e = (ss / n.max(1) as f64).sqrt();
+    }
     let after = stats(val, &after_out);
     // Gaussian likelihood with each channel's noise scale σ_c known from calibration:
     // Λ = Σ_c (SSR_before,c − SSR_after,c)/(σ_c²·κ_c), with κ_c = n_c/N_eff,c the variance
     // inflation of the extended model's (autocorrelated) residual.
     let mut lr = 0.0;
     let mut gain: f64 = 0.0;
-    for c in 0..5 {
-        if before.n[c] == 0 || (before.ssr[c] - after.ssr[c]).abs() <= 1e-12 * before.ssr[c].max(1e-300) {
+    for (c, s) in sigma.iter().enumerate() {
+        if before.n[c] == 0
+            || (before.ssr[c] - after.ssr[c]).abs() <= 1e-12 * before.ssr[c].max(1e-300)
+        {
             continue;
         }
         let kappa = (after.n[c] as f64 / n_eff(val, &after_out, c)).max(1.0);
-        lr += (before.ssr[c] - after.ssr[c]) / (sigma[c] * sigma[c] * kappa);
+        lr += (before.ssr[c] - after.ssr[c]) / (s * s * kappa);
         if before.ssr[c] > 0.0 {
             gain = gain.max(1.0 - after.ssr[c] / before.ssr[c]);
         }
@@ -608,5 +670,6 @@ pub fn held_out(
         threshold,
         gain,
         accepted: lr > threshold && gain >= min_gain,
+        effect_rms,
     }
 }

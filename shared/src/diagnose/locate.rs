@@ -42,7 +42,11 @@ impl Node {
             Some(r) => format!(
                 "{}: {} (smoothed residual {:.1}× its noise)",
                 self.name,
-                if r > DISAGREE_RATIO { "disagrees" } else { "agrees" },
+                if r > DISAGREE_RATIO {
+                    "disagrees"
+                } else {
+                    "agrees"
+                },
                 r
             ),
             None => format!("{}: not recorded", self.name),
@@ -52,31 +56,89 @@ impl Node {
 
 /// The walk over one recording (the model before any fitted term).
 pub fn walk(rec: &Recording, p: &Prepared, ch: &Channels, ol: &OpenLoop) -> Located {
-    let iv: Vec<f64> = rec.current_a.iter().zip(&rec.voltage_v).map(|(i, v)| i * v).collect();
+    let iv: Vec<f64> = rec
+        .current_a
+        .iter()
+        .zip(&rec.voltage_v)
+        .map(|(i, v)| i * v)
+        .collect();
     let opt = |name, data: Option<&Vec<f64>>, model: &[f64]| Node {
         name,
         ratio: data.map(|d| ratio(d, model)),
     };
     let soc_ol = opt("SoC, open loop", Some(&rec.soc), &ol.soc);
-    let cur_ol = opt("battery current, open loop", Some(&rec.current_a), &ol.current_a);
-    let cur = opt("battery current from the machines' powers (component)", Some(&rec.current_a), &ch.current_a);
-    let circuit = opt("battery circuit V(I, SoC) fed the logged current (component)", Some(&rec.voltage_v), &ch.voltage_v);
-    let coulomb = opt("SoC from the logged current (component)", Some(&rec.soc), &ch.soc);
-    let power = opt("battery power I·V against P_MGA + P_MGB + P_AUX", Some(&iv), &ch.battery_power_w);
-    let pa = opt("MGA electrical power", rec.mga_power_w.as_ref(), &ch.mga_power_w);
-    let pb = opt("MGB electrical power", rec.mgb_power_w.as_ref(), &ch.mgb_power_w);
+    let cur_ol = opt(
+        "battery current, open loop",
+        Some(&rec.current_a),
+        &ol.current_a,
+    );
+    let cur = opt(
+        "battery current from the machines' powers (component)",
+        Some(&rec.current_a),
+        &ch.current_a,
+    );
+    let circuit = opt(
+        "battery circuit V(I, SoC) fed the logged current (component)",
+        Some(&rec.voltage_v),
+        &ch.voltage_v,
+    );
+    let coulomb = opt(
+        "SoC from the logged current (component)",
+        Some(&rec.soc),
+        &ch.soc,
+    );
+    let power = opt(
+        "battery power I·V against P_MGA + P_MGB + P_AUX",
+        Some(&iv),
+        &ch.battery_power_w,
+    );
+    let pa = opt(
+        "MGA electrical power",
+        rec.mga_power_w.as_ref(),
+        &ch.mga_power_w,
+    );
+    let pb = opt(
+        "MGB electrical power",
+        rec.mgb_power_w.as_ref(),
+        &ch.mgb_power_w,
+    );
     let aux_model: Vec<f64> = (0..p.n)
-        .map(|k| iv[k] - rec.mga_power_w.as_ref().map_or(0.0, |x| x[k]) - rec.mgb_power_w.as_ref().map_or(0.0, |x| x[k]))
+        .map(|k| {
+            iv[k]
+                - rec.mga_power_w.as_ref().map_or(0.0, |x| x[k])
+                - rec.mgb_power_w.as_ref().map_or(0.0, |x| x[k])
+        })
         .collect();
     let aux = Node {
         name: "auxiliary power (I·V − logged P_MGA − logged P_MGB against logged P_AUX)",
-        ratio: (rec.mga_power_w.is_some() && rec.mgb_power_w.is_some()).then(|| ratio(&aux_model, &rec.aux_w)),
+        ratio: (rec.mga_power_w.is_some() && rec.mgb_power_w.is_some())
+            .then(|| ratio(&aux_model, &rec.aux_w)),
     };
-    let wa = opt("MGA speed (Eq. 2.12 from ω_ICE and v)", rec.mga_radps.as_ref(), &p.mga_radps);
-    let wb = opt("MGB speed (Eq. 2.11 from v)", rec.mgb_radps.as_ref(), &p.mgb_radps);
-    let fuel = opt("fuel rate from ω_ICE and T_ICE (component)", Some(&rec.fuel_gps), &ch.fuel_gps);
-    let tice = opt("engine torque (Eq. 2.13 from T_MGA)", rec.engine_torque_nm.as_ref(), &ch.engine_torque_nm);
-    let speed = opt("speed from the forces (component)", Some(&rec.speed_mps), &ch.speed_mps);
+    let wa = opt(
+        "MGA speed (Eq. 2.12 from ω_ICE and v)",
+        rec.mga_radps.as_ref(),
+        &p.mga_radps,
+    );
+    let wb = opt(
+        "MGB speed (Eq. 2.11 from v)",
+        rec.mgb_radps.as_ref(),
+        &p.mgb_radps,
+    );
+    let fuel = opt(
+        "fuel rate from ω_ICE and T_ICE (component)",
+        Some(&rec.fuel_gps),
+        &ch.fuel_gps,
+    );
+    let tice = opt(
+        "engine torque (Eq. 2.13 from T_MGA)",
+        rec.engine_torque_nm.as_ref(),
+        &ch.engine_torque_nm,
+    );
+    let speed = opt(
+        "speed from the forces (component)",
+        Some(&rec.speed_mps),
+        &ch.speed_mps,
+    );
 
     let mut trace = Vec::new();
     let mut found: Vec<&str> = Vec::new();
@@ -139,7 +201,8 @@ pub fn walk(rec: &Recording, p: &Prepared, ch: &Channels, ol: &OpenLoop) -> Loca
         trace.push(speed.name.to_owned());
     }
     let mut evidence: Vec<String> = [
-        &soc_ol, &cur_ol, &cur, &circuit, &coulomb, &power, &pa, &pb, &aux, &wa, &wb, &fuel, &tice, &speed,
+        &soc_ol, &cur_ol, &cur, &circuit, &coulomb, &power, &pa, &pb, &aux, &wa, &wb, &fuel, &tice,
+        &speed,
     ]
     .iter()
     .map(|n| n.line())

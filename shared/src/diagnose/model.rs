@@ -187,13 +187,21 @@ impl Prepared {
         let mut s = 0.0;
         for k in 0..n {
             let v0 = rec.speed_mps[k].max(0.0);
-            let v1 = if k + 1 < n { rec.speed_mps[k + 1].max(0.0) } else { v0 };
+            let v1 = if k + 1 < n {
+                rec.speed_mps[k + 1].max(0.0)
+            } else {
+                v0
+            };
             let vbar = 0.5 * (v0 + v1);
             p.distance_m.push(s);
             s += vbar * rec.dt_s;
             let w_start = v0 / r_w;
             let w = vbar / r_w;
-            let e = if rec.engine_radps[k] > 0.1 { rec.engine_radps[k] } else { 0.0 };
+            let e = if rec.engine_radps[k] > 0.1 {
+                rec.engine_radps[k]
+            } else {
+                0.0
+            };
             let w_mga_start = carrier * e - ring * w_start;
             let w_mgb_start = mgbf * w_start;
             let w_mga = carrier * e - ring * w;
@@ -221,11 +229,8 @@ impl Prepared {
             let soc = p.soc[k];
             p.voc_v.push(vehicle.battery.voc_v(soc));
             p.r0_ohm.push(vehicle.battery.r0_ohm(soc));
-            p.fuel_base_gps.push(
-                vehicle
-                    .engine
-                    .fuel_rate_gps(e, t.engine_torque_nm(ta, e)),
-            );
+            p.fuel_base_gps
+                .push(vehicle.engine.fuel_rate_gps(e, t.engine_torque_nm(ta, e)));
             p.output_torque_nm
                 .push(t.output_torque_nm(ta, tb, w_start, e));
             let _ = w_mgb_start;
@@ -297,7 +302,15 @@ fn machine_power_w(m: &Motor, w: f64, t: f64, loss_scale: f64) -> f64 {
 
 /// The torque within [floor, max] nearest the request that draws at most `target_w` (Eq. 2.29
 /// solved by bisection on the side where power falls).
-fn limited_torque_nm(m: &Motor, w: f64, t_req: f64, floor: f64, max: f64, target_w: f64, ls: f64) -> f64 {
+fn limited_torque_nm(
+    m: &Motor,
+    w: f64,
+    t_req: f64,
+    floor: f64,
+    max: f64,
+    target_w: f64,
+    ls: f64,
+) -> f64 {
     let bound = if w > 0.0 { floor } else { max };
     if machine_power_w(m, w, bound, ls) > target_w {
         return bound;
@@ -324,7 +337,10 @@ struct Electric {
 }
 
 #[inline]
-#[expect(clippy::too_many_arguments, reason = "one step's inputs, named at the call sites")]
+#[expect(
+    clippy::too_many_arguments,
+    reason = "one step's inputs, named at the call sites"
+)]
 fn electric(
     veh: &Vehicle,
     terms: &Terms,
@@ -356,7 +372,15 @@ fn electric(
         limited = true;
         // Eqs. (2.28)-(2.33): the MGA torque that meets the limit.
         if w_a.abs() > MIN_CORRECTION_SPEED_RADPS {
-            ta = limited_torque_nm(&veh.mga, w_a, ta, p.mga_floor_nm[k], p.mga_max_nm[k], lim - pb - aux, ls);
+            ta = limited_torque_nm(
+                &veh.mga,
+                w_a,
+                ta,
+                p.mga_floor_nm[k],
+                p.mga_max_nm[k],
+                lim - pb - aux,
+                ls,
+            );
             pa = machine_power_w(&veh.mga, w_a, ta, ls);
             pbat = pa + pb + aux;
         }
@@ -383,7 +407,10 @@ fn circuit(terms: &Terms, voc: f64, r0: f64, temp_c: Option<f64>) -> (f64, f64) 
     let temp_factor = temp_c.map_or(1.0, |t| {
         (1.0 + terms.resistance_beta_per_k * (REFERENCE_TEMP_C - t)).max(0.05)
     });
-    (voc + terms.ocv_offset_v, (r0 * terms.resistance_scale * temp_factor).max(1e-5))
+    (
+        voc + terms.ocv_offset_v,
+        (r0 * terms.resistance_scale * temp_factor).max(1e-5),
+    )
 }
 
 /// Eq. (2.2): the current of a terminal power, clamped to the circuit's maximum power.
@@ -467,7 +494,8 @@ pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, o
         } else {
             veh.engine.fuel_rate_gps(eng, t_ice)
         };
-        out.fuel_gps.push(fuel(terms, base, rec.time_s[k] - rec.time_s[0]));
+        out.fuel_gps
+            .push(fuel(terms, base, rec.time_s[k] - rec.time_s[0]));
         // Longitudinal dynamics, Eq. (2.19), re-anchored every window.
         if k % speed_window == 0 {
             v_pred = rec.speed_mps[k].max(0.0);
@@ -484,7 +512,8 @@ pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, o
             )
         };
         let grade = rec.grade_rad.as_ref().map_or(0.0, |g| g[k]) + terms.grade_rad(p.distance_m[k]);
-        let f = t_out / r_w - rec.brake_n[k].max(0.0) - road_load_n(veh, terms, v_pred, grade, m_eq);
+        let f =
+            t_out / r_w - rec.brake_n[k].max(0.0) - road_load_n(veh, terms, v_pred, grade, m_eq);
         v_pred = (v_pred + f / m_eq * dt).max(0.0);
         let _ = carrier;
     }
@@ -492,7 +521,8 @@ pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, o
     let mut start = 0;
     while start < n {
         let end = (start + soc_window).min(n);
-        let mean_res: f64 = (start..end).map(|k| rec.soc[k] - out.soc[k]).sum::<f64>() / (end - start) as f64;
+        let mean_res: f64 =
+            (start..end).map(|k| rec.soc[k] - out.soc[k]).sum::<f64>() / (end - start) as f64;
         for k in start..end {
             out.soc[k] += mean_res;
         }
@@ -519,7 +549,11 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
     let r_w = veh.body.wheel_radius_m;
     let m_eq = veh.equivalent_mass_kg() + terms.mass_delta_kg;
     let cap = veh.battery.capacity_c * terms.capacity_scale;
-    let (carrier, ring, mgbf) = (tr.carrier_factor(), tr.ring_to_wheel_factor(), tr.mgb_factor());
+    let (carrier, ring, mgbf) = (
+        tr.carrier_factor(),
+        tr.ring_to_wheel_factor(),
+        tr.mgb_factor(),
+    );
     let mut o = OpenLoop::default();
     let mut soc = rec.soc[0];
     let mut v = rec.speed_mps[0].max(0.0);
@@ -549,7 +583,11 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
     };
     let mut step = one;
     for k in 0..n {
-        let e_w = if rec.engine_radps[k] > 0.1 { rec.engine_radps[k] } else { 0.0 };
+        let e_w = if rec.engine_radps[k] > 0.1 {
+            rec.engine_radps[k]
+        } else {
+            0.0
+        };
         let w0 = v / r_w;
         let mga_max = veh.mga.max_torque_nm(carrier * e_w - ring * w0);
         let mgb_max = veh.mgb.max_torque_nm(mgbf * w0);
@@ -600,7 +638,8 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
         o.battery_power_w.push(e.battery_power_w);
         let t_ice = tr.engine_torque_nm(e.mga_torque_nm, e_w);
         let base = veh.engine.fuel_rate_gps(e_w, t_ice);
-        o.fuel_gps.push(fuel(terms, base, rec.time_s[k] - rec.time_s[0]));
+        o.fuel_gps
+            .push(fuel(terms, base, rec.time_s[k] - rec.time_s[0]));
         soc -= i * dt / cap;
         s += 0.5 * (v + v1) * dt;
         v = v1;

@@ -173,7 +173,11 @@ impl Recording {
 
     /// Parses the CSV text of `file`. With `resample`, unequal steps (not a decreasing time) are
     /// interpolated linearly onto a uniform grid at the median step; otherwise they are errors.
-    pub fn from_csv_str(text: &str, file: &str, resample: bool) -> Result<Recording, RecordingError> {
+    pub fn from_csv_str(
+        text: &str,
+        file: &str,
+        resample: bool,
+    ) -> Result<Recording, RecordingError> {
         let mut reader = csv::ReaderBuilder::new()
             .has_headers(true)
             .trim(csv::Trim::All)
@@ -242,7 +246,12 @@ impl Recording {
                 cols[j].push(value);
             }
         }
-        let col = |name: &str| names.iter().position(|n| n == name).map(|j| cols[j].clone());
+        let col = |name: &str| {
+            names
+                .iter()
+                .position(|n| n == name)
+                .map(|j| cols[j].clone())
+        };
         let req = |name: &str| col(name).unwrap_or_default();
         let n = cols[0].len();
         if n < MIN_SAMPLES {
@@ -267,9 +276,8 @@ impl Recording {
         let mut steps: Vec<f64> = time_s.windows(2).map(|w| w[1] - w[0]).collect();
         steps.sort_by(f64::total_cmp);
         let dt_s = steps[steps.len() / 2];
-        let uneven = (1..n).find(|&k| {
-            ((time_s[k] - time_s[k - 1]) - dt_s).abs() > STEP_TOLERANCE * dt_s
-        });
+        let uneven =
+            (1..n).find(|&k| ((time_s[k] - time_s[k - 1]) - dt_s).abs() > STEP_TOLERANCE * dt_s);
         let soc_pct = req("soc_pct");
         for (k, &s) in soc_pct.iter().enumerate() {
             if !(-5.0..=105.0).contains(&s) {
@@ -444,26 +452,51 @@ mod tests {
         assert_eq!(r.dt_s, 1.0);
 
         let missing = ok.replacen("fuel_gps", "fuel", 1);
-        let e = Recording::from_csv_str(&missing, "a.csv", false).unwrap_err().to_string();
-        assert!(e.contains("line 1") && e.contains("unknown column `fuel`"), "{e}");
+        let e = Recording::from_csv_str(&missing, "a.csv", false)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 1") && e.contains("unknown column `fuel`"),
+            "{e}"
+        );
         let missing = ok.replacen(",fuel_gps", "", 1);
-        let e = Recording::from_csv_str(&missing, "a.csv", false).unwrap_err().to_string();
+        let e = Recording::from_csv_str(&missing, "a.csv", false)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("`fuel_gps` is missing"), "{e}");
 
-        let nan = text(40, |k| if k == 7 { "7,NaN,0,0,0,0,600,50,1,350,0".into() } else { row(k as f64) });
-        let e = Recording::from_csv_str(&nan, "a.csv", false).unwrap_err().to_string();
+        let nan = text(40, |k| {
+            if k == 7 {
+                "7,NaN,0,0,0,0,600,50,1,350,0".into()
+            } else {
+                row(k as f64)
+            }
+        });
+        let e = Recording::from_csv_str(&nan, "a.csv", false)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("line 9") && e.contains("`v_mps`"), "{e}");
 
         let back = text(40, |k| row(if k == 10 { 8.5 } else { k as f64 }));
-        let e = Recording::from_csv_str(&back, "a.csv", false).unwrap_err().to_string();
-        assert!(e.contains("line 12") && e.contains("does not increase"), "{e}");
+        let e = Recording::from_csv_str(&back, "a.csv", false)
+            .unwrap_err()
+            .to_string();
+        assert!(
+            e.contains("line 12") && e.contains("does not increase"),
+            "{e}"
+        );
 
         let gap = text(40, |k| row(if k >= 20 { k as f64 + 5.0 } else { k as f64 }));
-        let e = Recording::from_csv_str(&gap, "a.csv", false).unwrap_err().to_string();
+        let e = Recording::from_csv_str(&gap, "a.csv", false)
+            .unwrap_err()
+            .to_string();
         assert!(e.contains("line 22") && e.contains("gap"), "{e}");
         let r = Recording::from_csv_str(&gap, "a.csv", true).unwrap();
         assert_eq!(r.len(), 45);
-        assert!(r.time_s.windows(2).all(|w| (w[1] - w[0] - 1.0).abs() < 1e-9));
+        assert!(r
+            .time_s
+            .windows(2)
+            .all(|w| (w[1] - w[0] - 1.0).abs() < 1e-9));
     }
 
     #[test]

@@ -11,8 +11,14 @@ use super::Diagnosis;
 
 fn fmt_param(p: &crate::protocol::diagnosis::Parameter) -> String {
     match (p.ci_low, p.ci_high) {
-        (Some(a), Some(b)) => format!("{} = {:.5} {} (95 %: {:.5} … {:.5})", p.name, p.value, p.unit, a, b),
-        _ => format!("{} = {:.5} {} (not identified alone)", p.name, p.value, p.unit),
+        (Some(a), Some(b)) => format!(
+            "{} = {:.5} {} (95 %: {:.5} … {:.5})",
+            p.name, p.value, p.unit, a, b
+        ),
+        _ => format!(
+            "{} = {:.5} {} (not identified alone)",
+            p.name, p.value, p.unit
+        ),
     }
 }
 
@@ -32,8 +38,17 @@ pub fn text(d: &Diagnosis) -> String {
         let _ = writeln!(s, "  - {e}");
     }
     for m in &r.mismatches {
-        let w: Vec<String> = m.windows.iter().take(6).map(|w| format!("{:.0}-{:.0} s", w[0], w[1])).collect();
-        let more = if m.windows.len() > 6 { format!(" (+{} more)", m.windows.len() - 6) } else { String::new() };
+        let w: Vec<String> = m
+            .windows
+            .iter()
+            .take(6)
+            .map(|w| format!("{:.0}-{:.0} s", w[0], w[1]))
+            .collect();
+        let more = if m.windows.len() > 6 {
+            format!(" (+{} more)", m.windows.len() - 6)
+        } else {
+            String::new()
+        };
         let _ = writeln!(
             s,
             "mismatch in {} on {}: {}{}; {}",
@@ -41,7 +56,11 @@ pub fn text(d: &Diagnosis) -> String {
             m.recording,
             w.join(", "),
             more,
-            if m.conditions.is_empty() { "no single operating condition selects it".to_owned() } else { m.conditions.join(", ") }
+            if m.conditions.is_empty() {
+                "no single operating condition selects it".to_owned()
+            } else {
+                m.conditions.join(", ")
+            }
         );
     }
     for e in &r.effects {
@@ -50,27 +69,64 @@ pub fn text(d: &Diagnosis) -> String {
             let _ = writeln!(s, "  {}", fmt_param(p));
         }
         for c in &e.combinations {
-            let terms: Vec<String> = c.coefficients.iter().map(|(k, v)| format!("{v:.4}·{k}")).collect();
-            let _ = writeln!(s, "  identified combination: {} = {:.5} ± {:.5}", terms.join(" + "), c.value, c.half_width);
+            let terms: Vec<String> = c
+                .coefficients
+                .iter()
+                .map(|(k, v)| format!("{v:.4}·{k}"))
+                .collect();
+            let _ = writeln!(
+                s,
+                "  identified combination: {} = {:.5} ± {:.5}",
+                terms.join(" + "),
+                c.value,
+                c.half_width
+            );
         }
-        let _ = writeln!(s, "  held-out likelihood ratio {:.1} (threshold {:.1}), best channel gain {:.0} %", e.held_out_lr, e.held_out_threshold, e.held_out_gain * 100.0);
+        let _ = writeln!(
+            s,
+            "  held-out likelihood ratio {:.1} (threshold {:.1}), best channel gain {:.0} %",
+            e.held_out_lr,
+            e.held_out_threshold,
+            e.held_out_gain * 100.0
+        );
         for (k, v) in &e.rmse_calibration {
             let val = e.rmse_validation.get(k).copied().unwrap_or([f64::NAN; 2]);
-            let _ = writeln!(s, "  RMSE {k}: calibration {:.4} → {:.4}, held out {:.4} → {:.4}", v[0], v[1], val[0], val[1]);
+            let _ = writeln!(
+                s,
+                "  RMSE {k}: calibration {:.4} → {:.4}, held out {:.4} → {:.4}",
+                v[0], v[1], val[0], val[1]
+            );
         }
     }
     if r.effects.is_empty() {
         let _ = writeln!(s, "\nno library term passes the held-out test");
     }
     for h in r.residual_hints.iter().filter(|h| h.significant) {
-        let t: Vec<String> = h.terms.iter().map(|(k, v)| format!("{v:+.4e}·{k}")).collect();
-        let _ = writeln!(s, "residual hint ({}): {} (held-out LR {:.1} > {:.1})", h.signal, t.join(" "), h.held_out_lr, h.held_out_threshold);
+        let t: Vec<String> = h
+            .terms
+            .iter()
+            .map(|(k, v)| format!("{v:+.4e}·{k}"))
+            .collect();
+        let _ = writeln!(
+            s,
+            "residual hint ({}): {} (held-out LR {:.1} > {:.1})",
+            h.signal,
+            t.join(" "),
+            h.held_out_lr,
+            h.held_out_threshold
+        );
     }
     let _ = writeln!(s, "\nTable 2.4 layout (model: open loop, before → after the accepted terms; errors: mean |Eq. 2.24| %)");
     let _ = writeln!(s, "{:<44} {:>5} {:>8} {:>7} {:>9} {:>8} {:>8} {:>17} {:>17} {:>17} | {:>11} {:>11} {:>11} {:>11}",
         "recording", "role", "dist m", "time s", "fuel g", "batt kWh", "tot MJ", "model fuel g", "model kWh", "model MJ", "SoC err %", "I err %", "V err %", "fuel err %");
     for t in &r.table {
-        let pct = |m: f64, d: f64| if d.abs() > 1e-9 { format!("{:+.1}%", (m - d) / d.abs() * 100.0) } else { String::new() };
+        let pct = |m: f64, d: f64| {
+            if d.abs() > 1e-9 {
+                format!("{:+.1}%", (m - d) / d.abs() * 100.0)
+            } else {
+                String::new()
+            }
+        };
         let _ = writeln!(
             s,
             "{:<44} {:>5} {:>8.0} {:>7.0} {:>9.1} {:>8.3} {:>8.2} {:>7.1}→{:>7.1}{:>7} {:>6.3}→{:>6.3} {:>6.2}→{:>6.2} | {:>5.2}→{:>5.2} {:>5.1}→{:>5.1} {:>5.2}→{:>5.2} {:>5.1}→{:>5.1}",
@@ -98,9 +154,17 @@ pub fn text(d: &Diagnosis) -> String {
             t.error_after[3],
         );
     }
-    let _ = writeln!(s, "\ncandidates (each fitted alone on calibration, tested on held-out data):");
+    let _ = writeln!(
+        s,
+        "\ncandidates (each fitted alone on calibration, tested on held-out data):"
+    );
     for c in &r.candidates {
-        let ps: Vec<String> = c.parameters.iter().take(3).map(|p| format!("{}={:.4}", p.name, p.value)).collect();
+        let ps: Vec<String> = c
+            .parameters
+            .iter()
+            .take(3)
+            .map(|p| format!("{}={:.4}", p.name, p.value))
+            .collect();
         let _ = writeln!(
             s,
             "  {:<24} {:<44} cal gain {:>5.1} %  held-out LR {:>10.1} (thr {:>5.1})  {}{}",
@@ -118,11 +182,20 @@ pub fn text(d: &Diagnosis) -> String {
 }
 
 fn esc(t: &str) -> String {
-    t.replace('&', "&amp;").replace('<', "&lt;").replace('>', "&gt;")
+    t.replace('&', "&amp;")
+        .replace('<', "&lt;")
+        .replace('>', "&gt;")
 }
 
 /// A line panel: series (values, colour, label) over time, windows shaded.
-fn panel(s: &mut String, y0: f64, title: &str, time: &[f64], series: &[(&[f64], &str, &str)], windows: &[[f64; 2]]) {
+fn panel(
+    s: &mut String,
+    y0: f64,
+    title: &str,
+    time: &[f64],
+    series: &[(&[f64], &str, &str)],
+    windows: &[[f64; 2]],
+) {
     let (x0, w, h) = (60.0, 820.0, 170.0);
     let t_max = time.last().copied().unwrap_or(1.0).max(1e-9);
     let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
@@ -134,17 +207,37 @@ fn panel(s: &mut String, y0: f64, title: &str, time: &[f64], series: &[(&[f64], 
             }
         }
     }
-    if !(hi > lo) {
+    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
         hi = lo + 1.0;
     }
     let px = |t: f64| x0 + t / t_max * w;
     let py = |v: f64| y0 + h - (v - lo) / (hi - lo) * h;
-    let _ = writeln!(s, r##"<text x="{x0}" y="{}" font-size="13">{}</text>"##, y0 - 6.0, esc(title));
+    let _ = writeln!(
+        s,
+        r##"<text x="{x0}" y="{}" font-size="13">{}</text>"##,
+        y0 - 6.0,
+        esc(title)
+    );
     for win in windows {
-        let _ = writeln!(s, r##"<rect x="{:.1}" y="{y0}" width="{:.1}" height="{h}" fill="#f5c542" fill-opacity="0.3"/>"##, px(win[0]), (px(win[1]) - px(win[0])).max(0.5));
+        let _ = writeln!(
+            s,
+            r##"<rect x="{:.1}" y="{y0}" width="{:.1}" height="{h}" fill="#f5c542" fill-opacity="0.3"/>"##,
+            px(win[0]),
+            (px(win[1]) - px(win[0])).max(0.5)
+        );
     }
-    let _ = writeln!(s, r##"<rect x="{x0}" y="{y0}" width="{w}" height="{h}" fill="none" stroke="#888"/>"##);
-    let _ = writeln!(s, r##"<text x="4" y="{:.0}" font-size="10">{:.4}</text><text x="4" y="{:.0}" font-size="10">{:.4}</text>"##, y0 + 10.0, hi, y0 + h, lo);
+    let _ = writeln!(
+        s,
+        r##"<rect x="{x0}" y="{y0}" width="{w}" height="{h}" fill="none" stroke="#888"/>"##
+    );
+    let _ = writeln!(
+        s,
+        r##"<text x="4" y="{:.0}" font-size="10">{:.4}</text><text x="4" y="{:.0}" font-size="10">{:.4}</text>"##,
+        y0 + 10.0,
+        hi,
+        y0 + h,
+        lo
+    );
     for (i, (v, colour, label)) in series.iter().enumerate() {
         let step = (v.len() / 1500).max(1);
         let pts: Vec<String> = v
@@ -153,25 +246,74 @@ fn panel(s: &mut String, y0: f64, title: &str, time: &[f64], series: &[(&[f64], 
             .step_by(step)
             .map(|(x, t)| format!("{:.1},{:.1}", px(*t), py(*x)))
             .collect();
-        let _ = writeln!(s, r##"<polyline fill="none" stroke="{colour}" stroke-width="1" points="{}"/>"##, pts.join(" "));
-        let _ = writeln!(s, r##"<text x="{:.0}" y="{:.0}" font-size="11" fill="{colour}">{}</text>"##, x0 + w - 240.0 + 80.0 * i as f64, y0 - 6.0, esc(label));
+        let _ = writeln!(
+            s,
+            r##"<polyline fill="none" stroke="{colour}" stroke-width="1" points="{}"/>"##,
+            pts.join(" ")
+        );
+        let _ = writeln!(
+            s,
+            r##"<text x="{:.0}" y="{:.0}" font-size="11" fill="{colour}">{}</text>"##,
+            x0 + w - 240.0 + 80.0 * i as f64,
+            y0 - 6.0,
+            esc(label)
+        );
     }
 }
 
 fn histogram(s: &mut String, y0: f64, title: &str, before: &[u32], after: &[u32]) {
     let (x0, w, h) = (60.0, 820.0, 120.0);
-    let _ = writeln!(s, r##"<text x="{x0}" y="{}" font-size="13">{}</text>"##, y0 - 6.0, esc(title));
-    let top = before.iter().chain(after).copied().max().unwrap_or(1).max(1) as f64;
+    let _ = writeln!(
+        s,
+        r##"<text x="{x0}" y="{}" font-size="13">{}</text>"##,
+        y0 - 6.0,
+        esc(title)
+    );
+    let top = before
+        .iter()
+        .chain(after)
+        .copied()
+        .max()
+        .unwrap_or(1)
+        .max(1) as f64;
     let bw = w / before.len() as f64;
     for (i, (b, a)) in before.iter().zip(after).enumerate() {
         let x = x0 + i as f64 * bw;
         let hb = *b as f64 / top * h;
         let ha = *a as f64 / top * h;
-        let _ = writeln!(s, r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#c0392b" fill-opacity="0.6"/>"##, x + 2.0, y0 + h - hb, bw / 2.0 - 3.0, hb);
-        let _ = writeln!(s, r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#2471a3" fill-opacity="0.8"/>"##, x + bw / 2.0, y0 + h - ha, bw / 2.0 - 3.0, ha);
-        let _ = writeln!(s, r##"<text x="{:.1}" y="{:.1}" font-size="9">{}…{}%</text>"##, x + 4.0, y0 + h + 11.0, -50 + 10 * i as i32, -40 + 10 * i as i32);
+        let _ = writeln!(
+            s,
+            r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#c0392b" fill-opacity="0.6"/>"##,
+            x + 2.0,
+            y0 + h - hb,
+            bw / 2.0 - 3.0,
+            hb
+        );
+        let _ = writeln!(
+            s,
+            r##"<rect x="{:.1}" y="{:.1}" width="{:.1}" height="{:.1}" fill="#2471a3" fill-opacity="0.8"/>"##,
+            x + bw / 2.0,
+            y0 + h - ha,
+            bw / 2.0 - 3.0,
+            ha
+        );
+        let _ = writeln!(
+            s,
+            r##"<text x="{:.1}" y="{:.1}" font-size="9">{}…{}%</text>"##,
+            x + 4.0,
+            y0 + h + 11.0,
+            -50 + 10 * i as i32,
+            -40 + 10 * i as i32
+        );
     }
-    let _ = writeln!(s, r##"<text x="{:.0}" y="{:.0}" font-size="11" fill="#c0392b">before</text><text x="{:.0}" y="{:.0}" font-size="11" fill="#2471a3">after</text>"##, x0 + w - 120.0, y0 - 6.0, x0 + w - 60.0, y0 - 6.0);
+    let _ = writeln!(
+        s,
+        r##"<text x="{:.0}" y="{:.0}" font-size="11" fill="#c0392b">before</text><text x="{:.0}" y="{:.0}" font-size="11" fill="#2471a3">after</text>"##,
+        x0 + w - 120.0,
+        y0 - 6.0,
+        x0 + w - 60.0,
+        y0 - 6.0
+    );
 }
 
 fn cumulative(v: &[f64], dt: f64) -> Vec<f64> {
@@ -200,25 +342,118 @@ pub fn figures(d: &Diagnosis) -> Vec<(String, String)> {
             .flat_map(|m| m.windows.clone())
             .collect();
         let mut s = String::new();
-        let _ = writeln!(s, r##"<svg xmlns="http://www.w3.org/2000/svg" width="900" height="1560" font-family="sans-serif">"##);
+        let _ = writeln!(
+            s,
+            r##"<svg xmlns="http://www.w3.org/2000/svg" width="900" height="1560" font-family="sans-serif">"##
+        );
         let _ = writeln!(s, r##"<rect width="900" height="1560" fill="white"/>"##);
-        let _ = writeln!(s, r##"<text x="10" y="18" font-size="14">{} — verdict {}; located: {}</text>"##, esc(&r.name), d.report.verdict, esc(&d.report.located.component));
+        let _ = writeln!(
+            s,
+            r##"<text x="10" y="18" font-size="14">{} — verdict {}; located: {}</text>"##,
+            esc(&r.name),
+            d.report.verdict,
+            esc(&d.report.located.component)
+        );
         let soc_pct = |v: &[f64]| v.iter().map(|x| x * 100.0).collect::<Vec<f64>>();
         let (sd, sb, sa) = (soc_pct(&r.soc), soc_pct(&b.soc), soc_pct(&a.soc));
         let t = &r.time_s;
-        let lines = |x: &'static str, y: &'static str, z: &'static str| [(x, "#222"), (y, "#c0392b"), (z, "#2471a3")];
+        let lines = |x: &'static str, y: &'static str, z: &'static str| {
+            [(x, "#222"), (y, "#c0392b"), (z, "#2471a3")]
+        };
         let l = lines("data", "model before", "model after");
-        panel(&mut s, 50.0, "SoC, % (open loop)", t, &[(&sd, l[0].1, l[0].0), (&sb, l[1].1, l[1].0), (&sa, l[2].1, l[2].0)], &windows);
-        panel(&mut s, 260.0, "battery current, A (open loop)", t, &[(&r.current_a, l[0].1, l[0].0), (&b.current_a, l[1].1, l[1].0), (&a.current_a, l[2].1, l[2].0)], &windows);
-        panel(&mut s, 470.0, "battery voltage, V (open loop)", t, &[(&r.voltage_v, l[0].1, l[0].0), (&b.voltage_v, l[1].1, l[1].0), (&a.voltage_v, l[2].1, l[2].0)], &windows);
-        panel(&mut s, 680.0, "fuel rate, g/s (open loop)", t, &[(&r.fuel_gps, l[0].1, l[0].0), (&b.fuel_gps, l[1].1, l[1].0), (&a.fuel_gps, l[2].1, l[2].0)], &windows);
-        let (cd, cb, ca) = (cumulative(&r.fuel_gps, r.dt_s), cumulative(&b.fuel_gps, r.dt_s), cumulative(&a.fuel_gps, r.dt_s));
-        panel(&mut s, 890.0, "cumulative fuel, g (Eq. 2.34)", t, &[(&cd, l[0].1, l[0].0), (&cb, l[1].1, l[1].0), (&ca, l[2].1, l[2].0)], &windows);
+        panel(
+            &mut s,
+            50.0,
+            "SoC, % (open loop)",
+            t,
+            &[
+                (&sd, l[0].1, l[0].0),
+                (&sb, l[1].1, l[1].0),
+                (&sa, l[2].1, l[2].0),
+            ],
+            &windows,
+        );
+        panel(
+            &mut s,
+            260.0,
+            "battery current, A (open loop)",
+            t,
+            &[
+                (&r.current_a, l[0].1, l[0].0),
+                (&b.current_a, l[1].1, l[1].0),
+                (&a.current_a, l[2].1, l[2].0),
+            ],
+            &windows,
+        );
+        panel(
+            &mut s,
+            470.0,
+            "battery voltage, V (open loop)",
+            t,
+            &[
+                (&r.voltage_v, l[0].1, l[0].0),
+                (&b.voltage_v, l[1].1, l[1].0),
+                (&a.voltage_v, l[2].1, l[2].0),
+            ],
+            &windows,
+        );
+        panel(
+            &mut s,
+            680.0,
+            "fuel rate, g/s (open loop)",
+            t,
+            &[
+                (&r.fuel_gps, l[0].1, l[0].0),
+                (&b.fuel_gps, l[1].1, l[1].0),
+                (&a.fuel_gps, l[2].1, l[2].0),
+            ],
+            &windows,
+        );
+        let (cd, cb, ca) = (
+            cumulative(&r.fuel_gps, r.dt_s),
+            cumulative(&b.fuel_gps, r.dt_s),
+            cumulative(&a.fuel_gps, r.dt_s),
+        );
+        panel(
+            &mut s,
+            890.0,
+            "cumulative fuel, g (Eq. 2.34)",
+            t,
+            &[
+                (&cd, l[0].1, l[0].0),
+                (&cb, l[1].1, l[1].0),
+                (&ca, l[2].1, l[2].0),
+            ],
+            &windows,
+        );
         let m = |data: &[f64], model: &[f64]| super::compare::metrics(data, model).error_histogram;
-        histogram(&mut s, 1100.0, "current error distribution, Eq. (2.24)", &m(&r.current_a, &b.current_a), &m(&r.current_a, &a.current_a));
-        histogram(&mut s, 1290.0, "fuel error distribution, Eq. (2.24)", &m(&r.fuel_gps, &b.fuel_gps), &m(&r.fuel_gps, &a.fuel_gps));
+        histogram(
+            &mut s,
+            1100.0,
+            "current error distribution, Eq. (2.24)",
+            &m(&r.current_a, &b.current_a),
+            &m(&r.current_a, &a.current_a),
+        );
+        histogram(
+            &mut s,
+            1290.0,
+            "fuel error distribution, Eq. (2.24)",
+            &m(&r.fuel_gps, &b.fuel_gps),
+            &m(&r.fuel_gps, &a.fuel_gps),
+        );
         let _ = writeln!(s, "</svg>");
-        let stem: String = r.name.trim_end_matches(".csv").chars().map(|c| if c.is_ascii_alphanumeric() || c == '-' || c == '_' { c } else { '_' }).collect();
+        let stem: String = r
+            .name
+            .trim_end_matches(".csv")
+            .chars()
+            .map(|c| {
+                if c.is_ascii_alphanumeric() || c == '-' || c == '_' {
+                    c
+                } else {
+                    '_'
+                }
+            })
+            .collect();
         out.push((format!("{stem}.svg"), s));
     }
     out

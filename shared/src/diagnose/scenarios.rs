@@ -75,24 +75,125 @@ struct Sensor {
 }
 
 const SENSORS: [(&str, Sensor); 14] = [
-    ("v", Sensor { white: 0.02, coloured: 0.01, quantum: 0.01 }),
-    ("w_ice", Sensor { white: 0.5, coloured: 0.3, quantum: 0.1 }),
-    ("t_mga", Sensor { white: 0.3, coloured: 0.2, quantum: 0.1 }),
-    ("t_mgb", Sensor { white: 0.5, coloured: 0.3, quantum: 0.1 }),
-    ("brake", Sensor { white: 10.0, coloured: 5.0, quantum: 1.0 }),
-    ("aux", Sensor { white: 10.0, coloured: 10.0, quantum: 1.0 }),
-    ("soc", Sensor { white: 1e-4, coloured: 2e-4, quantum: 5e-4 }),
-    ("i", Sensor { white: 0.3, coloured: 0.3, quantum: 0.1 }),
-    ("v_batt", Sensor { white: 0.1, coloured: 0.1, quantum: 0.05 }),
-    ("fuel", Sensor { white: 0.01, coloured: 0.01, quantum: 0.001 }),
-    ("p_m", Sensor { white: 60.0, coloured: 40.0, quantum: 10.0 }),
-    ("w_m", Sensor { white: 0.5, coloured: 0.3, quantum: 0.1 }),
-    ("temp", Sensor { white: 0.1, coloured: 0.2, quantum: 0.1 }),
-    ("p_m2", Sensor { white: 60.0, coloured: 40.0, quantum: 10.0 }),
+    (
+        "v",
+        Sensor {
+            white: 0.02,
+            coloured: 0.01,
+            quantum: 0.01,
+        },
+    ),
+    (
+        "w_ice",
+        Sensor {
+            white: 0.5,
+            coloured: 0.3,
+            quantum: 0.1,
+        },
+    ),
+    (
+        "t_mga",
+        Sensor {
+            white: 0.3,
+            coloured: 0.2,
+            quantum: 0.1,
+        },
+    ),
+    (
+        "t_mgb",
+        Sensor {
+            white: 0.5,
+            coloured: 0.3,
+            quantum: 0.1,
+        },
+    ),
+    (
+        "brake",
+        Sensor {
+            white: 10.0,
+            coloured: 5.0,
+            quantum: 1.0,
+        },
+    ),
+    (
+        "aux",
+        Sensor {
+            white: 10.0,
+            coloured: 10.0,
+            quantum: 1.0,
+        },
+    ),
+    (
+        "soc",
+        Sensor {
+            white: 1e-4,
+            coloured: 2e-4,
+            quantum: 5e-4,
+        },
+    ),
+    (
+        "i",
+        Sensor {
+            white: 0.3,
+            coloured: 0.3,
+            quantum: 0.1,
+        },
+    ),
+    (
+        "v_batt",
+        Sensor {
+            white: 0.1,
+            coloured: 0.1,
+            quantum: 0.05,
+        },
+    ),
+    (
+        "fuel",
+        Sensor {
+            white: 0.01,
+            coloured: 0.01,
+            quantum: 0.001,
+        },
+    ),
+    (
+        "p_m",
+        Sensor {
+            white: 60.0,
+            coloured: 40.0,
+            quantum: 10.0,
+        },
+    ),
+    (
+        "w_m",
+        Sensor {
+            white: 0.5,
+            coloured: 0.3,
+            quantum: 0.1,
+        },
+    ),
+    (
+        "temp",
+        Sensor {
+            white: 0.1,
+            coloured: 0.2,
+            quantum: 0.1,
+        },
+    ),
+    (
+        "p_m2",
+        Sensor {
+            white: 60.0,
+            coloured: 40.0,
+            quantum: 10.0,
+        },
+    ),
 ];
 
 fn sensor(name: &str) -> Sensor {
-    SENSORS.iter().find(|s| s.0 == name).map_or(SENSORS[0].1, |s| s.1)
+    SENSORS
+        .iter()
+        .find(|s| s.0 == name)
+        .map_or(SENSORS[0].1, |s| s.1)
 }
 
 /// Adds noise to a clean signal and quantises it.
@@ -114,7 +215,10 @@ fn noisy(clean: &[f64], s: Sensor, level: f64, rng: &mut Rng, floor: Option<f64>
 /// brake pressure, injectors off), never below zero.
 fn gated(clean: &[f64], s: Sensor, level: f64, rng: &mut Rng) -> Vec<f64> {
     let n = noisy(clean, s, level, rng, Some(0.0));
-    n.iter().zip(clean).map(|(&n, &c)| if c > 0.0 { n } else { 0.0 }).collect()
+    n.iter()
+        .zip(clean)
+        .map(|(&n, &c)| if c > 0.0 { n } else { 0.0 })
+        .collect()
 }
 
 /// A drive: a speed trace or a route with a driver style, and its initial SoC.
@@ -154,7 +258,10 @@ impl Drives {
             })
         };
         let (ftp, mct) = match cycles_dir {
-            Some(d) => (Cycle::resolve("ftp75", d).ok(), Cycle::resolve("mct", d).ok()),
+            Some(d) => (
+                Cycle::resolve("ftp75", d).ok(),
+                Cycle::resolve("mct", d).ok(),
+            ),
             None => (None, None),
         };
         Ok(Drives {
@@ -243,7 +350,9 @@ pub struct CaseOut {
 type ParamMap = BTreeMap<String, BTreeMap<String, f64>>;
 
 fn put(m: &mut ParamMap, id: &str, name: &str, v: f64) {
-    m.entry(id.to_owned()).or_default().insert(name.to_owned(), v);
+    m.entry(id.to_owned())
+        .or_default()
+        .insert(name.to_owned(), v);
 }
 
 /// The thesis's uncalibrated model: the given vehicle with SoC_min 15 % and fuel gain 1.
@@ -260,7 +369,11 @@ pub fn uncalibrated(vehicle: &Vehicle) -> Result<Vehicle, String> {
 }
 
 /// Draws the truth effects of `spec` from `rng`, relative to the model vehicle.
-fn draw(spec: &CaseSpec, model: &Vehicle, rng: &mut Rng) -> (Effects, ParamMap, ParamMap, BTreeMap<String, String>, f64) {
+fn draw(
+    spec: &CaseSpec,
+    model: &Vehicle,
+    rng: &mut Rng,
+) -> (Effects, ParamMap, ParamMap, BTreeMap<String, String>, f64) {
     let mut fx = Effects::default();
     let (mut truep, mut equiv) = (ParamMap::new(), ParamMap::new());
     let mut form = BTreeMap::new();
@@ -272,7 +385,10 @@ fn draw(spec: &CaseSpec, model: &Vehicle, rng: &mut Rng) -> (Effects, ParamMap, 
                 let (s0, w) = if spec.thesis {
                     (0.2583, 0.02)
                 } else {
-                    (model.battery.soc_min + rng.range(0.01, 0.03), rng.range(0.02, 0.035))
+                    (
+                        model.battery.soc_min + rng.range(0.01, 0.03),
+                        rng.range(0.02, 0.035),
+                    )
                 };
                 fx.power_taper = Some((s0, w));
                 ems_target = s0 + 0.003;
@@ -282,7 +398,11 @@ fn draw(spec: &CaseSpec, model: &Vehicle, rng: &mut Rng) -> (Effects, ParamMap, 
                 form.insert(id.into(), "discharge power tapers smoothly (smoothstep) from the pack's current-limited peak to zero over the taper width above soc_zero_power".into());
             }
             "fuel_map_scale" => {
-                let g = if spec.thesis { 1.155 } else { 1.0 + sign * rng.range(0.07, 0.18) };
+                let g = if spec.thesis {
+                    1.155
+                } else {
+                    1.0 + sign * rng.range(0.07, 0.18)
+                };
                 fx.fuel_gain = Some((g, 0.03));
                 put(&mut truep, id, "gain", g);
                 put(&mut truep, id, "load_slope", 0.03);
@@ -296,7 +416,11 @@ fn draw(spec: &CaseSpec, model: &Vehicle, rng: &mut Rng) -> (Effects, ParamMap, 
                 put(&mut truep, id, "mean_w", m);
                 put(&mut truep, id, "period_s", per);
                 put(&mut equiv, id, "power", m);
-                form.insert(id.into(), "HVAC compressor cycling ±30 % about its mean, missing from the logged P_AUX".into());
+                form.insert(
+                    id.into(),
+                    "HVAC compressor cycling ±30 % about its mean, missing from the logged P_AUX"
+                        .into(),
+                );
             }
             "capacity_fade" => {
                 let f = rng.range(0.75, 0.9);
@@ -319,7 +443,10 @@ fn draw(spec: &CaseSpec, model: &Vehicle, rng: &mut Rng) -> (Effects, ParamMap, 
                 fx.arrhenius = Some((ea, t0, 25.0, tau));
                 put(&mut truep, id, "activation_k", ea);
                 put(&mut truep, id, "start_c", t0);
-                form.insert(id.into(), "R0 × exp(E/R·(1/T − 1/298 K)), pack warming from start_c to 25 °C".into());
+                form.insert(
+                    id.into(),
+                    "R0 × exp(E/R·(1/T − 1/298 K)), pack warming from start_c to 25 °C".into(),
+                );
             }
             "ocv_offset" => {
                 let o = sign * rng.range(3.0, 8.0);
@@ -332,14 +459,17 @@ fn draw(spec: &CaseSpec, model: &Vehicle, rng: &mut Rng) -> (Effects, ParamMap, 
                 let cap = rng.range(15_000.0, 30_000.0);
                 fx.regen_cap_w = Some(cap);
                 put(&mut truep, id, "soft_cap_w", cap);
-                form.insert(id.into(), "charge power saturates softly: −cap·tanh(−P/cap)".into());
+                form.insert(
+                    id.into(),
+                    "charge power saturates softly: −cap·tanh(−P/cap)".into(),
+                );
             }
             "road_grade" => {
                 let hills: Vec<(f64, f64, f64)> = (0..4)
                     .map(|i| {
                         let l = [900.0, 1700.0, 2900.0, 4700.0][i] * rng.range(0.8, 1.25);
                         let a = l * rng.range(0.002, 0.0045);
-                        (a, l, rng.range(0.0, 6.283))
+                        (a, l, rng.range(0.0, std::f64::consts::TAU))
                     })
                     .collect();
                 for (i, h) in hills.iter().enumerate() {
@@ -347,7 +477,10 @@ fn draw(spec: &CaseSpec, model: &Vehicle, rng: &mut Rng) -> (Effects, ParamMap, 
                     put(&mut truep, id, &format!("hill{i}_wavelength_m"), h.1);
                 }
                 fx.hills = Some(hills);
-                form.insert(id.into(), "elevation Σ aᵢ·sin(2πs/λᵢ + φᵢ), grade = atan(dh/ds), not logged".into());
+                form.insert(
+                    id.into(),
+                    "elevation Σ aᵢ·sin(2πs/λᵢ + φᵢ), grade = atan(dh/ds), not logged".into(),
+                );
             }
             "mass_error" => {
                 let dm = rng.range(250.0, 600.0);
@@ -365,7 +498,10 @@ fn draw(spec: &CaseSpec, model: &Vehicle, rng: &mut Rng) -> (Effects, ParamMap, 
                 put(&mut truep, id, "gust_sigma_mps", 1.0);
                 put(&mut equiv, id, "rolling_factor", kr);
                 put(&mut equiv, id, "aero_factor", ka);
-                form.insert(id.into(), "rolling × factor, aero × factor on (v + gusting wind)²".into());
+                form.insert(
+                    id.into(),
+                    "rolling × factor, aero × factor on (v + gusting wind)²".into(),
+                );
             }
             "motor_loss_scale" => {
                 let f = rng.range(1.4, 2.0);
@@ -426,13 +562,23 @@ fn run_drive(
     };
     let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     let mut active = Vec::new();
-    let push = |cols: &mut BTreeMap<&'static str, Vec<f64>>, k: &'static str, v: f64| cols.entry(k).or_default().push(v);
+    let push = |cols: &mut BTreeMap<&'static str, Vec<f64>>, k: &'static str, v: f64| {
+        cols.entry(k).or_default().push(v)
+    };
     let aux_w = model.aux_power_w;
     let (n_max, mut trace, mut route) = match drive {
-        Drive::Cycle(c) => ((c.duration_s() / dt).ceil() as usize, Some((TraceDriver::new(m_eq, r_w), c)), None),
+        Drive::Cycle(c) => (
+            (c.duration_s() / dt).ceil() as usize,
+            Some((TraceDriver::new(m_eq, r_w), c)),
+            None,
+        ),
         Drive::Route(r, style) => {
             let limit = r.length_m / 2.0 + 1200.0;
-            (limit as usize, None, Some(RouteDriver::new(r, *style, m_eq, r_w)))
+            (
+                limit as usize,
+                None,
+                Some(RouteDriver::new(r, *style, m_eq, r_w)),
+            )
         }
     };
     let mut cursor = 0usize;
@@ -478,10 +624,27 @@ fn run_drive(
             dt,
         );
         let (soc, v, on) = (x.soc, x.v_mps, x.engine_on_s);
-        let sig = plant.step(&mut x, u.engine_radps, u.mga_torque_nm, u.mgb_torque_nm, u.brake_n, aux_w, dt, rng.normal());
+        let sig = plant.step(
+            &mut x,
+            u.engine_radps,
+            u.mga_torque_nm,
+            u.mgb_torque_nm,
+            u.brake_n,
+            aux_w,
+            dt,
+            rng.normal(),
+        );
         push(&mut cols, "t", t);
         push(&mut cols, "v", v);
-        push(&mut cols, "w_ice", if u.engine_radps > 0.1 { u.engine_radps } else { 0.0 });
+        push(
+            &mut cols,
+            "w_ice",
+            if u.engine_radps > 0.1 {
+                u.engine_radps
+            } else {
+                0.0
+            },
+        );
         push(&mut cols, "t_mga", u.mga_torque_nm);
         push(&mut cols, "t_mgb", u.mgb_torque_nm);
         push(&mut cols, "brake", u.brake_n);
@@ -516,16 +679,22 @@ fn run_drive(
                 act = true;
             }
         }
-        if fx.hvac.is_some() || fx.capacity.is_some() || fx.resistance.is_some() || fx.arrhenius.is_some()
-            || fx.ocv.is_some() || fx.hills.is_some() || fx.mass_delta_kg.is_some() || fx.road_load.is_some()
-            || fx.motor_loss.is_some() || fx.current_bias.is_some()
+        if fx.hvac.is_some()
+            || fx.capacity.is_some()
+            || fx.resistance.is_some()
+            || fx.arrhenius.is_some()
+            || fx.ocv.is_some()
+            || fx.hills.is_some()
+            || fx.mass_delta_kg.is_some()
+            || fx.road_load.is_some()
+            || fx.motor_loss.is_some()
+            || fx.current_bias.is_some()
         {
             act = true;
         }
         active.push(act);
     }
     let c = |k: &str| cols.get(k).cloned().unwrap_or_default();
-    let temp_varies = fx.arrhenius.is_some();
     let rec = Recording {
         name: drive.name(),
         dt_s: dt,
@@ -534,7 +703,10 @@ fn run_drive(
         engine_radps: {
             let clean = c("w_ice");
             let n = noisy(&clean, sensor("w_ice"), level, rng, Some(0.0));
-            n.iter().zip(&clean).map(|(&n, &c)| if c > 0.0 { n } else { 0.0 }).collect()
+            n.iter()
+                .zip(&clean)
+                .map(|(&n, &c)| if c > 0.0 { n } else { 0.0 })
+                .collect()
         },
         mga_torque_nm: noisy(&c("t_mga"), sensor("t_mga"), level, rng, None),
         mgb_torque_nm: noisy(&c("t_mgb"), sensor("t_mgb"), level, rng, None),
@@ -551,11 +723,7 @@ fn run_drive(
         mgb_radps: log_machines.then(|| noisy(&c("w_mgb"), sensor("w_m"), level, rng, None)),
         engine_torque_nm: None,
         output_torque_nm: None,
-        temp_c: Some(if temp_varies {
-            noisy(&c("temp"), sensor("temp"), level, rng, None)
-        } else {
-            noisy(&c("temp"), sensor("temp"), level, rng, None)
-        }),
+        temp_c: Some(noisy(&c("temp"), sensor("temp"), level, rng, None)),
         soc_true: Some(c("soc")),
     };
     (rec, active)
@@ -589,14 +757,43 @@ pub fn generate_case(
     let cs0 = ems_target + 0.006;
     // Drives: calibration and validation differ, except for a grade map (distance-indexed, it
     // only transfers along the same road).
-    let styles = [DriverStyle::Normal, DriverStyle::Aggressive, DriverStyle::Relaxed];
+    let styles = [
+        DriverStyle::Normal,
+        DriverStyle::Aggressive,
+        DriverStyle::Relaxed,
+    ];
     let pick = rng.next_u64() as usize;
     let (cal, val, soc_cal, soc_val): (Drive, Drive, f64, f64) = if fx.hills.is_some() {
-        let r = if pick % 2 == 0 { drives.route19.clone() } else { drives.highway.clone() };
-        (Drive::Route(r.clone(), styles[pick % 3]), Drive::Route(r, styles[(pick + 1) % 3]), cs0, cs0)
+        let r = if pick % 2 == 0 {
+            drives.route19.clone()
+        } else {
+            drives.highway.clone()
+        };
+        (
+            Drive::Route(r.clone(), styles[pick % 3]),
+            Drive::Route(r, styles[(pick + 1) % 3]),
+            cs0,
+            cs0,
+        )
     } else if spec.thesis {
-        let cal = drives.mct.clone().map_or_else(|| Drive::Route(Route::concat("route19 twice", &[drives.route19.clone(), drives.route19.clone()]), DriverStyle::Normal), Drive::Cycle);
-        (cal, Drive::Route(drives.highway.clone(), DriverStyle::Normal), 0.32, cs0)
+        let cal = drives.mct.clone().map_or_else(
+            || {
+                Drive::Route(
+                    Route::concat(
+                        "route19 twice",
+                        &[drives.route19.clone(), drives.route19.clone()],
+                    ),
+                    DriverStyle::Normal,
+                )
+            },
+            Drive::Cycle,
+        );
+        (
+            cal,
+            Drive::Route(drives.highway.clone(), DriverStyle::Normal),
+            0.32,
+            cs0,
+        )
     } else {
         let mut pool: Vec<Drive> = vec![
             Drive::Route(drives.route19.clone(), styles[pick % 3]),
@@ -611,33 +808,92 @@ pub fn generate_case(
         let a = pick % pool.len();
         let b = (a + 1 + (pick / 7) % (pool.len() - 1)) % pool.len();
         // Warm-up only shows from a cold start, a discharge limit only near the floor.
-        let needs_engine = spec.hidden.iter().any(|h| ["fuel_map_scale", "engine_warmup", "battery_power_limit", "regen_limit"].contains(h));
-        let cd = !needs_engine && spec.hidden.iter().any(|h| ["capacity_fade", "current_sensor_bias", "ocv_offset", "resistance_scale", "resistance_temperature", "hidden_aux_load", "motor_loss_scale"].contains(h));
+        let needs_engine = spec.hidden.iter().any(|h| {
+            [
+                "fuel_map_scale",
+                "engine_warmup",
+                "battery_power_limit",
+                "regen_limit",
+            ]
+            .contains(h)
+        });
+        let cd = !needs_engine
+            && spec.hidden.iter().any(|h| {
+                [
+                    "capacity_fade",
+                    "current_sensor_bias",
+                    "ocv_offset",
+                    "resistance_scale",
+                    "resistance_temperature",
+                    "hidden_aux_load",
+                    "motor_loss_scale",
+                ]
+                .contains(h)
+            });
         let s0 = if cd { rng.range(0.45, 0.8) } else { cs0 };
         let s1 = if cd { rng.range(0.45, 0.8) } else { cs0 };
         (pool[a].clone(), pool[b].clone(), s0, s1)
     };
     let log_machines = spec.thesis || rng.uniform() < 0.5;
-    let (mut c_rec, c_act) = run_drive(&model, &controller, &fx, &cal, soc_cal, spec.noise_level, &mut rng, log_machines);
-    let (mut v_rec, v_act) = run_drive(&model, &controller, &fx, &val, soc_val, spec.noise_level, &mut rng, log_machines);
+    let (mut c_rec, c_act) = run_drive(
+        &model,
+        &controller,
+        &fx,
+        &cal,
+        soc_cal,
+        spec.noise_level,
+        &mut rng,
+        log_machines,
+    );
+    let (mut v_rec, v_act) = run_drive(
+        &model,
+        &controller,
+        &fx,
+        &val,
+        soc_val,
+        spec.noise_level,
+        &mut rng,
+        log_machines,
+    );
     let stem = spec.name.replace(['+', '@'], "-");
     c_rec.name = format!("{stem}-cal-{}.csv", c_rec.name);
     v_rec.name = format!("{stem}-val-{}.csv", v_rec.name);
     let mut truth_windows = BTreeMap::new();
-    truth_windows.insert(c_rec.name.clone(), windows_of(&c_rec.time_s, &c_act, 10.0, 3.0));
-    truth_windows.insert(v_rec.name.clone(), windows_of(&v_rec.time_s, &v_act, 10.0, 3.0));
+    truth_windows.insert(
+        c_rec.name.clone(),
+        windows_of(&c_rec.time_s, &c_act, 10.0, 3.0),
+    );
+    truth_windows.insert(
+        v_rec.name.clone(),
+        windows_of(&v_rec.time_s, &v_act, 10.0, 3.0),
+    );
     // Library equivalents that depend on the run.
     if let Some((f, c)) = fx.resistance {
         let mean_i = c_rec.current_a.iter().map(|i| i.abs()).sum::<f64>() / c_rec.len() as f64;
-        put(&mut equiv, "resistance_scale", "resistance_factor", f * (1.0 + c * mean_i / 100.0));
+        put(
+            &mut equiv,
+            "resistance_scale",
+            "resistance_factor",
+            f * (1.0 + c * mean_i / 100.0),
+        );
     }
     if let Some((o, s)) = fx.ocv {
         let mean_soc = c_rec.soc.iter().sum::<f64>() / c_rec.len() as f64;
-        put(&mut equiv, "ocv_offset", "offset", o * (1.0 + s * (mean_soc - 0.5)));
+        put(
+            &mut equiv,
+            "ocv_offset",
+            "offset",
+            o * (1.0 + s * (mean_soc - 0.5)),
+        );
     }
     if let Some((b, d)) = fx.current_bias {
         let t_end = c_rec.time_s.last().copied().unwrap_or(0.0);
-        put(&mut equiv, "current_sensor_bias", "bias", b + d * t_end / 2.0 / 3600.0);
+        put(
+            &mut equiv,
+            "current_sensor_bias",
+            "bias",
+            b + d * t_end / 2.0 / 3600.0,
+        );
     }
     if let Some((ea, ..)) = fx.arrhenius {
         // The least-squares β of 1 + β(25 − T) against the Arrhenius factor over the recorded temperatures.
@@ -658,7 +914,9 @@ pub fn generate_case(
         hidden: spec.hidden.iter().map(|s| (*s).to_owned()).collect(),
         calibrate: vec![c_rec.name.clone()],
         validate: vec![v_rec.name.clone()],
-        vehicle: spec.thesis.then(|| "thesis-model-vehicle/vehicle.yaml".to_owned()),
+        vehicle: spec
+            .thesis
+            .then(|| "thesis-model-vehicle/vehicle.yaml".to_owned()),
         noise_level: spec.noise_level,
         true_parameters: truep,
         library_equivalent: equiv,
@@ -674,7 +932,12 @@ pub fn generate_case(
 }
 
 /// Writes the cases' recordings, the thesis model vehicle (exported) and `manifest.json`.
-pub fn write(dir: &Path, given: &Vehicle, seed: u64, cases: &[CaseOut]) -> Result<PathBuf, ScenarioError> {
+pub fn write(
+    dir: &Path,
+    given: &Vehicle,
+    seed: u64,
+    cases: &[CaseOut],
+) -> Result<PathBuf, ScenarioError> {
     let io = |p: &Path| {
         let path = p.display().to_string();
         move |source| ScenarioError::Io { path, source }
@@ -699,55 +962,4 @@ pub fn write(dir: &Path, given: &Vehicle, seed: u64, cases: &[CaseOut]) -> Resul
     let text = serde_json::to_string_pretty(&manifest).unwrap_or_default();
     std::fs::write(&p, text).map_err(io(&p))?;
     Ok(p)
-}
-
-#[cfg(test)]
-mod probe {
-    use super::*;
-    use crate::diagnose::fit::Set;
-    use crate::diagnose::select::select;
-
-    #[test]
-    fn probe_suite() {
-        let v = Vehicle::pacifica_hybrid();
-        let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-        let drives = Drives::load(&root.join("campaigns/routes"), Some(&root.join("../shared/data/cycles"))).unwrap();
-        let only = std::env::var("PROBE").unwrap_or_default();
-        for spec in suite(1.0) {
-            if !only.is_empty() && !spec.name.contains(&only) {
-                continue;
-            }
-            let t0 = std::time::Instant::now();
-            let out = generate_case(&v, &drives, &spec, 1).unwrap();
-            let model = out.model_vehicle.clone().unwrap_or_else(|| v.clone());
-            let tg = t0.elapsed().as_secs_f64();
-            let cal = Set::new(&model, &out.calibrate);
-            let val = Set::new(&model, &out.validate);
-            let s = select(&model, &cal, &val);
-            let names: Vec<String> = s.accepted.iter().map(|t| format!("{}{:?} lr={:.0}", t.fit.spec.candidates.last().unwrap().id, t.fit.x.iter().take(3).map(|x| (x*1e4).round()/1e4).collect::<Vec<_>>(), t.held_out.lr)).collect();
-            let act: f64 = out.manifest.truth_windows.values().flatten().map(|w| w[1]-w[0]).sum();
-            let smin = out.calibrate[0].soc.iter().cloned().fold(1.0, f64::min);
-            println!("   active={act} socmin_cal={smin} truth={:?}", out.manifest.true_parameters);
-            println!("{:28} hidden={:?} named={:?} n={} gen={:.2}s diag={:.2}s sigma={:?}", spec.name, spec.hidden, names, out.calibrate[0].len(), tg, t0.elapsed().as_secs_f64() - tg, s.sigma);
-            if std::env::var("DEBUGLIM").is_ok() {
-                if let Some((_, Some(t), _)) = s.singles.iter().find(|x| x.0.id == "battery_power_limit") {
-                    let ch = crate::diagnose::fit::replay(&model, &val, &t.fit.terms);
-                    let (r, p) = &val.recs[0];
-                    for k in 0..p.n {
-                        if ch[0].discharge_limited[k] && (ch[0].fuel_gps[k] - r.fuel_gps[k]).abs() > 0.1 {
-                            println!("k={k} soc={:.4} e={:.0} wa={:.0} treq={:.1} tmod={:.1} fuel_rec={:.3} fuel_mod={:.3} i_rec={:.1} i_mod={:.1} v={:.1}", p.soc[k], p.engine_radps[k], p.mga_radps[k], r.mga_torque_nm[k], ch[0].mga_torque_nm[k], r.fuel_gps[k], ch[0].fuel_gps[k], r.current_a[k], ch[0].current_a[k], r.speed_mps[k]);
-                        }
-                    }
-                }
-            }
-            if std::env::var("VERBOSE").is_ok() {
-                for (c, t, n) in &s.singles {
-                    if let Some(t) = t {
-                        println!("      val before={:?} after={:?}", t.held_out.before.ssr, t.held_out.after.ssr);
-                        println!("    {:24} x={:?} cal_gain={:.3} lr={:.1} thr={:.1} gain={:.3} acc={}", c.id, t.fit.x.iter().take(3).collect::<Vec<_>>(), t.calibration_gain(&s.sigma), t.held_out.lr, t.held_out.threshold, t.held_out.gain, t.held_out.accepted);
-                    } else { println!("    {:24} {n}", c.id); }
-                }
-            }
-        }
-    }
 }

@@ -41,10 +41,18 @@ pub struct Selection {
     pub terms: Terms,
 }
 
-/// Accepted on held-out data, and no parameter pinned to its bound (a term used as a patch for
+/// Accepted on held-out data, material (it moves the channel it acts on by at least that
+/// channel's noise scale), and no parameter pinned to its bound (a term used as a patch for
 /// something else, not a physical estimate).
-fn credible(t: &Tried) -> bool {
+fn credible(t: &Tried, sigma: &[f64; 5]) -> bool {
     let s = &t.fit.spec;
+    let Some(last) = s.candidates.last() else {
+        return false;
+    };
+    let ch = super::primary_channel(last.id);
+    if t.held_out.effect_rms[ch] < sigma[ch] {
+        return false;
+    }
     let nominal_at_bound = |i: usize| t.fit.x[i] == s.hi[i] && s.names[i] == "max_charge_power";
     t.held_out.accepted
         && (0..s.len()).all(|i| {
@@ -75,13 +83,21 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
             let d = dof(c, &spec);
             let f = fit::fit(vehicle, cal, &base, spec, &sigma, None);
             let h = fit::held_out(vehicle, val, &base, &f.terms, d, &sigma, false);
-            (c, Some(Tried { fit: f, held_out: h, note: String::new() }), String::new())
+            (
+                c,
+                Some(Tried {
+                    fit: f,
+                    held_out: h,
+                    note: String::new(),
+                }),
+                String::new(),
+            )
         })
         .collect();
     let mut best: Option<&Tried> = None;
     for (_, t, _) in &singles {
         if let Some(t) = t {
-            if credible(t) && best.is_none_or(|b| t.held_out.lr > b.held_out.lr) {
+            if credible(t, &sigma) && best.is_none_or(|b| t.held_out.lr > b.held_out.lr) {
                 best = Some(t);
             }
         }
@@ -108,12 +124,16 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
             let d = dof(c, &Spec::new(&[c], vehicle, cal));
             let f = fit::fit(vehicle, cal, &base, spec, &sigma, Some(&start));
             let h = fit::held_out(vehicle, val, &first.fit.terms, &f.terms, d, &sigma, true);
-            Some(Tried { fit: f, held_out: h, note: String::new() })
+            Some(Tried {
+                fit: f,
+                held_out: h,
+                note: String::new(),
+            })
         })
         .collect();
     let second = pairs
         .into_iter()
-        .filter(credible)
+        .filter(|p| credible(p, &sigma))
         .max_by(|a, b| a.held_out.lr.total_cmp(&b.held_out.lr));
     let mut accepted = vec![first.clone()];
     let terms = match second {
@@ -132,7 +152,7 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
             if keep_first {
                 accepted.push(p);
                 t
-            } else if let Some(a) = alone.filter(|a| credible(a)) {
+            } else if let Some(a) = alone.filter(|a| credible(a, &sigma)) {
                 accepted = vec![a.clone()];
                 a.fit.terms.clone()
             } else {

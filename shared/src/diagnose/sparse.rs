@@ -15,13 +15,27 @@ use super::model::{self, Channels};
 use crate::protocol::diagnosis::ResidualHint;
 
 /// Names of the features, in column order.
-pub const FEATURES: [&str; 9] = ["1", "v", "v²", "a", "SoC", "I", "P_batt", "temperature", "engine_on"];
+pub const FEATURES: [&str; 9] = [
+    "1",
+    "v",
+    "v²",
+    "a",
+    "SoC",
+    "I",
+    "P_batt",
+    "temperature",
+    "engine_on",
+];
 /// Standardised coefficients below this fraction of the largest are dropped.
 const THRESHOLD: f64 = 0.1;
 
 fn features(rec: &super::recording::Recording, p: &model::Prepared, k: usize) -> [f64; 9] {
     let v = rec.speed_mps[k];
-    let a = if k + 1 < p.n { (rec.speed_mps[k + 1] - v) / p.dt_s } else { 0.0 };
+    let a = if k + 1 < p.n {
+        (rec.speed_mps[k + 1] - v) / p.dt_s
+    } else {
+        0.0
+    };
     [
         1.0,
         v,
@@ -63,7 +77,13 @@ fn stlsq(x: &DMatrix<f64>, y: &DVector<f64>) -> Vec<f64> {
             let col = x.column(j);
             let m = col.sum() / n;
             let s = (col.iter().map(|v| (v - m) * (v - m)).sum::<f64>() / n).sqrt();
-            if j == 0 { 1.0 } else if s > 1e-12 { s } else { 0.0 }
+            if j == 0 {
+                1.0
+            } else if s > 1e-12 {
+                s
+            } else {
+                0.0
+            }
         })
         .collect();
     let mut active: Vec<bool> = scale.iter().map(|&s| s > 0.0).collect();
@@ -99,7 +119,14 @@ fn stlsq(x: &DMatrix<f64>, y: &DVector<f64>) -> Vec<f64> {
 }
 
 /// The hint for channel `c`: fitted on `cal`, judged on `val`.
-pub fn hint(cal: &Set, cal_out: &[Channels], val: &Set, val_out: &[Channels], c: usize, sigma: &[f64; 5]) -> ResidualHint {
+pub fn hint(
+    cal: &Set,
+    cal_out: &[Channels],
+    val: &Set,
+    val_out: &[Channels],
+    c: usize,
+    sigma: &[f64; 5],
+) -> ResidualHint {
     let (x, y) = design(cal, cal_out, c);
     let beta = stlsq(&x, &y);
     let (xv, yv) = design(val, val_out, c);
@@ -126,6 +153,8 @@ pub fn hint(cal: &Set, cal_out: &[Channels], val: &Set, val_out: &[Channels], c:
         terms,
         held_out_lr: lr,
         held_out_threshold: threshold,
-        significant: lr > threshold && before > 0.0 && after < (1.0 - fit::MIN_HELD_OUT_GAIN) * before,
+        significant: lr > threshold
+            && before > 0.0
+            && after < (1.0 - fit::MIN_HELD_OUT_GAIN) * before,
     }
 }

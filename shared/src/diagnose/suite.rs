@@ -44,7 +44,11 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
         if let Some(eq) = m.library_equivalent.get(&e.name) {
             for p in &e.parameters {
                 if let Some(truth) = eq.get(&p.name) {
-                    let rel = if truth.abs() > 1e-12 { (p.value - truth) / truth.abs() } else { p.value - truth };
+                    let rel = if truth.abs() > 1e-12 {
+                        (p.value - truth) / truth.abs()
+                    } else {
+                        p.value - truth
+                    };
                     params.push((e.name.clone(), p.name.clone(), *truth, p.value, rel));
                 }
             }
@@ -97,10 +101,22 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
 /// The suite's table: one line per case and the totals the issue asks for.
 pub fn table(scores: &[CaseScore]) -> String {
     let mut s = String::new();
-    let _ = writeln!(s, "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>6}", "case", "verdict", "named", "first", "params≤5%", "ΔRMSE", "IoU");
+    let _ = writeln!(
+        s,
+        "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>6}",
+        "case", "verdict", "named", "first", "params≤5%", "ΔRMSE", "IoU"
+    );
     for c in scores {
-        let within = c.parameters.iter().filter(|p| p.4.abs() <= PARAMETER_TOLERANCE).count();
-        let red = c.held_out_reduction.iter().map(|x| x.1).fold(f64::INFINITY, f64::min);
+        let within = c
+            .parameters
+            .iter()
+            .filter(|p| p.4.abs() <= PARAMETER_TOLERANCE)
+            .count();
+        let red = c
+            .held_out_reduction
+            .iter()
+            .map(|x| x.1)
+            .fold(f64::INFINITY, f64::min);
         let _ = writeln!(
             s,
             "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>6}",
@@ -112,27 +128,64 @@ pub fn table(scores: &[CaseScore]) -> String {
                 _ => "NO",
             },
             format!("{within}/{}", c.parameters.len()),
-            if red.is_finite() { format!("{:.0}%", red * 100.0) } else { "-".into() },
+            if red.is_finite() {
+                format!("{:.0}%", red * 100.0)
+            } else {
+                "-".into()
+            },
             c.iou.map_or("-".into(), |v| format!("{v:.2}")),
         );
     }
     let effect_cases: Vec<&CaseScore> = scores.iter().filter(|c| c.named_first.is_some()).collect();
     let nulls: Vec<&CaseScore> = scores.iter().filter(|c| c.null_clean.is_some()).collect();
-    let first = effect_cases.iter().filter(|c| c.named_first == Some(true)).count();
+    let first = effect_cases
+        .iter()
+        .filter(|c| c.named_first == Some(true))
+        .count();
     let all = effect_cases.iter().filter(|c| c.named_all).count();
     let clean = nulls.iter().filter(|c| c.null_clean == Some(true)).count();
-    let ps: Vec<f64> = scores.iter().flat_map(|c| c.parameters.iter().map(|p| p.4.abs())).collect();
+    let ps: Vec<f64> = scores
+        .iter()
+        .flat_map(|c| c.parameters.iter().map(|p| p.4.abs()))
+        .collect();
     let within = ps.iter().filter(|e| **e <= PARAMETER_TOLERANCE).count();
-    let reds: Vec<f64> = effect_cases.iter().flat_map(|c| c.held_out_reduction.iter().map(|x| x.1)).collect();
+    let reds: Vec<f64> = effect_cases
+        .iter()
+        .flat_map(|c| c.held_out_reduction.iter().map(|x| x.1))
+        .collect();
     let red_ok = reds.iter().filter(|r| **r >= 0.5).count();
     let ious: Vec<f64> = scores.iter().filter_map(|c| c.iou).collect();
     let iou_ok = ious.iter().filter(|v| **v >= 0.8).count();
-    let pct = |a: usize, b: usize| if b > 0 { 100.0 * a as f64 / b as f64 } else { f64::NAN };
-    let _ = writeln!(s, "\nnamed first: {first}/{} ({:.0} %); named set exact: {all}/{} ({:.0} %)", effect_cases.len(), pct(first, effect_cases.len()), effect_cases.len(), pct(all, effect_cases.len()));
+    let pct = |a: usize, b: usize| {
+        if b > 0 {
+            100.0 * a as f64 / b as f64
+        } else {
+            f64::NAN
+        }
+    };
+    let _ = writeln!(
+        s,
+        "\nnamed first: {first}/{} ({:.0} %); named set exact: {all}/{} ({:.0} %)",
+        effect_cases.len(),
+        pct(first, effect_cases.len()),
+        effect_cases.len(),
+        pct(all, effect_cases.len())
+    );
     let _ = writeln!(s, "null cases with no claim: {clean}/{}", nulls.len());
-    let _ = writeln!(s, "comparable parameters within 5 %: {within}/{} ({:.0} %)", ps.len(), pct(within, ps.len()));
+    let _ = writeln!(
+        s,
+        "comparable parameters within 5 %: {within}/{} ({:.0} %)",
+        ps.len(),
+        pct(within, ps.len())
+    );
     let _ = writeln!(s, "held-out RMSE of the hidden effect's channel reduced ≥ 50 %: {red_ok}/{} ({:.0} %), median {:.0} %", reds.len(), pct(red_ok, reds.len()), median(&reds) * 100.0);
-    let _ = writeln!(s, "window IoU ≥ 0.8: {iou_ok}/{} ({:.0} %), median {:.2}", ious.len(), pct(iou_ok, ious.len()), median(&ious));
+    let _ = writeln!(
+        s,
+        "window IoU ≥ 0.8: {iou_ok}/{} ({:.0} %), median {:.2}",
+        ious.len(),
+        pct(iou_ok, ious.len()),
+        median(&ious)
+    );
     let t: f64 = scores.iter().map(|c| c.elapsed_s).sum();
     let _ = writeln!(s, "diagnosis time: {t:.1} s for {} cases", scores.len());
     s

@@ -49,14 +49,18 @@ impl Effects {
         self.hills.as_ref().map_or(0.0, |h| {
             let dh: f64 = h
                 .iter()
-                .map(|&(a, l, ph)| a * 2.0 * std::f64::consts::PI / l * (2.0 * std::f64::consts::PI * s_m / l + ph).cos())
+                .map(|&(a, l, ph)| {
+                    a * 2.0 * std::f64::consts::PI / l
+                        * (2.0 * std::f64::consts::PI * s_m / l + ph).cos()
+                })
                 .sum();
             dh.atan()
         })
     }
     /// Pack temperature at time t, °C.
     pub fn temperature_c(&self, t_s: f64) -> f64 {
-        self.arrhenius.map_or(25.0, |(_, a, b, tau)| b + (a - b) * (-t_s / tau).exp())
+        self.arrhenius
+            .map_or(25.0, |(_, a, b, tau)| b + (a - b) * (-t_s / tau).exp())
     }
 }
 
@@ -140,8 +144,16 @@ impl<'a> TruthPlant<'a> {
         let (mut a, mut b) = (bound, t_req);
         let (mut fa, mut fb) = (f(a), f(b));
         for _ in 0..60 {
-            let c = if (fb - fa).abs() > 1e-12 { b - fb * (b - a) / (fb - fa) } else { 0.5 * (a + b) };
-            let c = if (c - a) * (c - b) < 0.0 { c } else { 0.5 * (a + b) };
+            let c = if (fb - fa).abs() > 1e-12 {
+                b - fb * (b - a) / (fb - fa)
+            } else {
+                0.5 * (a + b)
+            };
+            let c = if (c - a) * (c - b) < 0.0 {
+                c
+            } else {
+                0.5 * (a + b)
+            };
             let fc = f(c);
             if fc.abs() < 1e-6 {
                 return c;
@@ -178,12 +190,24 @@ impl<'a> TruthPlant<'a> {
         let tr = &veh.transmission;
         let bat = &veh.battery;
         let r_w = veh.body.wheel_radius_m;
-        let (carrier, ring, mgbf) = (tr.carrier_factor(), tr.ring_to_wheel_factor(), tr.mgb_factor());
-        let e = if engine_radps > 0.1 { engine_radps } else { 0.0 };
+        let (carrier, ring, mgbf) = (
+            tr.carrier_factor(),
+            tr.ring_to_wheel_factor(),
+            tr.mgb_factor(),
+        );
+        let e = if engine_radps > 0.1 {
+            engine_radps
+        } else {
+            0.0
+        };
         let w0 = x.v_mps / r_w;
         let a_max = veh.mga.max_torque_nm(carrier * e - ring * w0);
         let b_max = veh.mgb.max_torque_nm(mgbf * w0);
-        let a_floor = if e > 0.0 { (-veh.engine.max_torque_nm(e) / carrier).max(-a_max) } else { -a_max };
+        let a_floor = if e > 0.0 {
+            (-veh.engine.max_torque_nm(e) / carrier).max(-a_max)
+        } else {
+            -a_max
+        };
         let ta0 = mga_req_nm.clamp(-a_max, a_max).max(a_floor);
         let tb0 = mgb_req_nm.clamp(-b_max, b_max);
         let grade = self.fx.grade_rad(x.s_m);
@@ -218,10 +242,15 @@ impl<'a> TruthPlant<'a> {
             let (voc, r) = self.circuit(x.soc, x.t_s, i);
             // The pack's discharge capability: its current limit, V_min, the SoC floor, and the
             // hidden taper towards the floor.
-            let i_max = bat.max_discharge_current_a.min((voc - bat.v_min) / r).min(voc / (2.0 * r));
+            let i_max = bat
+                .max_discharge_current_a
+                .min((voc - bat.v_min) / r)
+                .min(voc / (2.0 * r));
             let mut p_max = voc * i_max - r * i_max * i_max;
             let floor_soc = self.fx.power_taper.map_or(bat.soc_min, |(s0, _)| s0);
-            let i_soc = ((x.soc - floor_soc) * bat.capacity_c * self.fx.capacity.unwrap_or(1.0) / dt_s).max(0.0);
+            let i_soc = ((x.soc - floor_soc) * bat.capacity_c * self.fx.capacity.unwrap_or(1.0)
+                / dt_s)
+                .max(0.0);
             let i_soc = i_soc.min(voc / (2.0 * r));
             p_max = p_max.min(voc * i_soc - r * i_soc * i_soc);
             if let Some((s0, width)) = self.fx.power_taper {
@@ -278,7 +307,11 @@ impl<'a> TruthPlant<'a> {
         let t_ice = tr.engine_torque_nm(ta, e);
         let mut fuel = veh.engine.fuel_rate_gps(e, t_ice);
         if let Some((g, slope)) = self.fx.fuel_gain {
-            let tmax = if e > 0.0 { veh.engine.max_torque_nm(e) } else { 1.0 };
+            let tmax = if e > 0.0 {
+                veh.engine.max_torque_nm(e)
+            } else {
+                1.0
+            };
             fuel *= g * (1.0 + slope * (t_ice / tmax - 0.5));
         }
         if let Some((extra, tau)) = self.fx.warmup {

@@ -1,0 +1,210 @@
+//! The diagnosis on concealed-effect scenarios (a reduced suite: CI runs it), the model with no
+//! term against the simulator, and a vehicle other than the default.
+
+use std::path::{Path, PathBuf};
+
+use super::scenarios::{self, CaseSpec, Drives};
+use super::{model, run, suite};
+use crate::sim::step::StepInput;
+use crate::vehicle::Vehicle;
+
+fn drives() -> Drives {
+    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
+    let cycles: PathBuf = root.join("../shared/data/cycles");
+    let cycles = if cycles.is_dir() {
+        Some(cycles)
+    } else {
+        eprintln!("SKIP (part): ../shared/data/cycles is absent: the scenarios use routes only, no FTP-75 / MCT");
+        None
+    };
+    Drives::load(&root.join("campaigns/routes"), cycles.as_deref()).expect("routes load")
+}
+
+fn spec(name: &str, hidden: &[&'static str], thesis: bool) -> CaseSpec {
+    CaseSpec {
+        name: format!("{name}@ci"),
+        hidden: hidden.to_vec(),
+        noise_level: 1.0,
+        thesis,
+    }
+}
+
+#[test]
+fn reduced_suite_names_the_hidden_effect_and_nothing_on_null_cases() {
+    let v = Vehicle::pacifica_hybrid();
+    let d = drives();
+    let cases = [
+        spec("thesis", &["battery_power_limit", "fuel_map_scale"], true),
+        spec("hidden_aux_load", &["hidden_aux_load"], false),
+        spec("capacity_fade", &["capacity_fade"], false),
+        spec("resistance_scale", &["resistance_scale"], false),
+        spec("mass_error", &["mass_error"], false),
+        spec("engine_warmup", &["engine_warmup"], false),
+        spec("null1", &[], false),
+        spec("null2", &[], false),
+    ];
+    let mut scores = Vec::new();
+    for c in &cases {
+        let out = scenarios::generate_case(&v, &d, c, 7).expect("case generates");
+        let model_vehicle = out.model_vehicle.clone().unwrap_or_else(|| v.clone());
+        let diag = run(&model_vehicle, out.calibrate.clone(), out.validate.clone())
+            .expect("diagnosis runs");
+        let s = suite::score(&out, &diag);
+        if c.thesis {
+            let r = &diag.report;
+            assert_eq!(
+                r.located.component, "MGA torque (logged T_MGA)",
+                "{:#?}",
+                r.located
+            );
+            let trace = r.located.trace.join(" → ");
+            assert!(
+                trace.contains("SoC")
+                    && trace.contains("battery power")
+                    && trace.contains("MGA electrical power"),
+                "{trace}"
+            );
+            assert!(
+                r.located
+                    .evidence
+                    .iter()
+                    .any(|e| e.starts_with("MGB electrical power: agrees")),
+                "{:?}",
+                r.located.evidence
+            );
+            let param = |effect: &str, name: &str| {
+                r.effects
+                    .iter()
+                    .find(|e| e.name == effect)
+                    .and_then(|e| e.parameters.iter().find(|p| p.name == name))
+                    .map(|p| p.value)
+                    .unwrap_or(f64::NAN)
+            };
+            let soc_min = param("battery_power_limit", "soc_min");
+            let gain = param("fuel_map_scale", "fuel_gain");
+            assert!(
+                (soc_min - 0.2583).abs() / 0.2583 < 0.05,
+                "SoC_min {soc_min}"
+            );
+            assert!((gain - 1.155).abs() / 1.155 < 0.05, "fuel gain {gain}");
+            // Table 2.4 layout: the open-loop errors fall on calibration and held-out recordings.
+            for row in &r.table {
+                assert!(
+                    row.error_after[0] < row.error_before[0],
+                    "SoC error {row:?}"
+                );
+                assert!(
+                    row.error_after[3] < row.error_before[3],
+                    "fuel error {row:?}"
+                );
+            }
+        }
+        scores.push(s);
+    }
+    println!("{}", suite::table(&scores));
+    for s in &scores {
+        match (s.named_first, s.null_clean) {
+            (Some(first), _) => assert!(
+                first,
+                "{}: named {:?}, hidden {:?}",
+                s.case, s.named, s.hidden
+            ),
+            (_, Some(clean)) => assert!(clean, "{}: claimed {:?} on a null case", s.case, s.named),
+            _ => unreachable!(),
+        }
+        for p in &s.parameters {
+            assert!(
+                p.4.abs() < 0.10,
+                "{}: {} {} fitted {} against {}",
+                s.case,
+                p.0,
+                p.1,
+                p.3,
+                p.2
+            );
+        }
+        for (h, r) in &s.held_out_reduction {
+            assert!(
+                *r > 0.3,
+                "{}: held-out RMSE of {h} fell only {:.0} %",
+                s.case,
+                r * 100.0
+            );
+        }
+    }
+}
+
+#[test]
+fn the_model_without_terms_replays_like_the_simulator() {
+    // A clean (noise-free) null recording replayed open loop by the diagnosis's model and by the
+    // simulator's plant on the same logged inputs: the states agree.
+    let v = Vehicle::pacifica_hybrid();
+    let out = scenarios::generate_case(
+        &v,
+        &drives(),
+        &CaseSpec {
+            name: "null-clean".into(),
+            hidden: vec![],
+            noise_level: 0.0,
+            thesis: false,
+        },
+        3,
+    )
+    .expect("case generates");
+    let rec = &out.calibrate[0];
+    let ol = model::open_loop(&v, rec, &model::Terms::nominal(&v));
+    let inputs: Vec<StepInput> = (0..rec.len())
+        .map(|k| StepInput {
+            engine_radps: rec.engine_radps[k],
+            mga_torque_nm: rec.mga_torque_nm[k],
+            mgb_torque_nm: rec.mgb_torque_nm[k],
+            aux_w: rec.aux_w[k],
+            grade_rad: 0.0,
+            brake_n: rec.brake_n[k],
+        })
+        .collect();
+    let sim = crate::sim::simulate_open_loop(&v, &inputs, rec.soc[0], rec.dt_s).expect("replay");
+    let n = rec.len();
+    let max_dsoc = (0..n)
+        .map(|k| (ol.soc[k] - sim.series.soc[k]).abs())
+        .fold(0.0, f64::max);
+    let fuel_model: f64 = ol.fuel_gps.iter().sum();
+    let fuel_sim: f64 = sim.series.fuel_rate_gps.iter().sum();
+    assert!(max_dsoc < 2e-3, "SoC differs by {max_dsoc}");
+    assert!(
+        (fuel_model - fuel_sim).abs() <= 0.01 * fuel_sim.max(1.0),
+        "fuel {fuel_model} vs {fuel_sim}"
+    );
+    // And the component replay of a clean null recording leaves only quantisation.
+    let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+    assert_eq!(
+        d.report.verdict,
+        "no_mismatch",
+        "{:?}",
+        d.report.effects.iter().map(|e| &e.name).collect::<Vec<_>>()
+    );
+}
+
+#[test]
+fn works_for_another_vehicle() {
+    // A lighter van with a different fuel gain as the user's model: the generator derives its
+    // truth from it, the diagnosis uses it, and a hidden extra mass is named and sized.
+    let base = Vehicle::pacifica_hybrid();
+    let mut v = base.with_mass_kg(2_200.0).expect("mass in range");
+    v.engine.fuel_gain = 1.05;
+    let out = scenarios::generate_case(
+        &v,
+        &drives(),
+        &spec("mass_error", &["mass_error"], false),
+        11,
+    )
+    .expect("case");
+    let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+    let s = suite::score(&out, &d);
+    assert_eq!(s.named_first, Some(true), "{:?}", s.named);
+    assert!(
+        s.parameters.iter().all(|p| p.4.abs() < 0.1),
+        "{:?}",
+        s.parameters
+    );
+}
