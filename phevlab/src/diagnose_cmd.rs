@@ -93,6 +93,9 @@ pub struct ScenariosArgs {
     /// Also diagnose every case against its manifest and print the suite's table.
     #[arg(long)]
     pub score: bool,
+    /// Write only the timing case: a hidden HVAC load over two drives of about an hour each.
+    #[arg(long)]
+    pub hour: bool,
 }
 
 pub fn run_scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
@@ -108,11 +111,11 @@ pub fn run_scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
         );
     }
     let drives = Drives::load(&args.routes_dir, cycles)?;
-    let specs: Vec<_> = args
-        .noise
-        .iter()
-        .flat_map(|&l| scenarios::suite(l))
-        .collect();
+    let specs: Vec<_> = if args.hour {
+        args.noise.iter().map(|&l| scenarios::hour_case(l)).collect()
+    } else {
+        args.noise.iter().flat_map(|&l| scenarios::suite(l)).collect()
+    };
     let cases: Vec<CaseOut> = specs
         .par_iter()
         .map(|s| scenarios::generate_case(&vehicle, &drives, s, args.seed))

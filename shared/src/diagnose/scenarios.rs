@@ -286,6 +286,19 @@ pub struct CaseSpec {
     /// The thesis's case: the model vehicle is the given one without its calibration (SoC_min
     /// 15 %, fuel gain 1), the truth has the published SoC_min and gain.
     pub thesis: bool,
+    /// Both recordings about an hour long (route 19 and the mixed highway, alternated).
+    pub long: bool,
+}
+
+/// The case used to time the diagnosis: a hidden HVAC load over two one-hour drives.
+pub fn hour_case(noise_level: f64) -> CaseSpec {
+    CaseSpec {
+        name: format!("hour@noise{noise_level}"),
+        hidden: vec!["hidden_aux_load"],
+        noise_level,
+        thesis: false,
+        long: true,
+    }
 }
 
 /// The full suite: every library effect alone, four pairs, the thesis's case and three null
@@ -304,6 +317,7 @@ fn suite_cases(noise_level: f64) -> Vec<CaseSpec> {
         hidden: vec!["battery_power_limit", "fuel_map_scale"],
         noise_level,
         thesis: true,
+        long: false,
     }];
     for c in super::library::CANDIDATES {
         v.push(CaseSpec {
@@ -311,6 +325,7 @@ fn suite_cases(noise_level: f64) -> Vec<CaseSpec> {
             hidden: vec![c.id],
             noise_level,
             thesis: false,
+            long: false,
         });
     }
     for pair in [
@@ -324,6 +339,7 @@ fn suite_cases(noise_level: f64) -> Vec<CaseSpec> {
             hidden: pair.to_vec(),
             noise_level,
             thesis: false,
+            long: false,
         });
     }
     for i in 1..=3 {
@@ -332,6 +348,7 @@ fn suite_cases(noise_level: f64) -> Vec<CaseSpec> {
             hidden: Vec::new(),
             noise_level,
             thesis: false,
+            long: false,
         });
     }
     v
@@ -763,7 +780,11 @@ pub fn generate_case(
         DriverStyle::Relaxed,
     ];
     let pick = rng.next_u64() as usize;
-    let (cal, val, soc_cal, soc_val): (Drive, Drive, f64, f64) = if fx.hills.is_some() {
+    let (cal, val, soc_cal, soc_val): (Drive, Drive, f64, f64) = if spec.long {
+        let (a, b) = (drives.route19.clone(), drives.highway.clone());
+        let hour = |name: &str| Route::concat(name, &[a.clone(), b.clone(), a.clone(), b.clone(), a.clone()]);
+        (Drive::Route(hour("hour A"), styles[pick % 3]), Drive::Route(hour("hour B"), styles[(pick + 1) % 3]), cs0, cs0)
+    } else if fx.hills.is_some() {
         let r = if pick % 2 == 0 {
             drives.route19.clone()
         } else {

@@ -26,6 +26,7 @@ fn spec(name: &str, hidden: &[&'static str], thesis: bool) -> CaseSpec {
         hidden: hidden.to_vec(),
         noise_level: 1.0,
         thesis,
+        long: false,
     }
 }
 
@@ -147,6 +148,7 @@ fn the_model_without_terms_replays_like_the_simulator() {
             hidden: vec![],
             noise_level: 0.0,
             thesis: false,
+            long: false,
         },
         3,
     )
