@@ -112,9 +112,15 @@ pub fn run_scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
     }
     let drives = Drives::load(&args.routes_dir, cycles)?;
     let specs: Vec<_> = if args.hour {
-        args.noise.iter().map(|&l| scenarios::hour_case(l)).collect()
+        args.noise
+            .iter()
+            .map(|&l| scenarios::hour_case(l))
+            .collect()
     } else {
-        args.noise.iter().flat_map(|&l| scenarios::suite(l)).collect()
+        args.noise
+            .iter()
+            .flat_map(|&l| scenarios::suite(l))
+            .collect()
     };
     let cases: Vec<CaseOut> = specs
         .par_iter()
@@ -135,6 +141,13 @@ fn score(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()>
         let d = shared::diagnose::run(v, c.calibrate.clone(), c.validate.clone())?;
         let s = suite::score(c, &d);
         scores.push(s);
+        write_residuals(
+            &d,
+            &dir.join(format!(
+                "{}.residuals.csv",
+                c.manifest.case.replace(['+', '@'], "-")
+            )),
+        )?;
         std::fs::write(
             dir.join(format!(
                 "{}.report.json",
@@ -144,5 +157,54 @@ fn score(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()>
         )?;
     }
     print!("{}", suite::table(&scores));
+    Ok(())
+}
+
+/// The component residuals of the model without terms, with physical features, for comparison
+/// tools (scripts/pysindy_compare.py): one row per sample of every calibration and held-out
+/// recording.
+fn write_residuals(d: &shared::diagnose::Diagnosis, path: &Path) -> anyhow::Result<()> {
+    use std::fmt::Write as _;
+    let mut s = String::from(
+        "role,t_s,v_mps,a_mps2,soc,i_a,v_batt_v,p_batt_w,temp_c,engine_on,fuel_model_gps,r_current,r_voltage,r_soc,r_fuel,r_speed\n",
+    );
+    let recs: Vec<(&str, &Recording)> = d
+        .cal
+        .iter()
+        .map(|r| ("cal", r))
+        .chain(d.val.iter().map(|r| ("val", r)))
+        .collect();
+    for (i, (role, r)) in recs.iter().enumerate() {
+        let ch = &d.comp_before[i];
+        for k in 0..r.len() {
+            let a = if k + 1 < r.len() {
+                (r.speed_mps[k + 1] - r.speed_mps[k]) / r.dt_s
+            } else {
+                0.0
+            };
+            let res: Vec<f64> = (0..5)
+                .map(|c| shared::diagnose::model::recorded(r, c)[k] - ch.get(c)[k])
+                .collect();
+            writeln!(
+                s,
+                "{role},{},{},{a},{},{},{},{},{},{},{},{},{},{},{},{}",
+                r.time_s[k],
+                r.speed_mps[k],
+                r.soc[k],
+                r.current_a[k],
+                r.voltage_v[k],
+                r.current_a[k] * r.voltage_v[k],
+                r.temp_c.as_ref().map_or(25.0, |t| t[k]),
+                u8::from(r.engine_radps[k] > 0.0),
+                ch.fuel_gps[k],
+                res[0],
+                res[1],
+                res[2],
+                res[3],
+                res[4]
+            )?;
+        }
+    }
+    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }

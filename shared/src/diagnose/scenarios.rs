@@ -782,8 +782,18 @@ pub fn generate_case(
     let pick = rng.next_u64() as usize;
     let (cal, val, soc_cal, soc_val): (Drive, Drive, f64, f64) = if spec.long {
         let (a, b) = (drives.route19.clone(), drives.highway.clone());
-        let hour = |name: &str| Route::concat(name, &[a.clone(), b.clone(), a.clone(), b.clone(), a.clone()]);
-        (Drive::Route(hour("hour A"), styles[pick % 3]), Drive::Route(hour("hour B"), styles[(pick + 1) % 3]), cs0, cs0)
+        let hour = |name: &str| {
+            Route::concat(
+                name,
+                &[a.clone(), b.clone(), a.clone(), b.clone(), a.clone()],
+            )
+        };
+        (
+            Drive::Route(hour("hour A"), styles[pick % 3]),
+            Drive::Route(hour("hour B"), styles[(pick + 1) % 3]),
+            cs0,
+            cs0,
+        )
     } else if fx.hills.is_some() {
         let r = if pick % 2 == 0 {
             drives.route19.clone()
