@@ -564,7 +564,9 @@ fn intervals(
                     cov[(a, b)] += v[a] * v[b] / lam;
                 }
             }
-            if p > 1 && p <= 4 {
+            // A combination is worth reporting only where it mixes parameters.
+            let mixed = (0..p).filter(|&i| v[i].abs() > 0.1).count() >= 2;
+            if p > 1 && p <= 4 && mixed {
                 // The combination in parameter units: Σ v_i·x_i/w_i.
                 let coef: Vec<f64> = (0..p).map(|i| v[i] / (spec.hi[i] - spec.lo[i])).collect();
                 let value: f64 = (0..p).map(|i| coef[i] * x[i]).sum();

@@ -22,7 +22,12 @@ pub fn ratio(data: &[f64], model: &[f64]) -> f64 {
     }
     let mut d: Vec<f64> = r.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
     d.sort_by(f64::total_cmp);
-    let sigma = (1.4826 * d[d.len() / 2] / std::f64::consts::SQRT_2).max(1e-9);
+    // A signal that is mostly exactly zero (fuel with the engine off) has a zero median step:
+    // the scale is then floored at 1e-3 of the data's RMS.
+    let rms_data = (data.iter().map(|v| v * v).sum::<f64>() / data.len() as f64).sqrt();
+    let sigma = (1.4826 * d[d.len() / 2] / std::f64::consts::SQRT_2)
+        .max(1e-3 * rms_data)
+        .max(1e-12);
     let s = smooth(&r);
     let rms = (s.iter().map(|v| v * v).sum::<f64>() / s.len() as f64).sqrt();
     rms / sigma
