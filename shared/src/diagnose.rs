@@ -198,7 +198,8 @@ pub fn run(
         let range = t.fit.spec.ranges[i.min(t.fit.spec.ranges.len() - 1)];
         let ch = primary_channel(c.id);
         let mut windows = BTreeMap::new();
-        // Where this term changes its channel beyond twice the noise.
+        // Where this term changes its channel (a noiseless difference) by more than half the
+        // channel's noise scale.
         let with: Vec<Channels> = all
             .iter()
             .map(|(r, p, _, _)| {
@@ -224,7 +225,7 @@ pub fn run(
                 .collect();
             windows.insert(
                 r.name.clone(),
-                compare::departures(&r.time_s, &d, 2.0 * sigma[ch]).1,
+                compare::departures(&r.time_s, &d, 0.5 * sigma[ch]).1,
             );
         }
         let combos = t

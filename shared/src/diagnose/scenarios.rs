@@ -679,20 +679,23 @@ fn run_drive(
         // Where a hidden effect acts on what it touches first.
         let v_b = sig.voltage_v.max(1.0);
         let mut act = false;
-        if fx.power_taper.is_some() && sig.cut_w / v_b > 1.0 {
+        // Acting: the effect moves what it touches by more than half that sensor's white noise.
+        let half_i = 0.5 * sensor("i").white * level;
+        let half_f = 0.5 * sensor("fuel").white * level;
+        if fx.power_taper.is_some() && sig.cut_w / v_b > half_i {
             act = true;
         }
-        if fx.regen_cap_w.is_some() && -sig.cut_w / v_b > 1.0 {
+        if fx.regen_cap_w.is_some() && -sig.cut_w / v_b > half_i {
             act = true;
         }
         if let Some((g, _)) = fx.fuel_gain {
-            if sig.fuel_gps * (1.0 - 1.0 / g).abs() > 0.02 {
+            if sig.fuel_gps * (1.0 - 1.0 / g).abs() > half_f {
                 act = true;
             }
         }
         if let Some((a, tau)) = fx.warmup {
             let m = a * (-on / tau).exp();
-            if sig.fuel_gps * m / (1.0 + m) > 0.02 {
+            if sig.fuel_gps * m / (1.0 + m) > half_f {
                 act = true;
             }
         }
