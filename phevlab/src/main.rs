@@ -6,6 +6,7 @@ use clap::{Parser, Subcommand};
 mod args;
 mod bench;
 mod bench_dp;
+mod diagnose_cmd;
 mod output;
 mod plot;
 mod progress;
@@ -48,6 +49,10 @@ enum Command {
     /// Chapter-2 validation: Table 2.2 beside the thesis, EPA charge-sustaining fuel economy,
     /// charge-depleting consumption and range, with the reasons where the numbers differ.
     Validate(validate::ValidateArgs),
+    /// Replay recordings through the model, locate the mismatch, name and fit the missing physics.
+    Diagnose(diagnose_cmd::DiagnoseArgs),
+    /// Write concealed-effect recordings (hidden effects, sensor noise) with a manifest.
+    Scenarios(diagnose_cmd::ScenariosArgs),
 }
 
 fn main() {
@@ -61,6 +66,8 @@ fn main() {
         Command::Study(cmd) => study::run_study(cmd),
         Command::Compare(args) => study::run_compare(args),
         Command::Validate(args) => validate::run(args),
+        Command::Diagnose(args) => diagnose_cmd::run_diagnose(args),
+        Command::Scenarios(args) => diagnose_cmd::run_scenarios(args),
     };
     if let Err(err) = result {
         // `phevlab … | head` closes standard output early: the write that fails ends the

@@ -6,6 +6,7 @@
 
 pub mod advisor;
 pub mod cycle;
+pub mod diagnose;
 pub mod dp;
 pub mod grid;
 pub mod protocol;

@@ -4,6 +4,7 @@
 
 mod advisor_maps;
 mod cli;
+mod diagnose;
 mod dp_export;
 mod simulate;
 mod solve;
