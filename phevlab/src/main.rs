@@ -5,7 +5,9 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod bench_dp;
+mod embedded;
 mod plot;
+mod serve;
 mod simulate;
 mod solve;
 mod study;
@@ -41,6 +43,12 @@ enum Command {
     Study(study::StudyCommand),
     /// The DP against the simulated CD-CS baseline at the γ matching its travel time (Table 3.2).
     Compare(study::CompareArgs),
+    /// Run a campaign on an embedded service (coordinator on loopback + local workers).
+    Run(embedded::RunArgs),
+    /// The campaign coordinator: REST API and job queue on a SQLite file.
+    Serve(serve::ServeArgs),
+    /// A worker: pulls jobs from a coordinator until stopped (SIGTERM releases or finishes its job).
+    Work(serve::WorkArgs),
 }
 
 fn main() {
@@ -67,6 +75,9 @@ fn main() {
         Command::Pareto(args) => study::run_pareto(args),
         Command::Study(cmd) => study::run_study(cmd),
         Command::Compare(args) => study::run_compare(args),
+        Command::Run(args) => embedded::run_command(args),
+        Command::Serve(args) => serve::run_serve(args),
+        Command::Work(args) => serve::run_work(args),
     };
     if let Err(err) = result {
         eprintln!("error: {}", error_chain(&err));

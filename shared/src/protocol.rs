@@ -2,6 +2,7 @@
 //! the wire and file formats are visible here and nowhere else.
 
 pub mod grid_file;
+pub mod queue;
 pub mod route_file;
 pub mod sim_summary;
 pub mod study;

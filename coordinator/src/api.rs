@@ -1,0 +1,387 @@
+//! The REST API (paths exactly as users and workers script against them) over any `Store`.
+//! Users: `/v1/campaigns...` (submit role). Workers: `/v1/jobs/...` (worker role). Open:
+//! `/healthz`, `/metrics`, `/v1/openapi.json`. Bad input is answered with its status and never
+//! stops the server.
+
+use std::pin::pin;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use axum::body::Bytes;
+use axum::extract::{Path, State};
+use axum::http::{header, HeaderMap, StatusCode};
+use axum::response::{IntoResponse, Response};
+use axum::routing::{get, post};
+use axum::{Json, Router};
+use serde::de::DeserializeOwned;
+use tokio::sync::Notify;
+
+use shared::protocol::queue::{
+    ClaimRequest, CompleteRequest, FailDisposition, FailRequest, HeartbeatRequest, LeaseAnswer,
+    LeaseOutcome, RetryAnswer,
+};
+
+use crate::auth::{Role, Tokens};
+use crate::error::AppError;
+use crate::metrics::Metrics;
+use crate::plan::{self, SpecFormat};
+use crate::store::{Store, StoreError};
+
+/// Longest long-poll a claim may ask for.
+pub const MAX_CLAIM_WAIT_MS: u64 = 30_000;
+
+/// Shared state of the handlers.
+#[derive(Debug)]
+pub struct App<S> {
+    pub store: S,
+    pub tokens: Tokens,
+    pub metrics: Metrics,
+    /// Woken when jobs may have become claimable (submit, retry, re-queue).
+    pub wakeup: Notify,
+}
+
+type Shared<S> = State<Arc<App<S>>>;
+
+pub fn router<S: Store>(app: Arc<App<S>>, max_body_bytes: usize) -> Router {
+    Router::new()
+        .route("/healthz", get(|| async { "ok\n" }))
+        .route("/metrics", get(metrics::<S>))
+        .route(
+            "/v1/openapi.json",
+            get(|| async { Json(crate::openapi::document()) }),
+        )
+        .route("/v1/campaigns", post(submit::<S>).get(list::<S>))
+        .route("/v1/campaigns/{id}", get(status::<S>).delete(cancel::<S>))
+        .route("/v1/campaigns/{id}/retry", post(retry::<S>))
+        .route("/v1/campaigns/{id}/spec", get(spec::<S>))
+        .route("/v1/campaigns/{id}/summary", get(summary::<S>))
+        .route("/v1/campaigns/{id}/variations/{n}", get(variation::<S>))
+        .route("/v1/campaigns/{id}/results.csv", get(results_csv::<S>))
+        .route("/v1/campaigns/{id}/figures/{name}", get(figure::<S>))
+        .route("/v1/campaigns/{id}/files", get(file_list::<S>))
+        .route("/v1/campaigns/{id}/files/{*path}", get(file::<S>))
+        .route("/v1/jobs/claim", post(claim::<S>))
+        .route("/v1/jobs/{id}/heartbeat", post(heartbeat::<S>))
+        .route("/v1/jobs/{id}/complete", post(complete::<S>))
+        .route("/v1/jobs/{id}/fail", post(fail::<S>))
+        .layer(axum::extract::DefaultBodyLimit::max(max_body_bytes))
+        .with_state(app)
+}
+
+fn authorize(tokens: &Tokens, role: Role, headers: &HeaderMap) -> Result<(), AppError> {
+    let value = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok());
+    tokens.check(role, value)
+}
+
+fn json_body<T: DeserializeOwned>(body: &Bytes) -> Result<T, AppError> {
+    serde_json::from_slice(body).map_err(|e| {
+        if e.is_syntax() || e.is_eof() {
+            AppError::Malformed {
+                message: format!("malformed JSON: {e}"),
+                line: Some(e.line() as u64),
+                column: Some(e.column() as u64),
+            }
+        } else {
+            AppError::Invalid(e.to_string())
+        }
+    })
+}
+
+async fn metrics<S: Store>(State(app): Shared<S>) -> Result<Response, AppError> {
+    let gauges = app.store.gauges().await?;
+    Ok((
+        [(header::CONTENT_TYPE, "text/plain; version=0.0.4")],
+        app.metrics.render(&gauges),
+    )
+        .into_response())
+}
+
+async fn submit<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Submit, &headers)?;
+    let content_type = headers
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .unwrap_or("application/yaml");
+    let mime = content_type.split(';').next().unwrap_or("").trim();
+    let format = match mime {
+        "application/json" => SpecFormat::Json,
+        "application/yaml" | "application/x-yaml" | "text/yaml" | "text/plain" => SpecFormat::Yaml,
+        other => return Err(AppError::UnsupportedMediaType(other.to_owned())),
+    };
+    let spec = std::str::from_utf8(&body).map_err(|e| AppError::Malformed {
+        message: format!("the body is not UTF-8: {e}"),
+        line: None,
+        column: None,
+    })?;
+    // Planning a large campaign is CPU work: keep it off the async threads.
+    let spec_owned = spec.to_owned();
+    let planned = tokio::task::spawn_blocking(move || plan::plan(&spec_owned, format))
+        .await
+        .map_err(|e| AppError::Internal(format!("planning task: {e}")))??;
+    let created = app.store.submit(&planned.name, spec, planned.jobs).await?;
+    app.wakeup.notify_waiters();
+    let status = if created.resumed {
+        StatusCode::OK
+    } else {
+        StatusCode::CREATED
+    };
+    Ok((status, Json(created)).into_response())
+}
+
+async fn list<S: Store>(State(app): Shared<S>, headers: HeaderMap) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Submit, &headers)?;
+    Ok(Json(app.store.list().await?).into_response())
+}
+
+async fn status<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path(id): Path<i64>,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Submit, &headers)?;
+    Ok(Json(app.store.status(id).await?).into_response())
+}
+
+async fn cancel<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path(id): Path<i64>,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Submit, &headers)?;
+    app.store.cancel(id).await?;
+    Ok(Json(app.store.status(id).await?).into_response())
+}
+
+async fn retry<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path(id): Path<i64>,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Submit, &headers)?;
+    let requeued = app.store.retry_failed(id).await?;
+    app.wakeup.notify_waiters();
+    Ok(Json(RetryAnswer { requeued }).into_response())
+}
+
+/// The spec as posted: users and workers (which need it to run a campaign's jobs) may read it.
+async fn spec<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path(id): Path<i64>,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Worker, &headers)
+        .or_else(|_| authorize(&app.tokens, Role::Submit, &headers))?;
+    Ok(app.store.spec(id).await?.into_response())
+}
+
+async fn assembled<S: Store>(app: &App<S>, id: i64) -> Result<plan::Assembled, AppError> {
+    let spec = app.store.spec(id).await?;
+    let done = app.store.done_jobs(id).await?;
+    tokio::task::spawn_blocking(move || plan::assemble(&spec, &done))
+        .await
+        .map_err(|e| AppError::Internal(format!("assembly task: {e}")))?
+}
+
+async fn summary<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path(id): Path<i64>,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Submit, &headers)?;
+    Ok(Json(assembled(&app, id).await?.summary).into_response())
+}
+
+async fn variation<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path((id, n)): Path<(i64, usize)>,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Submit, &headers)?;
+    let mut all = assembled(&app, id).await?;
+    if n >= all.variations.len() {
+        return Err(AppError::NotFound(format!(
+            "campaign {id} has {} variations (0..{}); {n} is not one",
+            all.variations.len(),
+            all.variations.len()
+        )));
+    }
+    Ok(Json(all.variations.swap_remove(n)).into_response())
+}
+
+async fn results_csv<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path(id): Path<i64>,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Submit, &headers)?;
+    let csv = assembled(&app, id).await?.results_csv;
+    Ok(([(header::CONTENT_TYPE, "text/csv")], csv).into_response())
+}
+
+async fn figure<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path((id, name)): Path<(i64, String)>,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Submit, &headers)?;
+    let all = assembled(&app, id).await?;
+    let names: Vec<&str> = all.figures.iter().map(|(n, _)| n.as_str()).collect();
+    let Some((_, svg)) = all.figures.iter().find(|(n, _)| *n == name) else {
+        return Err(AppError::NotFound(format!(
+            "campaign {id} has no figure `{name}` (it has: {})",
+            names.join(", ")
+        )));
+    };
+    Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg.clone()).into_response())
+}
+
+async fn file_list<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path(id): Path<i64>,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Submit, &headers)?;
+    let all = assembled(&app, id).await?;
+    let names: Vec<&str> = all.files.iter().map(|(n, _)| n.as_str()).collect();
+    Ok(Json(names).into_response())
+}
+
+async fn file<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path((id, path)): Path<(i64, String)>,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Submit, &headers)?;
+    let all = assembled(&app, id).await?;
+    let Some((name, bytes)) = all.files.into_iter().find(|(n, _)| *n == path) else {
+        return Err(AppError::NotFound(format!(
+            "campaign {id} has no output file `{path}`"
+        )));
+    };
+    let content_type = match name.rsplit('.').next() {
+        Some("json") => "application/json",
+        Some("csv") => "text/csv",
+        Some("svg") => "image/svg+xml",
+        _ => "application/octet-stream",
+    };
+    Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response())
+}
+
+async fn claim<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    body: Bytes,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Worker, &headers)?;
+    let request: ClaimRequest = json_body(&body)?;
+    if request.wait_ms > MAX_CLAIM_WAIT_MS {
+        return Err(AppError::Invalid(format!(
+            "wait_ms = {} is outside the allowed range 0..={MAX_CLAIM_WAIT_MS}",
+            request.wait_ms
+        )));
+    }
+    let deadline = Instant::now() + Duration::from_millis(request.wait_ms);
+    loop {
+        // Registered before the claim so a submit between the two is not missed.
+        let mut woken = pin!(app.wakeup.notified());
+        woken.as_mut().enable();
+        if let Some(job) = app.store.claim(&request.worker).await? {
+            Metrics::inc(&app.metrics.claims, 1);
+            return Ok(Json(job).into_response());
+        }
+        let now = Instant::now();
+        if now >= deadline {
+            Metrics::inc(&app.metrics.empty_claims, 1);
+            return Ok(StatusCode::NO_CONTENT.into_response());
+        }
+        // Jobs in back-off become claimable without a wake-up: look again at least twice a second.
+        let nap = (deadline - now).min(Duration::from_millis(500));
+        tokio::select! {
+            () = woken => {}
+            () = tokio::time::sleep(nap) => {}
+        }
+    }
+}
+
+fn lease_answer(
+    app: &App<impl Store>,
+    outcome: Result<LeaseOutcome, StoreError>,
+) -> Result<Response, AppError> {
+    if matches!(outcome, Err(StoreError::StaleLease { .. })) {
+        Metrics::inc(&app.metrics.stale_lease_refusals, 1);
+    }
+    let outcome = outcome?;
+    Ok(Json(LeaseAnswer { outcome }).into_response())
+}
+
+async fn heartbeat<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path(id): Path<i64>,
+    body: Bytes,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Worker, &headers)?;
+    let request: HeartbeatRequest = json_body(&body)?;
+    let outcome = app.store.heartbeat(id, &request.lease_token).await;
+    lease_answer(&app, outcome)
+}
+
+async fn complete<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path(id): Path<i64>,
+    body: Bytes,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Worker, &headers)?;
+    let request: CompleteRequest = json_body(&body)?;
+    let outcome = app
+        .store
+        .complete(
+            id,
+            &request.lease_token,
+            request.result.to_string(),
+            request.duration_s,
+        )
+        .await;
+    match outcome {
+        Ok(LeaseOutcome::Accepted) => {
+            Metrics::inc(&app.metrics.completions, 1);
+            app.metrics.observe_job_duration(request.duration_s);
+        }
+        Ok(LeaseOutcome::Duplicate) => Metrics::inc(&app.metrics.duplicate_completions, 1),
+        Err(_) => {}
+    }
+    lease_answer(&app, outcome)
+}
+
+async fn fail<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    Path(id): Path<i64>,
+    body: Bytes,
+) -> Result<Response, AppError> {
+    authorize(&app.tokens, Role::Worker, &headers)?;
+    let request: FailRequest = json_body(&body)?;
+    let outcome = app
+        .store
+        .fail(
+            id,
+            &request.lease_token,
+            &request.error,
+            request.disposition,
+        )
+        .await;
+    if outcome.is_ok() {
+        Metrics::inc(&app.metrics.failures_reported, 1);
+        if request.disposition != FailDisposition::Permanent {
+            app.wakeup.notify_waiters();
+        }
+    }
+    lease_answer(&app, outcome)
+}

@@ -1,0 +1,189 @@
+//! The queue's storage boundary. Every state change of a job happens here, atomically: a claim
+//! hands a queued job to exactly one worker with a fresh lease token; heartbeat, complete and fail
+//! are accepted only with the current token; an expired lease re-queues the job (attempt + 1,
+//! back-off) or fails it after its last attempt. `sqlite` is the adapter; a PostgreSQL one would
+//! implement the same trait (claiming with `FOR UPDATE SKIP LOCKED`).
+
+pub mod sqlite;
+
+use std::future::Future;
+
+use shared::protocol::queue::{
+    CampaignCreated, CampaignStatus, FailDisposition, LeaseOutcome, LeasedJob,
+};
+
+/// One job of a planned campaign, as it enters the queue.
+#[derive(Debug, Clone, PartialEq)]
+pub struct NewJob {
+    pub kind: String,
+    pub key: String,
+    /// JSON text.
+    pub payload: String,
+}
+
+/// A finished job: its payload and result as JSON text, in plan order.
+#[derive(Debug, Clone, PartialEq)]
+pub struct DoneJob {
+    pub seq: i64,
+    pub key: String,
+    pub payload: String,
+    pub result: String,
+}
+
+/// Timing of the lease protocol.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct LeasePolicy {
+    /// A lease runs out this long after a claim or heartbeat.
+    pub lease_ms: u64,
+    /// Deliveries before a job fails for good.
+    pub max_attempts: u32,
+    /// Back-off after the n-th failed delivery: base · 2^(n-1), at most `backoff_max_ms`.
+    pub backoff_base_ms: u64,
+    pub backoff_max_ms: u64,
+}
+
+impl Default for LeasePolicy {
+    fn default() -> Self {
+        Self {
+            lease_ms: 30_000,
+            max_attempts: 3,
+            backoff_base_ms: 1_000,
+            backoff_max_ms: 60_000,
+        }
+    }
+}
+
+impl LeasePolicy {
+    /// Back-off after the `attempt`-th delivery failed (attempt ≥ 1).
+    pub fn backoff_ms(&self, attempt: u32) -> u64 {
+        let doublings = attempt.saturating_sub(1).min(20);
+        self.backoff_base_ms
+            .saturating_mul(1u64 << doublings)
+            .min(self.backoff_max_ms)
+    }
+}
+
+#[derive(Debug, thiserror::Error)]
+pub enum StoreError {
+    #[error("database: {0}")]
+    Database(#[from] sqlx::Error),
+    #[error("database migration: {0}")]
+    Migrate(#[from] sqlx::migrate::MigrateError),
+    #[error("campaign {0} does not exist")]
+    NoCampaign(i64),
+    #[error("job {0} does not exist")]
+    NoJob(i64),
+    /// The token is not the job's current lease (it expired and the job was re-leased, the
+    /// campaign was cancelled, or the token is wrong).
+    #[error("job {job_id}: lease token is not current ({reason})")]
+    StaleLease { job_id: i64, reason: String },
+    #[error("the store's writer has stopped")]
+    WriterGone,
+}
+
+/// Queue depth for `/metrics`.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct QueueGauges {
+    pub queued: u64,
+    pub running: u64,
+    pub done: u64,
+    pub failed: u64,
+}
+
+/// Storage of campaigns and their jobs. All methods are atomic.
+pub trait Store: Send + Sync + 'static {
+    /// Stores a campaign and its jobs, or, when the identical spec exists and is not cancelled,
+    /// returns that one (`resumed`) with its finished jobs kept.
+    fn submit(
+        &self,
+        name: &str,
+        spec: &str,
+        jobs: Vec<NewJob>,
+    ) -> impl Future<Output = Result<CampaignCreated, StoreError>> + Send;
+
+    fn list(&self) -> impl Future<Output = Result<Vec<CampaignStatus>, StoreError>> + Send;
+
+    fn status(
+        &self,
+        campaign_id: i64,
+    ) -> impl Future<Output = Result<CampaignStatus, StoreError>> + Send;
+
+    /// The spec as posted.
+    fn spec(&self, campaign_id: i64) -> impl Future<Output = Result<String, StoreError>> + Send;
+
+    /// Cancels every job not yet done; their leases stop being current.
+    fn cancel(&self, campaign_id: i64) -> impl Future<Output = Result<(), StoreError>> + Send;
+
+    /// Re-queues the failed jobs (each gets `max_attempts` more deliveries); returns how many.
+    fn retry_failed(
+        &self,
+        campaign_id: i64,
+    ) -> impl Future<Output = Result<u64, StoreError>> + Send;
+
+    /// Leases the oldest claimable job to `worker`, or `None` when nothing is claimable now.
+    fn claim(
+        &self,
+        worker: &str,
+    ) -> impl Future<Output = Result<Option<LeasedJob>, StoreError>> + Send;
+
+    fn heartbeat(
+        &self,
+        job_id: i64,
+        lease_token: &str,
+    ) -> impl Future<Output = Result<LeaseOutcome, StoreError>> + Send;
+
+    fn complete(
+        &self,
+        job_id: i64,
+        lease_token: &str,
+        result: String,
+        duration_s: f64,
+    ) -> impl Future<Output = Result<LeaseOutcome, StoreError>> + Send;
+
+    fn fail(
+        &self,
+        job_id: i64,
+        lease_token: &str,
+        error: &str,
+        disposition: FailDisposition,
+    ) -> impl Future<Output = Result<LeaseOutcome, StoreError>> + Send;
+
+    /// Re-queues (or fails, after the last attempt) every job whose lease ran out; returns how
+    /// many leases expired.
+    fn reap_expired(&self) -> impl Future<Output = Result<u64, StoreError>> + Send;
+
+    /// The finished jobs of a campaign in plan order.
+    fn done_jobs(
+        &self,
+        campaign_id: i64,
+    ) -> impl Future<Output = Result<Vec<DoneJob>, StoreError>> + Send;
+
+    fn gauges(&self) -> impl Future<Output = Result<QueueGauges, StoreError>> + Send;
+}
+
+/// Milliseconds since the Unix epoch (leases must survive a coordinator restart).
+pub fn now_ms() -> i64 {
+    std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
+}
+
+/// A fresh, unguessable lease token: 128 bits from two independently keyed SipHashes of a
+/// process-wide counter and the clock.
+pub fn fresh_token() -> String {
+    use std::hash::{BuildHasher, Hasher};
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static COUNTER: AtomicU64 = AtomicU64::new(0);
+    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.as_nanos());
+    let mut halves = [0u64; 2];
+    for half in &mut halves {
+        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
+        h.write_u64(n);
+        h.write_u128(nanos);
+        *half = h.finish();
+    }
+    format!("{:016x}{:016x}", halves[0], halves[1])
+}

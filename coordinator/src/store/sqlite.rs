@@ -1,0 +1,773 @@
+//! The SQLite adapter of `Store`. WAL journal, `synchronous = NORMAL`, a busy timeout, and one
+//! writer connection owned by one task: every state change is a command sent to that task, which
+//! runs all commands waiting at that moment in one `BEGIN IMMEDIATE` transaction (group commit),
+//! so no deferred read-then-write transaction ever meets `SQLITE_BUSY_SNAPSHOT`, no transaction is
+//! held across another task's `.await`, and a burst of claims and completions costs one commit.
+//! Reads (status, results) go through a small pool of reader connections, which WAL never blocks.
+
+use std::path::Path;
+use std::time::Duration;
+
+use sqlx::sqlite::{
+    SqliteConnectOptions, SqliteConnection, SqliteJournalMode, SqlitePool, SqlitePoolOptions,
+    SqliteSynchronous,
+};
+use sqlx::{Connection, Row};
+use tokio::sync::{mpsc, oneshot};
+
+use shared::protocol::queue::{
+    CampaignCreated, CampaignState, CampaignStatus, FailDisposition, JobCounts, JobFailure,
+    LeaseOutcome, LeasedJob,
+};
+
+use super::{fresh_token, now_ms, DoneJob, LeasePolicy, NewJob, QueueGauges, Store, StoreError};
+
+/// Most commands folded into one write transaction.
+const MAX_BATCH: usize = 256;
+
+/// The SQLite store; cheap to share behind an `Arc`.
+#[derive(Debug)]
+pub struct SqliteStore {
+    writer: mpsc::Sender<WriteOp>,
+    readers: SqlitePool,
+}
+
+type Reply<T> = oneshot::Sender<Result<T, StoreError>>;
+
+#[derive(Debug)]
+enum WriteOp {
+    Submit {
+        name: String,
+        spec: String,
+        jobs: Vec<NewJob>,
+        reply: Reply<CampaignCreated>,
+    },
+    Cancel {
+        campaign_id: i64,
+        reply: Reply<()>,
+    },
+    Retry {
+        campaign_id: i64,
+        reply: Reply<u64>,
+    },
+    Claim {
+        worker: String,
+        reply: Reply<Option<LeasedJob>>,
+    },
+    Heartbeat {
+        job_id: i64,
+        token: String,
+        reply: Reply<LeaseOutcome>,
+    },
+    Complete {
+        job_id: i64,
+        token: String,
+        result: String,
+        duration_s: f64,
+        reply: Reply<LeaseOutcome>,
+    },
+    Fail {
+        job_id: i64,
+        token: String,
+        error: String,
+        disposition: FailDisposition,
+        reply: Reply<LeaseOutcome>,
+    },
+    Reap {
+        reply: Reply<u64>,
+    },
+}
+
+impl SqliteStore {
+    /// Opens (creating if missing) the database at `path` and applies `migrations/`.
+    pub async fn open(path: &Path, policy: LeasePolicy) -> Result<Self, StoreError> {
+        let options = SqliteConnectOptions::new()
+            .filename(path)
+            .create_if_missing(true)
+            .journal_mode(SqliteJournalMode::Wal)
+            .synchronous(SqliteSynchronous::Normal)
+            .busy_timeout(Duration::from_secs(10))
+            .foreign_keys(true);
+        let mut writer = SqliteConnection::connect_with(&options).await?;
+        sqlx::migrate!("../migrations").run(&mut writer).await?;
+        let readers = SqlitePoolOptions::new()
+            .max_connections(4)
+            .connect_with(options)
+            .await?;
+        let (tx, rx) = mpsc::channel(4096);
+        tokio::spawn(writer_loop(writer, rx, policy));
+        Ok(Self {
+            writer: tx,
+            readers,
+        })
+    }
+
+    async fn send<T>(&self, make: impl FnOnce(Reply<T>) -> WriteOp) -> Result<T, StoreError> {
+        let (reply, answer) = oneshot::channel();
+        self.writer
+            .send(make(reply))
+            .await
+            .map_err(|_| StoreError::WriterGone)?;
+        answer.await.map_err(|_| StoreError::WriterGone)?
+    }
+}
+
+/// The one writer: takes every command waiting, runs them in one immediate transaction, commits,
+/// then answers each. A database error rolls the whole batch back and is every command's answer.
+async fn writer_loop(
+    mut conn: SqliteConnection,
+    mut rx: mpsc::Receiver<WriteOp>,
+    policy: LeasePolicy,
+) {
+    let mut batch = Vec::with_capacity(MAX_BATCH);
+    while rx.recv_many(&mut batch, MAX_BATCH).await > 0 {
+        let mut answers: Vec<Box<dyn FnOnce(Option<&str>) + Send>> =
+            Vec::with_capacity(batch.len());
+        let mut db_error: Option<String> = None;
+        if let Err(e) = sqlx::query("BEGIN IMMEDIATE").execute(&mut conn).await {
+            db_error = Some(e.to_string());
+        }
+        for op in batch.drain(..) {
+            if db_error.is_some() {
+                answers.push(answer_with(op, Err(StoreError::WriterGone)));
+                continue;
+            }
+            let answer = apply(&mut conn, op, &policy).await;
+            if let Some(message) = answer.1 {
+                db_error = Some(message);
+            }
+            answers.push(answer.0);
+        }
+        let outcome = match db_error {
+            None => match sqlx::query("COMMIT").execute(&mut conn).await {
+                Ok(_) => None,
+                Err(e) => Some(e.to_string()),
+            },
+            Some(message) => Some(message),
+        };
+        if outcome.is_some() {
+            let _ = sqlx::query("ROLLBACK").execute(&mut conn).await;
+            tracing::error!(error = outcome.as_deref(), "write batch rolled back");
+        }
+        for answer in answers {
+            answer(outcome.as_deref());
+        }
+    }
+}
+
+/// An answer to send once the batch's fate is known (`Some(message)`: rolled back).
+type Answer = Box<dyn FnOnce(Option<&str>) + Send>;
+
+fn deliver<T: Send + 'static>(reply: Reply<T>, result: Result<T, StoreError>) -> Answer {
+    Box::new(move |rolled_back: Option<&str>| {
+        let result = match rolled_back {
+            Some(message) => Err(StoreError::Database(sqlx::Error::Protocol(format!(
+                "write batch rolled back: {message}"
+            )))),
+            None => result,
+        };
+        let _ = reply.send(result);
+    })
+}
+
+/// Answers `op` with an error without running it (the transaction could not start).
+fn answer_with(op: WriteOp, error: Result<(), StoreError>) -> Answer {
+    let error = match error {
+        Err(e) => e,
+        Ok(()) => StoreError::WriterGone,
+    };
+    match op {
+        WriteOp::Submit { reply, .. } => deliver(reply, Err(error)),
+        WriteOp::Cancel { reply, .. } => deliver(reply, Err(error)),
+        WriteOp::Retry { reply, .. } | WriteOp::Reap { reply } => deliver(reply, Err(error)),
+        WriteOp::Claim { reply, .. } => deliver(reply, Err(error)),
+        WriteOp::Heartbeat { reply, .. }
+        | WriteOp::Complete { reply, .. }
+        | WriteOp::Fail { reply, .. } => deliver(reply, Err(error)),
+    }
+}
+
+/// Runs one command inside the open transaction; the second value is a database error's text,
+/// which dooms the batch.
+async fn apply(
+    conn: &mut SqliteConnection,
+    op: WriteOp,
+    policy: &LeasePolicy,
+) -> (Answer, Option<String>) {
+    fn split<T: Send + 'static>(
+        reply: Reply<T>,
+        result: Result<T, StoreError>,
+    ) -> (Answer, Option<String>) {
+        let db = match &result {
+            Err(StoreError::Database(e)) => Some(e.to_string()),
+            _ => None,
+        };
+        (deliver(reply, result), db)
+    }
+    match op {
+        WriteOp::Submit {
+            name,
+            spec,
+            jobs,
+            reply,
+        } => split(reply, submit(conn, &name, &spec, jobs, policy).await),
+        WriteOp::Cancel { campaign_id, reply } => split(reply, cancel(conn, campaign_id).await),
+        WriteOp::Retry { campaign_id, reply } => {
+            split(reply, retry_failed(conn, campaign_id, policy).await)
+        }
+        WriteOp::Claim { worker, reply } => split(reply, claim(conn, &worker, policy).await),
+        WriteOp::Heartbeat {
+            job_id,
+            token,
+            reply,
+        } => split(reply, heartbeat(conn, job_id, &token, policy).await),
+        WriteOp::Complete {
+            job_id,
+            token,
+            result,
+            duration_s,
+            reply,
+        } => split(
+            reply,
+            complete(conn, job_id, &token, &result, duration_s).await,
+        ),
+        WriteOp::Fail {
+            job_id,
+            token,
+            error,
+            disposition,
+            reply,
+        } => split(
+            reply,
+            fail(conn, job_id, &token, &error, disposition, policy).await,
+        ),
+        WriteOp::Reap { reply } => split(reply, reap(conn, policy).await),
+    }
+}
+
+fn to_i64(v: u64) -> i64 {
+    i64::try_from(v).unwrap_or(i64::MAX)
+}
+
+async fn submit(
+    conn: &mut SqliteConnection,
+    name: &str,
+    spec: &str,
+    jobs: Vec<NewJob>,
+    policy: &LeasePolicy,
+) -> Result<CampaignCreated, StoreError> {
+    let existing: Option<i64> = sqlx::query_scalar(
+        "SELECT id FROM campaigns WHERE spec = ?1 AND cancelled = 0 ORDER BY id DESC LIMIT 1",
+    )
+    .bind(spec)
+    .fetch_optional(&mut *conn)
+    .await?;
+    if let Some(id) = existing {
+        let jobs = counts(&mut *conn, id).await?;
+        return Ok(CampaignCreated {
+            id,
+            name: name.to_owned(),
+            resumed: true,
+            jobs,
+        });
+    }
+    let now = now_ms();
+    let id: i64 = sqlx::query_scalar(
+        "INSERT INTO campaigns (name, spec, created_ms) VALUES (?1, ?2, ?3) RETURNING id",
+    )
+    .bind(name)
+    .bind(spec)
+    .bind(now)
+    .fetch_one(&mut *conn)
+    .await?;
+    for (seq, job) in jobs.iter().enumerate() {
+        sqlx::query(
+            "INSERT INTO jobs (campaign_id, seq, kind, key, payload, state, max_attempts, \
+             available_ms) VALUES (?1, ?2, ?3, ?4, ?5, 'queued', ?6, ?7)",
+        )
+        .bind(id)
+        .bind(i64::try_from(seq).unwrap_or(i64::MAX))
+        .bind(&job.kind)
+        .bind(&job.key)
+        .bind(&job.payload)
+        .bind(i64::from(policy.max_attempts))
+        .bind(now)
+        .execute(&mut *conn)
+        .await?;
+    }
+    Ok(CampaignCreated {
+        id,
+        name: name.to_owned(),
+        resumed: false,
+        jobs: JobCounts {
+            queued: jobs.len() as u64,
+            ..JobCounts::default()
+        },
+    })
+}
+
+async fn campaign_exists(conn: &mut SqliteConnection, id: i64) -> Result<(), StoreError> {
+    let found: Option<i64> = sqlx::query_scalar("SELECT id FROM campaigns WHERE id = ?1")
+        .bind(id)
+        .fetch_optional(&mut *conn)
+        .await?;
+    found.map(|_| ()).ok_or(StoreError::NoCampaign(id))
+}
+
+async fn cancel(conn: &mut SqliteConnection, id: i64) -> Result<(), StoreError> {
+    campaign_exists(conn, id).await?;
+    sqlx::query("UPDATE campaigns SET cancelled = 1 WHERE id = ?1")
+        .bind(id)
+        .execute(&mut *conn)
+        .await?;
+    sqlx::query(
+        "UPDATE jobs SET state = 'cancelled', lease_token = NULL, lease_expires_ms = NULL \
+         WHERE campaign_id = ?1 AND state IN ('queued', 'running')",
+    )
+    .bind(id)
+    .execute(&mut *conn)
+    .await?;
+    Ok(())
+}
+
+async fn retry_failed(
+    conn: &mut SqliteConnection,
+    id: i64,
+    policy: &LeasePolicy,
+) -> Result<u64, StoreError> {
+    campaign_exists(conn, id).await?;
+    let done = sqlx::query(
+        "UPDATE jobs SET state = 'queued', max_attempts = attempt + ?2, available_ms = ?3, \
+         lease_token = NULL, lease_expires_ms = NULL \
+         WHERE campaign_id = ?1 AND state = 'failed'",
+    )
+    .bind(id)
+    .bind(i64::from(policy.max_attempts))
+    .bind(now_ms())
+    .execute(&mut *conn)
+    .await?;
+    Ok(done.rows_affected())
+}
+
+async fn claim(
+    conn: &mut SqliteConnection,
+    worker: &str,
+    policy: &LeasePolicy,
+) -> Result<Option<LeasedJob>, StoreError> {
+    let now = now_ms();
+    let token = fresh_token();
+    let row = sqlx::query(
+        "UPDATE jobs SET state = 'running', attempt = attempt + 1, lease_token = ?1, \
+         lease_expires_ms = ?2, worker = ?3 \
+         WHERE id = (SELECT id FROM jobs WHERE state = 'queued' AND available_ms <= ?4 \
+                     ORDER BY id LIMIT 1) \
+         RETURNING id, campaign_id, kind, key, payload, attempt",
+    )
+    .bind(&token)
+    .bind(now + to_i64(policy.lease_ms))
+    .bind(worker)
+    .bind(now)
+    .fetch_optional(&mut *conn)
+    .await?;
+    let Some(row) = row else {
+        return Ok(None);
+    };
+    let payload: String = row.try_get("payload")?;
+    let attempt: i64 = row.try_get("attempt")?;
+    Ok(Some(LeasedJob {
+        job_id: row.try_get("id")?,
+        campaign_id: row.try_get("campaign_id")?,
+        kind: row.try_get("kind")?,
+        key: row.try_get("key")?,
+        payload: serde_json::from_str(&payload)
+            .map_err(|e| StoreError::Database(sqlx::Error::Decode(Box::new(e))))?,
+        attempt: u32::try_from(attempt).unwrap_or(u32::MAX),
+        lease_token: token,
+        lease_ms: policy.lease_ms,
+    }))
+}
+
+/// Why a fenced update touched no row: the job is unknown, this delivery already finished it
+/// (a repeat: no-op), or the token is not current.
+async fn refusal(
+    conn: &mut SqliteConnection,
+    job_id: i64,
+    token: &str,
+) -> Result<LeaseOutcome, StoreError> {
+    let row = sqlx::query("SELECT state, lease_token FROM jobs WHERE id = ?1")
+        .bind(job_id)
+        .fetch_optional(&mut *conn)
+        .await?;
+    let Some(row) = row else {
+        return Err(StoreError::NoJob(job_id));
+    };
+    let state: String = row.try_get("state")?;
+    let current: Option<String> = row.try_get("lease_token")?;
+    let same_delivery = current.as_deref() == Some(token);
+    if same_delivery && (state == "done" || state == "failed") {
+        return Ok(LeaseOutcome::Duplicate);
+    }
+    let reason = match state.as_str() {
+        "running" => "the job was re-leased to another worker".to_owned(),
+        "queued" => "the lease expired and the job is queued again".to_owned(),
+        other => format!("the job is {other}"),
+    };
+    Err(StoreError::StaleLease { job_id, reason })
+}
+
+async fn heartbeat(
+    conn: &mut SqliteConnection,
+    job_id: i64,
+    token: &str,
+    policy: &LeasePolicy,
+) -> Result<LeaseOutcome, StoreError> {
+    let done = sqlx::query(
+        "UPDATE jobs SET lease_expires_ms = ?3 \
+         WHERE id = ?1 AND state = 'running' AND lease_token = ?2",
+    )
+    .bind(job_id)
+    .bind(token)
+    .bind(now_ms() + to_i64(policy.lease_ms))
+    .execute(&mut *conn)
+    .await?;
+    if done.rows_affected() == 1 {
+        Ok(LeaseOutcome::Accepted)
+    } else {
+        refusal(conn, job_id, token).await
+    }
+}
+
+async fn complete(
+    conn: &mut SqliteConnection,
+    job_id: i64,
+    token: &str,
+    result: &str,
+    duration_s: f64,
+) -> Result<LeaseOutcome, StoreError> {
+    let done = sqlx::query(
+        "UPDATE jobs SET state = 'done', result = ?3, duration_s = ?4, done_ms = ?5, \
+         lease_expires_ms = NULL, error = NULL \
+         WHERE id = ?1 AND state = 'running' AND lease_token = ?2",
+    )
+    .bind(job_id)
+    .bind(token)
+    .bind(result)
+    .bind(duration_s)
+    .bind(now_ms())
+    .execute(&mut *conn)
+    .await?;
+    if done.rows_affected() == 1 {
+        Ok(LeaseOutcome::Accepted)
+    } else {
+        refusal(conn, job_id, token).await
+    }
+}
+
+async fn fail(
+    conn: &mut SqliteConnection,
+    job_id: i64,
+    token: &str,
+    error: &str,
+    disposition: FailDisposition,
+    policy: &LeasePolicy,
+) -> Result<LeaseOutcome, StoreError> {
+    let row = sqlx::query(
+        "SELECT attempt, max_attempts FROM jobs \
+         WHERE id = ?1 AND state = 'running' AND lease_token = ?2",
+    )
+    .bind(job_id)
+    .bind(token)
+    .fetch_optional(&mut *conn)
+    .await?;
+    let Some(row) = row else {
+        return refusal(conn, job_id, token).await;
+    };
+    let attempt: i64 = row.try_get("attempt")?;
+    let max_attempts: i64 = row.try_get("max_attempts")?;
+    let now = now_ms();
+    let query = match disposition {
+        FailDisposition::Release => sqlx::query(
+            "UPDATE jobs SET state = 'queued', attempt = attempt - 1, available_ms = ?2, \
+             lease_token = NULL, lease_expires_ms = NULL, worker = NULL WHERE id = ?1",
+        )
+        .bind(job_id)
+        .bind(now),
+        FailDisposition::Retry if attempt < max_attempts => sqlx::query(
+            "UPDATE jobs SET state = 'queued', error = ?2, available_ms = ?3, \
+             lease_token = NULL, lease_expires_ms = NULL, worker = NULL WHERE id = ?1",
+        )
+        .bind(job_id)
+        .bind(error)
+        .bind(now + to_i64(policy.backoff_ms(u32::try_from(attempt).unwrap_or(u32::MAX)))),
+        FailDisposition::Retry | FailDisposition::Permanent => sqlx::query(
+            "UPDATE jobs SET state = 'failed', error = ?2, lease_expires_ms = NULL WHERE id = ?1",
+        )
+        .bind(job_id)
+        .bind(error),
+    };
+    query.execute(&mut *conn).await?;
+    Ok(LeaseOutcome::Accepted)
+}
+
+async fn reap(conn: &mut SqliteConnection, policy: &LeasePolicy) -> Result<u64, StoreError> {
+    let done = sqlx::query(
+        "UPDATE jobs SET \
+           state = CASE WHEN attempt >= max_attempts THEN 'failed' ELSE 'queued' END, \
+           error = CASE WHEN attempt >= max_attempts \
+                   THEN 'lease expired on attempt ' || attempt || ' of ' || max_attempts \
+                        || COALESCE(' (earlier error: ' || error || ')', '') \
+                   ELSE error END, \
+           available_ms = ?1 + min(?2 * (1 << min(attempt - 1, 20)), ?3), \
+           lease_token = NULL, lease_expires_ms = NULL, worker = NULL \
+         WHERE state = 'running' AND lease_expires_ms < ?1",
+    )
+    .bind(now_ms())
+    .bind(to_i64(policy.backoff_base_ms))
+    .bind(to_i64(policy.backoff_max_ms))
+    .execute(&mut *conn)
+    .await?;
+    Ok(done.rows_affected())
+}
+
+/// Job counts of one campaign by state (cancelled jobs are not counted).
+async fn counts<'e, E>(executor: E, campaign_id: i64) -> Result<JobCounts, StoreError>
+where
+    E: sqlx::Executor<'e, Database = sqlx::Sqlite>,
+{
+    let rows =
+        sqlx::query("SELECT state, COUNT(*) AS n FROM jobs WHERE campaign_id = ?1 GROUP BY state")
+            .bind(campaign_id)
+            .fetch_all(executor)
+            .await?;
+    let mut counts = JobCounts::default();
+    for row in rows {
+        let state: String = row.try_get("state")?;
+        let n: i64 = row.try_get("n")?;
+        let n = u64::try_from(n).unwrap_or(0);
+        match state.as_str() {
+            "queued" => counts.queued = n,
+            "running" => counts.running = n,
+            "done" => counts.done = n,
+            "failed" => counts.failed = n,
+            _ => {}
+        }
+    }
+    Ok(counts)
+}
+
+fn campaign_state(cancelled: bool, jobs: &JobCounts) -> CampaignState {
+    if cancelled {
+        CampaignState::Cancelled
+    } else if jobs.queued + jobs.running > 0 {
+        if jobs.running + jobs.done + jobs.failed == 0 {
+            CampaignState::Queued
+        } else {
+            CampaignState::Running
+        }
+    } else if jobs.failed > 0 {
+        CampaignState::Failed
+    } else {
+        CampaignState::Done
+    }
+}
+
+impl Store for SqliteStore {
+    async fn submit(
+        &self,
+        name: &str,
+        spec: &str,
+        jobs: Vec<NewJob>,
+    ) -> Result<CampaignCreated, StoreError> {
+        let (name, spec) = (name.to_owned(), spec.to_owned());
+        self.send(|reply| WriteOp::Submit {
+            name,
+            spec,
+            jobs,
+            reply,
+        })
+        .await
+    }
+
+    async fn list(&self) -> Result<Vec<CampaignStatus>, StoreError> {
+        let ids: Vec<i64> = sqlx::query_scalar("SELECT id FROM campaigns ORDER BY id")
+            .fetch_all(&self.readers)
+            .await?;
+        let mut out = Vec::with_capacity(ids.len());
+        for id in ids {
+            out.push(self.status(id).await?);
+        }
+        Ok(out)
+    }
+
+    async fn status(&self, campaign_id: i64) -> Result<CampaignStatus, StoreError> {
+        let row = sqlx::query("SELECT name, cancelled, created_ms FROM campaigns WHERE id = ?1")
+            .bind(campaign_id)
+            .fetch_optional(&self.readers)
+            .await?
+            .ok_or(StoreError::NoCampaign(campaign_id))?;
+        let name: String = row.try_get("name")?;
+        let cancelled: bool = row.try_get::<i64, _>("cancelled")? != 0;
+        let created_ms: i64 = row.try_get("created_ms")?;
+        let jobs = counts(&self.readers, campaign_id).await?;
+        let timing = sqlx::query(
+            "SELECT COALESCE(SUM(duration_s), 0.0) AS job_time_s, MAX(done_ms) AS last_done_ms \
+             FROM jobs WHERE campaign_id = ?1 AND state = 'done'",
+        )
+        .bind(campaign_id)
+        .fetch_one(&self.readers)
+        .await?;
+        let job_time_s: f64 = timing.try_get("job_time_s")?;
+        let last_done_ms: Option<i64> = timing.try_get("last_done_ms")?;
+        let failures = sqlx::query(
+            "SELECT id, key, attempt, COALESCE(error, '') AS error FROM jobs \
+             WHERE campaign_id = ?1 AND state = 'failed' ORDER BY id LIMIT 100",
+        )
+        .bind(campaign_id)
+        .fetch_all(&self.readers)
+        .await?
+        .into_iter()
+        .map(|r| {
+            Ok(JobFailure {
+                job_id: r.try_get("id")?,
+                key: r.try_get("key")?,
+                attempts: u32::try_from(r.try_get::<i64, _>("attempt")?).unwrap_or(0),
+                error: r.try_get("error")?,
+            })
+        })
+        .collect::<Result<Vec<_>, sqlx::Error>>()?;
+        let state = campaign_state(cancelled, &jobs);
+        let unfinished = jobs.queued + jobs.running;
+        let end_ms = if unfinished == 0 {
+            last_done_ms.unwrap_or(created_ms)
+        } else {
+            now_ms()
+        };
+        let eta_s = (unfinished > 0 && jobs.done > 0 && !cancelled).then(|| {
+            let mean_s = job_time_s / jobs.done as f64;
+            unfinished as f64 * mean_s / jobs.running.max(1) as f64
+        });
+        Ok(CampaignStatus {
+            id: campaign_id,
+            name,
+            state,
+            jobs,
+            eta_s,
+            elapsed_s: (end_ms - created_ms).max(0) as f64 / 1000.0,
+            job_time_s,
+            failures,
+        })
+    }
+
+    async fn spec(&self, campaign_id: i64) -> Result<String, StoreError> {
+        sqlx::query_scalar("SELECT spec FROM campaigns WHERE id = ?1")
+            .bind(campaign_id)
+            .fetch_optional(&self.readers)
+            .await?
+            .ok_or(StoreError::NoCampaign(campaign_id))
+    }
+
+    async fn cancel(&self, campaign_id: i64) -> Result<(), StoreError> {
+        self.send(|reply| WriteOp::Cancel { campaign_id, reply })
+            .await
+    }
+
+    async fn retry_failed(&self, campaign_id: i64) -> Result<u64, StoreError> {
+        self.send(|reply| WriteOp::Retry { campaign_id, reply })
+            .await
+    }
+
+    async fn claim(&self, worker: &str) -> Result<Option<LeasedJob>, StoreError> {
+        let worker = worker.to_owned();
+        self.send(|reply| WriteOp::Claim { worker, reply }).await
+    }
+
+    async fn heartbeat(&self, job_id: i64, lease_token: &str) -> Result<LeaseOutcome, StoreError> {
+        let token = lease_token.to_owned();
+        self.send(|reply| WriteOp::Heartbeat {
+            job_id,
+            token,
+            reply,
+        })
+        .await
+    }
+
+    async fn complete(
+        &self,
+        job_id: i64,
+        lease_token: &str,
+        result: String,
+        duration_s: f64,
+    ) -> Result<LeaseOutcome, StoreError> {
+        let token = lease_token.to_owned();
+        self.send(|reply| WriteOp::Complete {
+            job_id,
+            token,
+            result,
+            duration_s,
+            reply,
+        })
+        .await
+    }
+
+    async fn fail(
+        &self,
+        job_id: i64,
+        lease_token: &str,
+        error: &str,
+        disposition: FailDisposition,
+    ) -> Result<LeaseOutcome, StoreError> {
+        let (token, error) = (lease_token.to_owned(), error.to_owned());
+        self.send(|reply| WriteOp::Fail {
+            job_id,
+            token,
+            error,
+            disposition,
+            reply,
+        })
+        .await
+    }
+
+    async fn reap_expired(&self) -> Result<u64, StoreError> {
+        self.send(|reply| WriteOp::Reap { reply }).await
+    }
+
+    async fn done_jobs(&self, campaign_id: i64) -> Result<Vec<DoneJob>, StoreError> {
+        let rows = sqlx::query(
+            "SELECT seq, key, payload, result FROM jobs \
+             WHERE campaign_id = ?1 AND state = 'done' ORDER BY seq",
+        )
+        .bind(campaign_id)
+        .fetch_all(&self.readers)
+        .await?;
+        rows.into_iter()
+            .map(|r| {
+                Ok(DoneJob {
+                    seq: r.try_get("seq")?,
+                    key: r.try_get("key")?,
+                    payload: r.try_get("payload")?,
+                    result: r.try_get("result")?,
+                })
+            })
+            .collect::<Result<Vec<_>, sqlx::Error>>()
+            .map_err(StoreError::from)
+    }
+
+    async fn gauges(&self) -> Result<QueueGauges, StoreError> {
+        let rows = sqlx::query("SELECT state, COUNT(*) AS n FROM jobs GROUP BY state")
+            .fetch_all(&self.readers)
+            .await?;
+        let mut g = QueueGauges::default();
+        for row in rows {
+            let state: String = row.try_get("state")?;
+            let n = u64::try_from(row.try_get::<i64, _>("n")?).unwrap_or(0);
+            match state.as_str() {
+                "queued" => g.queued = n,
+                "running" => g.running = n,
+                "done" => g.done = n,
+                "failed" => g.failed = n,
+                _ => {}
+            }
+        }
+        Ok(g)
+    }
+}

@@ -1,0 +1,245 @@
+//! `phevlab run` through the service, embedded: a coordinator on loopback with a SQLite file, N
+//! local workers pulling over HTTP, the campaign submitted through the same API users script
+//! against, progress with an ETA, then the outputs fetched from the API into `--out`. Run again on
+//! the same database, the coordinator recognises the identical spec and only the unfinished jobs
+//! run.
+
+use std::io::{IsTerminal as _, Write as _};
+use std::path::{Path, PathBuf};
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use tokio::sync::watch;
+
+use coordinator::Config;
+use shared::protocol::queue::{CampaignState, CampaignStatus};
+use worker::client::Client;
+
+/// How the embedded service is set up.
+#[derive(Debug, Clone)]
+pub struct Embedded {
+    pub db: PathBuf,
+    pub workers: usize,
+    pub threads: usize,
+    pub lease_s: f64,
+}
+
+/// What an embedded run ends with.
+#[derive(Debug, Clone)]
+pub struct Finished {
+    pub status: CampaignStatus,
+    /// The output files the coordinator assembled, as (relative path, bytes).
+    pub files: Vec<(String, Vec<u8>)>,
+    pub summary: serde_json::Value,
+    pub wall_s: f64,
+}
+
+/// Runs `spec` to completion on an embedded service and fetches its outputs.
+pub fn run(spec: &str, setup: &Embedded) -> anyhow::Result<Finished> {
+    crate::serve::runtime()?.block_on(run_async(spec, setup))
+}
+
+async fn run_async(spec: &str, setup: &Embedded) -> anyhow::Result<Finished> {
+    let started = Instant::now();
+    if let Some(parent) = setup.db.parent().filter(|p| !p.as_os_str().is_empty()) {
+        std::fs::create_dir_all(parent)
+            .with_context(|| format!("creating {}", parent.display()))?;
+    }
+    let mut config = Config::new(setup.db.clone(), "127.0.0.1:0".parse()?);
+    config.policy = crate::serve::policy(setup.lease_s, 3, 1.0)?;
+    let (shutdown_tx, shutdown_rx) = tokio::sync::oneshot::channel::<()>();
+    let running = coordinator::start(config, async {
+        let _ = shutdown_rx.await;
+    })
+    .await?;
+    let url = format!("http://{}", running.addr);
+    let client = Client::new(&url, None)?;
+    let (stop_tx, stop_rx) = watch::channel(false);
+    let mut workers = Vec::new();
+    for i in 0..setup.workers.max(1) {
+        let mut w = worker::WorkerConfig::new(&url);
+        w.threads = setup.threads.max(1);
+        w.name = format!("{}-local{i}", worker::default_name());
+        w.claim_wait = Duration::from_secs(1);
+        workers.push(tokio::spawn(worker::run(w, stop_rx.clone())));
+    }
+    let created = client
+        .submit(spec)
+        .await
+        .context("submitting the campaign")?;
+    if created.resumed {
+        eprintln!(
+            "resuming campaign {} ({}) in {}: {} of {} jobs already done",
+            created.id,
+            created.name,
+            setup.db.display(),
+            created.jobs.done,
+            created.jobs.total()
+        );
+    } else {
+        eprintln!(
+            "campaign {} ({}): {} jobs on {} local workers × {} threads, database {}",
+            created.id,
+            created.name,
+            created.jobs.total(),
+            setup.workers.max(1),
+            setup.threads.max(1),
+            setup.db.display()
+        );
+    }
+    let status = watch_progress(&client, created.id).await?;
+    let _ = stop_tx.send(true);
+    for w in workers {
+        w.await.context("worker task")??;
+    }
+    let outcome = fetch_outputs(&client, created.id, &status).await;
+    let _ = shutdown_tx.send(());
+    running.task.await.context("coordinator task")??;
+    let (summary, files) = outcome?;
+    Ok(Finished {
+        status,
+        files,
+        summary,
+        wall_s: started.elapsed().as_secs_f64(),
+    })
+}
+
+/// Polls the campaign until nothing is queued or running, printing progress and ETA.
+async fn watch_progress(client: &Client, id: i64) -> anyhow::Result<CampaignStatus> {
+    let tty = std::io::stderr().is_terminal();
+    let mut last_line = String::new();
+    let mut last_print = Instant::now() - Duration::from_secs(60);
+    loop {
+        let status = client.status(id).await?;
+        let j = status.jobs;
+        let eta = status
+            .eta_s
+            .map_or_else(|| "ETA …".to_owned(), |s| format!("ETA {s:.0} s"));
+        let line = format!(
+            "{}/{} done, {} running, {} failed, {:.0} s elapsed, {eta}",
+            j.done,
+            j.total(),
+            j.running,
+            j.failed,
+            status.elapsed_s
+        );
+        let finished = !matches!(status.state, CampaignState::Queued | CampaignState::Running);
+        if tty {
+            eprint!("\r{line}\x1b[K");
+        } else if finished || (line != last_line && last_print.elapsed() >= Duration::from_secs(5))
+        {
+            eprintln!("{line}");
+            last_print = Instant::now();
+        }
+        last_line = line;
+        if finished {
+            if tty {
+                eprintln!();
+            }
+            let _ = std::io::stderr().flush();
+            return Ok(status);
+        }
+        tokio::time::sleep(Duration::from_millis(250)).await;
+    }
+}
+
+async fn fetch_outputs(
+    client: &Client,
+    id: i64,
+    status: &CampaignStatus,
+) -> anyhow::Result<(serde_json::Value, Vec<(String, Vec<u8>)>)> {
+    if status.state != CampaignState::Done {
+        let mut message = format!("campaign {id} ended {:?}", status.state);
+        for f in &status.failures {
+            message.push_str(&format!(
+                "\n  job {} ({}) failed after {} attempt(s): {}",
+                f.job_id, f.key, f.attempts, f.error
+            ));
+        }
+        anyhow::bail!(message);
+    }
+    let summary = client.summary(id).await.context("fetching the summary")?;
+    let names: Vec<String> = serde_json::from_str(
+        &client
+            .get_text(&format!("/v1/campaigns/{id}/files"))
+            .await
+            .context("listing the outputs")?,
+    )
+    .context("reading the output list")?;
+    let mut files = Vec::with_capacity(names.len());
+    for name in names {
+        let bytes = client
+            .get_bytes(&format!("/v1/campaigns/{id}/files/{name}"))
+            .await
+            .with_context(|| format!("fetching {name}"))?;
+        files.push((name, bytes));
+    }
+    Ok((summary, files))
+}
+
+/// Writes fetched output files under `dir`.
+pub fn write_files(dir: &Path, files: &[(String, Vec<u8>)]) -> anyhow::Result<()> {
+    for (name, bytes) in files {
+        let relative = Path::new(name);
+        if relative.is_absolute()
+            || relative
+                .components()
+                .any(|c| !matches!(c, std::path::Component::Normal(_)))
+        {
+            anyhow::bail!("the coordinator named an output file outside the folder: {name}");
+        }
+        let path = dir.join(relative);
+        if let Some(parent) = path.parent() {
+            std::fs::create_dir_all(parent)
+                .with_context(|| format!("creating {}", parent.display()))?;
+        }
+        std::fs::write(&path, bytes).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
+}
+
+#[derive(Debug, clap::Args)]
+pub struct RunArgs {
+    /// The campaign spec (YAML).
+    pub campaign: PathBuf,
+    /// Local workers (default: one per core).
+    #[arg(long)]
+    pub workers: Option<usize>,
+    /// Solver threads per worker.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// The queue's SQLite file (default: <out>/queue.sqlite); the same file resumes.
+    #[arg(long)]
+    pub db: Option<PathBuf>,
+    /// Output folder.
+    #[arg(long, default_value = "out")]
+    pub out: PathBuf,
+}
+
+pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
+    crate::serve::init_logging("warn");
+    let spec = std::fs::read_to_string(&args.campaign)
+        .with_context(|| format!("reading {}", args.campaign.display()))?;
+    let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
+    let workers = args.workers.unwrap_or(cores);
+    if !(1..=256).contains(&workers) || !(1..=1024).contains(&args.threads) {
+        anyhow::bail!("--workers must be within 1..=256 and --threads within 1..=1024");
+    }
+    let setup = Embedded {
+        db: args.db.unwrap_or_else(|| args.out.join("queue.sqlite")),
+        workers,
+        threads: args.threads,
+        lease_s: 30.0,
+    };
+    let finished = run(&spec, &setup)?;
+    write_files(&args.out, &finished.files)?;
+    println!("{:#}", finished.summary);
+    eprintln!(
+        "{} jobs in {:.1} s wall ({:.1} s of job time); outputs in {}",
+        finished.status.jobs.done,
+        finished.wall_s,
+        finished.status.job_time_s,
+        args.out.display()
+    );
+    Ok(())
+}

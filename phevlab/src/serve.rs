@@ -1,0 +1,177 @@
+//! `phevlab serve` (the coordinator) and `phevlab work` (a worker): the service as separate
+//! processes, for scale-out under a real scheduler (Slurm, systemd, Kubernetes).
+
+use std::net::SocketAddr;
+use std::path::PathBuf;
+use std::time::Duration;
+
+use anyhow::Context as _;
+use clap::Args;
+use tokio::sync::watch;
+
+use coordinator::auth::Tokens;
+use coordinator::store::LeasePolicy;
+use coordinator::Config;
+
+#[derive(Debug, Args)]
+pub struct ServeArgs {
+    /// SQLite database file (created if missing; reopening it resumes every campaign).
+    #[arg(long)]
+    pub db: PathBuf,
+    /// Address to listen on. Without both tokens (PHEVLAB_SUBMIT_TOKEN, PHEVLAB_WORKER_TOKEN in
+    /// the environment) only a loopback address is accepted.
+    #[arg(long, default_value = "127.0.0.1:8080")]
+    pub listen: SocketAddr,
+    /// A lease runs out this many seconds after a claim or heartbeat.
+    #[arg(long, default_value_t = 30.0)]
+    pub lease_s: f64,
+    /// Deliveries of a job before it fails for good.
+    #[arg(long, default_value_t = 3)]
+    pub max_attempts: u32,
+    /// Back-off after a failed delivery: this many seconds, doubling, at most 60 s.
+    #[arg(long, default_value_t = 1.0)]
+    pub backoff_s: f64,
+    /// Request bodies over this many bytes are refused with 413.
+    #[arg(long, default_value_t = 4 << 20)]
+    pub max_body_bytes: usize,
+}
+
+fn seconds_to_ms(name: &str, s: f64, range: std::ops::RangeInclusive<f64>) -> anyhow::Result<u64> {
+    if !range.contains(&s) {
+        anyhow::bail!(
+            "--{name} {s} is outside the allowed range [{}, {}] s",
+            range.start(),
+            range.end()
+        );
+    }
+    Ok((s * 1000.0).round() as u64)
+}
+
+pub fn policy(lease_s: f64, max_attempts: u32, backoff_s: f64) -> anyhow::Result<LeasePolicy> {
+    if !(1..=100).contains(&max_attempts) {
+        anyhow::bail!("--max-attempts {max_attempts} is outside the allowed range 1..=100");
+    }
+    Ok(LeasePolicy {
+        lease_ms: seconds_to_ms("lease-s", lease_s, 0.2..=3600.0)?,
+        max_attempts,
+        backoff_base_ms: seconds_to_ms("backoff-s", backoff_s, 0.0..=600.0)?,
+        backoff_max_ms: 60_000,
+    })
+}
+
+/// Logs to stderr at `default` unless `RUST_LOG` says otherwise.
+pub fn init_logging(default: &str) {
+    let filter = tracing_subscriber::EnvFilter::try_from_default_env()
+        .unwrap_or_else(|_| tracing_subscriber::EnvFilter::new(default));
+    let _ = tracing_subscriber::fmt()
+        .with_env_filter(filter)
+        .with_writer(std::io::stderr)
+        .try_init();
+}
+
+pub fn runtime() -> anyhow::Result<tokio::runtime::Runtime> {
+    tokio::runtime::Builder::new_multi_thread()
+        .enable_all()
+        .build()
+        .context("starting the async runtime")
+}
+
+/// Resolves on SIGTERM or Ctrl-C.
+pub async fn termination() {
+    #[cfg(unix)]
+    {
+        use tokio::signal::unix::{signal, SignalKind};
+        match signal(SignalKind::terminate()) {
+            Ok(mut term) => {
+                tokio::select! {
+                    _ = term.recv() => {}
+                    _ = tokio::signal::ctrl_c() => {}
+                }
+            }
+            Err(_) => {
+                let _ = tokio::signal::ctrl_c().await;
+            }
+        }
+    }
+    #[cfg(not(unix))]
+    {
+        let _ = tokio::signal::ctrl_c().await;
+    }
+}
+
+pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
+    init_logging("info");
+    let mut config = Config::new(args.db, args.listen);
+    config.tokens = Tokens::from_env();
+    config.policy = policy(args.lease_s, args.max_attempts, args.backoff_s)?;
+    config.max_body_bytes = args.max_body_bytes;
+    runtime()?.block_on(async move {
+        let running = coordinator::start(config.clone(), termination()).await?;
+        if config.tokens.all_set() {
+            println!("phevlab coordinator listening on http://{}", running.addr);
+        } else {
+            println!(
+                "phevlab coordinator listening on http://{} (loopback only: no tokens configured)",
+                running.addr
+            );
+        }
+        use std::io::Write as _;
+        let _ = std::io::stdout().flush();
+        running.task.await.context("coordinator task")?
+    })
+}
+
+#[derive(Debug, Args)]
+pub struct WorkArgs {
+    /// The coordinator's URL, e.g. http://127.0.0.1:8080.
+    #[arg(long)]
+    pub coordinator: String,
+    /// Worker token (default: PHEVLAB_WORKER_TOKEN from the environment).
+    #[arg(long)]
+    pub token: Option<String>,
+    /// Threads of this worker's solver pool.
+    #[arg(long, default_value_t = 1)]
+    pub threads: usize,
+    /// Exit after this many seconds without a job (pilot jobs under a scheduler).
+    #[arg(long)]
+    pub idle_exit_s: Option<f64>,
+    /// On SIGTERM, let the running job finish for this many seconds before releasing it.
+    #[arg(long, default_value_t = 10.0)]
+    pub grace_s: f64,
+}
+
+pub fn run_work(args: WorkArgs) -> anyhow::Result<()> {
+    init_logging("info");
+    if args.threads == 0 || args.threads > 1024 {
+        anyhow::bail!(
+            "--threads {} is outside the allowed range 1..=1024",
+            args.threads
+        );
+    }
+    let mut config = worker::WorkerConfig::new(&args.coordinator);
+    config.token = args.token.or_else(|| {
+        std::env::var("PHEVLAB_WORKER_TOKEN")
+            .ok()
+            .filter(|t| !t.is_empty())
+    });
+    config.threads = args.threads;
+    config.idle_exit = args
+        .idle_exit_s
+        .map(|s| seconds_to_ms("idle-exit-s", s, 0.0..=86_400.0).map(Duration::from_millis))
+        .transpose()?;
+    config.grace = Duration::from_millis(seconds_to_ms("grace-s", args.grace_s, 0.0..=3600.0)?);
+    runtime()?.block_on(async move {
+        let (stop_tx, stop_rx) = watch::channel(false);
+        tokio::spawn(async move {
+            termination().await;
+            tracing::info!("stop requested");
+            let _ = stop_tx.send(true);
+        });
+        let stats = worker::run(config, stop_rx).await?;
+        eprintln!(
+            "worker done: {} completed, {} failed, {} released, {} refused, {:.1} s busy",
+            stats.completed, stats.failed, stats.released, stats.refused, stats.busy_s
+        );
+        Ok(())
+    })
+}

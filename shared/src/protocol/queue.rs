@@ -1,0 +1,183 @@
+//! The campaign runner's wire format: what users and workers exchange with the coordinator over
+//! HTTP (`/v1/campaigns/...`, `/v1/jobs/...`). The queue is generic: a job is a kind, a content key
+//! and a JSON payload, a result is JSON, so these types do not depend on the campaign domain.
+
+use serde::{Deserialize, Serialize};
+
+/// How many jobs of a campaign are in each state.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct JobCounts {
+    pub queued: u64,
+    pub running: u64,
+    pub done: u64,
+    pub failed: u64,
+}
+
+impl JobCounts {
+    /// Every job that is not cancelled.
+    pub fn total(&self) -> u64 {
+        self.queued + self.running + self.done + self.failed
+    }
+}
+
+/// `POST /v1/campaigns` → 201 (new) or 200 (the same spec was posted before: `resumed`).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CampaignCreated {
+    pub id: i64,
+    pub name: String,
+    /// True when an identical spec already existed and its finished jobs are kept.
+    pub resumed: bool,
+    pub jobs: JobCounts,
+}
+
+/// A campaign's state as `GET /v1/campaigns/{id}` reports it.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum CampaignState {
+    Queued,
+    Running,
+    Done,
+    Failed,
+    Cancelled,
+}
+
+/// `GET /v1/campaigns/{id}` and each row of `GET /v1/campaigns`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct CampaignStatus {
+    pub id: i64,
+    pub name: String,
+    pub state: CampaignState,
+    pub jobs: JobCounts,
+    /// Seconds until the last job is done, from the mean job time and the running workers;
+    /// absent until a job has finished.
+    pub eta_s: Option<f64>,
+    /// Wall seconds since the campaign was first submitted.
+    pub elapsed_s: f64,
+    /// Sum of the finished jobs' solve times as the workers measured them.
+    pub job_time_s: f64,
+    /// The failed jobs with their last error.
+    pub failures: Vec<JobFailure>,
+}
+
+/// A failed job and the error its last attempt reported (or the lease expiry).
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobFailure {
+    pub job_id: i64,
+    pub key: String,
+    pub attempts: u32,
+    pub error: String,
+}
+
+/// `POST /v1/jobs/claim`: long-poll for a job.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct ClaimRequest {
+    /// A name for logs and `/metrics` (host:pid).
+    pub worker: String,
+    /// How long to wait for a job before answering 204, in ms (0..=30000).
+    #[serde(default)]
+    pub wait_ms: u64,
+}
+
+/// A job leased to one worker: the fresh `lease_token` fences every later call about it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct LeasedJob {
+    pub job_id: i64,
+    pub campaign_id: i64,
+    pub kind: String,
+    /// Content key: equal keys mean equal work (and equal results).
+    pub key: String,
+    pub payload: serde_json::Value,
+    /// 1 on the first delivery.
+    pub attempt: u32,
+    pub lease_token: String,
+    /// The lease runs out this many ms after the claim unless a heartbeat extends it.
+    pub lease_ms: u64,
+}
+
+/// `POST /v1/jobs/{id}/heartbeat`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct HeartbeatRequest {
+    pub lease_token: String,
+}
+
+/// `POST /v1/jobs/{id}/complete`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CompleteRequest {
+    pub lease_token: String,
+    pub result: serde_json::Value,
+    /// The worker's own measurement of the job's compute time.
+    pub duration_s: f64,
+}
+
+/// `POST /v1/jobs/{id}/fail`.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct FailRequest {
+    pub lease_token: String,
+    pub error: String,
+    /// `Retry`: a transient fault, re-queue with back-off while attempts remain. `Permanent`: the
+    /// job is deterministic and will fail again (an infeasible route), fail it now. `Release`:
+    /// the worker is stopping and hands the job back without spending an attempt.
+    pub disposition: FailDisposition,
+}
+
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum FailDisposition {
+    Retry,
+    Permanent,
+    Release,
+}
+
+/// What the coordinator did with a completion, heartbeat or failure report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum LeaseOutcome {
+    /// Recorded.
+    Accepted,
+    /// The same delivery already completed this job: nothing changed.
+    Duplicate,
+}
+
+/// Every error body the coordinator sends: a message a user can act on, and where it points.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct ApiErrorBody {
+    pub error: String,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub line: Option<u64>,
+    #[serde(skip_serializing_if = "Option::is_none")]
+    pub column: Option<u64>,
+}
+
+/// The payload of a `trivial` job (the queue's load and fault tests): sleep `work_ms`, answer
+/// `index²`, or fail permanently when `fail`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrivialJob {
+    pub index: u64,
+    pub work_ms: u64,
+    pub fail: bool,
+}
+
+/// The result of a `trivial` job.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct TrivialResult {
+    pub index: u64,
+    pub value: u64,
+}
+
+/// The answer to a heartbeat, completion or failure report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct LeaseAnswer {
+    pub outcome: LeaseOutcome,
+}
+
+/// The answer to `POST /v1/campaigns/{id}/retry`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RetryAnswer {
+    pub requeued: u64,
+}

@@ -1,0 +1,56 @@
+//! Runs one leased job. A job's result depends only on its payload (and its campaign's spec), so
+//! running it twice gives the same result. Errors say whether trying again could help.
+
+use std::sync::Arc;
+use std::time::Duration;
+
+use shared::protocol::queue::{LeasedJob, TrivialJob, TrivialResult};
+
+/// Why a job did not produce a result.
+#[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
+pub enum JobError {
+    /// The job will fail the same way every time (an infeasible route, a bad payload).
+    #[error("{0}")]
+    Permanent(String),
+    /// Something outside the job went wrong (the spec could not be fetched); try again later.
+    #[error("{0}")]
+    Transient(String),
+}
+
+/// What a job kind needs besides its payload: its campaign's spec, fetched once per campaign.
+pub type SpecText = Arc<str>;
+
+/// The job kinds this worker runs.
+pub fn execute(job: &LeasedJob, spec: Option<&SpecText>) -> Result<serde_json::Value, JobError> {
+    match job.kind.as_str() {
+        "trivial" => trivial(&job.payload),
+        "campaign" => crate::campaign_job::run(job, spec),
+        other => Err(JobError::Permanent(format!(
+            "job kind `{other}` is unknown to this worker (it runs `trivial` and `campaign`)"
+        ))),
+    }
+}
+
+/// Whether a kind needs its campaign's spec.
+pub fn needs_spec(kind: &str) -> bool {
+    kind == "campaign"
+}
+
+fn trivial(payload: &serde_json::Value) -> Result<serde_json::Value, JobError> {
+    let job: TrivialJob = serde_json::from_value(payload.clone())
+        .map_err(|e| JobError::Permanent(format!("trivial payload: {e}")))?;
+    if job.work_ms > 0 {
+        std::thread::sleep(Duration::from_millis(job.work_ms));
+    }
+    if job.fail {
+        return Err(JobError::Permanent(format!(
+            "trivial job {} is configured to fail",
+            job.index
+        )));
+    }
+    let result = TrivialResult {
+        index: job.index,
+        value: job.index.wrapping_mul(job.index),
+    };
+    serde_json::to_value(result).map_err(|e| JobError::Permanent(e.to_string()))
+}

@@ -1,0 +1,345 @@
+//! phevlab's worker: a stateless pull loop. It claims a job (long-poll), runs it on its own rayon
+//! pool while heartbeating the lease, and writes the result back with the lease token; network
+//! faults are retried with back-off; a stop request (SIGTERM) lets the running job finish within a
+//! grace period, or else releases it to the queue. Nothing it keeps (the campaign specs it has
+//! fetched) affects a result.
+
+pub mod campaign_job;
+pub mod client;
+pub mod execute;
+
+use std::collections::HashMap;
+use std::sync::Arc;
+use std::time::{Duration, Instant};
+
+use anyhow::Context as _;
+use tokio::sync::{oneshot, watch};
+
+use shared::protocol::queue::{CompleteRequest, FailDisposition, LeaseOutcome, LeasedJob};
+
+use crate::client::{Client, ClientError};
+use crate::execute::{JobError, SpecText};
+
+/// A worker's settings.
+#[derive(Debug, Clone)]
+pub struct WorkerConfig {
+    /// The coordinator's URL.
+    pub coordinator: String,
+    pub token: Option<String>,
+    /// Threads of the worker's rayon pool (one job at a time uses them all).
+    pub threads: usize,
+    /// Shown in the coordinator's logs.
+    pub name: String,
+    /// How long one claim waits for a job.
+    pub claim_wait: Duration,
+    /// Exit after this long without a job (pilot jobs); `None`: run until stopped.
+    pub idle_exit: Option<Duration>,
+    /// On a stop request, how long the running job may take before it is released.
+    pub grace: Duration,
+}
+
+impl WorkerConfig {
+    pub fn new(coordinator: &str) -> Self {
+        Self {
+            coordinator: coordinator.to_owned(),
+            token: None,
+            threads: 1,
+            name: default_name(),
+            claim_wait: Duration::from_secs(10),
+            idle_exit: None,
+            grace: Duration::from_secs(10),
+        }
+    }
+}
+
+/// `host:pid`.
+pub fn default_name() -> String {
+    let host = std::fs::read_to_string("/proc/sys/kernel/hostname")
+        .map(|h| h.trim().to_owned())
+        .unwrap_or_else(|_| "host".to_owned());
+    format!("{host}:{}", std::process::id())
+}
+
+/// What a worker did before it stopped.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct WorkerStats {
+    pub completed: u64,
+    pub failed: u64,
+    pub released: u64,
+    /// Results the coordinator refused because the lease was no longer current.
+    pub refused: u64,
+    pub busy_s: f64,
+}
+
+/// Resolves once `stop` holds true.
+async fn stopped(stop: &mut watch::Receiver<bool>) {
+    if stop.wait_for(|s| *s).await.is_err() {
+        // The sender is gone: nobody can ask this worker to stop any more.
+        std::future::pending::<()>().await;
+    }
+}
+
+/// Back-off between retries of a call that met a network fault: 100 ms doubling to 5 s.
+fn backoff(try_number: u32) -> Duration {
+    Duration::from_millis(100u64.saturating_mul(1 << try_number.min(6)).min(5_000))
+}
+
+/// Calls `f` until it succeeds or is refused; network faults wait and retry, until `stop`.
+async fn with_retry<T, F, Fut>(
+    what: &str,
+    stop: &mut watch::Receiver<bool>,
+    mut f: F,
+) -> Result<Option<T>, ClientError>
+where
+    F: FnMut() -> Fut,
+    Fut: std::future::Future<Output = Result<T, ClientError>>,
+{
+    let mut try_number = 0;
+    loop {
+        let result = tokio::select! {
+            r = f() => r,
+            () = stopped(stop) => return Ok(None),
+        };
+        match result {
+            Ok(v) => return Ok(Some(v)),
+            Err(e) if e.is_transient() => {
+                tracing::warn!(error = %e, "{what}: retrying");
+                tokio::select! {
+                    () = tokio::time::sleep(backoff(try_number)) => {}
+                    () = stopped(stop) => return Ok(None),
+                }
+                try_number += 1;
+            }
+            Err(e) => return Err(e),
+        }
+    }
+}
+
+/// Runs the pull loop until `stop` becomes true (or the worker was idle for `idle_exit`).
+pub async fn run(
+    config: WorkerConfig,
+    mut stop: watch::Receiver<bool>,
+) -> anyhow::Result<WorkerStats> {
+    let client = Client::new(&config.coordinator, config.token.clone())?;
+    let pool = Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(config.threads.max(1))
+            .build()
+            .context("building the worker's thread pool")?,
+    );
+    let mut specs: HashMap<i64, SpecText> = HashMap::new();
+    let mut stats = WorkerStats::default();
+    let mut idle_since = Instant::now();
+    loop {
+        if *stop.borrow() {
+            break;
+        }
+        let claimed = with_retry("claim", &mut stop, || {
+            client.claim(&config.name, config.claim_wait)
+        })
+        .await
+        .context("claiming a job")?;
+        let job = match claimed {
+            None => break,
+            Some(None) => {
+                if config
+                    .idle_exit
+                    .is_some_and(|limit| idle_since.elapsed() >= limit)
+                {
+                    tracing::info!("no job for {:?}: exiting", config.idle_exit);
+                    break;
+                }
+                continue;
+            }
+            Some(Some(job)) => job,
+        };
+        let started = Instant::now();
+        process(
+            &client, &config, &pool, &mut specs, job, &mut stop, &mut stats,
+        )
+        .await?;
+        stats.busy_s += started.elapsed().as_secs_f64();
+        idle_since = Instant::now();
+    }
+    Ok(stats)
+}
+
+/// The spec of the job's campaign, fetched once.
+async fn spec_for(
+    client: &Client,
+    specs: &mut HashMap<i64, SpecText>,
+    job: &LeasedJob,
+    stop: &mut watch::Receiver<bool>,
+) -> Result<Option<SpecText>, ClientError> {
+    if !execute::needs_spec(&job.kind) {
+        return Ok(None);
+    }
+    if let Some(s) = specs.get(&job.campaign_id) {
+        return Ok(Some(Arc::clone(s)));
+    }
+    let Some(text) = with_retry("fetch spec", stop, || client.spec(job.campaign_id)).await? else {
+        return Ok(None);
+    };
+    let text: SpecText = Arc::from(text.as_str());
+    specs.insert(job.campaign_id, Arc::clone(&text));
+    Ok(Some(text))
+}
+
+async fn process(
+    client: &Client,
+    config: &WorkerConfig,
+    pool: &Arc<rayon::ThreadPool>,
+    specs: &mut HashMap<i64, SpecText>,
+    job: LeasedJob,
+    stop: &mut watch::Receiver<bool>,
+    stats: &mut WorkerStats,
+) -> anyhow::Result<()> {
+    let job_id = job.job_id;
+    let token = job.lease_token.clone();
+    let spec = match spec_for(client, specs, &job, stop).await {
+        Ok(s) => s,
+        Err(e) => {
+            report_failure(
+                client,
+                job_id,
+                &token,
+                &e.to_string(),
+                FailDisposition::Retry,
+                stop,
+            )
+            .await;
+            stats.failed += 1;
+            return Ok(());
+        }
+    };
+    if execute::needs_spec(&job.kind) && spec.is_none() {
+        // Stopped while fetching the spec.
+        report_failure(
+            client,
+            job_id,
+            &token,
+            "worker stopping",
+            FailDisposition::Release,
+            stop,
+        )
+        .await;
+        stats.released += 1;
+        return Ok(());
+    }
+    let heartbeat = tokio::spawn(heartbeat_forever(
+        client.clone(),
+        job_id,
+        token.clone(),
+        Duration::from_millis((job.lease_ms / 3).max(50)),
+    ));
+    let (tx, mut rx) = oneshot::channel();
+    let started = Instant::now();
+    pool.spawn(move || {
+        let _ = tx.send(execute::execute(&job, spec.as_ref()));
+    });
+    let outcome = tokio::select! {
+        r = &mut rx => Some(r),
+        () = stopped(stop) => {
+            tracing::info!(job_id, "stop requested: finishing the running job within {:?}", config.grace);
+            tokio::select! {
+                r = &mut rx => Some(r),
+                () = tokio::time::sleep(config.grace) => None,
+            }
+        }
+    };
+    heartbeat.abort();
+    let duration_s = started.elapsed().as_secs_f64();
+    // Reports go out even when stopping: a fresh receiver that never stops.
+    let (_keep, mut never) = watch::channel(false);
+    match outcome {
+        None => {
+            report_failure(
+                client,
+                job_id,
+                &token,
+                "worker stopped before the job finished",
+                FailDisposition::Release,
+                &mut never,
+            )
+            .await;
+            stats.released += 1;
+        }
+        Some(Ok(Ok(result))) => {
+            let body = CompleteRequest {
+                lease_token: token.clone(),
+                result,
+                duration_s,
+            };
+            match with_retry("complete", &mut never, || client.complete(job_id, &body)).await {
+                Ok(Some(LeaseOutcome::Accepted | LeaseOutcome::Duplicate)) | Ok(None) => {
+                    stats.completed += 1
+                }
+                Err(e) => {
+                    tracing::warn!(job_id, error = %e, "result refused");
+                    stats.refused += 1;
+                }
+            }
+        }
+        Some(Ok(Err(e))) => {
+            let disposition = match e {
+                JobError::Permanent(_) => FailDisposition::Permanent,
+                JobError::Transient(_) => FailDisposition::Retry,
+            };
+            report_failure(
+                client,
+                job_id,
+                &token,
+                &e.to_string(),
+                disposition,
+                &mut never,
+            )
+            .await;
+            stats.failed += 1;
+        }
+        Some(Err(_)) => {
+            report_failure(
+                client,
+                job_id,
+                &token,
+                "the job panicked in the worker",
+                FailDisposition::Retry,
+                &mut never,
+            )
+            .await;
+            stats.failed += 1;
+        }
+    }
+    Ok(())
+}
+
+async fn report_failure(
+    client: &Client,
+    job_id: i64,
+    token: &str,
+    error: &str,
+    disposition: FailDisposition,
+    stop: &mut watch::Receiver<bool>,
+) {
+    if let Err(e) = with_retry("report failure", stop, || {
+        client.fail(job_id, token, error, disposition)
+    })
+    .await
+    {
+        tracing::warn!(job_id, error = %e, "failure report refused");
+    }
+}
+
+/// Extends the lease every `every` until aborted; stops when the lease is no longer current.
+async fn heartbeat_forever(client: Client, job_id: i64, token: String, every: Duration) {
+    loop {
+        tokio::time::sleep(every).await;
+        match client.heartbeat(job_id, &token).await {
+            Ok(_) => {}
+            Err(e) if e.is_transient() => tracing::warn!(job_id, error = %e, "heartbeat"),
+            Err(e) => {
+                tracing::warn!(job_id, error = %e, "lease lost; the result will be refused");
+                return;
+            }
+        }
+    }
+}
