@@ -54,8 +54,9 @@ impl Config {
     pub fn check_exposure(&self) -> anyhow::Result<()> {
         if !self.tokens.all_set() && !self.listen.ip().is_loopback() {
             anyhow::bail!(
-                "refusing to listen on {} without both tokens: set PHEVLAB_SUBMIT_TOKEN and \
-                 PHEVLAB_WORKER_TOKEN (or --submit-token/--worker-token), or listen on 127.0.0.1",
+                "refusing to listen on {} without both tokens: with a role left open the \
+                 coordinator listens on loopback only; set PHEVLAB_SUBMIT_TOKEN and \
+                 PHEVLAB_WORKER_TOKEN, or listen on 127.0.0.1",
                 self.listen
             );
         }

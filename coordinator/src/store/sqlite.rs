@@ -121,15 +121,14 @@ async fn writer_loop(
 ) {
     let mut batch = Vec::with_capacity(MAX_BATCH);
     while rx.recv_many(&mut batch, MAX_BATCH).await > 0 {
-        let mut answers: Vec<Box<dyn FnOnce(Option<&str>) + Send>> =
-            Vec::with_capacity(batch.len());
+        let mut answers: Vec<Answer> = Vec::with_capacity(batch.len());
         let mut db_error: Option<String> = None;
         if let Err(e) = sqlx::query("BEGIN IMMEDIATE").execute(&mut conn).await {
             db_error = Some(e.to_string());
         }
         for op in batch.drain(..) {
             if db_error.is_some() {
-                answers.push(answer_with(op, Err(StoreError::WriterGone)));
+                answers.push(refuse(op));
                 continue;
             }
             let answer = apply(&mut conn, op, &policy).await;
@@ -170,12 +169,10 @@ fn deliver<T: Send + 'static>(reply: Reply<T>, result: Result<T, StoreError>) ->
     })
 }
 
-/// Answers `op` with an error without running it (the transaction could not start).
-fn answer_with(op: WriteOp, error: Result<(), StoreError>) -> Answer {
-    let error = match error {
-        Err(e) => e,
-        Ok(()) => StoreError::WriterGone,
-    };
+/// Answers `op` without running it (the transaction could not start; the batch's rollback
+/// message replaces this error).
+fn refuse(op: WriteOp) -> Answer {
+    let error = StoreError::WriterGone;
     match op {
         WriteOp::Submit { reply, .. } => deliver(reply, Err(error)),
         WriteOp::Cancel { reply, .. } => deliver(reply, Err(error)),

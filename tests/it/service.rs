@@ -1,0 +1,483 @@
+//! The campaign runner service with real processes on loopback: `phevlab serve` and `phevlab
+//! work` started as child processes, driven over HTTP, killed with SIGKILL. Each test has its own
+//! database in its own temporary folder. Trivial jobs (no physics) keep the fault tests fast; the
+//! domain test compares three workers with the embedded run.
+
+use std::io::{BufRead as _, BufReader};
+use std::path::Path;
+use std::process::{Child, Command, Stdio};
+use std::time::{Duration, Instant};
+
+use shared::protocol::queue::{
+    CampaignState, CampaignStatus, CompleteRequest, LeaseOutcome, TrivialResult,
+};
+use worker::client::Client;
+
+use crate::support::{repo_root, temp_dir};
+
+/// A child process killed (SIGKILL) when dropped.
+struct Proc(Child);
+
+impl Drop for Proc {
+    fn drop(&mut self) {
+        let _ = self.0.kill();
+        let _ = self.0.wait();
+    }
+}
+
+impl Proc {
+    fn sigkill(mut self) {
+        self.0.kill().expect("SIGKILL");
+        let _ = self.0.wait();
+    }
+}
+
+fn bin() -> Command {
+    let mut c = Command::new(env!("CARGO_BIN_EXE_phevlab"));
+    c.current_dir(repo_root()).env("RUST_LOG", "warn");
+    c
+}
+
+/// Starts `phevlab serve` on `listen` and returns it with its URL (read from its first line).
+fn serve(db: &Path, listen: &str, extra: &[&str], env: &[(&str, &str)]) -> (Proc, String) {
+    let mut c = bin();
+    c.args(["serve", "--db"])
+        .arg(db)
+        .args(["--listen", listen])
+        .args(extra)
+        .stdout(Stdio::piped())
+        .stderr(Stdio::inherit());
+    for (k, v) in env {
+        c.env(k, v);
+    }
+    let mut child = c.spawn().expect("start phevlab serve");
+    let stdout = child.stdout.take().expect("stdout");
+    let mut line = String::new();
+    BufReader::new(stdout)
+        .read_line(&mut line)
+        .expect("read the listening line");
+    let url = line
+        .split_whitespace()
+        .find(|w| w.starts_with("http://"))
+        .unwrap_or_else(|| panic!("no URL in {line:?}"))
+        .to_owned();
+    (Proc(child), url)
+}
+
+fn work(url: &str, extra: &[&str]) -> Proc {
+    let child = bin()
+        .args(["work", "--coordinator", url])
+        .args(extra)
+        .stdout(Stdio::null())
+        .stderr(Stdio::null())
+        .spawn()
+        .expect("start phevlab work");
+    Proc(child)
+}
+
+fn rt() -> tokio::runtime::Runtime {
+    tokio::runtime::Builder::new_current_thread()
+        .enable_all()
+        .build()
+        .expect("runtime")
+}
+
+/// Polls until `done(status)` or the deadline.
+fn wait_for(
+    rt: &tokio::runtime::Runtime,
+    client: &Client,
+    id: i64,
+    what: &str,
+    limit: Duration,
+    done: impl Fn(&CampaignStatus) -> bool,
+) -> CampaignStatus {
+    let start = Instant::now();
+    loop {
+        if let Ok(s) = rt.block_on(client.status(id)) {
+            if done(&s) {
+                return s;
+            }
+            assert!(
+                start.elapsed() < limit,
+                "waited {limit:?} for {what}: {s:?}"
+            );
+        }
+        assert!(start.elapsed() < limit, "waited {limit:?} for {what}");
+        std::thread::sleep(Duration::from_millis(50));
+    }
+}
+
+/// Every index 0..n exactly once with value index², from `results.csv`.
+fn check_trivial_results(rt: &tokio::runtime::Runtime, client: &Client, id: i64, n: u64) {
+    let csv = rt
+        .block_on(client.get_text(&format!("/v1/campaigns/{id}/results.csv")))
+        .expect("results.csv");
+    let mut seen = vec![0u32; n as usize];
+    for line in csv.lines().skip(1) {
+        let (i, v) = line.split_once(',').expect("two columns");
+        let r = TrivialResult {
+            index: i.parse().expect("index"),
+            value: v.parse().expect("value"),
+        };
+        assert_eq!(r.value, r.index * r.index, "{line}");
+        seen[r.index as usize] += 1;
+    }
+    let wrong: Vec<usize> = (0..seen.len()).filter(|&i| seen[i] != 1).collect();
+    assert!(wrong.is_empty(), "indices missing or duplicated: {wrong:?}");
+}
+
+fn metric(rt: &tokio::runtime::Runtime, client: &Client, name: &str) -> f64 {
+    let text = rt.block_on(client.get_text("/metrics")).expect("/metrics");
+    text.lines()
+        .find_map(|l| l.strip_prefix(name)?.strip_prefix(' ')?.parse().ok())
+        .unwrap_or_else(|| panic!("no {name} in {text}"))
+}
+
+#[test]
+fn a_worker_killed_mid_job_loses_its_lease_and_the_campaign_completes_once_each() {
+    let dir = temp_dir("svc-kill-worker");
+    let (_server, url) = serve(
+        &dir.join("q.sqlite"),
+        "127.0.0.1:0",
+        &["--lease-s", "1", "--backoff-s", "0"],
+        &[],
+    );
+    let rt = rt();
+    let client = Client::new(&url, None).unwrap();
+    let n = 40;
+    let created = rt
+        .block_on(client.submit(&format!("trivial: {{name: kill, jobs: {n}, work_ms: 100}}")))
+        .unwrap();
+    let victim = work(&url, &[]);
+    wait_for(
+        &rt,
+        &client,
+        created.id,
+        "the victim to hold a job",
+        Duration::from_secs(20),
+        |s| s.jobs.running == 1 && s.jobs.done >= 2,
+    );
+    victim.sigkill();
+    let _w1 = work(&url, &[]);
+    let _w2 = work(&url, &[]);
+    let s = wait_for(
+        &rt,
+        &client,
+        created.id,
+        "completion",
+        Duration::from_secs(60),
+        |s| s.state != CampaignState::Running,
+    );
+    assert_eq!(s.state, CampaignState::Done, "{s:?}");
+    assert_eq!(s.jobs.done, n);
+    check_trivial_results(&rt, &client, created.id, n);
+    assert!(metric(&rt, &client, "phevlab_lease_expiries_total") >= 1.0);
+}
+
+#[test]
+fn a_coordinator_killed_mid_campaign_and_restarted_on_its_database_loses_nothing() {
+    let dir = temp_dir("svc-kill-coordinator");
+    let db = dir.join("q.sqlite");
+    // A fixed free port, so the workers find the restarted coordinator at the same URL.
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    let listen = format!("127.0.0.1:{port}");
+    let (server, url) = serve(&db, &listen, &["--lease-s", "2", "--backoff-s", "0"], &[]);
+    let rt = rt();
+    let client = Client::new(&url, None).unwrap();
+    let n = 60;
+    let created = rt
+        .block_on(client.submit(&format!("trivial: {{name: crash, jobs: {n}, work_ms: 50}}")))
+        .unwrap();
+    let _w1 = work(&url, &[]);
+    let _w2 = work(&url, &[]);
+    let before = wait_for(
+        &rt,
+        &client,
+        created.id,
+        "some progress",
+        Duration::from_secs(20),
+        |s| s.jobs.done >= 10,
+    );
+    server.sigkill();
+    std::thread::sleep(Duration::from_millis(300));
+    let (_server, url2) = serve(&db, &listen, &["--lease-s", "2", "--backoff-s", "0"], &[]);
+    assert_eq!(url, url2);
+    let s = wait_for(
+        &rt,
+        &client,
+        created.id,
+        "completion after the restart",
+        Duration::from_secs(60),
+        |s| s.state != CampaignState::Running,
+    );
+    assert_eq!(s.state, CampaignState::Done, "{s:?}");
+    assert!(s.jobs.done >= before.jobs.done);
+    assert_eq!(s.jobs.done, n);
+    check_trivial_results(&rt, &client, created.id, n);
+    // Posting the same spec again resumes it: nothing is queued twice.
+    let again = rt
+        .block_on(client.submit(&format!("trivial: {{name: crash, jobs: {n}, work_ms: 50}}")))
+        .unwrap();
+    assert!(again.resumed);
+    assert_eq!(
+        (again.id, again.jobs.done, again.jobs.queued),
+        (created.id, n, 0)
+    );
+}
+
+#[test]
+fn a_late_completion_from_an_expired_lease_is_refused_and_a_repeat_is_a_no_op() {
+    let dir = temp_dir("svc-late");
+    let (_server, url) = serve(
+        &dir.join("q.sqlite"),
+        "127.0.0.1:0",
+        &["--lease-s", "0.3", "--backoff-s", "0"],
+        &[],
+    );
+    let rt = rt();
+    let client = Client::new(&url, None).unwrap();
+    let created = rt
+        .block_on(client.submit("trivial: {name: late, jobs: 1}"))
+        .unwrap();
+    let first = rt
+        .block_on(client.claim("slow", Duration::from_secs(5)))
+        .unwrap()
+        .unwrap();
+    std::thread::sleep(Duration::from_millis(900));
+    let second = rt
+        .block_on(client.claim("fast", Duration::from_secs(5)))
+        .unwrap()
+        .unwrap();
+    assert_eq!((second.job_id, second.attempt), (first.job_id, 2));
+    assert_ne!(first.lease_token, second.lease_token);
+    let result = |token: &str, value: u64| CompleteRequest {
+        lease_token: token.to_owned(),
+        result: serde_json::json!({"index": 0, "value": value}),
+        duration_s: 0.0,
+    };
+    let late = rt.block_on(client.complete(first.job_id, &result(&first.lease_token, 999)));
+    assert_eq!(late.unwrap_err().status(), Some(409));
+    let hb = rt.block_on(client.heartbeat(first.job_id, &first.lease_token));
+    assert_eq!(hb.unwrap_err().status(), Some(409));
+    let ok = rt
+        .block_on(client.complete(second.job_id, &result(&second.lease_token, 0)))
+        .unwrap();
+    assert_eq!(ok, LeaseOutcome::Accepted);
+    let again = rt
+        .block_on(client.complete(second.job_id, &result(&second.lease_token, 0)))
+        .unwrap();
+    assert_eq!(again, LeaseOutcome::Duplicate);
+    let late_again = rt.block_on(client.complete(first.job_id, &result(&first.lease_token, 999)));
+    assert_eq!(late_again.unwrap_err().status(), Some(409));
+    let s = rt.block_on(client.status(created.id)).unwrap();
+    assert_eq!(s.state, CampaignState::Done);
+    check_trivial_results(&rt, &client, created.id, 1);
+}
+
+/// Sends a raw request and returns (status, body).
+fn raw(
+    rt: &tokio::runtime::Runtime,
+    method: reqwest::Method,
+    url: &str,
+    token: Option<&str>,
+    content_type: &str,
+    body: String,
+) -> (u16, serde_json::Value) {
+    rt.block_on(async {
+        let mut r = reqwest::Client::new()
+            .request(method, url)
+            .header("content-type", content_type)
+            .body(body);
+        if let Some(t) = token {
+            r = r.bearer_auth(t);
+        }
+        let response = r.send().await.expect("request");
+        let status = response.status().as_u16();
+        let text = response.text().await.unwrap_or_default();
+        (
+            status,
+            serde_json::from_str(&text).unwrap_or(serde_json::Value::String(text)),
+        )
+    })
+}
+
+#[test]
+fn every_bad_input_gets_its_status_and_the_server_stays_up() {
+    let dir = temp_dir("svc-bad-input");
+    let (_server, url) = serve(
+        &dir.join("q.sqlite"),
+        "127.0.0.1:0",
+        &["--max-body-bytes", "65536"],
+        &[
+            ("PHEVLAB_SUBMIT_TOKEN", "user-secret"),
+            ("PHEVLAB_WORKER_TOKEN", "worker-secret"),
+        ],
+    );
+    let rt = rt();
+    let campaigns = format!("{url}/v1/campaigns");
+    let user = Some("user-secret");
+    let post = |token: Option<&str>, ct: &str, body: &str| {
+        raw(
+            &rt,
+            reqwest::Method::POST,
+            &campaigns,
+            token,
+            ct,
+            body.to_owned(),
+        )
+    };
+    let (s, b) = post(
+        user,
+        "application/yaml",
+        "trivial:\n  name: [x\n  jobs: 2\n",
+    );
+    assert_eq!(s, 400, "{b}");
+    assert!(
+        b["line"].as_u64().is_some() && b["column"].as_u64().is_some(),
+        "{b}"
+    );
+    let (s, b) = post(user, "application/json", "{\"trivial\": {\"name\": \"x\",");
+    assert_eq!(s, 400, "{b}");
+    assert!(b["line"].as_u64().is_some(), "{b}");
+    let (s, b) = post(
+        user,
+        "application/yaml",
+        "trivial: {name: x, jobs: 2, colour: red}\n",
+    );
+    assert_eq!(s, 422, "{b}");
+    assert!(b["error"].as_str().unwrap().contains("colour"), "{b}");
+    let (s, b) = post(user, "application/yaml", "trivial: {name: x, jobs: 0}\n");
+    assert_eq!(s, 422, "{b}");
+    assert!(
+        b["error"].as_str().unwrap().contains("trivial.jobs")
+            && b["error"].as_str().unwrap().contains("1..="),
+        "{b}"
+    );
+    let (s, _) = post(
+        user,
+        "application/yaml",
+        &format!("trivial: {{name: {}, jobs: 1}}\n", "x".repeat(70_000)),
+    );
+    assert_eq!(s, 413);
+    let (s, _) = post(None, "application/yaml", "trivial: {name: x, jobs: 1}\n");
+    assert_eq!(s, 401);
+    let (s, _) = post(
+        Some("wrong"),
+        "application/yaml",
+        "trivial: {name: x, jobs: 1}\n",
+    );
+    assert_eq!(s, 403);
+    let (s, _) = post(
+        Some("worker-secret"),
+        "application/yaml",
+        "trivial: {name: x, jobs: 1}\n",
+    );
+    assert_eq!(s, 403, "the worker token may not submit");
+    let (s, _) = raw(
+        &rt,
+        reqwest::Method::GET,
+        &format!("{campaigns}/12345"),
+        user,
+        "text/plain",
+        String::new(),
+    );
+    assert_eq!(s, 404);
+    let (s, _) = raw(
+        &rt,
+        reqwest::Method::POST,
+        &format!("{url}/v1/jobs/claim"),
+        user,
+        "application/json",
+        "{\"worker\": \"w\"}".into(),
+    );
+    assert_eq!(s, 403, "the user token may not claim");
+    // A job that cannot succeed fails with its reason; the rest completes.
+    let (s, b) = post(
+        user,
+        "application/yaml",
+        "trivial: {name: partial, jobs: 5, fail: [3]}\n",
+    );
+    assert_eq!(s, 201, "{b}");
+    let id = b["id"].as_i64().unwrap();
+    let _w = work(&url, &["--token", "worker-secret"]);
+    let client = Client::new(&url, Some("user-secret".into())).unwrap();
+    let st = wait_for(
+        &rt,
+        &client,
+        id,
+        "the partial campaign",
+        Duration::from_secs(30),
+        |s| s.state != CampaignState::Running && s.state != CampaignState::Queued,
+    );
+    assert_eq!(st.state, CampaignState::Failed, "{st:?}");
+    assert_eq!((st.jobs.done, st.jobs.failed), (4, 1));
+    assert!(
+        st.failures[0].error.contains("configured to fail"),
+        "{st:?}"
+    );
+    // Everything stored survived the bad requests, and the server still answers.
+    let (s, b) = raw(
+        &rt,
+        reqwest::Method::GET,
+        &format!("{url}/healthz"),
+        None,
+        "text/plain",
+        String::new(),
+    );
+    assert_eq!((s, b), (200, serde_json::Value::String("ok\n".into())));
+    let list = raw(
+        &rt,
+        reqwest::Method::GET,
+        &campaigns,
+        user,
+        "text/plain",
+        String::new(),
+    )
+    .1;
+    assert_eq!(list.as_array().map(Vec::len), Some(1), "{list}");
+}
+
+#[test]
+fn the_openapi_document_names_every_path() {
+    let dir = temp_dir("svc-openapi");
+    let (_server, url) = serve(&dir.join("q.sqlite"), "127.0.0.1:0", &[], &[]);
+    let rt = rt();
+    let (s, doc) = raw(
+        &rt,
+        reqwest::Method::GET,
+        &format!("{url}/v1/openapi.json"),
+        None,
+        "text/plain",
+        String::new(),
+    );
+    assert_eq!(s, 200);
+    for path in [
+        "/v1/campaigns",
+        "/v1/campaigns/{id}",
+        "/v1/campaigns/{id}/retry",
+        "/v1/campaigns/{id}/summary",
+        "/v1/campaigns/{id}/variations/{n}",
+        "/v1/campaigns/{id}/results.csv",
+        "/v1/jobs/claim",
+        "/v1/jobs/{id}/heartbeat",
+        "/v1/jobs/{id}/complete",
+        "/v1/jobs/{id}/fail",
+        "/healthz",
+        "/metrics",
+    ] {
+        assert!(doc["paths"].get(path).is_some(), "{path} missing");
+    }
+    // Without tokens, only loopback is accepted.
+    let out = bin()
+        .args(["serve", "--db"])
+        .arg(dir.join("other.sqlite"))
+        .args(["--listen", "0.0.0.0:0"])
+        .output()
+        .unwrap();
+    assert!(!out.status.success());
+    assert!(String::from_utf8_lossy(&out.stderr).contains("loopback"));
+}
