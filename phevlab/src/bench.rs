@@ -22,6 +22,8 @@ pub enum BenchCommand {
     /// Time the DP solver on the thesis grid over a week-long route, against the naive reference
     /// solver run in the same process.
     Dp(DpBenchArgs),
+    /// Claim+complete round trips per second of the coordinator (trivial jobs over loopback).
+    Queue(crate::bench_queue::QueueBenchArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -72,6 +74,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Sim(args) => bench_sim(args),
         BenchCommand::Dp(args) => crate::bench_dp::run(args),
+        BenchCommand::Queue(args) => crate::bench_queue::run(args),
     }
 }
 

@@ -5,6 +5,7 @@ use clap::{Parser, Subcommand};
 
 mod bench;
 mod bench_dp;
+mod bench_queue;
 mod embedded;
 mod plot;
 mod serve;

@@ -481,3 +481,25 @@ fn the_openapi_document_names_every_path() {
     assert!(!out.status.success());
     assert!(String::from_utf8_lossy(&out.stderr).contains("loopback"));
 }
+
+#[test]
+fn the_queue_bench_completes_every_job_exactly_once_under_eight_concurrent_workers() {
+    let out = crate::support::phevlab(&[
+        "bench",
+        "queue",
+        "--jobs",
+        "2000",
+        "--workers",
+        "8",
+        "--json",
+    ]);
+    assert!(
+        out.status.success(),
+        "{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    let report: serde_json::Value = serde_json::from_slice(&out.stdout).expect("one JSON object");
+    assert_eq!(report["completed"], 2000, "{report}");
+    assert_eq!(report["exactly_once"], true, "{report}");
+    assert!(report["claim_p99_ms"].as_f64().unwrap() >= report["claim_p50_ms"].as_f64().unwrap());
+}
