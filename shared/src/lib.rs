@@ -5,6 +5,7 @@
 //! a database, and returns errors rather than panicking on bad input.
 
 pub mod advisor;
+pub mod campaign;
 pub mod cycle;
 pub mod dp;
 pub mod grid;

@@ -1,0 +1,272 @@
+//! Charging-behaviour campaigns (thesis ch. 4-5): a week of routes, charging variations drawn by
+//! Algorithm 4.1 (and the extended uniform placement), each week optimised route by route and
+//! grouped, solved so that no subproblem is solved twice, and summarised (Eqs. 2.37, 5.1-5.3,
+//! utility factor) into tables and figures.
+//!
+//! # The contract (stable; the runner service builds on it)
+//!
+//! Wire types live in [`crate::protocol::campaign`]: [`CampaignFile`] (the YAML spec,
+//! `deny_unknown_fields`), [`JobSpec`] (one unit of distinct work, with a content `key`),
+//! [`JobResult`] (per-region results), and the output rows ([`Summary`] = `summary.json`,
+//! [`VariationRow`], [`RegionRow`], [`SampleRow`]).
+//!
+//! ```text
+//! let campaign = Campaign::from_yaml_str(text, "campaigns/quick.yaml")?; // or Campaign::from_file(path)
+//! let jobs: Vec<JobSpec> = campaign.plan();              // distinct work only, largest first
+//! let result: JobResult = campaign::execute(&campaign, &jobs[i])?;   // pure, deterministic
+//! let outputs: Outputs = campaign.assemble(&[(job, result), ...])?;  // every job's result
+//! outputs.write(Path::new("out"))?;  // summary.json, variations.csv, regions.csv, sample.csv, figures/
+//! ```
+//!
+//! - [`Campaign::from_yaml_str`] validates everything once: unknown fields and malformed YAML
+//!   are errors with line and column; out-of-range values name the field path and the allowed
+//!   range. Relative paths (`vehicle`, `week.routes`) resolve against the campaign file's
+//!   folder; a campaign naming only built-in inputs (`vehicle: builtin`, `week.routes:
+//!   representative`, an inline or absent `grid`) is self-contained: its YAML text is all a
+//!   stateless worker needs to rebuild it.
+//! - [`Campaign::plan`] is deterministic: the same campaign gives the same jobs with the same keys
+//!   in the same order (largest `backward_stages` first, so that several workers stay busy and
+//!   the longest job starts first).
+//! - [`execute`] is a pure function of the campaign's content and the job: equal keys, equal
+//!   results, bit for bit, on any machine running the same build. It uses rayon inside (the
+//!   solver's speed rows, the forward passes of a job). An infeasible route is a
+//!   [`CampaignError::Infeasible`] naming the route(s) and the reason.
+//! - [`Campaign::assemble`] needs one result for every region of the plan (matched by region key)
+//!   and fails, naming the first missing region, otherwise.
+//!
+//! # Never the same subproblem twice
+//!
+//! Every region between two charges starts at the full SoC (the week's start counts as a
+//! charge), so a grouped region's result depends only on its first and last route: all regions
+//! that end at one charge share one backward pass, with a forward pass from each start. Route by
+//! route, a route's cost-to-go does not depend on its start SoC and a chain cannot look ahead, so
+//! one chain per start gives the regions ending anywhere after it. The week is cut into stages
+//! once ([`Campaign::course`]) and every problem is a slice of it ([`Course::slice`]): a region
+//! solved inside a longer backward pass is then the same problem as the region solved alone.
+//! Keys hash the content a result depends on (vehicle, grids, ds, γ, SoC settings, the routes'
+//! stages, the key schema), never names or positions, so two campaigns that share work share
+//! keys.
+
+mod charging;
+mod exec;
+mod figures;
+mod metrics;
+mod outputs;
+mod plan;
+mod week;
+mod week_builtin;
+
+use std::path::{Path, PathBuf};
+
+pub use crate::protocol::campaign::{
+    CampaignFile, JobResult, JobSpec, LegResult, Mode, RegionResult, RegionRow, RegionSpec,
+    SampleRow, Stats, Summary, SummaryCell, VariationRow, WorkSummary,
+};
+pub use charging::{ChargeVariation, VariationKind};
+pub use exec::execute;
+pub use metrics::quantiles;
+pub use outputs::Outputs;
+pub use week::{Week, WeekRoute};
+
+use crate::dp::problem::GridSpec;
+use crate::dp::{CostSettings, Course};
+use crate::vehicle::Vehicle;
+
+/// Everything that can be wrong with a campaign.
+#[derive(Debug, thiserror::Error)]
+pub enum CampaignError {
+    #[error("{file}: cannot read: {source}")]
+    Io {
+        file: String,
+        source: std::io::Error,
+    },
+    /// Malformed YAML or an unknown field; the message carries line and column.
+    #[error("{file}: {message}")]
+    Parse { file: String, message: String },
+    /// A value out of range: `field` is its path (`charging.realistic.frequencies[1]`).
+    #[error("{file}: {field}: {message}")]
+    Invalid {
+        file: String,
+        field: String,
+        message: String,
+    },
+    /// A route (or region) has no feasible trajectory.
+    #[error("infeasible: {what}: {reason}")]
+    Infeasible { what: String, reason: String },
+    #[error("solver: {0}")]
+    Solve(String),
+    /// Results handed to `assemble` do not cover the plan.
+    #[error("results: {0}")]
+    Results(String),
+    #[error("{path}: cannot write: {source}")]
+    Write {
+        path: String,
+        source: std::io::Error,
+    },
+}
+
+/// A validated campaign, resolved into SI and into the week's course.
+#[derive(Debug, Clone)]
+pub struct Campaign {
+    pub file: CampaignFile,
+    /// Where the spec came from (for messages).
+    pub source: String,
+    pub vehicle: Vehicle,
+    pub grid: GridSpec,
+    /// γ, SoC_T and the rest of Eqs. (3.4)-(3.6).
+    pub cost: CostSettings,
+    /// The SoC a charge restores and the week starts at.
+    pub soc_full: f64,
+    pub week: Week,
+    /// The whole week cut into stages once; every problem is a slice of it.
+    pub course: Course,
+    /// Node of the course where route r starts (`joins[r]`) and ends (`joins[r + 1]`).
+    pub joins: Vec<usize>,
+    pub variations: Vec<ChargeVariation>,
+    /// Table 4.3's sample (charges at work on Monday and at home on Tuesday, three days), when
+    /// asked for and the week has three days.
+    pub sample: Option<ChargeVariation>,
+    settings_key: String,
+    route_keys: Vec<String>,
+}
+
+impl Campaign {
+    pub fn from_file(path: &Path) -> Result<Campaign, CampaignError> {
+        let file = path.display().to_string();
+        let text = std::fs::read_to_string(path).map_err(|source| CampaignError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        Campaign::from_yaml_str(&text, &file)
+    }
+
+    /// Parses and validates a campaign; relative paths resolve against `file`'s folder.
+    pub fn from_yaml_str(text: &str, file: &str) -> Result<Campaign, CampaignError> {
+        let parsed: CampaignFile =
+            serde_saphyr::from_str(text).map_err(|e| CampaignError::Parse {
+                file: file.to_owned(),
+                message: e.to_string(),
+            })?;
+        let base = Path::new(file)
+            .parent()
+            .map(Path::to_path_buf)
+            .unwrap_or_else(|| PathBuf::from("."));
+        Campaign::from_parsed(parsed, file, &base)
+    }
+
+    pub fn from_parsed(
+        f: CampaignFile,
+        file: &str,
+        base_dir: &Path,
+    ) -> Result<Campaign, CampaignError> {
+        let invalid = |field: &str, message: String| CampaignError::Invalid {
+            file: file.to_owned(),
+            field: field.to_owned(),
+            message,
+        };
+        if f.name.trim().is_empty() {
+            return Err(invalid("name", "must not be empty".into()));
+        }
+        if !(0.0..=1.0).contains(&f.gamma) {
+            return Err(invalid(
+                "gamma",
+                format!("{} is outside the allowed range [0, 1]", f.gamma),
+            ));
+        }
+        let vehicle = if f.vehicle == "builtin" {
+            Vehicle::pacifica_hybrid()
+        } else {
+            Vehicle::from_file(&base_dir.join(&f.vehicle))
+                .map_err(|e| invalid("vehicle", e.to_string()))?
+        };
+        let grid = match &f.grid {
+            None => GridSpec::thesis(),
+            Some(g) => {
+                let text = serde_json::to_string(g).expect("a grid file serialises");
+                GridSpec::from_yaml_str(&text, "grid")
+                    .map_err(|e| invalid("grid", e.to_string()))?
+            }
+        };
+        let (soc_lo, soc_hi) = (grid.grid.soc.min, grid.grid.soc.max());
+        let soc_min_pct = (vehicle.battery.soc_min.max(soc_lo)) * 100.0;
+        if !(f.soc_terminal_percent >= soc_min_pct && f.soc_terminal_percent <= soc_hi * 100.0) {
+            return Err(invalid(
+                "soc_terminal_percent",
+                format!(
+                    "{} is outside the allowed range [{soc_min_pct:.2}, {:.2}] (the battery's SoC_min and the SoC grid)",
+                    f.soc_terminal_percent,
+                    soc_hi * 100.0
+                ),
+            ));
+        }
+        if !(f.soc_full_percent > f.soc_terminal_percent && f.soc_full_percent <= soc_hi * 100.0) {
+            return Err(invalid(
+                "soc_full_percent",
+                format!(
+                    "{} is outside the allowed range ({}, {:.2}] (above soc_terminal_percent, within the SoC grid)",
+                    f.soc_full_percent,
+                    f.soc_terminal_percent,
+                    soc_hi * 100.0
+                ),
+            ));
+        }
+        if f.modes.is_empty() {
+            return Err(invalid(
+                "modes",
+                "name at least one of route_by_route, grouped".into(),
+            ));
+        }
+        let week = Week::load(&f.week, file, base_dir)?;
+        let mut cost = CostSettings::new(f.gamma);
+        cost.soc_terminal = f.soc_terminal_percent / 100.0;
+        let (course, joins) = week
+            .course(grid.ds_m)
+            .map_err(|e| CampaignError::Infeasible {
+                what: format!("week {}", week.name),
+                reason: e.to_string(),
+            })?;
+        let variations = charging::variations(&f.charging, &week, file)?;
+        let sample = if f.outputs.sample {
+            charging::sample(&week)
+        } else {
+            None
+        };
+        if variations.is_empty() && sample.is_none() {
+            return Err(invalid(
+                "charging",
+                "no variations: give charging.realistic or charging.extended".into(),
+            ));
+        }
+        let settings_key = plan::settings_key(&vehicle, &grid, &cost, f.soc_full_percent / 100.0);
+        let route_keys = (0..week.routes.len())
+            .map(|r| plan::course_key(&course.slice(joins[r], joins[r + 1])))
+            .collect();
+        Ok(Campaign {
+            source: file.to_owned(),
+            soc_full: f.soc_full_percent / 100.0,
+            file: f,
+            vehicle,
+            grid,
+            cost,
+            week,
+            course,
+            joins,
+            variations,
+            sample,
+            settings_key,
+            route_keys,
+        })
+    }
+
+    pub fn modes(&self) -> &[Mode] {
+        &self.file.modes
+    }
+
+    /// Stages of routes `start..end`.
+    pub fn stages(&self, start: usize, end: usize) -> u64 {
+        (self.joins[end] - self.joins[start]) as u64
+    }
+}
+
+#[cfg(test)]
+mod tests;

@@ -1,0 +1,292 @@
+//! The executor: one job's backward and forward passes, and the per-region results read off them.
+//!
+//! Guarantees: pure and deterministic (same campaign content and job, same result bit for bit);
+//! rayon is used inside (speed rows of the solver, the forward passes of a job), never across
+//! jobs here. Memory: a grouped job keeps every table of its backward pass (n_states·8 bytes a
+//! stage, about 14 KB on the thesis grid: 0.55 GB for a whole 393 km week); a route-by-route job
+//! keeps one route's tables at a time.
+
+use std::time::Instant;
+
+use rayon::prelude::*;
+
+use super::{Campaign, CampaignError, JobResult, JobSpec, LegResult, Mode, RegionResult};
+use crate::dp::{backward, forward_from, Problem, SolveError, Storage, Terminal, TrajectoryPoint};
+use crate::protocol::campaign::{JobStats, RegionSpec, TracePoint};
+use crate::units::J_PER_KWH;
+
+/// SoC above SoC_T below which a region counts as charge sustaining (for the utility factor).
+pub const CD_MARGIN: f64 = 0.005;
+
+/// Runs one job of `campaign.plan()`.
+pub fn execute(campaign: &Campaign, job: &JobSpec) -> Result<JobResult, CampaignError> {
+    let started = Instant::now();
+    check_job(campaign, job)?;
+    let (regions, backward_stages, forward_stages) = match job.mode {
+        Mode::Grouped => grouped(campaign, &job.regions)?,
+        Mode::RouteByRoute => route_by_route(campaign, &job.regions)?,
+    };
+    Ok(JobResult {
+        key: job.key.clone(),
+        regions,
+        stats: JobStats {
+            backward_stages,
+            forward_stages,
+            wall_s: started.elapsed().as_secs_f64(),
+        },
+    })
+}
+
+fn check_job(campaign: &Campaign, job: &JobSpec) -> Result<(), CampaignError> {
+    let n = campaign.week.routes.len();
+    for r in &job.regions {
+        if !(r.start < r.end && r.end <= n) {
+            return Err(CampaignError::Results(format!(
+                "job {}: region {}..{} lies outside the week's {n} routes",
+                job.key, r.start, r.end
+            )));
+        }
+        if r.key != campaign.region_key(job.mode, r.start, r.end, r.trace) {
+            return Err(CampaignError::Results(format!(
+                "job {}: region {}..{} has a key of other content (a job of another campaign?)",
+                job.key, r.start, r.end
+            )));
+        }
+    }
+    if job.mode == Mode::Grouped && job.regions.windows(2).any(|w| w[0].end != w[1].end) {
+        return Err(CampaignError::Results(format!(
+            "job {}: a grouped job's regions share one end",
+            job.key
+        )));
+    }
+    Ok(())
+}
+
+fn labels(campaign: &Campaign, start: usize, end: usize) -> String {
+    let routes = &campaign.week.routes;
+    if end == start + 1 {
+        format!("route {} ({})", start + 1, routes[start].label)
+    } else {
+        format!(
+            "routes {}-{} ({} to {})",
+            start + 1,
+            end,
+            routes[start].label,
+            routes[end - 1].label
+        )
+    }
+}
+
+fn solve_error(campaign: &Campaign, start: usize, end: usize, e: SolveError) -> CampaignError {
+    match e {
+        SolveError::Infeasible(reason) => CampaignError::Infeasible {
+            what: labels(campaign, start, end),
+            reason,
+        },
+        other => CampaignError::Solve(format!("{}: {other}", labels(campaign, start, end))),
+    }
+}
+
+/// The problem over routes `start..end`, ending at SoC ≥ SoC_T at rest.
+fn problem(campaign: &Campaign, start: usize, end: usize) -> Result<Problem, CampaignError> {
+    let course = campaign
+        .course
+        .slice(campaign.joins[start], campaign.joins[end]);
+    Problem::new(
+        campaign.vehicle.clone(),
+        course,
+        campaign.grid.grid.clone(),
+        campaign.cost,
+    )
+    .map_err(|e| solve_error(campaign, start, end, e))
+}
+
+/// Totals of trajectory points (each with the stage that follows it).
+#[derive(Debug, Clone, Copy, Default)]
+struct Sums {
+    fuel_g: f64,
+    battery_j: f64,
+    time_s: f64,
+    cost: f64,
+}
+
+fn sums(points: &[TrajectoryPoint]) -> Sums {
+    let mut s = Sums::default();
+    for p in points {
+        s.fuel_g += p.fuel_gps * p.dt_s;
+        s.battery_j += p.p_batt_w * p.dt_s;
+        s.time_s += p.dt_s;
+        s.cost += p.stage_cost;
+    }
+    s
+}
+
+/// A region's trajectory over its routes: `points` has one point per node of the region (the
+/// last is the terminal node), `nodes[i]` the region-relative node where its i-th route starts.
+fn region_result(
+    campaign: &Campaign,
+    mode: Mode,
+    spec: &RegionSpec,
+    points: &[TrajectoryPoint],
+) -> RegionResult {
+    let lhv = campaign.vehicle.engine.fuel_lhv_jpg;
+    let ds = campaign.course.ds_m;
+    let base = campaign.joins[spec.start];
+    let mut legs = Vec::with_capacity(spec.end - spec.start);
+    let mut total = Sums::default();
+    for r in spec.start..spec.end {
+        let (a, b) = (campaign.joins[r] - base, campaign.joins[r + 1] - base);
+        let s = sums(&points[a..b]);
+        total.fuel_g += s.fuel_g;
+        total.battery_j += s.battery_j;
+        total.time_s += s.time_s;
+        total.cost += s.cost;
+        legs.push(LegResult {
+            route: r,
+            fuel_g: s.fuel_g,
+            battery_kwh: s.battery_j / J_PER_KWH,
+            travel_time_s: s.time_s,
+            distance_m: (b - a) as f64 * ds,
+            soc_end: points[b].soc,
+        });
+    }
+    let threshold = campaign.cost.soc_terminal + CD_MARGIN;
+    let n = points.len() - 1;
+    let cd_nodes = points.iter().position(|p| p.soc <= threshold).unwrap_or(n);
+    let trace = if spec.trace {
+        let mut energy_j = 0.0;
+        points
+            .iter()
+            .enumerate()
+            .map(|(i, p)| {
+                let point = TracePoint {
+                    s_m: i as f64 * ds,
+                    v_mps: p.v_mps,
+                    soc: p.soc,
+                    energy_j,
+                };
+                energy_j += (p.fuel_gps * lhv + p.p_batt_w) * p.dt_s;
+                point
+            })
+            .collect()
+    } else {
+        Vec::new()
+    };
+    RegionResult {
+        key: spec.key.clone(),
+        mode,
+        start: spec.start,
+        end: spec.end,
+        energy_j: total.fuel_g * lhv + total.battery_j,
+        fuel_g: total.fuel_g,
+        battery_kwh: total.battery_j / J_PER_KWH,
+        soc_end: points[n].soc,
+        travel_time_s: total.time_s,
+        distance_m: n as f64 * ds,
+        cost: total.cost,
+        cd_distance_m: cd_nodes as f64 * ds,
+        legs,
+        trace,
+    }
+}
+
+type Solved = (Vec<RegionResult>, u64, u64);
+
+/// One backward pass over `min(start)..end`, one forward pass from the full SoC at every start.
+fn grouped(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved, CampaignError> {
+    let end = regions[0].end;
+    let first = regions.iter().map(|r| r.start).min().expect("one region");
+    let p = problem(campaign, first, end)?;
+    let ctg = backward(
+        &p,
+        Terminal::SocAtLeast(campaign.cost.soc_terminal),
+        Storage::All,
+    )
+    .map_err(|e| solve_error(campaign, first, end, e))?;
+    let base = campaign.joins[first];
+    let results: Vec<Result<(RegionResult, u64), CampaignError>> = regions
+        .par_iter()
+        .map(|spec| {
+            let k0 = campaign.joins[spec.start] - base;
+            let t = forward_from(&p, &ctg, k0, (campaign.soc_full, 0.0), &[])
+                .map_err(|e| solve_error(campaign, spec.start, end, e))?;
+            let stages = (t.points.len() - 1 + t.recomputed_stages) as u64;
+            Ok((
+                region_result(campaign, Mode::Grouped, spec, &t.points),
+                stages,
+            ))
+        })
+        .collect();
+    let mut out = Vec::with_capacity(regions.len());
+    let mut forward_stages = 0;
+    for r in results {
+        let (region, stages) = r?;
+        out.push(region);
+        forward_stages += stages;
+    }
+    Ok((out, ctg.stats.stages as u64, forward_stages))
+}
+
+/// One chain per start, advanced together route by route: each route's backward pass is solved
+/// once, then every chain that drives it runs its forward pass from its own SoC.
+fn route_by_route(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved, CampaignError> {
+    // Chains: start → the furthest end asked for.
+    let mut chains: Vec<(usize, usize)> = Vec::new();
+    for r in regions {
+        match chains.iter_mut().find(|(s, _)| *s == r.start) {
+            Some(c) => c.1 = c.1.max(r.end),
+            None => chains.push((r.start, r.end)),
+        }
+    }
+    chains.sort_unstable();
+    let first = chains.iter().map(|c| c.0).min().expect("one region");
+    let last = chains.iter().map(|c| c.1).max().expect("one region");
+    // Per chain: the points driven so far (the last is the current node).
+    let mut driven: Vec<Vec<TrajectoryPoint>> = vec![Vec::new(); chains.len()];
+    let mut backward_stages = 0u64;
+    let mut forward_stages = 0u64;
+    for route in first..last {
+        let active: Vec<usize> = (0..chains.len())
+            .filter(|&c| chains[c].0 <= route && route < chains[c].1)
+            .collect();
+        if active.is_empty() {
+            continue;
+        }
+        let p = problem(campaign, route, route + 1)?;
+        let ctg = backward(
+            &p,
+            Terminal::SocAtLeast(campaign.cost.soc_terminal),
+            Storage::All,
+        )
+        .map_err(|e| solve_error(campaign, route, route + 1, e))?;
+        backward_stages += ctg.stats.stages as u64;
+        let legs: Vec<Result<Vec<TrajectoryPoint>, CampaignError>> = active
+            .par_iter()
+            .map(|&c| {
+                let soc = driven[c].last().map_or(campaign.soc_full, |p| p.soc);
+                let t = forward_from(&p, &ctg, 0, (soc, 0.0), &[])
+                    .map_err(|e| solve_error(campaign, route, route + 1, e))?;
+                Ok(t.points)
+            })
+            .collect();
+        for (&c, leg) in active.iter().zip(legs) {
+            let leg = leg?;
+            forward_stages += (leg.len() - 1) as u64;
+            let chain = &mut driven[c];
+            chain.pop(); // the previous route's terminal node is this route's first node
+            chain.extend(leg);
+        }
+    }
+    let out = regions
+        .iter()
+        .map(|spec| {
+            let c = chains
+                .iter()
+                .position(|&(s, _)| s == spec.start)
+                .expect("a chain per start");
+            let n = campaign.joins[spec.end] - campaign.joins[spec.start];
+            region_result(campaign, Mode::RouteByRoute, spec, &driven[c][..=n])
+        })
+        .collect();
+    Ok((out, backward_stages, forward_stages))
+}

@@ -1,0 +1,358 @@
+//! Assembling job results into the campaign's outputs, and writing them: `summary.json`,
+//! `variations.csv`, `regions.csv`, `sample.csv`, and the figures (SVG and PNG) under `figures/`.
+//!
+//! Guarantees: `assemble` uses only results whose region key the plan asked for, and fails
+//! naming the first region it lacks; the outputs are a pure function of the results.
+
+use std::collections::HashMap;
+use std::path::Path;
+
+use super::figures::{self, Figure};
+use super::metrics::{mean_std, mpg, mpge, mpge_gain_percent, quantiles};
+use super::{
+    Campaign, CampaignError, ChargeVariation, JobResult, JobSpec, Mode, RegionResult, RegionRow,
+    SampleRow, Summary, SummaryCell, VariationKind, VariationRow, WorkSummary,
+};
+use crate::protocol::campaign::Stats;
+
+/// One variation driven in one mode: its regions in order.
+#[derive(Debug, Clone)]
+pub struct Week<'a> {
+    pub variation: &'a ChargeVariation,
+    pub mode: Mode,
+    pub regions: Vec<&'a RegionResult>,
+}
+
+/// Week totals and metrics of one variation and mode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct WeekMetrics {
+    pub energy_mj: f64,
+    pub fuel_g: f64,
+    pub battery_kwh: f64,
+    pub travel_time_s: f64,
+    pub distance_km: f64,
+    pub cost: f64,
+    pub mpg: Option<f64>,
+    pub mpge: Option<f64>,
+    pub utility_factor: f64,
+    pub mean_region_km: f64,
+    pub std_region_km: f64,
+}
+
+impl Week<'_> {
+    pub fn metrics(&self) -> WeekMetrics {
+        let sum = |f: fn(&RegionResult) -> f64| self.regions.iter().map(|r| f(r)).sum::<f64>();
+        let distance_m = sum(|r| r.distance_m);
+        let fuel_g = sum(|r| r.fuel_g);
+        let battery_kwh = sum(|r| r.battery_kwh);
+        let km: Vec<f64> = self.regions.iter().map(|r| r.distance_m / 1e3).collect();
+        let (mean_region_km, std_region_km) = mean_std(&km);
+        WeekMetrics {
+            energy_mj: sum(|r| r.energy_j) / 1e6,
+            fuel_g,
+            battery_kwh,
+            travel_time_s: sum(|r| r.travel_time_s),
+            distance_km: distance_m / 1e3,
+            cost: sum(|r| r.cost),
+            mpg: mpg(distance_m, fuel_g),
+            mpge: mpge(distance_m, fuel_g, battery_kwh),
+            utility_factor: sum(|r| r.cd_distance_m) / distance_m,
+            mean_region_km,
+            std_region_km,
+        }
+    }
+}
+
+/// Everything a campaign writes.
+#[derive(Debug, Clone)]
+pub struct Outputs {
+    pub summary: Summary,
+    pub variations: Vec<VariationRow>,
+    pub regions: Vec<RegionRow>,
+    pub sample: Vec<SampleRow>,
+    pub figures: Vec<Figure>,
+}
+
+fn csv_text<T: serde::Serialize>(rows: &[T]) -> String {
+    let mut w = csv::Writer::from_writer(Vec::new());
+    for r in rows {
+        w.serialize(r).expect("rows of plain fields serialise");
+    }
+    String::from_utf8(w.into_inner().expect("in memory")).expect("CSV of UTF-8 fields")
+}
+
+fn region_label(i: usize, n: usize) -> String {
+    match (i, i + 1 == n) {
+        (0, true) => "Whole Week".into(),
+        (0, false) => "From Start of Week to Charge 1".into(),
+        (i, true) => format!("From Charge {i} to End of Week"),
+        (i, false) => format!("From Charge {i} to Charge {}", i + 1),
+    }
+}
+
+impl Campaign {
+    /// The outputs from every job's result (in any order).
+    pub fn assemble(&self, results: &[(JobSpec, JobResult)]) -> Result<Outputs, CampaignError> {
+        let mut by_key: HashMap<&str, &RegionResult> = HashMap::new();
+        for (_, result) in results {
+            for r in &result.regions {
+                by_key.insert(&r.key, r);
+            }
+        }
+        let need = self.regions_needed();
+        let region = |mode: Mode, (s, e): (usize, usize)| -> Result<&RegionResult, CampaignError> {
+            let trace = need.get(&(s, e)).copied().unwrap_or(false);
+            let key = self.region_key(mode, s, e, trace);
+            by_key.get(key.as_str()).copied().ok_or_else(|| {
+                CampaignError::Results(format!(
+                    "no result for the {} region of routes {}..{} (key {key})",
+                    mode.as_str(),
+                    s + 1,
+                    e
+                ))
+            })
+        };
+        let mut weeks: Vec<Week> = Vec::new();
+        for v in self.all_variations() {
+            for &mode in self.modes() {
+                let regions = v
+                    .regions()
+                    .into_iter()
+                    .map(|r| region(mode, r))
+                    .collect::<Result<Vec<_>, _>>()?;
+                weeks.push(Week {
+                    variation: v,
+                    mode,
+                    regions,
+                });
+            }
+        }
+        let metrics: Vec<WeekMetrics> = weeks.iter().map(Week::metrics).collect();
+        let study: Vec<usize> = (0..weeks.len())
+            .filter(|&i| weeks[i].variation.kind != VariationKind::Sample)
+            .collect();
+        let other_mode = |i: usize| -> Option<usize> {
+            let w = &weeks[i];
+            study.iter().copied().find(|&j| {
+                j != i && std::ptr::eq(weeks[j].variation, w.variation) && weeks[j].mode != w.mode
+            })
+        };
+        // Savings and gain per week, route by route against grouped (same value in both cells).
+        let mut savings = vec![f64::NAN; weeks.len()];
+        let mut gain = vec![f64::NAN; weeks.len()];
+        for &i in &study {
+            if let Some(j) = other_mode(i) {
+                let (r, g) = if weeks[i].mode == Mode::RouteByRoute {
+                    (i, j)
+                } else {
+                    (j, i)
+                };
+                savings[i] = metrics[r].energy_mj - metrics[g].energy_mj;
+                if let (Some(mg), Some(mr)) = (metrics[g].mpge, metrics[r].mpge) {
+                    gain[i] = mpge_gain_percent(mg, mr);
+                }
+            }
+        }
+        let mut frequencies: Vec<usize> = study
+            .iter()
+            .map(|&i| weeks[i].variation.frequency)
+            .collect();
+        frequencies.sort_unstable();
+        frequencies.dedup();
+        let stats = |values: Vec<f64>| {
+            quantiles(&values).unwrap_or(Stats {
+                count: 0,
+                min: f64::NAN,
+                q1: f64::NAN,
+                median: f64::NAN,
+                q3: f64::NAN,
+                max: f64::NAN,
+                mean: f64::NAN,
+            })
+        };
+        let mut cells = Vec::new();
+        for &f in &frequencies {
+            for &mode in self.modes() {
+                let idx: Vec<usize> = study
+                    .iter()
+                    .copied()
+                    .filter(|&i| weeks[i].variation.frequency == f && weeks[i].mode == mode)
+                    .collect();
+                let pick = |g: &dyn Fn(usize) -> f64| stats(idx.iter().map(|&i| g(i)).collect());
+                cells.push(SummaryCell {
+                    frequency: f,
+                    mode,
+                    energy_mj: pick(&|i| metrics[i].energy_mj),
+                    energy_savings_mj: pick(&|i| savings[i]),
+                    fuel_g: pick(&|i| metrics[i].fuel_g),
+                    battery_kwh: pick(&|i| metrics[i].battery_kwh),
+                    mpg: pick(&|i| metrics[i].mpg.unwrap_or(f64::INFINITY)),
+                    mpge: pick(&|i| metrics[i].mpge.unwrap_or(f64::INFINITY)),
+                    mpge_gain_percent: pick(&|i| gain[i]),
+                    utility_factor: pick(&|i| metrics[i].utility_factor),
+                });
+            }
+        }
+        let names = |r: usize| self.week.routes[r].label.clone();
+        let mut variations = Vec::new();
+        let mut regions = Vec::new();
+        for &i in &study {
+            let (w, m) = (&weeks[i], &metrics[i]);
+            let v = w.variation;
+            variations.push(VariationRow {
+                frequency: v.frequency,
+                variation: v.index,
+                mode: w.mode,
+                charge_points: v
+                    .charges
+                    .iter()
+                    .map(|c| (c + 1).to_string())
+                    .collect::<Vec<_>>()
+                    .join(";"),
+                energy_mj: m.energy_mj,
+                fuel_g: m.fuel_g,
+                battery_kwh: m.battery_kwh,
+                travel_time_s: m.travel_time_s,
+                distance_km: m.distance_km,
+                mpg: m.mpg.unwrap_or(f64::NAN),
+                mpge: m.mpge.unwrap_or(f64::NAN),
+                utility_factor: m.utility_factor,
+                cost: m.cost,
+                mean_distance_between_charges_km: m.mean_region_km,
+                std_distance_between_charges_km: m.std_region_km,
+            });
+            let n = w.regions.len();
+            for (k, r) in w.regions.iter().enumerate() {
+                regions.push(RegionRow {
+                    frequency: v.frequency,
+                    variation: v.index,
+                    mode: w.mode,
+                    region: k,
+                    label: region_label(k, n),
+                    first_route: names(r.start),
+                    last_route: names(r.end - 1),
+                    energy_mj: r.energy_j / 1e6,
+                    fuel_g: r.fuel_g,
+                    battery_kwh: r.battery_kwh,
+                    travel_time_s: r.travel_time_s,
+                    distance_km: r.distance_m / 1e3,
+                    soc_end_percent: r.soc_end * 100.0,
+                    mpge: mpge(r.distance_m, r.fuel_g, r.battery_kwh).unwrap_or(f64::NAN),
+                    utility_factor: r.cd_distance_m / r.distance_m,
+                    cost: r.cost,
+                });
+            }
+        }
+        let sample = self.sample_rows(&weeks);
+        let (backward_plain, forward_plain) = self.plain_stages();
+        let work = WorkSummary {
+            jobs: results.len(),
+            backward_stages_solved: results.iter().map(|(_, r)| r.stats.backward_stages).sum(),
+            forward_stages_solved: results.iter().map(|(_, r)| r.stats.forward_stages).sum(),
+            backward_stages_plain: backward_plain,
+            forward_stages_plain: forward_plain,
+        };
+        let summary = Summary {
+            campaign: self.file.name.clone(),
+            variations: self.variations.len(),
+            routes: self.week.routes.len(),
+            week_distance_km: self.course.length_m() / 1e3,
+            cells,
+            work,
+        };
+        let figures = if self.file.outputs.figures {
+            figures::all(self, &weeks, &metrics, &savings, &gain)
+        } else {
+            Vec::new()
+        };
+        Ok(Outputs {
+            summary,
+            variations,
+            regions,
+            sample,
+            figures,
+        })
+    }
+
+    fn sample_rows(&self, weeks: &[Week]) -> Vec<SampleRow> {
+        let find = |mode: Mode| {
+            weeks
+                .iter()
+                .find(|w| w.variation.kind == VariationKind::Sample && w.mode == mode)
+        };
+        let (Some(rbr), Some(grp)) = (find(Mode::RouteByRoute), find(Mode::Grouped)) else {
+            return Vec::new();
+        };
+        let legs = |w: &Week| -> Vec<crate::protocol::campaign::LegResult> {
+            w.regions.iter().flat_map(|r| r.legs.clone()).collect()
+        };
+        let (a, b) = (legs(rbr), legs(grp));
+        let mut rows: Vec<SampleRow> = a
+            .iter()
+            .zip(&b)
+            .map(|(x, y)| SampleRow {
+                route: self.week.routes[x.route].label.clone(),
+                distance_m: x.distance_m,
+                fuel_g_route_by_route: x.fuel_g,
+                fuel_g_grouped: y.fuel_g,
+                battery_kwh_route_by_route: x.battery_kwh,
+                battery_kwh_grouped: y.battery_kwh,
+                travel_time_s_route_by_route: x.travel_time_s,
+                travel_time_s_grouped: y.travel_time_s,
+                soc_end_route_by_route: x.soc_end,
+                soc_end_grouped: y.soc_end,
+            })
+            .collect();
+        let total = |f: fn(&SampleRow) -> f64| rows.iter().map(f).sum::<f64>();
+        let last = rows.last().cloned();
+        if let Some(last) = last {
+            let t = SampleRow {
+                route: "Sample Total".into(),
+                distance_m: total(|r| r.distance_m),
+                fuel_g_route_by_route: total(|r| r.fuel_g_route_by_route),
+                fuel_g_grouped: total(|r| r.fuel_g_grouped),
+                battery_kwh_route_by_route: total(|r| r.battery_kwh_route_by_route),
+                battery_kwh_grouped: total(|r| r.battery_kwh_grouped),
+                travel_time_s_route_by_route: total(|r| r.travel_time_s_route_by_route),
+                travel_time_s_grouped: total(|r| r.travel_time_s_grouped),
+                soc_end_route_by_route: last.soc_end_route_by_route,
+                soc_end_grouped: last.soc_end_grouped,
+            };
+            rows.push(t);
+        }
+        rows
+    }
+}
+
+impl Outputs {
+    /// Writes every output into `dir` (created if missing); figures go to `dir/figures/`.
+    pub fn write(&self, dir: &Path) -> Result<(), CampaignError> {
+        let write = |name: &str, bytes: &[u8]| {
+            let path = dir.join(name);
+            if let Some(parent) = path.parent() {
+                std::fs::create_dir_all(parent).map_err(|source| CampaignError::Write {
+                    path: parent.display().to_string(),
+                    source,
+                })?;
+            }
+            std::fs::write(&path, bytes).map_err(|source| CampaignError::Write {
+                path: path.display().to_string(),
+                source,
+            })
+        };
+        let json = serde_json::to_string_pretty(&self.summary).expect("summary serialises");
+        write("summary.json", json.as_bytes())?;
+        write("variations.csv", csv_text(&self.variations).as_bytes())?;
+        write("regions.csv", csv_text(&self.regions).as_bytes())?;
+        write("sample.csv", csv_text(&self.sample).as_bytes())?;
+        for f in &self.figures {
+            write(&format!("figures/{}.svg", f.name), f.svg.as_bytes())?;
+            let png = figures::png(&f.svg).map_err(|e| CampaignError::Write {
+                path: format!("figures/{}.png", f.name),
+                source: std::io::Error::other(e),
+            })?;
+            write(&format!("figures/{}.png", f.name), &png)?;
+        }
+        Ok(())
+    }
+}

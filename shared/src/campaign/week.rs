@@ -1,0 +1,195 @@
+//! The week driven by a campaign: days in order, each a list of route occurrences with where
+//! they end (Table 4.1), read from a week manifest or the built-in representative week.
+//!
+//! Invariant: a [`Week`] has at least one day, every day at least one route, every route passed
+//! route validation, and the week's course has a stop at every join.
+
+use std::path::Path;
+
+use super::CampaignError;
+use crate::dp::{Course, SolveError};
+use crate::protocol::campaign::{LocationKind, WeekFile, WeekManifest};
+use crate::route::Route;
+
+/// The committed representative week (`campaigns/week/`), built into the binary so that a
+/// campaign never needs SUMO or the repository.
+const BUILTIN: &[(&str, &str)] = super::week_builtin::FILES;
+
+/// One route occurrence of the week.
+#[derive(Debug, Clone)]
+pub struct WeekRoute {
+    /// As in Table 4.3 (`H2W1`).
+    pub label: String,
+    /// Index of its day.
+    pub day: usize,
+    pub to: String,
+    pub to_kind: LocationKind,
+    pub route: Route,
+}
+
+#[derive(Debug, Clone)]
+pub struct Day {
+    pub name: String,
+    pub weekend: bool,
+    /// Its routes are `first..first + count` of [`Week::routes`].
+    pub first: usize,
+    pub count: usize,
+}
+
+#[derive(Debug, Clone)]
+pub struct Week {
+    pub name: String,
+    pub days: Vec<Day>,
+    pub routes: Vec<WeekRoute>,
+}
+
+impl Week {
+    /// The week of a campaign's `week` section.
+    pub fn load(spec: &WeekFile, file: &str, base_dir: &Path) -> Result<Week, CampaignError> {
+        let invalid = |field: &str, message: String| CampaignError::Invalid {
+            file: file.to_owned(),
+            field: field.to_owned(),
+            message,
+        };
+        let week = if spec.routes == "representative" {
+            let read = |name: &str| {
+                BUILTIN
+                    .iter()
+                    .find(|(n, _)| *n == name)
+                    .map(|(_, text)| (*text).to_owned())
+                    .ok_or_else(|| {
+                        invalid(
+                            "week.routes",
+                            format!("built-in week file {name} is missing"),
+                        )
+                    })
+            };
+            Week::from_manifest(
+                &read("week.yaml")?,
+                "campaigns/week/week.yaml (built in)",
+                &read,
+            )?
+        } else {
+            let path = base_dir.join(&spec.routes);
+            let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
+            let text = std::fs::read_to_string(&path).map_err(|source| CampaignError::Io {
+                file: path.display().to_string(),
+                source,
+            })?;
+            let read = |name: &str| {
+                let p = dir.join(name);
+                std::fs::read_to_string(&p).map_err(|source| CampaignError::Io {
+                    file: p.display().to_string(),
+                    source,
+                })
+            };
+            Week::from_manifest(&text, &path.display().to_string(), &read)?
+        };
+        match spec.days {
+            None => Ok(week),
+            Some(d) if (1..=week.days.len()).contains(&d) => Ok(week.first_days(d)),
+            Some(d) => Err(invalid(
+                "week.days",
+                format!(
+                    "{d} is outside the allowed range [1, {}] (the week's days)",
+                    week.days.len()
+                ),
+            )),
+        }
+    }
+
+    /// Reads a manifest; `read` returns a route file's text by its name in the manifest.
+    pub fn from_manifest(
+        text: &str,
+        file: &str,
+        read: &dyn Fn(&str) -> Result<String, CampaignError>,
+    ) -> Result<Week, CampaignError> {
+        let m: WeekManifest = serde_saphyr::from_str(text).map_err(|e| CampaignError::Parse {
+            file: file.to_owned(),
+            message: e.to_string(),
+        })?;
+        let invalid = |field: String, message: String| CampaignError::Invalid {
+            file: file.to_owned(),
+            field,
+            message,
+        };
+        if m.days.is_empty() {
+            return Err(invalid(
+                "days".into(),
+                "a week needs at least one day".into(),
+            ));
+        }
+        let mut days = Vec::new();
+        let mut routes = Vec::new();
+        for (d, day) in m.days.iter().enumerate() {
+            if day.trips.is_empty() {
+                return Err(invalid(
+                    format!("days[{d}].trips"),
+                    "a day needs at least one trip".into(),
+                ));
+            }
+            days.push(Day {
+                name: day.name.clone(),
+                weekend: day.weekend,
+                first: routes.len(),
+                count: day.trips.len(),
+            });
+            for (t, trip) in day.trips.iter().enumerate() {
+                let text = read(&trip.route)?;
+                let route = Route::from_yaml_str(&text, &trip.route)
+                    .map_err(|e| invalid(format!("days[{d}].trips[{t}].route"), e.to_string()))?;
+                routes.push(WeekRoute {
+                    label: trip.label.clone(),
+                    day: d,
+                    to: trip.to.clone(),
+                    to_kind: trip.to_kind,
+                    route,
+                });
+            }
+        }
+        Ok(Week {
+            name: m.name,
+            days,
+            routes,
+        })
+    }
+
+    /// The first `n` days.
+    pub fn first_days(mut self, n: usize) -> Week {
+        self.days.truncate(n);
+        let end = self.days.last().map_or(0, |d| d.first + d.count);
+        self.routes.truncate(end);
+        self.name = format!("{} (first {n} days)", self.name);
+        self
+    }
+
+    pub fn length_m(&self) -> f64 {
+        self.routes.iter().map(|r| r.route.length_m).sum()
+    }
+
+    /// The week cut into stages of about `ds_m` as one course (a stop at every join), and the
+    /// node where each route starts, plus the last node.
+    pub fn course(&self, ds_m: f64) -> Result<(Course, Vec<usize>), SolveError> {
+        let parts: Vec<Route> = self.routes.iter().map(|r| r.route.clone()).collect();
+        let route = Route::concat(&self.name, &parts);
+        let course = Course::from_route(&route, ds_m)?;
+        let mut joins = Vec::with_capacity(parts.len() + 1);
+        let mut s = 0.0;
+        joins.push(0);
+        for part in &parts {
+            s += part.length_m;
+            joins.push((s / course.ds_m).round() as usize);
+        }
+        let n = course.n_stages();
+        *joins.last_mut().expect("at least one route") = n;
+        for (r, w) in joins.windows(2).enumerate() {
+            if w[1] < w[0] + 2 {
+                return Err(SolveError::Route(format!(
+                    "{}: shorter than two stages",
+                    self.routes[r].label
+                )));
+            }
+        }
+        Ok((course, joins))
+    }
+}
