@@ -4,6 +4,9 @@ CREATE TABLE campaigns (
     name        TEXT    NOT NULL,
     -- The spec exactly as posted (YAML or JSON); an identical re-post resumes this campaign.
     spec        TEXT    NOT NULL,
+    -- The spec's file name as the submitter gave it: relative paths inside resolve against its
+    -- folder, on the coordinator and on the workers.
+    source      TEXT    NOT NULL,
     cancelled   INTEGER NOT NULL DEFAULT 0 CHECK (cancelled IN (0, 1)),
     created_ms  INTEGER NOT NULL
 );

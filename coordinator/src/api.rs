@@ -3,12 +3,13 @@
 //! `/healthz`, `/metrics`, `/v1/openapi.json`. Bad input is answered with its status and never
 //! stops the server.
 
+use std::collections::HashMap;
 use std::pin::pin;
-use std::sync::Arc;
+use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
 use axum::body::Bytes;
-use axum::extract::{Path, State};
+use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, StatusCode};
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
@@ -25,7 +26,7 @@ use crate::auth::{Role, Tokens};
 use crate::error::AppError;
 use crate::metrics::Metrics;
 use crate::plan::{self, SpecFormat};
-use crate::store::{Store, StoreError};
+use crate::store::{Store, StoreError, StoredSpec};
 
 /// Longest long-poll a claim may ask for.
 pub const MAX_CLAIM_WAIT_MS: u64 = 30_000;
@@ -38,6 +39,8 @@ pub struct App<S> {
     pub metrics: Metrics,
     /// Woken when jobs may have become claimable (submit, retry, re-queue).
     pub wakeup: Notify,
+    /// Assembled outputs by campaign, with the number of done jobs they were built from.
+    pub assembled: Mutex<HashMap<i64, (u64, Arc<plan::Assembled>)>>,
 }
 
 type Shared<S> = State<Arc<App<S>>>;
@@ -98,9 +101,22 @@ async fn metrics<S: Store>(State(app): Shared<S>) -> Result<Response, AppError> 
         .into_response())
 }
 
+/// `?source=<file name>`: relative paths in the spec resolve against its folder.
+#[derive(Debug, serde::Deserialize)]
+struct SubmitQuery {
+    source: Option<String>,
+}
+
+/// The source assumed when none is given: relative paths resolve against the working folder.
+pub const DEFAULT_SOURCE: &str = "campaign.yaml";
+
+/// Header carrying a spec's source on `GET /v1/campaigns/{id}/spec`.
+pub const SOURCE_HEADER: &str = "x-phevlab-source";
+
 async fn submit<S: Store>(
     State(app): Shared<S>,
     headers: HeaderMap,
+    Query(query): Query<SubmitQuery>,
     body: Bytes,
 ) -> Result<Response, AppError> {
     authorize(&app.tokens, Role::Submit, &headers)?;
@@ -120,11 +136,20 @@ async fn submit<S: Store>(
         column: None,
     })?;
     // Planning a large campaign is CPU work: keep it off the async threads.
-    let spec_owned = spec.to_owned();
-    let planned = tokio::task::spawn_blocking(move || plan::plan(&spec_owned, format))
-        .await
-        .map_err(|e| AppError::Internal(format!("planning task: {e}")))??;
-    let created = app.store.submit(&planned.name, spec, planned.jobs).await?;
+    let stored = StoredSpec {
+        text: spec.to_owned(),
+        source: query.source.unwrap_or_else(|| DEFAULT_SOURCE.to_owned()),
+    };
+    let for_planning = stored.clone();
+    let planned = tokio::task::spawn_blocking(move || {
+        plan::plan(&for_planning.text, format, &for_planning.source)
+    })
+    .await
+    .map_err(|e| AppError::Internal(format!("planning task: {e}")))??;
+    let created = app
+        .store
+        .submit(&planned.name, &stored, planned.jobs)
+        .await?;
     app.wakeup.notify_waiters();
     let status = if created.resumed {
         StatusCode::OK
@@ -177,15 +202,52 @@ async fn spec<S: Store>(
 ) -> Result<Response, AppError> {
     authorize(&app.tokens, Role::Worker, &headers)
         .or_else(|_| authorize(&app.tokens, Role::Submit, &headers))?;
-    Ok(app.store.spec(id).await?.into_response())
+    let spec = app.store.spec(id).await?;
+    let source = axum::http::HeaderValue::from_str(&spec.source)
+        .map_err(|e| AppError::Internal(format!("source `{}`: {e}", spec.source)))?;
+    let mut response = spec.text.into_response();
+    response.headers_mut().insert(SOURCE_HEADER, source);
+    Ok(response)
 }
 
-async fn assembled<S: Store>(app: &App<S>, id: i64) -> Result<plan::Assembled, AppError> {
+/// The campaign's outputs, assembled again only when more jobs are done than last time.
+async fn assembled<S: Store>(app: &App<S>, id: i64) -> Result<Arc<plan::Assembled>, AppError> {
+    let done_count = app.store.status(id).await?.jobs.done;
+    if let Some((n, a)) = app.assembled_cache().get(&id) {
+        if *n == done_count {
+            return Ok(Arc::clone(a));
+        }
+    }
     let spec = app.store.spec(id).await?;
     let done = app.store.done_jobs(id).await?;
-    tokio::task::spawn_blocking(move || plan::assemble(&spec, &done))
-        .await
-        .map_err(|e| AppError::Internal(format!("assembly task: {e}")))?
+    let n = done.len() as u64;
+    let a = Arc::new(
+        tokio::task::spawn_blocking(move || plan::assemble(&spec.text, &spec.source, &done))
+            .await
+            .map_err(|e| AppError::Internal(format!("assembly task: {e}")))??,
+    );
+    app.assembled_cache().insert(id, (n, Arc::clone(&a)));
+    Ok(a)
+}
+
+impl<S> App<S> {
+    pub fn new(store: S, tokens: Tokens) -> Self {
+        Self {
+            store,
+            tokens,
+            metrics: Metrics::default(),
+            wakeup: Notify::new(),
+            assembled: Mutex::new(HashMap::new()),
+        }
+    }
+
+    fn assembled_cache(
+        &self,
+    ) -> std::sync::MutexGuard<'_, HashMap<i64, (u64, Arc<plan::Assembled>)>> {
+        self.assembled
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
 }
 
 async fn summary<S: Store>(
@@ -194,24 +256,24 @@ async fn summary<S: Store>(
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
     authorize(&app.tokens, Role::Submit, &headers)?;
-    Ok(Json(assembled(&app, id).await?.summary).into_response())
+    Ok(Json(assembled(&app, id).await?.summary.clone()).into_response())
 }
 
 async fn variation<S: Store>(
     State(app): Shared<S>,
     headers: HeaderMap,
-    Path((id, n)): Path<(i64, usize)>,
+    Path((id, n)): Path<(i64, u64)>,
 ) -> Result<Response, AppError> {
     authorize(&app.tokens, Role::Submit, &headers)?;
-    let mut all = assembled(&app, id).await?;
-    if n >= all.variations.len() {
+    let all = assembled(&app, id).await?;
+    let count = all.variations.len();
+    let found = usize::try_from(n).ok().and_then(|i| all.variations.get(i));
+    let Some(found) = found else {
         return Err(AppError::NotFound(format!(
-            "campaign {id} has {} variations (0..{}); {n} is not one",
-            all.variations.len(),
-            all.variations.len()
+            "campaign {id} has {count} variations (0..{count}); {n} is not one"
         )));
-    }
-    Ok(Json(all.variations.swap_remove(n)).into_response())
+    };
+    Ok(Json(found.clone()).into_response())
 }
 
 async fn results_csv<S: Store>(
@@ -220,7 +282,7 @@ async fn results_csv<S: Store>(
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
     authorize(&app.tokens, Role::Submit, &headers)?;
-    let csv = assembled(&app, id).await?.results_csv;
+    let csv = assembled(&app, id).await?.results_csv.clone();
     Ok(([(header::CONTENT_TYPE, "text/csv")], csv).into_response())
 }
 
@@ -259,7 +321,7 @@ async fn file<S: Store>(
 ) -> Result<Response, AppError> {
     authorize(&app.tokens, Role::Submit, &headers)?;
     let all = assembled(&app, id).await?;
-    let Some((name, bytes)) = all.files.into_iter().find(|(n, _)| *n == path) else {
+    let Some((name, bytes)) = all.files.iter().find(|(n, _)| *n == path).cloned() else {
         return Err(AppError::NotFound(format!(
             "campaign {id} has no output file `{path}`"
         )));

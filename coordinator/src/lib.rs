@@ -87,12 +87,7 @@ pub async fn start(
     if !config.tokens.all_set() {
         tracing::warn!("no tokens configured for every role: listening on loopback only ({addr})");
     }
-    let app = Arc::new(App {
-        store,
-        tokens: config.tokens.clone(),
-        metrics: Metrics::default(),
-        wakeup: tokio::sync::Notify::new(),
-    });
+    let app = Arc::new(App::new(store, config.tokens.clone()));
     let reaper = tokio::spawn(reap_forever(
         Arc::clone(&app),
         Duration::from_millis((config.policy.lease_ms / 4).clamp(50, 1000)),

@@ -86,13 +86,13 @@ fn yaml_position(message: &str) -> Option<(u64, u64)> {
     ))
 }
 
-/// Expands a spec into its jobs.
-pub fn plan(spec: &str, format: SpecFormat) -> Result<Planned, AppError> {
+/// Expands a spec into its jobs; `source` is the file name its relative paths resolve against.
+pub fn plan(spec: &str, format: SpecFormat, source: &str) -> Result<Planned, AppError> {
     let document = parse_document(spec, format)?;
     if document.get("trivial").is_some() {
         return plan_trivial(document);
     }
-    crate::domain::plan(spec)
+    crate::domain::plan(spec, source)
 }
 
 fn plan_trivial(document: serde_json::Value) -> Result<Planned, AppError> {
@@ -144,7 +144,7 @@ pub struct Assembled {
 }
 
 /// Assembles what the finished jobs of a spec give.
-pub fn assemble(spec: &str, done: &[DoneJob]) -> Result<Assembled, AppError> {
+pub fn assemble(spec: &str, source: &str, done: &[DoneJob]) -> Result<Assembled, AppError> {
     let format = if spec.trim_start().starts_with('{') {
         SpecFormat::Json
     } else {
@@ -154,7 +154,7 @@ pub fn assemble(spec: &str, done: &[DoneJob]) -> Result<Assembled, AppError> {
     if document.get("trivial").is_some() {
         return assemble_trivial(done);
     }
-    crate::domain::assemble(spec, done)
+    crate::domain::assemble(spec, source, done)
 }
 
 fn assemble_trivial(done: &[DoneJob]) -> Result<Assembled, AppError> {
@@ -189,7 +189,12 @@ mod tests {
 
     #[test]
     fn broken_yaml_is_malformed_with_its_position() {
-        let err = plan("trivial:\n  name: [unclosed\n  jobs: 3\n", SpecFormat::Yaml).unwrap_err();
+        let err = plan(
+            "trivial:\n  name: [unclosed\n  jobs: 3\n",
+            SpecFormat::Yaml,
+            "t.yaml",
+        )
+        .unwrap_err();
         let AppError::Malformed { line, column, .. } = err else {
             panic!("expected Malformed, got {err:?}");
         };
@@ -201,13 +206,19 @@ mod tests {
         let err = plan(
             "trivial:\n  name: x\n  jobs: 3\n  colour: red\n",
             SpecFormat::Yaml,
+            "t.yaml",
         )
         .unwrap_err();
         assert!(
             matches!(&err, AppError::Invalid(m) if m.contains("colour")),
             "{err:?}"
         );
-        let err = plan("trivial:\n  name: x\n  jobs: 0\n", SpecFormat::Yaml).unwrap_err();
+        let err = plan(
+            "trivial:\n  name: x\n  jobs: 0\n",
+            SpecFormat::Yaml,
+            "t.yaml",
+        )
+        .unwrap_err();
         assert!(
             matches!(&err, AppError::Invalid(m) if m.contains("trivial.jobs") && m.contains("1..=")),
             "{err:?}"
@@ -219,6 +230,7 @@ mod tests {
         let planned = plan(
             r#"{"trivial": {"name": "t", "jobs": 4, "fail": [2]}}"#,
             SpecFormat::Json,
+            "t.yaml",
         )
         .unwrap();
         assert_eq!(planned.jobs.len(), 4);

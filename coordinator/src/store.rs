@@ -30,6 +30,13 @@ pub struct DoneJob {
     pub result: String,
 }
 
+/// A campaign's spec as posted, and the file name its relative paths resolve against.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct StoredSpec {
+    pub text: String,
+    pub source: String,
+}
+
 /// Timing of the lease protocol.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct LeasePolicy {
@@ -92,12 +99,12 @@ pub struct QueueGauges {
 
 /// Storage of campaigns and their jobs. All methods are atomic.
 pub trait Store: Send + Sync + 'static {
-    /// Stores a campaign and its jobs, or, when the identical spec exists and is not cancelled,
-    /// returns that one (`resumed`) with its finished jobs kept.
+    /// Stores a campaign and its jobs, or, when the identical spec (text and source) exists and
+    /// is not cancelled, returns that one (`resumed`) with its finished jobs kept.
     fn submit(
         &self,
         name: &str,
-        spec: &str,
+        spec: &StoredSpec,
         jobs: Vec<NewJob>,
     ) -> impl Future<Output = Result<CampaignCreated, StoreError>> + Send;
 
@@ -109,7 +116,8 @@ pub trait Store: Send + Sync + 'static {
     ) -> impl Future<Output = Result<CampaignStatus, StoreError>> + Send;
 
     /// The spec as posted.
-    fn spec(&self, campaign_id: i64) -> impl Future<Output = Result<String, StoreError>> + Send;
+    fn spec(&self, campaign_id: i64)
+        -> impl Future<Output = Result<StoredSpec, StoreError>> + Send;
 
     /// Cancels every job not yet done; their leases stop being current.
     fn cancel(&self, campaign_id: i64) -> impl Future<Output = Result<(), StoreError>> + Send;

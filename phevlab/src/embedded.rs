@@ -35,11 +35,12 @@ pub struct Finished {
 }
 
 /// Runs `spec` to completion on an embedded service and fetches its outputs.
-pub fn run(spec: &str, setup: &Embedded) -> anyhow::Result<Finished> {
-    crate::serve::runtime()?.block_on(run_async(spec, setup))
+/// `source` is the spec's file name: its relative paths resolve against its folder.
+pub fn run(spec: &str, source: &str, setup: &Embedded) -> anyhow::Result<Finished> {
+    crate::serve::runtime()?.block_on(run_async(spec, source, setup))
 }
 
-async fn run_async(spec: &str, setup: &Embedded) -> anyhow::Result<Finished> {
+async fn run_async(spec: &str, source: &str, setup: &Embedded) -> anyhow::Result<Finished> {
     let started = Instant::now();
     if let Some(parent) = setup.db.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
@@ -64,7 +65,7 @@ async fn run_async(spec: &str, setup: &Embedded) -> anyhow::Result<Finished> {
         workers.push(tokio::spawn(worker::run(w, stop_rx.clone())));
     }
     let created = client
-        .submit(spec)
+        .submit_from(spec, Some(source))
         .await
         .context("submitting the campaign")?;
     if created.resumed {
@@ -231,9 +232,16 @@ pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
         threads: args.threads,
         lease_s: 30.0,
     };
-    let finished = run(&spec, &setup)?;
+    let source = std::path::absolute(&args.campaign)
+        .unwrap_or_else(|_| args.campaign.clone())
+        .display()
+        .to_string();
+    let finished = run(&spec, &source, &setup)?;
     write_files(&args.out, &finished.files)?;
-    println!("{:#}", finished.summary);
+    match serde_json::from_value::<shared::campaign::Summary>(finished.summary.clone()) {
+        Ok(summary) => print!("{}", summary_table(&summary)),
+        Err(_) => println!("{:#}", finished.summary),
+    }
     eprintln!(
         "{} jobs in {:.1} s wall ({:.1} s of job time); outputs in {}",
         finished.status.jobs.done,
@@ -242,4 +250,44 @@ pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
         args.out.display()
     );
     Ok(())
+}
+
+/// The summary as a table: per frequency and mode, the median (and range) of MPGe, the utility
+/// factor, energy, fuel and battery energy.
+pub fn summary_table(summary: &shared::campaign::Summary) -> String {
+    let mut out = format!(
+        "{}: {} variations over {} routes ({:.1} km a week)\n",
+        summary.campaign, summary.variations, summary.routes, summary.week_distance_km
+    );
+    out.push_str(&format!(
+        "{:>5} {:<15} {:>20} {:>8} {:>10} {:>9} {:>11} {:>9}\n",
+        "freq",
+        "mode",
+        "MPGe median [min-max]",
+        "UF",
+        "energy MJ",
+        "fuel g",
+        "battery kWh",
+        "MPGe gain"
+    ));
+    for c in &summary.cells {
+        let mode = serde_json::to_value(c.mode)
+            .ok()
+            .and_then(|v| v.as_str().map(str::to_owned))
+            .unwrap_or_default();
+        out.push_str(&format!(
+            "{:>5} {:<15} {:>7.1} [{:>5.1}-{:>5.1}] {:>8.3} {:>10.1} {:>9.0} {:>11.2} {:>8.1} %\n",
+            c.frequency,
+            mode,
+            c.mpge.median,
+            c.mpge.min,
+            c.mpge.max,
+            c.utility_factor.median,
+            c.energy_mj.median,
+            c.fuel_g.median,
+            c.battery_kwh.median,
+            c.mpge_gain_percent.median
+        ));
+    }
+    out
 }

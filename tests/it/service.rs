@@ -438,7 +438,7 @@ fn every_bad_input_gets_its_status_and_the_server_stays_up() {
         String::new(),
     )
     .1;
-    assert_eq!(list.as_array().map(Vec::len), Some(1), "{list}");
+    assert_eq!(list.as_array().map(Vec::len), Some(2), "{list}");
 }
 
 #[test]
@@ -502,4 +502,113 @@ fn the_queue_bench_completes_every_job_exactly_once_under_eight_concurrent_worke
     assert_eq!(report["completed"], 2000, "{report}");
     assert_eq!(report["exactly_once"], true, "{report}");
     assert!(report["claim_p99_ms"].as_f64().unwrap() >= report["claim_p50_ms"].as_f64().unwrap());
+}
+
+/// Every output file of a folder, by relative path.
+fn files_under(root: &Path) -> Vec<(String, Vec<u8>)> {
+    fn walk(root: &Path, dir: &Path, out: &mut Vec<(String, Vec<u8>)>) {
+        for entry in std::fs::read_dir(dir).unwrap() {
+            let p = entry.unwrap().path();
+            if p.is_dir() {
+                walk(root, &p, out);
+            } else {
+                let rel = p
+                    .strip_prefix(root)
+                    .unwrap()
+                    .to_string_lossy()
+                    .replace('\\', "/");
+                if !rel.starts_with("queue.sqlite") {
+                    out.push((rel, std::fs::read(&p).unwrap()));
+                }
+            }
+        }
+    }
+    let mut out = Vec::new();
+    walk(root, root, &mut out);
+    out.sort();
+    out
+}
+
+#[test]
+fn three_workers_give_the_embedded_runs_outputs_and_a_second_embedded_run_resumes() {
+    let dir = temp_dir("svc-three-workers");
+    let campaign = repo_root().join("tests/it/fixtures/tiny-campaign.yaml");
+    let embedded = dir.join("embedded");
+    let run = |out: &Path| {
+        bin()
+            .args(["run"])
+            .arg(&campaign)
+            .args(["--workers", "2", "--out"])
+            .arg(out)
+            .output()
+            .expect("phevlab run")
+    };
+    let first = run(&embedded);
+    assert!(
+        first.status.success(),
+        "{}",
+        String::from_utf8_lossy(&first.stderr)
+    );
+    assert!(String::from_utf8_lossy(&first.stdout).contains("MPGe"));
+    let expected = files_under(&embedded);
+    assert!(
+        expected.iter().any(|(n, _)| n == "summary.json"),
+        "{:?}",
+        expected.iter().map(|f| &f.0).collect::<Vec<_>>()
+    );
+    // Again on the same database: nothing is redone, the outputs are the same.
+    let second = run(&embedded);
+    let stderr = String::from_utf8_lossy(&second.stderr);
+    assert!(second.status.success(), "{stderr}");
+    assert!(
+        stderr.contains("resuming campaign 1") && stderr.contains("already done"),
+        "{stderr}"
+    );
+    assert_eq!(files_under(&embedded), expected);
+
+    let (_server, url) = serve(&dir.join("service.sqlite"), "127.0.0.1:0", &[], &[]);
+    let workers: Vec<Proc> = (0..3).map(|_| work(&url, &[])).collect();
+    let rt = rt();
+    let client = Client::new(&url, None).unwrap();
+    let spec = std::fs::read_to_string(&campaign).unwrap();
+    let created = rt
+        .block_on(client.submit_from(&spec, Some(&campaign.display().to_string())))
+        .unwrap();
+    let st = wait_for(
+        &rt,
+        &client,
+        created.id,
+        "the campaign",
+        Duration::from_secs(120),
+        |s| s.state != CampaignState::Running && s.state != CampaignState::Queued,
+    );
+    assert_eq!(st.state, CampaignState::Done, "{st:?}");
+    drop(workers);
+    let names: Vec<String> = serde_json::from_str(
+        &rt.block_on(client.get_text(&format!("/v1/campaigns/{}/files", created.id)))
+            .unwrap(),
+    )
+    .unwrap();
+    let mut served = Vec::new();
+    for name in names {
+        let bytes = rt
+            .block_on(client.get_bytes(&format!("/v1/campaigns/{}/files/{name}", created.id)))
+            .unwrap();
+        served.push((name, bytes));
+    }
+    served.sort();
+    assert_eq!(served.len(), expected.len());
+    for ((n1, b1), (n2, b2)) in served.iter().zip(&expected) {
+        assert_eq!(n1, n2);
+        assert!(
+            b1 == b2,
+            "{n1} differs between three workers and the embedded run"
+        );
+    }
+    let summary = rt.block_on(client.summary(created.id)).unwrap();
+    assert_eq!(summary["campaign"], "tiny");
+    let v = rt
+        .block_on(client.get_text(&format!("/v1/campaigns/{}/variations/1", created.id)))
+        .unwrap();
+    assert!(v.contains("regions"), "{v}");
 }

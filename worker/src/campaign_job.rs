@@ -1,12 +1,46 @@
-//! The `campaign` job kind: one unit of a phevlab campaign's distinct work, run by
-//! `shared::campaign::execute` against the campaign's spec.
+//! The `campaign` job kind: one unit of a phevlab campaign's distinct work (`JobSpec`), run by
+//! `shared::campaign::execute` against its campaign, rebuilt from the spec text the coordinator
+//! serves. Parsed campaigns are cached by their spec text (content-keyed; a miss only costs the
+//! parse), so correctness never depends on the cache.
 
+use std::sync::{Arc, Mutex};
+
+use shared::campaign::{execute, Campaign, CampaignError, JobSpec};
 use shared::protocol::queue::LeasedJob;
 
 use crate::execute::{JobError, SpecText};
 
-pub fn run(_job: &LeasedJob, _spec: Option<&SpecText>) -> Result<serde_json::Value, JobError> {
-    Err(JobError::Permanent(
-        "this worker was built without the campaign domain".to_owned(),
-    ))
+/// Campaigns kept parsed (a worker rarely serves more than a few at once).
+const CACHE_CAMPAIGNS: usize = 4;
+
+static CACHE: Mutex<Vec<(SpecText, Arc<Campaign>)>> = Mutex::new(Vec::new());
+
+fn campaign_for(spec: &SpecText) -> Result<Arc<Campaign>, JobError> {
+    let mut cache = CACHE
+        .lock()
+        .unwrap_or_else(std::sync::PoisonError::into_inner);
+    if let Some((_, c)) = cache.iter().find(|(text, _)| text == spec) {
+        return Ok(Arc::clone(c));
+    }
+    let campaign = Arc::new(
+        Campaign::from_yaml_str(&spec.text, &spec.source)
+            .map_err(|e| JobError::Permanent(format!("campaign spec: {e}")))?,
+    );
+    if cache.len() >= CACHE_CAMPAIGNS {
+        cache.remove(0);
+    }
+    cache.push((spec.clone(), Arc::clone(&campaign)));
+    Ok(campaign)
+}
+
+pub fn run(job: &LeasedJob, spec: Option<&SpecText>) -> Result<serde_json::Value, JobError> {
+    let spec =
+        spec.ok_or_else(|| JobError::Transient("the campaign spec was not fetched".into()))?;
+    let campaign = campaign_for(spec)?;
+    let job_spec: JobSpec = serde_json::from_value(job.payload.clone())
+        .map_err(|e| JobError::Permanent(format!("job payload: {e}")))?;
+    // Every campaign error is deterministic: the same job fails the same way on every worker.
+    let result = execute(&campaign, &job_spec)
+        .map_err(|e: CampaignError| JobError::Permanent(e.to_string()))?;
+    serde_json::to_value(result).map_err(|e| JobError::Permanent(format!("job result: {e}")))
 }

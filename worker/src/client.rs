@@ -219,23 +219,50 @@ impl Client {
         Ok(answer.outcome)
     }
 
-    /// The campaign spec as posted.
-    pub async fn spec(&self, campaign_id: i64) -> Result<String, ClientError> {
-        self.get_text(&format!("/v1/campaigns/{campaign_id}/spec"))
+    /// The campaign spec as posted, and the file name its relative paths resolve against.
+    pub async fn spec(&self, campaign_id: i64) -> Result<(String, String), ClientError> {
+        let r = self.request(
+            reqwest::Method::GET,
+            &format!("/v1/campaigns/{campaign_id}/spec"),
+            CALL_TIMEOUT,
+        );
+        let response = self.send(r).await?;
+        let source = response
+            .headers()
+            .get("x-phevlab-source")
+            .and_then(|v| v.to_str().ok())
+            .unwrap_or("campaign.yaml")
+            .to_owned();
+        let text = response
+            .text()
             .await
+            .map_err(|e| ClientError::Unreachable(error_chain(&e)))?;
+        Ok((text, source))
     }
 
     // ---- user calls ----
 
     /// Posts a spec (YAML unless it starts with `{`).
     pub async fn submit(&self, spec: &str) -> Result<CampaignCreated, ClientError> {
+        self.submit_from(spec, None).await
+    }
+
+    /// Posts a spec read from `source`, against whose folder its relative paths resolve.
+    pub async fn submit_from(
+        &self,
+        spec: &str,
+        source: Option<&str>,
+    ) -> Result<CampaignCreated, ClientError> {
         let content_type = if spec.trim_start().starts_with('{') {
             "application/json"
         } else {
             "application/yaml"
         };
-        let r = self
-            .request(reqwest::Method::POST, "/v1/campaigns", CALL_TIMEOUT)
+        let mut r = self.request(reqwest::Method::POST, "/v1/campaigns", CALL_TIMEOUT);
+        if let Some(source) = source {
+            r = r.query(&[("source", source)]);
+        }
+        let r = r
             .header(reqwest::header::CONTENT_TYPE, content_type)
             .body(spec.to_owned());
         Self::json(self.send(r).await?).await

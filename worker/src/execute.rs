@@ -17,8 +17,13 @@ pub enum JobError {
     Transient(String),
 }
 
-/// What a job kind needs besides its payload: its campaign's spec, fetched once per campaign.
-pub type SpecText = Arc<str>;
+/// What a job kind needs besides its payload: its campaign's spec (text, and the file name its
+/// relative paths resolve against), fetched once per campaign.
+#[derive(Debug, Clone, PartialEq, Eq)]
+pub struct SpecText {
+    pub text: Arc<str>,
+    pub source: Arc<str>,
+}
 
 /// The job kinds this worker runs.
 pub fn execute(job: &LeasedJob, spec: Option<&SpecText>) -> Result<serde_json::Value, JobError> {

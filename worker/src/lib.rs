@@ -175,14 +175,19 @@ async fn spec_for(
         return Ok(None);
     }
     if let Some(s) = specs.get(&job.campaign_id) {
-        return Ok(Some(Arc::clone(s)));
+        return Ok(Some(s.clone()));
     }
-    let Some(text) = with_retry("fetch spec", stop, || client.spec(job.campaign_id)).await? else {
+    let Some((text, source)) =
+        with_retry("fetch spec", stop, || client.spec(job.campaign_id)).await?
+    else {
         return Ok(None);
     };
-    let text: SpecText = Arc::from(text.as_str());
-    specs.insert(job.campaign_id, Arc::clone(&text));
-    Ok(Some(text))
+    let spec = SpecText {
+        text: Arc::from(text.as_str()),
+        source: Arc::from(source.as_str()),
+    };
+    specs.insert(job.campaign_id, spec.clone());
+    Ok(Some(spec))
 }
 
 async fn process(

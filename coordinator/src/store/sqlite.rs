@@ -20,7 +20,9 @@ use shared::protocol::queue::{
     LeaseOutcome, LeasedJob,
 };
 
-use super::{fresh_token, now_ms, DoneJob, LeasePolicy, NewJob, QueueGauges, Store, StoreError};
+use super::{
+    fresh_token, now_ms, DoneJob, LeasePolicy, NewJob, QueueGauges, Store, StoreError, StoredSpec,
+};
 
 /// Most commands folded into one write transaction.
 const MAX_BATCH: usize = 256;
@@ -38,7 +40,7 @@ type Reply<T> = oneshot::Sender<Result<T, StoreError>>;
 enum WriteOp {
     Submit {
         name: String,
-        spec: String,
+        spec: StoredSpec,
         jobs: Vec<NewJob>,
         reply: Reply<CampaignCreated>,
     },
@@ -249,14 +251,16 @@ fn to_i64(v: u64) -> i64 {
 async fn submit(
     conn: &mut SqliteConnection,
     name: &str,
-    spec: &str,
+    spec: &StoredSpec,
     jobs: Vec<NewJob>,
     policy: &LeasePolicy,
 ) -> Result<CampaignCreated, StoreError> {
     let existing: Option<i64> = sqlx::query_scalar(
-        "SELECT id FROM campaigns WHERE spec = ?1 AND cancelled = 0 ORDER BY id DESC LIMIT 1",
+        "SELECT id FROM campaigns WHERE spec = ?1 AND source = ?2 AND cancelled = 0 \
+         ORDER BY id DESC LIMIT 1",
     )
-    .bind(spec)
+    .bind(&spec.text)
+    .bind(&spec.source)
     .fetch_optional(&mut *conn)
     .await?;
     if let Some(id) = existing {
@@ -270,10 +274,12 @@ async fn submit(
     }
     let now = now_ms();
     let id: i64 = sqlx::query_scalar(
-        "INSERT INTO campaigns (name, spec, created_ms) VALUES (?1, ?2, ?3) RETURNING id",
+        "INSERT INTO campaigns (name, spec, source, created_ms) VALUES (?1, ?2, ?3, ?4) \
+         RETURNING id",
     )
     .bind(name)
-    .bind(spec)
+    .bind(&spec.text)
+    .bind(&spec.source)
     .bind(now)
     .fetch_one(&mut *conn)
     .await?;
@@ -572,10 +578,10 @@ impl Store for SqliteStore {
     async fn submit(
         &self,
         name: &str,
-        spec: &str,
+        spec: &StoredSpec,
         jobs: Vec<NewJob>,
     ) -> Result<CampaignCreated, StoreError> {
-        let (name, spec) = (name.to_owned(), spec.to_owned());
+        let (name, spec) = (name.to_owned(), spec.clone());
         self.send(|reply| WriteOp::Submit {
             name,
             spec,
@@ -655,12 +661,16 @@ impl Store for SqliteStore {
         })
     }
 
-    async fn spec(&self, campaign_id: i64) -> Result<String, StoreError> {
-        sqlx::query_scalar("SELECT spec FROM campaigns WHERE id = ?1")
+    async fn spec(&self, campaign_id: i64) -> Result<StoredSpec, StoreError> {
+        let row = sqlx::query("SELECT spec, source FROM campaigns WHERE id = ?1")
             .bind(campaign_id)
             .fetch_optional(&self.readers)
             .await?
-            .ok_or(StoreError::NoCampaign(campaign_id))
+            .ok_or(StoreError::NoCampaign(campaign_id))?;
+        Ok(StoredSpec {
+            text: row.try_get("spec")?,
+            source: row.try_get("source")?,
+        })
     }
 
     async fn cancel(&self, campaign_id: i64) -> Result<(), StoreError> {
