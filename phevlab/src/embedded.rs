@@ -238,9 +238,10 @@ pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
         .to_string();
     let finished = run(&spec, &source, &setup)?;
     write_files(&args.out, &finished.files)?;
-    match serde_json::from_value::<shared::campaign::Summary>(finished.summary.clone()) {
-        Ok(summary) => print!("{}", summary_table(&summary)),
-        Err(_) => println!("{:#}", finished.summary),
+    if finished.summary.get("cells").is_some() {
+        print!("{}", summary_table(&finished.summary));
+    } else {
+        println!("{:#}", finished.summary);
     }
     eprintln!(
         "{} jobs in {:.1} s wall ({:.1} s of job time); outputs in {}",
@@ -253,14 +254,19 @@ pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
 }
 
 /// The summary as a table: per frequency and mode, the median (and range) of MPGe, the utility
-/// factor, energy, fuel and battery energy.
-pub fn summary_table(summary: &shared::campaign::Summary) -> String {
+/// factor, energy, fuel and battery energy. Read from the JSON, where a NaN (MPG of a week without
+/// fuel) is `null`.
+pub fn summary_table(summary: &serde_json::Value) -> String {
+    let num = |v: &serde_json::Value| v.as_f64().unwrap_or(f64::NAN);
     let mut out = format!(
         "{}: {} variations over {} routes ({:.1} km a week)\n",
-        summary.campaign, summary.variations, summary.routes, summary.week_distance_km
+        summary["campaign"].as_str().unwrap_or("?"),
+        summary["variations"],
+        summary["routes"],
+        num(&summary["week_distance_km"])
     );
     out.push_str(&format!(
-        "{:>5} {:<15} {:>20} {:>8} {:>10} {:>9} {:>11} {:>9}\n",
+        "{:>5} {:<15} {:>22} {:>7} {:>10} {:>8} {:>11} {:>10}\n",
         "freq",
         "mode",
         "MPGe median [min-max]",
@@ -270,23 +276,23 @@ pub fn summary_table(summary: &shared::campaign::Summary) -> String {
         "battery kWh",
         "MPGe gain"
     ));
-    for c in &summary.cells {
-        let mode = serde_json::to_value(c.mode)
-            .ok()
-            .and_then(|v| v.as_str().map(str::to_owned))
-            .unwrap_or_default();
+    for c in summary["cells"]
+        .as_array()
+        .map(Vec::as_slice)
+        .unwrap_or_default()
+    {
         out.push_str(&format!(
-            "{:>5} {:<15} {:>7.1} [{:>5.1}-{:>5.1}] {:>8.3} {:>10.1} {:>9.0} {:>11.2} {:>8.1} %\n",
-            c.frequency,
-            mode,
-            c.mpge.median,
-            c.mpge.min,
-            c.mpge.max,
-            c.utility_factor.median,
-            c.energy_mj.median,
-            c.fuel_g.median,
-            c.battery_kwh.median,
-            c.mpge_gain_percent.median
+            "{:>5} {:<15} {:>7.1} [{:>6.1}-{:>6.1}] {:>7.3} {:>10.2} {:>8.0} {:>11.3} {:>8.1} %\n",
+            c["frequency"],
+            c["mode"].as_str().unwrap_or("?"),
+            num(&c["mpge"]["median"]),
+            num(&c["mpge"]["min"]),
+            num(&c["mpge"]["max"]),
+            num(&c["utility_factor"]["median"]),
+            num(&c["energy_mj"]["median"]),
+            num(&c["fuel_g"]["median"]),
+            num(&c["battery_kwh"]["median"]),
+            num(&c["mpge_gain_percent"]["median"])
         ));
     }
     out

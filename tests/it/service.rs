@@ -419,6 +419,29 @@ fn every_bad_input_gets_its_status_and_the_server_stays_up() {
         st.failures[0].error.contains("configured to fail"),
         "{st:?}"
     );
+    // An infeasible route inside a campaign: the jobs that drive it fail with the reason, the
+    // rest completes.
+    let source = repo_root().join("tests/it/fixtures/ev-campaign.yaml");
+    let spec = std::fs::read_to_string(&source).unwrap();
+    let ev = rt
+        .block_on(client.submit_from(&spec, Some(&source.display().to_string())))
+        .unwrap();
+    let st = wait_for(
+        &rt,
+        &client,
+        ev.id,
+        "the EV campaign",
+        Duration::from_secs(60),
+        |s| s.state != CampaignState::Running && s.state != CampaignState::Queued,
+    );
+    assert_eq!(st.state, CampaignState::Failed, "{st:?}");
+    assert!(st.jobs.done >= 1 && st.jobs.failed >= 1, "{st:?}");
+    assert!(
+        st.failures
+            .iter()
+            .all(|f| f.error.contains("infeasible") && f.error.contains("S2H1")),
+        "{st:?}"
+    );
     // Everything stored survived the bad requests, and the server still answers.
     let (s, b) = raw(
         &rt,
