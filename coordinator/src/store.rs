@@ -195,3 +195,26 @@ pub fn fresh_token() -> String {
     }
     format!("{:016x}{:016x}", halves[0], halves[1])
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn back_off_doubles_from_the_base_and_stops_at_the_cap() {
+        let p = LeasePolicy {
+            backoff_base_ms: 1_000,
+            backoff_max_ms: 5_000,
+            ..LeasePolicy::default()
+        };
+        let got: Vec<u64> = (1..=5).map(|a| p.backoff_ms(a)).collect();
+        assert_eq!(got, [1_000, 2_000, 4_000, 5_000, 5_000]);
+    }
+
+    #[test]
+    fn lease_tokens_are_fresh() {
+        let tokens: std::collections::HashSet<String> = (0..1000).map(|_| fresh_token()).collect();
+        assert_eq!(tokens.len(), 1000);
+        assert!(tokens.iter().all(|t| t.len() == 32));
+    }
+}

@@ -635,3 +635,103 @@ fn three_workers_give_the_embedded_runs_outputs_and_a_second_embedded_run_resume
         .unwrap();
     assert!(v.contains("regions"), "{v}");
 }
+
+#[test]
+fn sigterm_releases_the_running_job_and_cancel_and_retry_do_what_they_say() {
+    let dir = temp_dir("svc-sigterm");
+    let (_server, url) = serve(
+        &dir.join("q.sqlite"),
+        "127.0.0.1:0",
+        &["--backoff-s", "0"],
+        &[],
+    );
+    let rt = rt();
+    let client = Client::new(&url, None).unwrap();
+    let slow = rt
+        .block_on(client.submit("trivial: {name: slow, jobs: 1, work_ms: 20000}"))
+        .unwrap();
+    let w = work(&url, &["--grace-s", "0.2"]);
+    wait_for(
+        &rt,
+        &client,
+        slow.id,
+        "the job to run",
+        Duration::from_secs(20),
+        |s| s.jobs.running == 1,
+    );
+    let pid = w.0.id().to_string();
+    let term = Command::new("kill").args(["-TERM", &pid]).status().unwrap();
+    assert!(term.success());
+    let mut w = w;
+    let exited = (0..100).any(|_| {
+        std::thread::sleep(Duration::from_millis(50));
+        matches!(w.0.try_wait(), Ok(Some(_)))
+    });
+    assert!(exited, "the worker did not exit on SIGTERM");
+    // Released at once (no lease expiry), and the attempt was given back.
+    let s = rt.block_on(client.status(slow.id)).unwrap();
+    assert_eq!((s.jobs.queued, s.jobs.running), (1, 0), "{s:?}");
+    let again = rt
+        .block_on(client.claim("t", Duration::from_secs(1)))
+        .unwrap()
+        .unwrap();
+    assert_eq!(again.attempt, 1);
+    // Cancel: the lease stops being current, the campaign reads cancelled.
+    let del = raw(
+        &rt,
+        reqwest::Method::DELETE,
+        &format!("{url}/v1/campaigns/{}", slow.id),
+        None,
+        "text/plain",
+        String::new(),
+    );
+    assert_eq!(del.0, 200);
+    assert_eq!(del.1["state"], "cancelled", "{}", del.1);
+    let late = CompleteRequest {
+        lease_token: again.lease_token.clone(),
+        result: serde_json::json!({"index": 0, "value": 0}),
+        duration_s: 0.0,
+    };
+    assert_eq!(
+        rt.block_on(client.complete(again.job_id, &late))
+            .unwrap_err()
+            .status(),
+        Some(409)
+    );
+    // Retry re-queues only the failed jobs, and their error stays readable.
+    let partial = rt
+        .block_on(client.submit("trivial: {name: p, jobs: 3, fail: [1]}"))
+        .unwrap();
+    let _w = work(&url, &[]);
+    let s = wait_for(
+        &rt,
+        &client,
+        partial.id,
+        "the partial campaign",
+        Duration::from_secs(20),
+        |s| s.state == CampaignState::Failed,
+    );
+    assert_eq!(s.failures.len(), 1);
+    let retry = raw(
+        &rt,
+        reqwest::Method::POST,
+        &format!("{url}/v1/campaigns/{}/retry", partial.id),
+        None,
+        "text/plain",
+        String::new(),
+    );
+    assert_eq!(
+        (retry.0, &retry.1["requeued"]),
+        (200, &serde_json::json!(1))
+    );
+    let s = wait_for(
+        &rt,
+        &client,
+        partial.id,
+        "the retried job",
+        Duration::from_secs(20),
+        |s| s.state == CampaignState::Failed && s.failures[0].attempts == 2,
+    );
+    assert_eq!(s.jobs.done, 2);
+    assert!(s.failures[0].error.contains("configured to fail"));
+}
