@@ -6,6 +6,8 @@ use clap::{Parser, Subcommand};
 mod bench;
 mod bench_dp;
 mod plot;
+mod route_cmd;
+mod run;
 mod simulate;
 mod solve;
 mod study;
@@ -41,6 +43,11 @@ enum Command {
     Study(study::StudyCommand),
     /// The DP against the simulated CD-CS baseline at the γ matching its travel time (Table 3.2).
     Compare(study::CompareArgs),
+    /// Routes: import from SUMO.
+    #[command(subcommand)]
+    Route(route_cmd::RouteCommand),
+    /// Run a charging campaign (thesis ch. 4-5) in this process and write its tables and figures.
+    Run(run::RunArgs),
 }
 
 fn main() {
@@ -67,6 +74,8 @@ fn main() {
         Command::Pareto(args) => study::run_pareto(args),
         Command::Study(cmd) => study::run_study(cmd),
         Command::Compare(args) => study::run_compare(args),
+        Command::Route(cmd) => route_cmd::run(cmd),
+        Command::Run(args) => run::run(args),
     };
     if let Err(err) = result {
         eprintln!("error: {}", error_chain(&err));

@@ -159,6 +159,17 @@ impl Campaign {
         file: &str,
         base_dir: &Path,
     ) -> Result<Campaign, CampaignError> {
+        let week = Week::load(&f.week, file, base_dir)?;
+        Campaign::with_week(f, week, file, base_dir)
+    }
+
+    /// A campaign on a week already read (`f.week` is then only a label).
+    pub fn with_week(
+        f: CampaignFile,
+        week: Week,
+        file: &str,
+        base_dir: &Path,
+    ) -> Result<Campaign, CampaignError> {
         let invalid = |field: &str, message: String| CampaignError::Invalid {
             file: file.to_owned(),
             field: field.to_owned(),
@@ -183,8 +194,11 @@ impl Campaign {
             None => GridSpec::thesis(),
             Some(g) => {
                 let text = serde_json::to_string(g).expect("a grid file serialises");
-                GridSpec::from_yaml_str(&text, "grid")
-                    .map_err(|e| invalid("grid", e.to_string()))?
+                GridSpec::from_yaml_str(&text, "grid").map_err(|e| {
+                    // The solver's message reads "grid: grid: <what>"; the field path says it.
+                    let m = e.to_string();
+                    invalid("grid", m.replacen("grid: grid: ", "", 1))
+                })?
             }
         };
         let (soc_lo, soc_hi) = (grid.grid.soc.min, grid.grid.soc.max());
@@ -216,7 +230,6 @@ impl Campaign {
                 "name at least one of route_by_route, grouped".into(),
             ));
         }
-        let week = Week::load(&f.week, file, base_dir)?;
         let mut cost = CostSettings::new(f.gamma);
         cost.soc_terminal = f.soc_terminal_percent / 100.0;
         let (course, joins) = week

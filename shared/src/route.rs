@@ -745,5 +745,7 @@ fn parse_csv_stop(cell: &str) -> Result<(StopKind, f64), String> {
     Ok((kind, dwell_s))
 }
 
+pub mod sumo;
+
 #[cfg(test)]
 mod tests;

@@ -1,6 +1,7 @@
 use super::charging::day_points;
 use super::*;
 use crate::protocol::campaign::LocationKind;
+use std::path::Path;
 
 /// A small week with Table 4.1's shape (seven days, 36 trips, the same places) whose routes are
 /// short synthetic ones (`len_m` each, one stop in the middle), so that tests solve fast.
@@ -317,4 +318,281 @@ fn the_sample_charges_at_work_on_monday_and_at_home_on_tuesday_over_three_days()
     assert_eq!(s.n_routes, 14);
     assert_eq!(s.regions(), vec![(0, 1), (1, 10), (10, 14)]);
     let _ = LocationKind::Home;
+}
+
+/// A small campaign on the first three days of the test week (14 routes of `len_m`), a coarse
+/// grid and a low full SoC, so that regions deplete the battery and use the engine.
+fn small_campaign(len_m: f64, modes: &str, extra: &str) -> Campaign {
+    let text = format!(
+        "name: small\n\
+         grid:\n  ds_m: 25\n  soc: {{min_percent: 20, max_percent: 40, step_percent: 1}}\n  speed: {{min_mps: 0, max_mps: 16, step_mps: 2}}\n  accel: {{min_mps2: -2, max_mps2: 2, step_mps2: 0.5}}\n  engine_power: {{max_kw: 60, points: 5}}\n\
+         gamma: 0.3\nsoc_full_percent: 31\nsoc_terminal_percent: 26\n\
+         week: {{routes: test, days: 3}}\n\
+         charging:\n  seed: 9\n  realistic: {{frequencies: [1, 4], variations_per_frequency: 3}}\n  extended: {{frequencies: [5, 9], variations: 5}}\n\
+         modes: {modes}\n{extra}"
+    );
+    let f: CampaignFile = serde_saphyr::from_str(&text).expect("valid test campaign");
+    let week = test_week(len_m).first_days(3);
+    Campaign::with_week(f, week, "small.yaml", Path::new(".")).expect("valid test campaign")
+}
+
+fn run_all(c: &Campaign) -> Vec<(JobSpec, JobResult)> {
+    c.plan()
+        .into_iter()
+        .map(|j| {
+            let r = execute(c, &j).expect("feasible");
+            (j, r)
+        })
+        .collect()
+}
+
+#[test]
+fn each_region_is_answered_by_exactly_one_job_and_grouped_jobs_share_one_end() {
+    let c = small_campaign(1200.0, "[route_by_route, grouped]", "");
+    let jobs = c.plan();
+    let need = c.regions_needed();
+    for mode in [Mode::Grouped, Mode::RouteByRoute] {
+        let mut seen = std::collections::BTreeSet::new();
+        for j in jobs.iter().filter(|j| j.mode == mode) {
+            for r in &j.regions {
+                assert!(seen.insert((r.start, r.end)), "{mode:?} {r:?} twice");
+            }
+        }
+        assert_eq!(seen.len(), need.len());
+    }
+    let route_by_route = jobs.iter().filter(|j| j.mode == Mode::RouteByRoute).count();
+    assert_eq!(route_by_route, 1);
+    assert!(jobs
+        .windows(2)
+        .all(|w| w[0].backward_stages >= w[1].backward_stages));
+    // The plan is deterministic.
+    assert_eq!(
+        jobs,
+        small_campaign(1200.0, "[route_by_route, grouped]", "").plan()
+    );
+}
+
+/// A plain solve of one region: grouped = one problem over its routes from the full SoC;
+/// route by route = each route solved on its own from the previous route's end.
+fn plain(c: &Campaign, mode: Mode, s: usize, e: usize) -> (f64, f64, f64, f64, f64, f64) {
+    use crate::dp::{solve, Problem, Storage};
+    let solve_slice = |a: usize, b: usize, soc0: f64| {
+        let p = Problem::new(
+            c.vehicle.clone(),
+            c.course.slice(c.joins[a], c.joins[b]),
+            c.grid.grid.clone(),
+            c.cost,
+        )
+        .unwrap();
+        solve(&p, soc0, Storage::All).unwrap().1
+    };
+    let lhv = c.vehicle.engine.fuel_lhv_jpg;
+    let trajectories = match mode {
+        Mode::Grouped => vec![solve_slice(s, e, c.soc_full)],
+        Mode::RouteByRoute => {
+            let mut soc = c.soc_full;
+            (s..e)
+                .map(|r| {
+                    let t = solve_slice(r, r + 1, soc);
+                    soc = t.points.last().unwrap().soc;
+                    t
+                })
+                .collect()
+        }
+    };
+    let (mut fuel, mut batt, mut time, mut cost) = (0.0, 0.0, 0.0, 0.0);
+    for t in &trajectories {
+        for p in &t.points {
+            fuel += p.fuel_gps * p.dt_s;
+            batt += p.p_batt_w * p.dt_s;
+            time += p.dt_s;
+            cost += p.stage_cost;
+        }
+    }
+    let soc_end = trajectories.last().unwrap().points.last().unwrap().soc;
+    (fuel * lhv + batt, fuel, batt / 3.6e6, time, cost, soc_end)
+}
+
+#[test]
+fn results_with_reuse_equal_a_plain_per_region_solve_bit_for_bit() {
+    let c = small_campaign(1200.0, "[route_by_route, grouped]", "");
+    let results = run_all(&c);
+    let mut checked = 0;
+    for (job, result) in &results {
+        for r in &result.regions {
+            let (energy, fuel, batt, time, cost, soc_end) = plain(&c, job.mode, r.start, r.end);
+            let ours = (
+                r.energy_j,
+                r.fuel_g,
+                r.battery_kwh,
+                r.travel_time_s,
+                r.cost,
+                r.soc_end,
+            );
+            // Sums in the same order over the same stage values: equal bit for bit, except that
+            // route by route adds leg by leg; allow 1e-12 relative for that reordering.
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1e-9);
+            assert!(
+                close(ours.0, energy)
+                    && close(ours.1, fuel)
+                    && close(ours.2, batt)
+                    && close(ours.3, time)
+                    && close(ours.4, cost)
+                    && ours.5 == soc_end,
+                "{:?} {}..{}: reuse {ours:?}, plain {:?}",
+                job.mode,
+                r.start,
+                r.end,
+                (energy, fuel, batt, time, cost, soc_end)
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 10, "{checked} regions");
+    // Some region must use the engine, or the test would not exercise the trade-off.
+    assert!(results
+        .iter()
+        .flat_map(|(_, r)| &r.regions)
+        .any(|r| r.fuel_g > 1.0));
+}
+
+#[test]
+fn the_grouped_cost_is_never_above_the_route_by_route_cost_of_the_same_week() {
+    let c = small_campaign(1200.0, "[route_by_route, grouped]", "");
+    let results = run_all(&c);
+    let outputs = c.assemble(&results).unwrap();
+    let mut compared = 0;
+    let mut strictly = 0;
+    for g in outputs
+        .variations
+        .iter()
+        .filter(|r| r.mode == Mode::Grouped)
+    {
+        let r = outputs
+            .variations
+            .iter()
+            .find(|r| {
+                r.mode == Mode::RouteByRoute
+                    && r.frequency == g.frequency
+                    && r.variation == g.variation
+            })
+            .unwrap();
+        // Route by route is a feasible plan of the grouped problem, so the grouped optimum is
+        // not worse; the DP's interpolation error is far below the margin allowed here.
+        assert!(
+            g.cost <= r.cost * (1.0 + 1e-6),
+            "{} charges #{}: grouped J {} > route by route J {}",
+            g.frequency,
+            g.variation,
+            g.cost,
+            r.cost
+        );
+        compared += 1;
+        strictly += usize::from(g.cost < r.cost - 1e-6);
+    }
+    assert!(compared >= 15);
+    assert!(
+        strictly > 0,
+        "grouped never better: the look-ahead is not exercised"
+    );
+}
+
+#[test]
+fn assembled_outputs_cover_every_variation_and_mode_and_write_their_files() {
+    let c = small_campaign(
+        1200.0,
+        "[route_by_route, grouped]",
+        "outputs: {figures: true, sample: true}\n",
+    );
+    let results = run_all(&c);
+    let out = c.assemble(&results).unwrap();
+    assert_eq!(out.variations.len(), 2 * c.variations.len());
+    assert!(!out.sample.is_empty());
+    assert_eq!(out.sample.len(), 15, "14 routes and the total");
+    let w = &out.summary.work;
+    assert!(w.backward_stages_solved < w.backward_stages_plain, "{w:?}");
+    let dir = std::env::temp_dir().join(format!("phevlab-campaign-test-{}", std::process::id()));
+    out.write(&dir).unwrap();
+    for f in [
+        "summary.json",
+        "variations.csv",
+        "regions.csv",
+        "sample.csv",
+        "figures/fig5_1_energy.svg",
+        "figures/fig5_1_energy.png",
+        "figures/fig4_4_sample.png",
+    ] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    let png = std::fs::read(dir.join("figures/fig5_1_energy.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let _ = std::fs::remove_dir_all(&dir);
+    // A missing result is named.
+    let err = c.assemble(&results[1..]).unwrap_err().to_string();
+    assert!(err.contains("no result for the"), "{err}");
+}
+
+#[test]
+fn an_infeasible_route_is_named_with_the_reason() {
+    // EV only (one engine-power point), and a terminal SoC the battery cannot keep.
+    let text = "name: ev only\n\
+        grid:\n  ds_m: 25\n  soc: {min_percent: 20, max_percent: 40, step_percent: 1}\n  speed: {min_mps: 0, max_mps: 16, step_mps: 2}\n  accel: {min_mps2: -2, max_mps2: 2, step_mps2: 0.5}\n  engine_power: {max_kw: 0, points: 1}\n\
+        soc_full_percent: 27\nsoc_terminal_percent: 26.5\nweek: {routes: test, days: 1}\n\
+        charging: {seed: 1, extended: {frequencies: [1, 1], variations: 1}}\nmodes: [route_by_route]\noutputs: {figures: false, sample: false}\n";
+    let f: CampaignFile = serde_saphyr::from_str(text).unwrap();
+    let c = Campaign::with_week(
+        f,
+        test_week(3000.0).first_days(1),
+        "ev.yaml",
+        Path::new("."),
+    )
+    .unwrap();
+    let job = &c.plan()[0];
+    let err = execute(&c, job).unwrap_err().to_string();
+    assert!(err.starts_with("infeasible: route 1 (H2W1)"), "{err}");
+}
+
+fn check_invalid(yaml_tail: &str, field: &str, range: &str) {
+    let text = format!("name: bad\nweek: {{routes: representative}}\n{yaml_tail}");
+    let err = Campaign::from_yaml_str(&text, "bad.yaml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains(field) && err.contains(range), "{err}");
+}
+
+#[test]
+fn bad_specs_are_refused_with_the_field_path_and_the_allowed_range() {
+    check_invalid(
+        "gamma: 1.5\ncharging: {seed: 1, extended: {frequencies: [1, 2], variations: 2}}\n",
+        "gamma",
+        "[0, 1]",
+    );
+    check_invalid(
+        "charging: {seed: 1, realistic: {frequencies: [1, 15], variations_per_frequency: 2}}\n",
+        "charging.realistic.frequencies[1]",
+        "[1, 14]",
+    );
+    check_invalid(
+        "charging: {seed: 1, extended: {frequencies: [1, 37], variations: 40}}\n",
+        "charging.extended.frequencies[1]",
+        "[1, 36]",
+    );
+    check_invalid("soc_full_percent: 95\ncharging: {seed: 1, extended: {frequencies: [1, 2], variations: 2}}\n", "soc_full_percent", "90.00]");
+    let text = "name: bad\nweek: {routes: representative, days: 8}\ncharging: {seed: 1}\n";
+    let err = Campaign::from_yaml_str(text, "bad.yaml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("week.days") && err.contains("[1, 7]"), "{err}");
+    // Unknown fields and malformed YAML: the line and column.
+    let err = Campaign::from_yaml_str(
+        "name: x\nweek: {routes: representative}\ncharging: {seed: 1}\ngama: 0.3\n",
+        "bad.yaml",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("gama") && err.contains("line 4"), "{err}");
+    let err = Campaign::from_yaml_str("name: x\nweek: [\n", "bad.yaml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("line"), "{err}");
 }

@@ -1,0 +1,163 @@
+//! `phevlab run <campaign.yaml> --out <dir>`: plan → execute every job in this process (rayon
+//! across jobs) → assemble → write, with progress (a bar with ETA on a terminal, plain lines
+//! otherwise).
+
+use std::io::IsTerminal;
+use std::path::PathBuf;
+use std::sync::atomic::{AtomicU64, Ordering};
+use std::sync::Mutex;
+use std::time::Instant;
+
+use anyhow::Context;
+use clap::Args;
+use rayon::prelude::*;
+use shared::campaign::{self, Campaign, JobResult, JobSpec};
+
+#[derive(Debug, Args)]
+pub struct RunArgs {
+    /// The campaign spec (YAML), e.g. campaigns/quick.yaml.
+    campaign: PathBuf,
+    /// Output folder: summary.json, variations.csv, regions.csv, sample.csv, figures/.
+    #[arg(long)]
+    out: PathBuf,
+    /// Jobs run at once (each also uses rayon inside); default 2.
+    #[arg(long, default_value_t = 2)]
+    jobs: usize,
+    /// Print the plan (jobs, stages against a plain solve) and stop.
+    #[arg(long)]
+    dry_run: bool,
+}
+
+pub fn run(args: RunArgs) -> anyhow::Result<()> {
+    let started = Instant::now();
+    let campaign = Campaign::from_file(&args.campaign)?;
+    let jobs = campaign.plan();
+    let (plain_backward, plain_forward) = campaign.plain_stages();
+    let total: u64 = jobs
+        .iter()
+        .map(|j| j.backward_stages + j.forward_stages / 10)
+        .sum();
+    eprintln!(
+        "{}: {} variations × {} modes over {} routes ({:.1} km); {} jobs, {} backward stages (a plain solve: {plain_backward}), {} forward stages (plain: {plain_forward})",
+        campaign.file.name,
+        campaign.variations.len(),
+        campaign.modes().len(),
+        campaign.week.routes.len(),
+        campaign.course.length_m() / 1e3,
+        jobs.len(),
+        jobs.iter().map(|j| j.backward_stages).sum::<u64>(),
+        jobs.iter().map(|j| j.forward_stages).sum::<u64>(),
+    );
+    if args.dry_run {
+        for job in &jobs {
+            println!(
+                "{} {:>15} regions {:>4} backward {:>7} forward {:>8}",
+                &job.key[..12],
+                job.mode.as_str(),
+                job.regions.len(),
+                job.backward_stages,
+                job.forward_stages
+            );
+        }
+        return Ok(());
+    }
+    let progress = Progress::new(total);
+    let pool = rayon::ThreadPoolBuilder::new()
+        .num_threads(args.jobs.max(1))
+        .build()
+        .context("starting the job pool")?;
+    let results: Mutex<Vec<(JobSpec, JobResult)>> = Mutex::new(Vec::new());
+    pool.install(|| {
+        jobs.par_iter()
+            .with_max_len(1)
+            .try_for_each(|job| -> anyhow::Result<()> {
+                let result = campaign::execute(&campaign, job)?;
+                progress.done(job, &result);
+                results
+                    .lock()
+                    .expect("no job panics")
+                    .push((job.clone(), result));
+                Ok(())
+            })
+    })?;
+    progress.finish();
+    let results = results.into_inner().expect("no job panics");
+    let outputs = campaign.assemble(&results)?;
+    outputs.write(&args.out)?;
+    let w = &outputs.summary.work;
+    eprintln!(
+        "done in {:.1} s: {} backward stages solved (plain {}, {:.1}× fewer), {} forward (plain {}); wrote {}",
+        started.elapsed().as_secs_f64(),
+        w.backward_stages_solved,
+        w.backward_stages_plain,
+        w.backward_stages_plain as f64 / w.backward_stages_solved.max(1) as f64,
+        w.forward_stages_solved,
+        w.forward_stages_plain,
+        args.out.display()
+    );
+    Ok(())
+}
+
+/// A bar with ETA on a terminal, else one line per finished job.
+struct Progress {
+    bar: Option<indicatif::ProgressBar>,
+    total: u64,
+    done: AtomicU64,
+    jobs_done: AtomicU64,
+    started: Instant,
+}
+
+impl Progress {
+    fn new(total: u64) -> Progress {
+        let bar = std::io::stderr().is_terminal().then(|| {
+            let bar = indicatif::ProgressBar::new(total);
+            bar.set_style(
+                indicatif::ProgressStyle::with_template(
+                    "{elapsed_precise} [{bar:40}] {percent:>3}% stages  ETA {eta}  {msg}",
+                )
+                .expect("a valid template")
+                .progress_chars("=> "),
+            );
+            bar
+        });
+        Progress {
+            bar,
+            total,
+            done: AtomicU64::new(0),
+            jobs_done: AtomicU64::new(0),
+            started: Instant::now(),
+        }
+    }
+    fn done(&self, job: &JobSpec, result: &JobResult) {
+        let work = job.backward_stages + job.forward_stages / 10;
+        let done = self.done.fetch_add(work, Ordering::Relaxed) + work;
+        let jobs = self.jobs_done.fetch_add(1, Ordering::Relaxed) + 1;
+        let msg = format!(
+            "job {jobs}: {} regions ending at route {}",
+            job.mode.as_str(),
+            job.regions.last().map_or(0, |r| r.end)
+        );
+        match &self.bar {
+            Some(bar) => {
+                bar.set_position(done);
+                bar.set_message(msg);
+            }
+            None => {
+                let elapsed = self.started.elapsed().as_secs_f64();
+                let eta = elapsed * (self.total.saturating_sub(done)) as f64 / done.max(1) as f64;
+                eprintln!(
+                    "[{elapsed:7.1} s] {:5.1} % done, ETA {eta:6.0} s — {msg}, {} regions, {} backward stages in {:.1} s",
+                    100.0 * done as f64 / self.total.max(1) as f64,
+                    result.regions.len(),
+                    result.stats.backward_stages,
+                    result.stats.wall_s
+                );
+            }
+        }
+    }
+    fn finish(&self) {
+        if let Some(bar) = &self.bar {
+            bar.finish();
+        }
+    }
+}
