@@ -38,6 +38,10 @@ pub struct SolveArgs {
     /// Draw the trajectory (speed against the limit, SoC, engine and battery power) as SVG.
     #[arg(long)]
     pub svg: Option<PathBuf>,
+    /// Also solve on a SoC grid this many times finer (same range) and report how far the plan
+    /// is from that optimum (the convergence check of the optimality gap); 0 = off.
+    #[arg(long, default_value_t = 0)]
+    pub check_gap: usize,
 }
 
 /// Options shared by the solver commands.
@@ -52,21 +56,22 @@ pub struct CommonArgs {
     /// ṁ_norm of Eq. (3.4), g/s.
     #[arg(long, default_value_t = dp::problem::DEFAULT_FUEL_NORM_GPS)]
     pub fuel_norm_gps: f64,
-    /// Auxiliary power P_aux, W.
-    #[arg(long, default_value_t = dp::problem::DEFAULT_AUX_POWER_W)]
-    pub aux_w: f64,
+    /// Auxiliary power P_aux, W (default: the vehicle file's).
+    #[arg(long)]
+    pub aux_w: Option<f64>,
     /// Memory for stored cost-to-go tables, MiB; beyond it the forward pass recomputes from checkpoints.
     #[arg(long, default_value_t = 1024)]
     pub memory_mib: usize,
 }
 
 impl CommonArgs {
-    pub fn cost(&self, gamma: f64) -> CostSettings {
+    /// The cost settings, with P_aux from `--aux-w` or else the vehicle file.
+    pub fn cost(&self, gamma: f64, vehicle: &shared::vehicle::Vehicle) -> CostSettings {
         CostSettings {
             gamma,
             fuel_norm_gps: self.fuel_norm_gps,
             soc_terminal: self.soc_terminal,
-            aux_power_w: self.aux_w,
+            aux_power_w: self.aux_w.unwrap_or(vehicle.aux_power_w),
         }
     }
 }
@@ -89,12 +94,8 @@ pub fn load_problem(
         Route::from_file(route).with_context(|| format!("loading route {}", route.display()))?;
     let spec = load_grid(grid)?;
     let course = Course::from_route(&route, spec.ds_m)?;
-    Ok(Problem::new(
-        vehicle,
-        course,
-        spec.grid,
-        common.cost(gamma),
-    )?)
+    let cost = common.cost(gamma, &vehicle);
+    Ok(Problem::new(vehicle, course, spec.grid, cost)?)
 }
 
 pub fn run(args: SolveArgs) -> anyhow::Result<()> {
@@ -102,8 +103,14 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         bail!("--soc0 must be in [0, 1], got {}", args.soc0);
     }
     let problem = load_problem(&args.route, args.grid.as_deref(), &args.common, args.gamma)?;
+    let storage = Storage::within(&problem, args.common.memory_mib << 20);
+    let started = Instant::now();
+    let solved = dp::solve(&problem, args.soc0, storage);
+    let solve_s = started.elapsed().as_secs_f64();
     if let Some(dir) = &args.export_problem {
-        let files = dp::export::export(&problem, dir)
+        // With the solution's boundary knots when there is one (the problem alone otherwise).
+        let ctg = solved.as_ref().ok().map(|(ctg, _)| ctg);
+        let files = dp::export::export(&problem, ctg, dir)
             .with_context(|| format!("exporting the problem to {}", dir.display()))?;
         eprintln!(
             "exported the discretised problem to {} ({} files)",
@@ -111,10 +118,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             files
         );
     }
-    let storage = Storage::within(&problem, args.common.memory_mib << 20);
-    let started = Instant::now();
-    let (ctg, trajectory) = dp::solve(&problem, args.soc0, storage)?;
-    let solve_s = started.elapsed().as_secs_f64();
+    let (ctg, trajectory) = solved?;
     let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
     if let Some(out) = &args.out {
         let text = if out.extension().is_some_and(|e| e == "json") {
@@ -137,7 +141,24 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         )
         .with_context(|| format!("writing {}", svg.display()))?;
     }
+    // The gap the solve certifies by itself: the plan's cost (exact dynamics, forward) against
+    // the backward pass's interpolated value at the start.
+    let certified_gap = (trajectory.cost - trajectory.backward_value).abs() / trajectory.cost;
+    let check = if args.check_gap > 1 {
+        Some(check_gap(&problem, args.soc0, args.check_gap, storage)?)
+    } else {
+        None
+    };
     let summary = serde_json::json!({
+        "certified_gap": certified_gap,
+        "min_soc": trajectory.points.iter().map(|p| p.soc).fold(f64::INFINITY, f64::min),
+        "check_gap": check.as_ref().map(|c| serde_json::json!({
+            "refinement": args.check_gap,
+            "soc_step": c.soc_step,
+            "fine_cost": c.fine_cost,
+            "fine_backward_value": c.fine_backward_value,
+            "plan_excess": (trajectory.cost - c.fine_cost) / c.fine_cost,
+        })),
         "route": problem.course.name,
         "gamma": problem.cost.gamma,
         "fuel_g": totals.fuel_g,
@@ -182,9 +203,64 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
             trajectory.cost, trajectory.backward_value
         );
         println!(
+            "optimality gap   {:.3} % certified (forward cost against backward value)",
+            100.0 * certified_gap
+        );
+        if let Some(c) = &check {
+            println!(
+                "check-gap        {:.3} % above the optimum on a {}× finer SoC grid (step {:.4} %: cost {:.3} s, backward value {:.3} s)",
+                100.0 * (trajectory.cost - c.fine_cost) / c.fine_cost,
+                args.check_gap,
+                100.0 * c.soc_step,
+                c.fine_cost,
+                c.fine_backward_value
+            );
+        }
+        println!(
             "solve            {:.2} s (backward {:.2} s, forward {:.2} s)",
             solve_s, ctg.stats.wall_s, trajectory.forward_wall_s
         );
     }
     Ok(())
+}
+
+/// The same problem solved on a SoC grid `refinement` times finer over the same range.
+struct GapCheck {
+    soc_step: f64,
+    fine_cost: f64,
+    fine_backward_value: f64,
+}
+
+fn check_gap(
+    problem: &Problem,
+    soc0: f64,
+    refinement: usize,
+    storage: Storage,
+) -> anyhow::Result<GapCheck> {
+    let g = &problem.grid.soc;
+    let step = g.step / refinement as f64;
+    let soc = dp::problem::SocAxis::new(g.min, g.max(), step)
+        .context("--check-gap: the finer SoC grid")?;
+    let grid = dp::DpGrid::new(
+        soc,
+        problem.grid.speed_mps.values().to_vec(),
+        problem.grid.accel_mps2.clone(),
+        problem.grid.engine_power_w.clone(),
+    )?;
+    let fine = Problem::new(
+        problem.vehicle.clone(),
+        problem.course.clone(),
+        grid,
+        problem.cost,
+    )?;
+    let storage = match storage {
+        Storage::All => Storage::All,
+        Storage::Checkpoints { .. } => Storage::within(&fine, 1 << 30),
+    };
+    let (_, t) = dp::solve(&fine, soc0, storage).context("--check-gap: the finer solve")?;
+    Ok(GapCheck {
+        soc_step: step,
+        fine_cost: t.cost,
+        fine_backward_value: t.backward_value,
+    })
 }
