@@ -212,12 +212,27 @@ pub struct RunArgs {
     /// The queue's SQLite file (default: <out>/queue.sqlite); the same file resumes.
     #[arg(long)]
     pub db: Option<PathBuf>,
-    /// Output folder.
+    /// Output folder: summary.json, variations.csv, regions.csv, sample.csv, figures/.
     #[arg(long, default_value = "out")]
     pub out: PathBuf,
+    /// Run every job in this process without the service (rayon across `--workers` jobs): the
+    /// baseline the service's overhead is measured against.
+    #[arg(long)]
+    pub in_process: bool,
+    /// Print the plan (jobs, stages against a plain solve) and stop.
+    #[arg(long)]
+    pub dry_run: bool,
 }
 
 pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
+    if args.in_process || args.dry_run {
+        return crate::run::run(crate::run::RunArgs {
+            campaign: args.campaign,
+            out: args.out,
+            jobs: args.workers.unwrap_or(2),
+            dry_run: args.dry_run,
+        });
+    }
     crate::serve::init_logging("warn");
     let spec = std::fs::read_to_string(&args.campaign)
         .with_context(|| format!("reading {}", args.campaign.display()))?;

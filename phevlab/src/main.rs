@@ -8,6 +8,8 @@ mod bench_dp;
 mod bench_queue;
 mod embedded;
 mod plot;
+mod route_cmd;
+mod run;
 mod serve;
 mod simulate;
 mod solve;
@@ -44,7 +46,11 @@ enum Command {
     Study(study::StudyCommand),
     /// The DP against the simulated CD-CS baseline at the γ matching its travel time (Table 3.2).
     Compare(study::CompareArgs),
-    /// Run a campaign on an embedded service (coordinator on loopback + local workers).
+    /// Routes: import from SUMO.
+    #[command(subcommand)]
+    Route(route_cmd::RouteCommand),
+    /// Run a charging campaign (thesis ch. 4-5) on an embedded service (coordinator on loopback,
+    /// local workers) and write its tables and figures; `--in-process` skips the service.
     Run(embedded::RunArgs),
     /// The campaign coordinator: REST API and job queue on a SQLite file.
     Serve(serve::ServeArgs),
@@ -76,6 +82,7 @@ fn main() {
         Command::Pareto(args) => study::run_pareto(args),
         Command::Study(cmd) => study::run_study(cmd),
         Command::Compare(args) => study::run_compare(args),
+        Command::Route(cmd) => route_cmd::run(cmd),
         Command::Run(args) => embedded::run_command(args),
         Command::Serve(args) => serve::run_serve(args),
         Command::Work(args) => serve::run_work(args),

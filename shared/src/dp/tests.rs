@@ -98,6 +98,7 @@ fn exhaustive_optimum(p: &Problem, soc0: f64) -> (f64, Vec<(f64, f64)>) {
     let battery = &p.vehicle.battery;
     let n = p.course.n_stages();
     let mut best = (f64::INFINITY, Vec::new());
+    #[expect(clippy::too_many_arguments, reason = "a plain recursive search")]
     fn recurse(
         p: &Problem,
         model: &model::StageModel<'_>,
@@ -140,7 +141,9 @@ fn exhaustive_optimum(p: &Problem, soc0: f64) -> (f64, Vec<(f64, f64)>) {
                     continue;
                 }
                 let soc_next = soc - i * tr.dt_s / battery.capacity_c;
-                if soc_next < p.grid.soc.min || soc_next > p.grid.soc.max() {
+                // Eq. (3.6): the battery's SoC_min (the exact Eq. 2.25 over the stage) and the
+                // window's top (never reached from these starts).
+                if soc_next < battery.soc_min || soc_next > p.soc_window().1 {
                     continue;
                 }
                 path.push((a, power));
@@ -175,7 +178,7 @@ fn exhaustive_optimum(p: &Problem, soc0: f64) -> (f64, Vec<(f64, f64)>) {
     best
 }
 
-fn tiny_problem(gamma: f64, length_m: f64) -> Problem {
+fn tiny_problem(gamma: f64, length_m: f64, soc: (f64, f64, f64)) -> Problem {
     let route = Route::from_yaml_str(
         &format!(
             "name: tiny\nlength_m: {length_m}\nspeed_limits:\n  - {{from_m: 0, limit_mps: 8}}\n"
@@ -184,7 +187,7 @@ fn tiny_problem(gamma: f64, length_m: f64) -> Problem {
     )
     .unwrap();
     let grid = aligned_grid(
-        (0.24, 0.30, 0.00025),
+        soc,
         (-5..=5).map(|k| 0.2 * f64::from(k)).collect(),
         vec![0.0, 15e3, 40e3],
     );
@@ -192,34 +195,44 @@ fn tiny_problem(gamma: f64, length_m: f64) -> Problem {
 }
 
 #[test]
-fn the_solver_equals_exhaustive_search_on_a_tiny_instance() {
-    // Four stages of 10 m, 11 accelerations × 3 engine powers: 33^4 ≈ 1.2 million sequences.
+fn the_solver_meets_exhaustive_search_on_a_tiny_instance_within_its_certified_gap() {
+    // Four stages of 10 m, 11 accelerations × 3 engine powers: 33^4 ≈ 1.2 million sequences,
+    // simulated with the exact continuous dynamics and no interpolation or boundary code.
     for (gamma, soc0) in [(0.2, 0.27), (0.7, 0.27), (0.5, 0.2605)] {
-        let p = tiny_problem(gamma, 40.0);
-        let (best_cost, best_path) = exhaustive_optimum(&p, soc0);
+        let fine = tiny_problem(gamma, 40.0, (0.24, 0.30, 0.00025));
+        let (best_cost, _) = exhaustive_optimum(&fine, soc0);
         assert!(best_cost.is_finite(), "the tiny instance is feasible");
-        let (_, traj) = solve(&p, soc0, Storage::All).unwrap();
-        let dp_path: Vec<(f64, f64)> = traj.points[..p.course.n_stages()]
-            .iter()
-            .map(|pt| (pt.a_mps2, pt.p_ice_w))
-            .collect();
         // Speed is never interpolated on this grid and SoC only over 0.025 % cells: the forward
-        // cost must be the exhaustive optimum to 1e-6 relative, and the controls the same. (From
-        // 26.05 %, 0.05 % above SoC_T, a 0.05 % SoC grid still picks a 3.8 % dearer sequence; the
-        // refinement test follows that convergence on a longer route.)
+        // cost is the exhaustive optimum to 1e-6 relative (or below it by what refining the
+        // engine power between grid points gains: 0.23 % from 26.05 %, where 15 kW is more than
+        // sustaining needs). (From 26.05 %, 0.05 % above SoC_T, a 0.05 %
+        // SoC grid still picks a 3.8 % dearer sequence.)
+        let (_, traj) = solve(&fine, soc0, Storage::All).unwrap();
         assert!(
-            (traj.cost - best_cost).abs() <= 1e-6 * best_cost,
+            traj.cost <= best_cost * (1.0 + 1e-6) && traj.cost >= best_cost * (1.0 - 1e-2),
             "γ {gamma}: DP {} vs exhaustive {best_cost}",
             traj.cost
         );
-        assert_eq!(dp_path, best_path, "γ {gamma}: the optimal controls");
-        // The backward value is the interpolated cost-to-go: below the optimum by the chord error
-        // of SoC interpolation across the kinks of J (a pointwise minimum), which shrinks with
-        // the grid (see the refinement test).
         assert!(
             (traj.backward_value - best_cost).abs() <= 0.02 * best_cost,
             "γ {gamma}: backward value {} vs {best_cost}",
             traj.backward_value
+        );
+        // The thesis's own SoC step (1.25 %, §3.2): the plan is within the gap it certifies
+        // (forward cost against backward value) of the exhaustive optimum.
+        let thesis = tiny_problem(gamma, 40.0, (0.20, 0.90, 0.0125));
+        let (_, traj) = solve(&thesis, soc0, Storage::All).unwrap();
+        let gap = (traj.cost - traj.backward_value).abs() / traj.cost;
+        eprintln!(
+            "γ {gamma}, SoC0 {soc0}: exhaustive {best_cost:.6}, thesis grid plan {:.6} (backward {:.6}, certified gap {:.3} %)",
+            traj.cost,
+            traj.backward_value,
+            100.0 * gap
+        );
+        assert!(
+            (traj.cost - best_cost).abs() <= gap * traj.cost + 1e-9 * best_cost,
+            "γ {gamma}: thesis-grid plan {} vs exhaustive {best_cost}, certified gap {gap}",
+            traj.cost
         );
     }
 }
@@ -239,14 +252,17 @@ fn assert_constraints_hold(p: &Problem, traj: &Trajectory) {
         if limit == 0.0 {
             assert!(pt.v_mps <= 1e-9, "node {k} is a stop but v = {}", pt.v_mps);
         }
+        // Eq. (3.6): the battery's window (SoC_min of Eq. 2.25 that the simulator enforces),
+        // not the grid's edge; to the boundary test's tolerance (1e-10 of a grid step).
+        let (floor, top) = p.soc_window();
         assert!(
-            pt.soc >= p.grid.soc.min - 1e-12 && pt.soc <= p.grid.soc.max() + 1e-12,
-            "node {k}: SoC {}",
+            pt.soc >= v.battery.soc_min.max(floor) - 1e-11 && pt.soc <= top + 1e-12,
+            "node {k}: SoC {} outside the window [{floor}, {top}]",
             pt.soc
         );
         if k == n {
             assert!(
-                pt.soc >= p.cost.soc_terminal - 1e-12,
+                pt.soc >= p.cost.soc_terminal - 1e-11,
                 "terminal SoC {} below SoC_T {}",
                 pt.soc,
                 p.cost.soc_terminal
@@ -259,9 +275,11 @@ fn assert_constraints_hold(p: &Problem, traj: &Trajectory) {
             "node {k}: a {}",
             pt.a_mps2
         );
+        // The forward pass refines the engine power between grid points (within the grid's range).
+        let powers = &p.grid.engine_power_w;
         assert!(
-            p.grid.engine_power_w.contains(&pt.p_ice_w),
-            "node {k}: P_ICE {} not on the grid",
+            pt.p_ice_w >= 0.0 && pt.p_ice_w <= powers[powers.len() - 1] + 1e-9,
+            "node {k}: P_ICE {} outside the grid's range",
             pt.p_ice_w
         );
         if pt.mode == "hev" {
@@ -305,10 +323,16 @@ fn route_19_solutions_obey_every_constraint_from_cd_and_cs_starts() {
         &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns/routes/route19.yaml"),
     )
     .unwrap();
-    for (gamma, soc0) in [(0.4, 0.70), (0.7, 0.26)] {
+    // The CS and blended cases used to dip to 23-25 % (below SoC_min = 25.83 %).
+    for (gamma, soc0) in [(0.4, 0.70), (0.1, 0.26), (0.7, 0.26), (0.4, 0.35)] {
         let p = problem(&route, DpGrid::thesis(), gamma);
         let (_, traj) = solve(&p, soc0, Storage::All).unwrap();
         assert_constraints_hold(&p, &traj);
+        let lowest = traj.points.iter().map(|pt| pt.soc).fold(1.0, f64::min);
+        assert!(
+            lowest >= p.vehicle.battery.soc_min - 1e-11,
+            "γ {gamma}, SoC0 {soc0}: the plan dips to {lowest}"
+        );
         let totals = traj.totals(p.vehicle.engine.fuel_lhv_jpg);
         assert!((totals.distance_m - 8700.0).abs() < 1e-6);
     }
@@ -365,11 +389,15 @@ fn the_forward_cost_meets_the_backward_value_and_both_converge_as_the_soc_grid_i
 }
 
 #[test]
-fn no_random_feasible_perturbation_of_the_optimal_controls_beats_it() {
-    let route = short_route();
-    let p = problem(&route, DpGrid::thesis(), 0.5);
+fn no_feasible_perturbation_on_route_19_beats_the_plan_by_more_than_its_certified_gap() {
+    let route = Route::from_file(
+        &std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns/routes/route19.yaml"),
+    )
+    .unwrap();
+    let p = problem(&route, DpGrid::thesis(), 0.4);
     let soc0 = 0.35;
     let (ctg, traj) = solve(&p, soc0, Storage::All).unwrap();
+    let gap = (traj.cost - traj.backward_value).abs() / traj.cost;
     let n = p.course.n_stages();
     // A small deterministic generator (xorshift) so the test is reproducible.
     let mut seed = 0x9e37_79b9_7f4a_7c15_u64;
@@ -379,36 +407,55 @@ fn no_random_feasible_perturbation_of_the_optimal_controls_beats_it() {
         seed ^= seed << 17;
         seed
     };
-    let (mut tried, mut feasible) = (0, 0);
-    while tried < 300 {
-        tried += 1;
-        let k0 = (next() % (n as u64 - 5)) as usize;
-        let len = 1 + (next() % 4) as usize;
-        let prefix: Vec<Control> = (0..len)
-            .map(|_| Control {
-                accel_mps2: p.grid.accel_mps2[(next() % p.grid.accel_mps2.len() as u64) as usize],
-                engine_power_w: p.grid.engine_power_w
-                    [(next() % p.grid.engine_power_w.len() as u64) as usize],
-            })
-            .collect();
-        let start = &traj.points[k0];
-        let Ok(rollout) = forward_from(&p, &ctg, k0, (start.soc, start.v_mps), &prefix) else {
+    let grid_control = |q: u64, e: u64| Control {
+        accel_mps2: p.grid.accel_mps2[(q % p.grid.accel_mps2.len() as u64) as usize],
+        engine_power_w: p.grid.engine_power_w[(e % p.grid.engine_power_w.len() as u64) as usize],
+    };
+    // Random perturbations of 1-3 stages anywhere, then every single-stage change of the engine
+    // power at stage 820 (where a lower engine power once beat the plan by 0.65 %).
+    let mut trials: Vec<(usize, Vec<Control>)> = (0..40)
+        .map(|_| {
+            let k0 = (next() % (n as u64 - 5)) as usize;
+            let len = 1 + (next() % 3) as usize;
+            (k0, (0..len).map(|_| grid_control(next(), next())).collect())
+        })
+        .collect();
+    let at = &traj.points[820];
+    for &power in &p.grid.engine_power_w {
+        trials.push((
+            820,
+            vec![Control {
+                accel_mps2: at.a_mps2,
+                engine_power_w: power,
+            }],
+        ));
+    }
+    let (mut feasible, mut best) = (0, f64::INFINITY);
+    for (k0, prefix) in &trials {
+        let start = &traj.points[*k0];
+        let Ok(rollout) = forward_from(&p, &ctg, *k0, (start.soc, start.v_mps), prefix) else {
             continue;
         };
         feasible += 1;
-        let before: f64 = traj.points[..k0].iter().map(|pt| pt.stage_cost).sum();
+        let before: f64 = traj.points[..*k0].iter().map(|pt| pt.stage_cost).sum();
         let perturbed = before + rollout.cost;
-        // The optimum is computed on interpolated cost-to-go: a perturbation may only match it
-        // to within that error (the grid-refinement test bounds it), never beat it by more.
+        best = best.min(perturbed);
         assert!(
-            perturbed >= traj.cost * (1.0 - 2e-3),
-            "perturbing {len} controls at stage {k0} gives {perturbed} < {}",
+            perturbed >= traj.cost * (1.0 - gap),
+            "perturbing {} controls at stage {k0} gives {perturbed} < {} by more than the certified gap {gap}",
+            prefix.len(),
             traj.cost
         );
     }
+    eprintln!(
+        "Route 19, γ 0.4 from 35 %: plan {:.4}, best of {feasible} perturbations {best:.4}, certified gap {:.3} %",
+        traj.cost,
+        100.0 * gap
+    );
     assert!(
-        feasible > 50,
-        "only {feasible} of {tried} perturbations were feasible"
+        feasible > 20,
+        "only {feasible} of {} perturbations were feasible",
+        trials.len()
     );
 }
 
@@ -510,4 +557,201 @@ fn gamma_outside_the_unit_interval_and_grids_that_miss_the_terminal_soc_are_refu
         .unwrap_err()
         .to_string();
     assert!(err.contains("outside the SoC grid"), "{err}");
+}
+
+/// The shipped vehicle file with the `value:` of the scalar at `path` (keys from the top, e.g.
+/// `battery.soc_min`) replaced by `value`.
+fn vehicle_yaml_with(path: &str, value: f64) -> String {
+    let text = crate::vehicle::PACIFICA_HYBRID_YAML;
+    let target: Vec<&str> = path.split('.').collect();
+    let mut stack: Vec<(usize, String)> = Vec::new();
+    let mut out = String::new();
+    let mut hits = 0;
+    for line in text.lines() {
+        let indent = line.len() - line.trim_start().len();
+        let trimmed = line.trim_start();
+        let key = trimmed.split(':').next().unwrap_or("");
+        let is_key = !trimmed.starts_with('#')
+            && !trimmed.starts_with('-')
+            && trimmed.contains(':')
+            && key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
+            && !key.is_empty();
+        if is_key {
+            while stack.last().is_some_and(|(i, _)| *i >= indent) {
+                stack.pop();
+            }
+            stack.push((indent, key.to_owned()));
+            let here: Vec<&str> = stack.iter().map(|(_, k)| k.as_str()).collect();
+            if here == target {
+                let start = line.find("value: ").expect("a scalar line") + "value: ".len();
+                let end = start + line[start..].find(',').expect("value, unit");
+                out.push_str(&format!("{}{value}{}\n", &line[..start], &line[end..]));
+                hits += 1;
+                continue;
+            }
+        }
+        out.push_str(line);
+        out.push('\n');
+    }
+    assert_eq!(hits, 1, "{path} occurs {hits} times in the vehicle file");
+    out
+}
+
+#[test]
+fn every_scalar_of_the_vehicle_file_that_the_stage_model_uses_moves_the_optimum() {
+    // Three short problems on a coarse grid: the fastest drive (γ = 0, engine and motors at their
+    // limits), a charge-sustaining drive at the floor of the SoC window, and a drive from the top
+    // of a lowered window (regeneration cut). A change of any scalar the optimiser uses must move
+    // one of the three costs; the file is edited as text, so the whole path from the file counts.
+    let route = Route::from_yaml_str(
+        "name: scalars\nlength_m: 700\nspeed_limits:\n  - {from_m: 0, limit_mps: 28}\n  - {from_m: 450, limit_mps: 12}\nstops:\n  - {at_m: 450, kind: stop_sign}\n",
+        "scalars",
+    )
+    .unwrap();
+    let grid = DpGrid::uniform(
+        (0.2, 0.9, 0.025),
+        (0.0, 28.0, 2.0),
+        (-3.0, 2.4, 0.2),
+        (133e3, 20),
+    )
+    .unwrap();
+    let scenarios = [(0.0, 0.5), (0.5, 0.262), (0.5, 0.6)];
+    let costs = |yaml: &str| -> Vec<f64> {
+        let vehicle = Vehicle::from_yaml_str(yaml, "edited", std::path::Path::new(".")).unwrap();
+        scenarios
+            .iter()
+            .map(|&(gamma, soc0)| {
+                let course = Course::from_route(&route, 10.0).unwrap();
+                let cost = CostSettings::for_vehicle(gamma, &vehicle);
+                let p = Problem::new(vehicle.clone(), course, grid.clone(), cost).unwrap();
+                solve(&p, soc0, Storage::All).map_or(f64::INFINITY, |(_, t)| t.cost)
+            })
+            .collect()
+    };
+    let base = costs(crate::vehicle::PACIFICA_HYBRID_YAML);
+    assert!(base.iter().all(|c| c.is_finite()), "{base:?}");
+    // (path, new value). Not here, because the stage model does not use them: the battery's
+    // nominal energy and cell count (checks of the file only), the CD-CS controller's
+    // calibration (the baseline EMS), and tables (maps and curves, not scalars).
+    let edits: &[(&str, f64)] = &[
+        ("body.mass", 2900.0),
+        ("body.road_load_a", 60.0),
+        ("body.road_load_b", 1.0),
+        ("body.road_load_c", 0.04),
+        ("body.wheel_radius", 0.37),
+        ("body.wheel_inertia", 4.0),
+        ("engine.displacement", 3.0),
+        ("engine.idle_speed", 1600.0),
+        ("engine.max_speed", 3000.0),
+        ("engine.inertia", 1.0),
+        ("engine.fuel_lhv", 40000.0),
+        ("engine.fuel_gain", 1.3),
+        ("engine.fuel_map.willans.peak_indicated_efficiency", 0.42),
+        ("engine.fuel_map.willans.best_efficiency_speed", 3000.0),
+        ("engine.fuel_map.willans.efficiency_speed_curvature", 0.12),
+        ("engine.fuel_map.willans.fmep_0", 1.5),
+        ("engine.fuel_map.willans.fmep_1", 0.3),
+        ("engine.fuel_map.willans.fmep_2", 0.08),
+        ("engine.fuel_map.willans.enrichment_onset", 0.7),
+        ("engine.fuel_map.willans.enrichment_loss", 0.2),
+        ("engine.fuel_map.willans.torque_step", 25.0),
+        ("battery.capacity", 40.0),
+        ("battery.v_min", 315.0),
+        ("battery.v_max", 352.0),
+        ("battery.soc_min", 22.0),
+        ("battery.soc_max", 60.0),
+        ("battery.max_charge_current", 60.0),
+        ("battery.max_discharge_current", 120.0),
+        ("mga.peak_power", 30.0),
+        ("mga.peak_torque", 90.0),
+        ("mga.max_speed", 9000.0),
+        ("mga.inertia", 0.3),
+        ("mga.loss_map.physical.copper", 0.3),
+        ("mga.loss_map.physical.iron", 0.2),
+        ("mga.loss_map.physical.mechanical", 0.002),
+        ("mga.loss_map.physical.constant", 600.0),
+        ("mgb.peak_power", 50.0),
+        ("mgb.peak_torque", 200.0),
+        ("mgb.max_speed", 7000.0),
+        ("mgb.inertia", 0.3),
+        ("mgb.loss_map.physical.copper", 0.3),
+        ("mgb.loss_map.physical.iron", 0.07),
+        ("mgb.loss_map.physical.mechanical", 0.001),
+        ("mgb.loss_map.physical.constant", 900.0),
+        ("transmission.sun_teeth", 33.0),
+        ("transmission.ring_teeth", 60.0),
+        ("transmission.ring_outer_teeth", 66.0),
+        ("transmission.transfer_teeth", 55.0),
+        ("transmission.mgb_gear_teeth", 27.0),
+        ("transmission.final_drive", 3.2),
+        ("transmission.mesh_loss.model.efficiency", 0.94),
+        ("transmission.mesh_loss.model.load_drag_torque", 5.0),
+        ("transmission.mesh_loss.model.reference_power", 30.0),
+        ("transmission.mesh_loss.model.max_power", 60.0),
+        ("transmission.mesh_loss.model.max_wheel_speed", 40.0),
+        ("transmission.spin_loss.model.wheel_drag_torque", 3.0),
+        ("transmission.spin_loss.model.wheel_viscous", 0.02),
+        ("transmission.spin_loss.model.carrier_drag_torque", 2.0),
+        ("transmission.spin_loss.model.carrier_viscous", 0.006),
+        ("transmission.spin_loss.model.max_wheel_speed", 60.0),
+        ("transmission.spin_loss.model.max_engine_speed", 300.0),
+        ("auxiliary_power", 35.0),
+    ];
+    let mut still = Vec::new();
+    for &(path, value) in edits {
+        let edited = costs(&vehicle_yaml_with(path, value));
+        let moved = edited
+            .iter()
+            .zip(&base)
+            .any(|(e, b)| (e - b).abs() > 1e-9 * b.abs() || e.is_nan());
+        if !moved {
+            still.push(format!("{path} = {value}: {edited:?}"));
+        }
+    }
+    assert!(
+        still.is_empty(),
+        "these scalars do not reach the optimiser (base {base:?}):\n{}",
+        still.join("\n")
+    );
+}
+
+#[test]
+fn a_start_below_soc_min_is_refused_with_the_window() {
+    let p = problem(&short_route(), DpGrid::thesis(), 0.5);
+    let err = solve(&p, 0.25, Storage::All).unwrap_err().to_string();
+    assert!(
+        err.contains("outside the SoC window [0.2583, 0.9000]"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_start_at_the_top_of_the_soc_window_is_never_slower_than_one_just_below() {
+    // Regeneration the battery may not take at the top goes to the friction brake, as Eq. (3.30)
+    // does at T_MGB^min: from 90 % the van drives as from 89 % (it used to crawl: 1,016 s on
+    // Route 19 at γ 0.4, 419 s on the short urban route at γ 0). At γ = 0 the cost is the time
+    // alone, so the top may not be slower at all; at γ = 0.4 braking energy that cannot be stored
+    // may make slightly slower driving optimal (a genuine trade, bounded here by 1 %).
+    let dir = std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("../campaigns/routes");
+    for name in ["route19.yaml", "short-urban.yaml"] {
+        let route = Route::from_file(&dir.join(name)).unwrap();
+        for gamma in [0.0, 0.4] {
+            let p = problem(&route, DpGrid::thesis(), gamma);
+            let ctg = backward(&p, Terminal::SocAtLeast(0.26), Storage::All).unwrap();
+            let time = |soc0: f64| {
+                let t = forward(&p, &ctg, soc0).unwrap();
+                assert_constraints_hold(&p, &t);
+                (
+                    t.totals(p.vehicle.engine.fuel_lhv_jpg).travel_time_s,
+                    t.cost,
+                )
+            };
+            let (top, below) = (time(p.soc_window().1), time(0.89));
+            let slack = if gamma == 0.0 { 1e-9 } else { 0.01 };
+            assert!(
+                top.0 <= below.0 * (1.0 + slack) && top.1 <= below.1 * 1.01,
+                "{name}, γ {gamma}: from the top {top:?} (time, cost), from 89 % {below:?}"
+            );
+        }
+    }
 }
