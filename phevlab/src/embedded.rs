@@ -298,7 +298,7 @@ pub fn summary_table(summary: &serde_json::Value) -> String {
     {
         out.push_str(&format!(
             "{:>5} {:<15} {:>7.1} [{:>6.1}-{:>6.1}] {:>7.3} {:>10.2} {:>8.0} {:>11.3} {:>8.1} %\n",
-            c["frequency"],
+            c["frequency"].as_u64().unwrap_or(0),
             c["mode"].as_str().unwrap_or("?"),
             num(&c["mpge"]["median"]),
             num(&c["mpge"]["min"]),
