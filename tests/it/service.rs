@@ -735,3 +735,34 @@ fn sigterm_releases_the_running_job_and_cancel_and_retry_do_what_they_say() {
     assert_eq!(s.jobs.done, 2);
     assert!(s.failures[0].error.contains("configured to fail"));
 }
+
+#[test]
+fn two_slurm_array_tasks_run_the_quick_campaign_to_the_embedded_runs_outputs() {
+    let have = |bin: &str| {
+        Command::new("sh")
+            .args(["-c", &format!("command -v {bin}")])
+            .output()
+            .is_ok_and(|o| o.status.success())
+    };
+    let root = Command::new("id")
+        .arg("-u")
+        .output()
+        .is_ok_and(|o| String::from_utf8_lossy(&o.stdout).trim() == "0");
+    if !(root && have("slurmctld") && have("munged") && have("curl")) {
+        eprintln!("SKIP: single-node Slurm needs root, slurm-wlm, munge and curl (apt-get install slurm-wlm munge)");
+        return;
+    }
+    let out = Command::new("bash")
+        .arg(repo_root().join("deploy/slurm/e2e.sh"))
+        .current_dir(repo_root())
+        .env("PHEVLAB_BIN", env!("CARGO_BIN_EXE_phevlab"))
+        .env("PHEVLAB_E2E_INSTALL", "0")
+        .output()
+        .expect("run e2e.sh");
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    assert!(
+        out.status.success() && stdout.contains("PASS:"),
+        "{stdout}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+}
