@@ -766,3 +766,31 @@ fn two_slurm_array_tasks_run_the_quick_campaign_to_the_embedded_runs_outputs() {
         String::from_utf8_lossy(&out.stderr)
     );
 }
+
+#[test]
+fn heartbeats_keep_a_job_longer_than_its_lease() {
+    let dir = temp_dir("svc-heartbeat");
+    let (_server, url) = serve(
+        &dir.join("q.sqlite"),
+        "127.0.0.1:0",
+        &["--lease-s", "0.5"],
+        &[],
+    );
+    let rt = rt();
+    let client = Client::new(&url, None).unwrap();
+    let c = rt
+        .block_on(client.submit("trivial: {name: long, jobs: 1, work_ms: 2000}"))
+        .unwrap();
+    let _w = work(&url, &[]);
+    let s = wait_for(
+        &rt,
+        &client,
+        c.id,
+        "the long job",
+        Duration::from_secs(20),
+        |s| s.state == CampaignState::Done,
+    );
+    assert!(s.job_time_s >= 2.0, "{s:?}");
+    assert_eq!(metric(&rt, &client, "phevlab_lease_expiries_total"), 0.0);
+    assert_eq!(metric(&rt, &client, "phevlab_claims_total"), 1.0);
+}
