@@ -59,3 +59,57 @@ fn trivial(payload: &serde_json::Value) -> Result<serde_json::Value, JobError> {
     };
     serde_json::to_value(result).map_err(|e| JobError::Permanent(e.to_string()))
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn job(kind: &str, payload: serde_json::Value) -> LeasedJob {
+        LeasedJob {
+            job_id: 1,
+            campaign_id: 1,
+            kind: kind.to_owned(),
+            key: "k".to_owned(),
+            payload,
+            attempt: 1,
+            lease_token: "t".to_owned(),
+            lease_ms: 1000,
+        }
+    }
+
+    #[test]
+    fn a_trivial_job_answers_its_square_or_fails_permanently_when_told() {
+        let ok = execute(
+            &job(
+                "trivial",
+                serde_json::json!({"index": 12, "work_ms": 0, "fail": false}),
+            ),
+            None,
+        );
+        assert_eq!(ok.unwrap(), serde_json::json!({"index": 12, "value": 144}));
+        let bad = execute(
+            &job(
+                "trivial",
+                serde_json::json!({"index": 3, "work_ms": 0, "fail": true}),
+            ),
+            None,
+        );
+        assert!(matches!(bad, Err(JobError::Permanent(m)) if m.contains("configured to fail")));
+    }
+
+    #[test]
+    fn an_unknown_kind_or_payload_is_a_permanent_failure() {
+        assert!(matches!(
+            execute(&job("nope", serde_json::json!({})), None),
+            Err(JobError::Permanent(_))
+        ));
+        assert!(matches!(
+            execute(&job("trivial", serde_json::json!({"x": 1})), None),
+            Err(JobError::Permanent(_))
+        ));
+        assert!(matches!(
+            execute(&job("campaign", serde_json::json!({})), None),
+            Err(JobError::Transient(_))
+        ));
+    }
+}
