@@ -5,6 +5,10 @@
 #   552 extended weeks: 12-36 charges placed uniformly among the 36 route ends, 552 spread
 #       evenly over the 25 frequencies: 23 each for 12-13 charges, 22 each for 14-36.
 # `phevlab run campaigns/thesis.yaml --out out/thesis`.
+#
+# thesis-coarse.yaml is the same study on quick.yaml's coarse grid (SoC every 2.5 %, speed every
+# 2 m/s, a every 0.6 m/s², 10 engine powers, ds = 20 m): about 30 times less work, for machines
+# where the thesis grid takes too long.
 name: thesis
 description: >-
   Thesis ch. 4-5: 1,102 weekly charging variations on the representative week, route by route

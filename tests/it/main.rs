@@ -2,6 +2,7 @@
 //! library end to end. Tests that compare against `../shared/data` skip, saying so, when it is absent.
 
 mod advisor_maps;
+mod campaign;
 mod dp_export;
 mod simulate;
 mod solve;

@@ -128,6 +128,7 @@ fn region_result(
     mode: Mode,
     spec: &RegionSpec,
     points: &[TrajectoryPoint],
+    backward_value: f64,
 ) -> RegionResult {
     let lhv = campaign.vehicle.engine.fuel_lhv_jpg;
     let ds = campaign.course.ds_m;
@@ -184,6 +185,7 @@ fn region_result(
         travel_time_s: total.time_s,
         distance_m: n as f64 * ds,
         cost: total.cost,
+        backward_value,
         cd_distance_m: cd_nodes as f64 * ds,
         legs,
         trace,
@@ -212,7 +214,7 @@ fn grouped(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved, Campai
                 .map_err(|e| solve_error(campaign, spec.start, end, e))?;
             let stages = (t.points.len() - 1 + t.recomputed_stages) as u64;
             Ok((
-                region_result(campaign, Mode::Grouped, spec, &t.points),
+                region_result(campaign, Mode::Grouped, spec, &t.points, t.backward_value),
                 stages,
             ))
         })
@@ -243,6 +245,8 @@ fn route_by_route(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved,
     let last = chains.iter().map(|c| c.1).max().expect("one region");
     // Per chain: the points driven so far (the last is the current node).
     let mut driven: Vec<Vec<TrajectoryPoint>> = vec![Vec::new(); chains.len()];
+    // Per chain: each route's backward value at the SoC it started from.
+    let mut values: Vec<Vec<f64>> = vec![Vec::new(); chains.len()];
     let mut backward_stages = 0u64;
     let mut forward_stages = 0u64;
     for route in first..last {
@@ -260,17 +264,18 @@ fn route_by_route(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved,
         )
         .map_err(|e| solve_error(campaign, route, route + 1, e))?;
         backward_stages += ctg.stats.stages as u64;
-        let legs: Vec<Result<Vec<TrajectoryPoint>, CampaignError>> = active
+        let legs: Vec<Result<(Vec<TrajectoryPoint>, f64), CampaignError>> = active
             .par_iter()
             .map(|&c| {
                 let soc = driven[c].last().map_or(campaign.soc_full, |p| p.soc);
                 let t = forward_from(&p, &ctg, 0, (soc, 0.0), &[])
                     .map_err(|e| solve_error(campaign, route, route + 1, e))?;
-                Ok(t.points)
+                Ok((t.points, t.backward_value))
             })
             .collect();
         for (&c, leg) in active.iter().zip(legs) {
-            let leg = leg?;
+            let (leg, value) = leg?;
+            values[c].push(value);
             forward_stages += (leg.len() - 1) as u64;
             let chain = &mut driven[c];
             chain.pop(); // the previous route's terminal node is this route's first node
@@ -285,7 +290,8 @@ fn route_by_route(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved,
                 .position(|&(s, _)| s == spec.start)
                 .expect("a chain per start");
             let n = campaign.joins[spec.end] - campaign.joins[spec.start];
-            region_result(campaign, Mode::RouteByRoute, spec, &driven[c][..=n])
+            let value = values[c][..spec.end - spec.start].iter().sum();
+            region_result(campaign, Mode::RouteByRoute, spec, &driven[c][..=n], value)
         })
         .collect();
     Ok((out, backward_stages, forward_stages))

@@ -503,7 +503,13 @@ fn sample_traces(
         .iter()
         .map(|(m, _)| (mode_name(*m), colour(*m)))
         .collect();
-    legend(&mut svg, &items, W - RIGHT - 150.0, TOP + 30.0);
+    // In the energy panel's top left corner, where both lines start low.
+    legend(
+        &mut svg,
+        &items,
+        LEFT + 16.0,
+        TOP + 2.0 * (panel_h + 40.0) + 22.0,
+    );
     svg.push_str("</svg>\n");
     Some(Figure {
         name: name.into(),

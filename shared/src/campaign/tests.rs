@@ -460,40 +460,40 @@ fn results_with_reuse_equal_a_plain_per_region_solve_bit_for_bit() {
 fn the_grouped_cost_is_never_above_the_route_by_route_cost_of_the_same_week() {
     let c = small_campaign(1200.0, "[route_by_route, grouped]", "");
     let results = run_all(&c);
-    let outputs = c.assemble(&results).unwrap();
-    let mut compared = 0;
-    let mut strictly = 0;
-    for g in outputs
-        .variations
+    let by_key: std::collections::HashMap<&str, &RegionResult> = results
         .iter()
-        .filter(|r| r.mode == Mode::Grouped)
-    {
-        let r = outputs
-            .variations
-            .iter()
-            .find(|r| {
-                r.mode == Mode::RouteByRoute
-                    && r.frequency == g.frequency
-                    && r.variation == g.variation
-            })
-            .unwrap();
-        // Route by route is a feasible plan of the grouped problem, so the grouped optimum is
-        // not worse; the DP's interpolation error is far below the margin allowed here.
+        .flat_map(|(_, r)| &r.regions)
+        .map(|r| (r.key.as_str(), r))
+        .collect();
+    let (mut compared, mut strictly) = (0, 0);
+    for v in &c.variations {
+        let week = |mode: Mode| -> Vec<&RegionResult> {
+            v.regions()
+                .into_iter()
+                .map(|(s, e)| by_key[c.region_key(mode, s, e, false).as_str()])
+                .collect()
+        };
+        let (g, r) = (week(Mode::Grouped), week(Mode::RouteByRoute));
+        let j_g: f64 = g.iter().map(|x| x.cost).sum();
+        let j_r: f64 = r.iter().map(|x| x.cost).sum();
+        // Route by route is a feasible plan of the grouped problem, so the grouped optimum J* is
+        // not above it. The grouped plan is within its certified gap |J − V| of J* (V: the
+        // backward value at the start; the DP's interpolation error), so J_g ≤ J_r + gap.
+        let gap: f64 = g.iter().map(|x| (x.cost - x.backward_value).abs()).sum();
         assert!(
-            g.cost <= r.cost * (1.0 + 1e-6),
-            "{} charges #{}: grouped J {} > route by route J {}",
-            g.frequency,
-            g.variation,
-            g.cost,
-            r.cost
+            j_g <= j_r + gap,
+            "{} charges #{}: grouped J {j_g} > route by route J {j_r} + certified gap {gap}",
+            v.frequency,
+            v.index
         );
         compared += 1;
-        strictly += usize::from(g.cost < r.cost - 1e-6);
+        strictly += usize::from(j_g < j_r);
     }
     assert!(compared >= 15);
+    // The look-ahead pays off in most weeks.
     assert!(
-        strictly > 0,
-        "grouped never better: the look-ahead is not exercised"
+        2 * strictly > compared,
+        "grouped better in only {strictly} of {compared} weeks"
     );
 }
 

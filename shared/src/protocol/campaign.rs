@@ -245,6 +245,10 @@ pub struct RegionResult {
     pub distance_m: f64,
     /// J of Eq. (3.4) along the driven trajectory, s.
     pub cost: f64,
+    /// The backward pass's value at the region's start (grouped), or the sum of each route's
+    /// value at its own start (route by route), s; |cost − backward_value| is the plan's
+    /// certified optimality gap (the DP's interpolation error).
+    pub backward_value: f64,
     /// Distance driven before SoC first falls to SoC_T + 0.5 pp (charge-depleting distance), m.
     pub cd_distance_m: f64,
     pub legs: Vec<LegResult>,
