@@ -116,8 +116,9 @@ async fn watch_progress(client: &Client, id: i64) -> anyhow::Result<CampaignStat
         let eta = status
             .eta_s
             .map_or_else(|| "ETA …".to_owned(), |s| format!("ETA {s:.0} s"));
+        let percent = 100.0 * j.done as f64 / j.total().max(1) as f64;
         let line = format!(
-            "{}/{} done, {} running, {} failed, {:.0} s elapsed, {eta}",
+            "{percent:5.1} % done, {eta} — {}/{} jobs done, {} running, {} failed, {:.0} s elapsed",
             j.done,
             j.total(),
             j.running,
@@ -258,8 +259,21 @@ pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
     } else {
         println!("{:#}", finished.summary);
     }
+    let work = &finished.summary["work"];
+    let stages = |k: &str| work[k].as_u64().unwrap_or(0);
+    if work.is_object() {
+        eprintln!(
+            "done in {:.1} s: {} backward stages solved (plain {}, {:.1}× fewer), {} forward (plain {})",
+            finished.wall_s,
+            stages("backward_stages_solved"),
+            stages("backward_stages_plain"),
+            stages("backward_stages_plain") as f64 / stages("backward_stages_solved").max(1) as f64,
+            stages("forward_stages_solved"),
+            stages("forward_stages_plain"),
+        );
+    }
     eprintln!(
-        "{} jobs in {:.1} s wall ({:.1} s of job time); outputs in {}",
+        "{} jobs in {:.1} s wall ({:.1} s of job time); wrote {}",
         finished.status.jobs.done,
         finished.wall_s,
         finished.status.job_time_s,
