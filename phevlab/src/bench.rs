@@ -13,7 +13,7 @@ use shared::sim::step::StepInput;
 use shared::sim::{SimConfig, Simulator};
 
 use crate::args;
-use crate::bench_dp::{self, DpBenchArgs};
+use crate::bench_dp::DpBenchArgs;
 use crate::say;
 use crate::vehicle_cmd::load_vehicle;
 
@@ -27,6 +27,8 @@ pub enum BenchCommand {
     /// three when they are shared: 0.9-3.8 ms a stage were measured; it prints its own estimate
     /// before it starts).
     Dp(DpBenchArgs),
+    /// Claim+complete round trips per second of the coordinator (trivial jobs over loopback).
+    Queue(crate::bench_queue::QueueBenchArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -53,7 +55,8 @@ pub struct SimBenchArgs {
 pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
     match cmd {
         BenchCommand::Sim(args) => bench_sim(args),
-        BenchCommand::Dp(args) => bench_dp::run(args),
+        BenchCommand::Dp(args) => crate::bench_dp::run(args),
+        BenchCommand::Queue(args) => crate::bench_queue::run(args),
     }
 }
 

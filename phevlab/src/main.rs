@@ -6,10 +6,15 @@ use clap::{Parser, Subcommand};
 mod args;
 mod bench;
 mod bench_dp;
+mod bench_queue;
 mod diagnose_cmd;
+mod embedded;
 mod output;
 mod plot;
 mod progress;
+mod route_cmd;
+mod run;
+mod serve;
 mod simulate;
 mod solve;
 mod study;
@@ -53,6 +58,16 @@ enum Command {
     Diagnose(diagnose_cmd::DiagnoseArgs),
     /// Write concealed-effect recordings (hidden effects, sensor noise) with a manifest.
     Scenarios(diagnose_cmd::ScenariosArgs),
+    /// Routes: import from SUMO.
+    #[command(subcommand)]
+    Route(route_cmd::RouteCommand),
+    /// Run a charging campaign (thesis ch. 4-5) on an embedded service (coordinator on loopback,
+    /// local workers) and write its tables and figures; `--in-process` skips the service.
+    Run(embedded::RunArgs),
+    /// The campaign coordinator: REST API and job queue on a SQLite file.
+    Serve(serve::ServeArgs),
+    /// A worker: pulls jobs from a coordinator until stopped (SIGTERM releases or finishes its job).
+    Work(serve::WorkArgs),
 }
 
 fn main() {
@@ -68,6 +83,10 @@ fn main() {
         Command::Validate(args) => validate::run(args),
         Command::Diagnose(args) => diagnose_cmd::run_diagnose(args),
         Command::Scenarios(args) => diagnose_cmd::run_scenarios(args),
+        Command::Route(cmd) => route_cmd::run(cmd),
+        Command::Run(args) => embedded::run_command(args),
+        Command::Serve(args) => serve::run_serve(args),
+        Command::Work(args) => serve::run_work(args),
     };
     if let Err(err) = result {
         // `phevlab … | head` closes standard output early: the write that fails ends the

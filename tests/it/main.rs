@@ -3,9 +3,11 @@
 //! `SKIP:` line in the default output (and fail instead under `CI=true`, which has the data).
 
 mod advisor_maps;
+mod campaign;
 mod cli;
 mod diagnose;
 mod dp_export;
+mod service;
 mod simulate;
 mod solve;
 mod studies;

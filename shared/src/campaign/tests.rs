@@ -1,0 +1,601 @@
+use super::charging::day_points;
+use super::*;
+use crate::protocol::campaign::LocationKind;
+use std::path::Path;
+
+/// A small week with Table 4.1's shape (seven days, 36 trips, the same places) whose routes are
+/// short synthetic ones (`len_m` each, one stop in the middle), so that tests solve fast.
+/// One day of the test week: its name, whether it is a weekday, and its trips (from, to, kind).
+type TestDay<'a> = (&'a str, bool, &'a [(&'a str, &'a str, &'a str)]);
+
+fn table_4_1_manifest() -> String {
+    let days: [TestDay; 7] = [
+        (
+            "Monday",
+            false,
+            &[
+                ("H2W", "work", "work"),
+                ("W2H", "home", "home"),
+                ("H2Gym", "gym", "other"),
+                ("Gym2H", "home", "home"),
+            ],
+        ),
+        (
+            "Tuesday",
+            false,
+            &[
+                ("H2W", "work", "work"),
+                ("W2L", "lunch", "other"),
+                ("L2W", "work", "work"),
+                ("W2H", "home", "home"),
+                ("H2Gym", "gym", "other"),
+                ("Gym2H", "home", "home"),
+            ],
+        ),
+        (
+            "Wednesday",
+            false,
+            &[
+                ("H2W", "work", "work"),
+                ("W2PT", "physical therapy", "other"),
+                ("PT2W", "work", "work"),
+                ("W2H", "home", "home"),
+            ],
+        ),
+        (
+            "Thursday",
+            false,
+            &[
+                ("H2W", "work", "work"),
+                ("W2L", "lunch", "other"),
+                ("L2W", "work", "work"),
+                ("W2H", "home", "home"),
+                ("H2Ph", "pharmacy", "other"),
+                ("Ph2H", "home", "home"),
+            ],
+        ),
+        (
+            "Friday",
+            false,
+            &[
+                ("H2W", "work", "work"),
+                ("W2L", "lunch", "other"),
+                ("L2W", "work", "work"),
+                ("W2H", "home", "home"),
+                ("H2Gym", "gym", "other"),
+                ("Gym2H", "home", "home"),
+            ],
+        ),
+        (
+            "Saturday",
+            true,
+            &[
+                ("H2Park", "park", "public"),
+                ("Park2H", "home", "home"),
+                ("H2HW", "hardware store", "public"),
+                ("HW2H", "home", "home"),
+                ("H2Gym", "gym", "other"),
+                ("Gym2H", "home", "home"),
+            ],
+        ),
+        (
+            "Sunday",
+            true,
+            &[
+                ("H2Gr", "grocery store", "public"),
+                ("Gr2H", "home", "home"),
+                ("H2E", "event", "public"),
+                ("E2H", "home", "home"),
+            ],
+        ),
+    ];
+    let mut m = String::from("name: test week\ndays:\n");
+    let mut n = 0;
+    for (name, weekend, trips) in days {
+        m.push_str(&format!(
+            "  - name: {name}\n    weekend: {weekend}\n    trips:\n"
+        ));
+        for (label, to, kind) in trips {
+            n += 1;
+            m.push_str(&format!(
+                "      - {{label: {label}{n}, route: r{n}.yaml, to: {to}, to_kind: {kind}}}\n"
+            ));
+        }
+    }
+    m
+}
+
+/// Route r{n}: `len_m` long with a stop halfway, limit alternating 12/15 m/s.
+fn route_text(name: &str, len_m: f64) -> String {
+    let n: usize = name
+        .trim_start_matches('r')
+        .trim_end_matches(".yaml")
+        .parse()
+        .unwrap_or(1);
+    let limit = if n.is_multiple_of(2) { 12 } else { 15 };
+    format!(
+        "name: {name}\nlength_m: {len_m}\nspeed_limits:\n  - {{from_m: 0, limit_mps: {limit}}}\nstops:\n  - {{at_m: {}, kind: traffic_light}}\n",
+        (len_m / 2.0).round()
+    )
+}
+
+fn test_week(len_m: f64) -> Week {
+    Week::from_manifest(&table_4_1_manifest(), "test", &|name| {
+        Ok(route_text(name, len_m))
+    })
+    .expect("the test week is valid")
+}
+
+#[test]
+fn the_table_4_1_week_has_36_routes_and_16_charge_points_on_14_daily_slots() {
+    let week = test_week(300.0);
+    assert_eq!(week.routes.len(), 36);
+    let points = day_points(&week);
+    // Monday: work after route 1 (H2W1), home after route 4.
+    assert_eq!(points[0].work, Some(0));
+    assert_eq!(points[0].home, Some(3));
+    // Tuesday: the last arrival at work is L2W (route 7), home after route 10.
+    assert_eq!(points[1].work, Some(6));
+    assert_eq!(points[1].home, Some(9));
+    // Saturday: park (route 27) or hardware store (route 29).
+    assert_eq!(points[5].public, vec![26, 28]);
+    assert_eq!(points[5].work, None);
+    let distinct: usize = points
+        .iter()
+        .map(|p| usize::from(p.home.is_some()) + usize::from(p.work.is_some()) + p.public.len())
+        .sum();
+    assert_eq!(distinct, 16);
+}
+
+fn charging(
+    seed: u64,
+    realistic: Option<[usize; 2]>,
+    per: usize,
+    extended: Option<([usize; 2], usize)>,
+) -> crate::protocol::campaign::ChargingFile {
+    use crate::protocol::campaign::{ChargingFile, ExtendedFile, ProbabilitiesFile, RealisticFile};
+    ChargingFile {
+        seed,
+        realistic: realistic.map(|frequencies| RealisticFile {
+            frequencies,
+            variations_per_frequency: per,
+            probabilities: ProbabilitiesFile::default(),
+        }),
+        extended: extended.map(|(frequencies, variations)| ExtendedFile {
+            frequencies,
+            variations,
+        }),
+    }
+}
+
+#[test]
+fn algorithm_4_1_gives_exactly_n_charges_at_most_two_a_day_and_two_means_one_at_home() {
+    let week = test_week(300.0);
+    let points = day_points(&week);
+    let v = charging::variations(&charging(7, Some([1, 11]), 200, None), &week, "t").unwrap();
+    assert_eq!(v.len(), 11 * 200);
+    for var in &v {
+        assert_eq!(var.charges.len(), var.frequency, "{var:?}");
+        for (d, day) in week.days.iter().enumerate() {
+            let today: Vec<usize> = var
+                .charges
+                .iter()
+                .copied()
+                .filter(|c| (day.first..day.first + day.count).contains(c))
+                .collect();
+            assert!(today.len() <= 2);
+            let p = &points[d];
+            for c in &today {
+                let allowed = Some(*c) == p.home
+                    || (!day.weekend && Some(*c) == p.work)
+                    || (day.weekend && p.public.contains(c));
+                assert!(allowed, "charge after route {c} on {}", day.name);
+            }
+            if today.len() == 2 {
+                assert!(today.contains(&p.home.unwrap()));
+            }
+        }
+    }
+}
+
+#[test]
+fn single_daily_charges_follow_table_4_2_and_public_places_are_equally_likely() {
+    let week = test_week(300.0);
+    let points = day_points(&week);
+    // n_ch = 1: one day, one location; over many draws home's share matches p_home.
+    let v = charging::variations(&charging(11, Some([1, 1]), 10_000, None), &week, "t").unwrap();
+    let (mut weekday, mut weekday_home, mut weekend, mut weekend_home) = (0, 0, 0, 0);
+    let (mut park, mut hardware) = (0, 0);
+    for var in &v {
+        let c = var.charges[0];
+        let d = week.routes[c].day;
+        let home = Some(c) == points[d].home;
+        if week.days[d].weekend {
+            weekend += 1;
+            weekend_home += usize::from(home);
+            park += usize::from(c == 26);
+            hardware += usize::from(c == 28);
+        } else {
+            weekday += 1;
+            weekday_home += usize::from(home);
+        }
+    }
+    // Days are equally likely: 5/7 of the draws fall on weekdays.
+    let share = weekday as f64 / v.len() as f64;
+    assert!((share - 5.0 / 7.0).abs() < 0.015, "{share}");
+    let p_home_weekday = weekday_home as f64 / weekday as f64;
+    let p_home_weekend = weekend_home as f64 / weekend as f64;
+    assert!((p_home_weekday - 0.53).abs() < 0.02, "{p_home_weekday}");
+    assert!((p_home_weekend - 0.83).abs() < 0.03, "{p_home_weekend}");
+    let ratio = park as f64 / hardware as f64;
+    assert!((ratio - 1.0).abs() < 0.3, "park {park} hardware {hardware}");
+}
+
+#[test]
+fn variations_are_reproducible_and_independent_of_the_other_frequencies() {
+    let week = test_week(300.0);
+    let a = charging::variations(
+        &charging(3, Some([1, 11]), 5, Some(([12, 36], 60))),
+        &week,
+        "t",
+    )
+    .unwrap();
+    let b = charging::variations(
+        &charging(3, Some([4, 4]), 5, Some(([20, 20], 1))),
+        &week,
+        "t",
+    )
+    .unwrap();
+    let again = charging::variations(
+        &charging(3, Some([1, 11]), 5, Some(([12, 36], 60))),
+        &week,
+        "t",
+    )
+    .unwrap();
+    assert_eq!(a, again);
+    let find = |v: &[ChargeVariation], kind, f, i| {
+        v.iter()
+            .find(|x| x.kind == kind && x.frequency == f && x.index == i)
+            .cloned()
+            .unwrap()
+    };
+    assert_eq!(
+        find(&a, VariationKind::Realistic, 4, 2),
+        find(&b, VariationKind::Realistic, 4, 2)
+    );
+    assert_eq!(
+        find(&a, VariationKind::Extended, 20, 0),
+        find(&b, VariationKind::Extended, 20, 0)
+    );
+    let other_seed =
+        charging::variations(&charging(4, Some([1, 11]), 5, None), &week, "t").unwrap();
+    assert_ne!(a[..55], other_seed[..]);
+    // 60 over 25 frequencies: the first ten (12-21) get three, the rest two.
+    let count = |f| {
+        a.iter()
+            .filter(|x| x.kind == VariationKind::Extended && x.frequency == f)
+            .count()
+    };
+    assert_eq!((count(12), count(21), count(22), count(36)), (3, 3, 2, 2));
+}
+
+#[test]
+fn extended_placement_is_uniform_over_the_route_ends() {
+    let week = test_week(300.0);
+    let v =
+        charging::variations(&charging(5, None, 1, Some(([3, 3], 12_000))), &week, "t").unwrap();
+    let mut hits = [0usize; 36];
+    for var in &v {
+        assert_eq!(var.charges.len(), 3);
+        assert!(var.charges.windows(2).all(|w| w[0] < w[1]));
+        for &c in &var.charges {
+            hits[c] += 1;
+        }
+    }
+    let expected = 12_000.0 * 3.0 / 36.0;
+    for (r, h) in hits.iter().enumerate() {
+        assert!(
+            (*h as f64 - expected).abs() < 0.12 * expected,
+            "route end {r}: {h}"
+        );
+    }
+}
+
+#[test]
+fn regions_run_from_the_week_start_through_each_charge_to_the_end() {
+    let v = ChargeVariation {
+        kind: VariationKind::Realistic,
+        frequency: 3,
+        index: 0,
+        charges: vec![0, 9, 35],
+        n_routes: 36,
+    };
+    assert_eq!(v.regions(), vec![(0, 1), (1, 10), (10, 36)]);
+}
+
+#[test]
+fn the_sample_charges_at_work_on_monday_and_at_home_on_tuesday_over_three_days() {
+    let week = test_week(300.0);
+    let s = charging::sample(&week).unwrap();
+    assert_eq!(s.charges, vec![0, 9]);
+    assert_eq!(s.n_routes, 14);
+    assert_eq!(s.regions(), vec![(0, 1), (1, 10), (10, 14)]);
+    let _ = LocationKind::Home;
+}
+
+/// A small campaign on the first three days of the test week (14 routes of `len_m`), a coarse
+/// grid and a low full SoC, so that regions deplete the battery and use the engine.
+fn small_campaign(len_m: f64, modes: &str, extra: &str) -> Campaign {
+    let text = format!(
+        "name: small\n\
+         grid:\n  ds_m: 25\n  soc: {{min_percent: 20, max_percent: 40, step_percent: 1}}\n  speed: {{min_mps: 0, max_mps: 16, step_mps: 2}}\n  accel: {{min_mps2: -2, max_mps2: 2, step_mps2: 0.5}}\n  engine_power: {{max_kw: 60, points: 5}}\n\
+         gamma: 0.3\nsoc_full_percent: 31\nsoc_terminal_percent: 26\n\
+         week: {{routes: test, days: 3}}\n\
+         charging:\n  seed: 9\n  realistic: {{frequencies: [1, 4], variations_per_frequency: 3}}\n  extended: {{frequencies: [5, 9], variations: 5}}\n\
+         modes: {modes}\n{extra}"
+    );
+    let f: CampaignFile = serde_saphyr::from_str(&text).expect("valid test campaign");
+    let week = test_week(len_m).first_days(3);
+    Campaign::with_week(f, week, "small.yaml", Path::new(".")).expect("valid test campaign")
+}
+
+fn run_all(c: &Campaign) -> Vec<(JobSpec, JobResult)> {
+    c.plan()
+        .into_iter()
+        .map(|j| {
+            let r = execute(c, &j).expect("feasible");
+            (j, r)
+        })
+        .collect()
+}
+
+#[test]
+fn each_region_is_answered_by_exactly_one_job_and_grouped_jobs_share_one_end() {
+    let c = small_campaign(1200.0, "[route_by_route, grouped]", "");
+    let jobs = c.plan();
+    let need = c.regions_needed();
+    for mode in [Mode::Grouped, Mode::RouteByRoute] {
+        let mut seen = std::collections::BTreeSet::new();
+        for j in jobs.iter().filter(|j| j.mode == mode) {
+            for r in &j.regions {
+                assert!(seen.insert((r.start, r.end)), "{mode:?} {r:?} twice");
+            }
+        }
+        assert_eq!(seen.len(), need.len());
+    }
+    let route_by_route = jobs.iter().filter(|j| j.mode == Mode::RouteByRoute).count();
+    assert_eq!(route_by_route, 1);
+    assert!(jobs
+        .windows(2)
+        .all(|w| w[0].backward_stages >= w[1].backward_stages));
+    // The plan is deterministic.
+    assert_eq!(
+        jobs,
+        small_campaign(1200.0, "[route_by_route, grouped]", "").plan()
+    );
+}
+
+/// A plain solve of one region: grouped = one problem over its routes from the full SoC;
+/// route by route = each route solved on its own from the previous route's end.
+fn plain(c: &Campaign, mode: Mode, s: usize, e: usize) -> (f64, f64, f64, f64, f64, f64) {
+    use crate::dp::{solve, Problem, Storage};
+    let solve_slice = |a: usize, b: usize, soc0: f64| {
+        let p = Problem::new(
+            c.vehicle.clone(),
+            c.course.slice(c.joins[a], c.joins[b]),
+            c.grid.grid.clone(),
+            c.cost,
+        )
+        .unwrap();
+        solve(&p, soc0, Storage::All).unwrap().1
+    };
+    let lhv = c.vehicle.engine.fuel_lhv_jpg;
+    let trajectories = match mode {
+        Mode::Grouped => vec![solve_slice(s, e, c.soc_full)],
+        Mode::RouteByRoute => {
+            let mut soc = c.soc_full;
+            (s..e)
+                .map(|r| {
+                    let t = solve_slice(r, r + 1, soc);
+                    soc = t.points.last().unwrap().soc;
+                    t
+                })
+                .collect()
+        }
+    };
+    let (mut fuel, mut batt, mut time, mut cost) = (0.0, 0.0, 0.0, 0.0);
+    for t in &trajectories {
+        for p in &t.points {
+            fuel += p.fuel_gps * p.dt_s;
+            batt += p.p_batt_w * p.dt_s;
+            time += p.dt_s;
+            cost += p.stage_cost;
+        }
+    }
+    let soc_end = trajectories.last().unwrap().points.last().unwrap().soc;
+    (fuel * lhv + batt, fuel, batt / 3.6e6, time, cost, soc_end)
+}
+
+#[test]
+fn results_with_reuse_equal_a_plain_per_region_solve_bit_for_bit() {
+    let c = small_campaign(1200.0, "[route_by_route, grouped]", "");
+    let results = run_all(&c);
+    let mut checked = 0;
+    for (job, result) in &results {
+        for r in &result.regions {
+            let (energy, fuel, batt, time, cost, soc_end) = plain(&c, job.mode, r.start, r.end);
+            let ours = (
+                r.energy_j,
+                r.fuel_g,
+                r.battery_kwh,
+                r.travel_time_s,
+                r.cost,
+                r.soc_end,
+            );
+            // Sums in the same order over the same stage values: equal bit for bit, except that
+            // route by route adds leg by leg; allow 1e-12 relative for that reordering.
+            let close = |a: f64, b: f64| (a - b).abs() <= 1e-12 * a.abs().max(b.abs()).max(1e-9);
+            assert!(
+                close(ours.0, energy)
+                    && close(ours.1, fuel)
+                    && close(ours.2, batt)
+                    && close(ours.3, time)
+                    && close(ours.4, cost)
+                    && ours.5 == soc_end,
+                "{:?} {}..{}: reuse {ours:?}, plain {:?}",
+                job.mode,
+                r.start,
+                r.end,
+                (energy, fuel, batt, time, cost, soc_end)
+            );
+            checked += 1;
+        }
+    }
+    assert!(checked >= 10, "{checked} regions");
+    // Some region must use the engine, or the test would not exercise the trade-off.
+    assert!(results
+        .iter()
+        .flat_map(|(_, r)| &r.regions)
+        .any(|r| r.fuel_g > 1.0));
+}
+
+#[test]
+fn the_grouped_cost_is_never_above_the_route_by_route_cost_of_the_same_week() {
+    let c = small_campaign(1200.0, "[route_by_route, grouped]", "");
+    let results = run_all(&c);
+    let by_key: std::collections::HashMap<&str, &RegionResult> = results
+        .iter()
+        .flat_map(|(_, r)| &r.regions)
+        .map(|r| (r.key.as_str(), r))
+        .collect();
+    let (mut compared, mut strictly) = (0, 0);
+    for v in &c.variations {
+        let week = |mode: Mode| -> Vec<&RegionResult> {
+            v.regions()
+                .into_iter()
+                .map(|(s, e)| by_key[c.region_key(mode, s, e, false).as_str()])
+                .collect()
+        };
+        let (g, r) = (week(Mode::Grouped), week(Mode::RouteByRoute));
+        let j_g: f64 = g.iter().map(|x| x.cost).sum();
+        let j_r: f64 = r.iter().map(|x| x.cost).sum();
+        // Route by route is a feasible plan of the grouped problem, so the grouped optimum J* is
+        // not above it. The grouped plan is within its certified gap |J − V| of J* (V: the
+        // backward value at the start; the DP's interpolation error), so J_g ≤ J_r + gap.
+        let gap: f64 = g.iter().map(|x| (x.cost - x.backward_value).abs()).sum();
+        assert!(
+            j_g <= j_r + gap,
+            "{} charges #{}: grouped J {j_g} > route by route J {j_r} + certified gap {gap}",
+            v.frequency,
+            v.index
+        );
+        compared += 1;
+        strictly += usize::from(j_g < j_r);
+    }
+    assert!(compared >= 15);
+    // The look-ahead pays off in most weeks.
+    assert!(
+        2 * strictly > compared,
+        "grouped better in only {strictly} of {compared} weeks"
+    );
+}
+
+#[test]
+fn assembled_outputs_cover_every_variation_and_mode_and_write_their_files() {
+    let c = small_campaign(
+        1200.0,
+        "[route_by_route, grouped]",
+        "outputs: {figures: true, sample: true}\n",
+    );
+    let results = run_all(&c);
+    let out = c.assemble(&results).unwrap();
+    assert_eq!(out.variations.len(), 2 * c.variations.len());
+    assert!(!out.sample.is_empty());
+    assert_eq!(out.sample.len(), 15, "14 routes and the total");
+    let w = &out.summary.work;
+    assert!(w.backward_stages_solved < w.backward_stages_plain, "{w:?}");
+    let dir = std::env::temp_dir().join(format!("phevlab-campaign-test-{}", std::process::id()));
+    out.write(&dir).unwrap();
+    for f in [
+        "summary.json",
+        "variations.csv",
+        "regions.csv",
+        "sample.csv",
+        "figures/fig5_1_energy.svg",
+        "figures/fig5_1_energy.png",
+        "figures/fig4_4_sample.png",
+    ] {
+        assert!(dir.join(f).is_file(), "{f}");
+    }
+    let png = std::fs::read(dir.join("figures/fig5_1_energy.png")).unwrap();
+    assert_eq!(&png[1..4], b"PNG");
+    let _ = std::fs::remove_dir_all(&dir);
+    // A missing result is named.
+    let err = c.assemble(&results[1..]).unwrap_err().to_string();
+    assert!(err.contains("no result for the"), "{err}");
+}
+
+#[test]
+fn an_infeasible_route_is_named_with_the_reason() {
+    // EV only (one engine-power point), and a terminal SoC the battery cannot keep.
+    let text = "name: ev only\n\
+        grid:\n  ds_m: 25\n  soc: {min_percent: 20, max_percent: 40, step_percent: 1}\n  speed: {min_mps: 0, max_mps: 16, step_mps: 2}\n  accel: {min_mps2: -2, max_mps2: 2, step_mps2: 0.5}\n  engine_power: {max_kw: 0, points: 1}\n\
+        soc_full_percent: 27\nsoc_terminal_percent: 26.5\nweek: {routes: test, days: 1}\n\
+        charging: {seed: 1, extended: {frequencies: [1, 1], variations: 1}}\nmodes: [route_by_route]\noutputs: {figures: false, sample: false}\n";
+    let f: CampaignFile = serde_saphyr::from_str(text).unwrap();
+    let c = Campaign::with_week(
+        f,
+        test_week(3000.0).first_days(1),
+        "ev.yaml",
+        Path::new("."),
+    )
+    .unwrap();
+    let job = &c.plan()[0];
+    let err = execute(&c, job).unwrap_err().to_string();
+    assert!(err.starts_with("infeasible: route 1 (H2W1)"), "{err}");
+}
+
+fn check_invalid(yaml_tail: &str, field: &str, range: &str) {
+    let text = format!("name: bad\nweek: {{routes: representative}}\n{yaml_tail}");
+    let err = Campaign::from_yaml_str(&text, "bad.yaml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains(field) && err.contains(range), "{err}");
+}
+
+#[test]
+fn bad_specs_are_refused_with_the_field_path_and_the_allowed_range() {
+    check_invalid(
+        "gamma: 1.5\ncharging: {seed: 1, extended: {frequencies: [1, 2], variations: 2}}\n",
+        "gamma",
+        "[0, 1]",
+    );
+    check_invalid(
+        "charging: {seed: 1, realistic: {frequencies: [1, 15], variations_per_frequency: 2}}\n",
+        "charging.realistic.frequencies[1]",
+        "[1, 14]",
+    );
+    check_invalid(
+        "charging: {seed: 1, extended: {frequencies: [1, 37], variations: 40}}\n",
+        "charging.extended.frequencies[1]",
+        "[1, 36]",
+    );
+    check_invalid("soc_full_percent: 95\ncharging: {seed: 1, extended: {frequencies: [1, 2], variations: 2}}\n", "soc_full_percent", "90.00]");
+    let text = "name: bad\nweek: {routes: representative, days: 8}\ncharging: {seed: 1}\n";
+    let err = Campaign::from_yaml_str(text, "bad.yaml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("week.days") && err.contains("[1, 7]"), "{err}");
+    // Unknown fields and malformed YAML: the line and column.
+    let err = Campaign::from_yaml_str(
+        "name: x\nweek: {routes: representative}\ncharging: {seed: 1}\ngama: 0.3\n",
+        "bad.yaml",
+    )
+    .unwrap_err()
+    .to_string();
+    assert!(err.contains("gama") && err.contains("line 4"), "{err}");
+    let err = Campaign::from_yaml_str("name: x\nweek: [\n", "bad.yaml")
+        .unwrap_err()
+        .to_string();
+    assert!(err.contains("line"), "{err}");
+}
