@@ -46,7 +46,12 @@ cleanup() {
         kill "$(cat /run/munge/munged.pid)" 2>/dev/null
     fi
     sleep 1
-    echo "stopped the daemons this script started (scratch: $SCRATCH)"
+    if [ "${PASSED:-0}" = 1 ]; then
+        rm -rf "$SCRATCH"
+        echo "stopped the daemons this script started"
+    else
+        echo "stopped the daemons this script started (logs kept in $SCRATCH)"
+    fi
 }
 trap cleanup EXIT
 
@@ -140,4 +145,5 @@ for f in $FILES; do
     N=$((N + 1))
 done
 [ "$N" -gt 0 ] || { echo "FAIL: no output files"; exit 1; }
+PASSED=1
 echo "PASS: $N output files from two Slurm array tasks identical to the embedded run"
