@@ -210,3 +210,33 @@ fn works_for_another_vehicle() {
         s.parameters
     );
 }
+
+#[test]
+fn a_term_outside_the_library_shows_in_the_residual_hint() {
+    // The logged voltage sags by an extra term in the square of the speed (an unmodelled
+    // speed-dependent drop, -0.004 V per (m/s)^2): no candidate has that form. The constant
+    // part is taken by ocv_offset; what remains is found by the sparse regression, with its form.
+    let v = Vehicle::pacifica_hybrid();
+    let mut out =
+        scenarios::generate_case(&v, &drives(), &spec("null3", &[], false), 5).expect("case");
+    for r in out.calibrate.iter_mut().chain(out.validate.iter_mut()) {
+        for k in 0..r.len() {
+            r.voltage_v[k] -= 0.004 * r.speed_mps[k] * r.speed_mps[k];
+        }
+    }
+    let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+    let r = &d.report;
+    assert_ne!(r.verdict, "no_mismatch");
+    let hint = r
+        .residual_hints
+        .iter()
+        .find(|h| h.significant && h.signal == "voltage")
+        .expect("a significant voltage hint");
+    let c = hint.terms.get("v²").copied().unwrap_or(0.0);
+    assert!(
+        (c + 0.004).abs() < 0.0004,
+        "v² coefficient {c}: {:?}",
+        hint.terms
+    );
+    assert!(super::report::text(&d).contains("residual hint (voltage)"));
+}
