@@ -154,6 +154,53 @@ pub const REFINEMENT: Count = Count {
     unit: "(times finer)",
 };
 
+/// Local or remote worker processes of a campaign, and worker loops of `bench queue`.
+pub const WORKERS: Count = Count {
+    min: 1,
+    max: 1024,
+    unit: "workers",
+};
+/// Solver threads of one worker.
+pub const THREADS: Count = Count {
+    min: 1,
+    max: 1024,
+    unit: "threads",
+};
+/// A lease's duration, s (the coordinator's `--lease-s`).
+pub const LEASE_S: Range = Range::closed(0.2, 3600.0, "s");
+/// The first back-off after a failed delivery, s.
+pub const BACKOFF_S: Range = Range::closed(0.0, 600.0, "s");
+/// Deliveries of a job before it fails for good.
+pub const MAX_ATTEMPTS: Count = Count {
+    min: 1,
+    max: 100,
+    unit: "deliveries",
+};
+/// Largest request body the coordinator accepts.
+pub const MAX_BODY_BYTES: Count = Count {
+    min: 1024,
+    max: 1 << 30,
+    unit: "bytes",
+};
+/// A worker's idle time before it exits, s.
+pub const IDLE_EXIT_S: Range = Range::closed(0.0, 86_400.0, "s");
+/// A worker's grace on SIGTERM, s.
+pub const GRACE_S: Range = Range::closed(0.0, 3600.0, "s");
+/// Trivial jobs of `bench queue`.
+pub const QUEUE_JOBS: Count = Count {
+    min: 1,
+    max: 10_000_000,
+    unit: "jobs",
+};
+/// A seed of the scenario generator.
+pub const SEED: Count = Count {
+    min: 0,
+    max: u32::MAX as usize,
+    unit: "",
+};
+/// Sensor noise level of the scenarios, a multiple of each sensor's base noise.
+pub const NOISE_LEVEL: Range = Range::closed(0.0, 100.0, "(× the base noise)");
+
 /// Route driver style (IDM parameters of `shared::sim::driver`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum DriverArg {

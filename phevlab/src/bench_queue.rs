@@ -18,10 +18,10 @@ use worker::client::Client;
 #[derive(Debug, clap::Args)]
 pub struct QueueBenchArgs {
     /// Trivial jobs in the campaign.
-    #[arg(long, default_value_t = 10_000)]
+    #[arg(long, default_value_t = 10_000, allow_negative_numbers = true, value_parser = |s: &str| crate::args::QUEUE_JOBS.parse(s).map(|n| n as u64))]
     pub jobs: u64,
     /// Concurrent worker loops.
-    #[arg(long, default_value_t = 8)]
+    #[arg(long, default_value_t = 8, allow_negative_numbers = true, value_parser = |s: &str| crate::args::WORKERS.parse(s))]
     pub workers: usize,
     /// Print one JSON object.
     #[arg(long)]

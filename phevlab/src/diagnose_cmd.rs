@@ -75,13 +75,14 @@ pub struct ScenariosArgs {
     #[arg(long)]
     pub out: PathBuf,
     /// Seed of the hidden effects' parameters and of the sensor noise.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = |s: &str| crate::args::SEED.parse(s).map(|n| n as u64))]
     pub seed: u64,
     /// The model vehicle the truth is derived from (default: the built-in Pacifica Hybrid).
     #[arg(long)]
     pub vehicle: Option<PathBuf>,
     /// Noise levels (multiples of each sensor's base noise).
-    #[arg(long, num_args = 1.., default_values_t = scenarios::NOISE_LEVELS.to_vec())]
+    #[arg(long, num_args = 1.., default_values_t = scenarios::NOISE_LEVELS.to_vec(),
+          allow_negative_numbers = true, value_parser = |s: &str| crate::args::NOISE_LEVEL.parse(s))]
     pub noise: Vec<f64>,
     /// Folder of the route files.
     #[arg(long, default_value = "campaigns/routes")]

@@ -205,10 +205,10 @@ pub struct RunArgs {
     /// The campaign spec (YAML).
     pub campaign: PathBuf,
     /// Local workers (default: one per core).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| crate::args::WORKERS.parse(s))]
     pub workers: Option<usize>,
     /// Solver threads per worker.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = |s: &str| crate::args::THREADS.parse(s))]
     pub threads: usize,
     /// The queue's SQLite file (default: <out>/queue.sqlite); the same file resumes.
     #[arg(long)]

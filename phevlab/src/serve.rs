@@ -23,16 +23,16 @@ pub struct ServeArgs {
     #[arg(long, default_value = "127.0.0.1:8080")]
     pub listen: SocketAddr,
     /// A lease runs out this many seconds after a claim or heartbeat.
-    #[arg(long, default_value_t = 30.0)]
+    #[arg(long, default_value_t = 30.0, allow_negative_numbers = true, value_parser = |s: &str| crate::args::LEASE_S.parse(s))]
     pub lease_s: f64,
     /// Deliveries of a job before it fails for good.
-    #[arg(long, default_value_t = 3)]
+    #[arg(long, default_value_t = 3, allow_negative_numbers = true, value_parser = |s: &str| crate::args::MAX_ATTEMPTS.parse(s).map(|n| n as u32))]
     pub max_attempts: u32,
     /// Back-off after a failed delivery: this many seconds, doubling, at most 60 s.
-    #[arg(long, default_value_t = 1.0)]
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = |s: &str| crate::args::BACKOFF_S.parse(s))]
     pub backoff_s: f64,
     /// Request bodies over this many bytes are refused with 413.
-    #[arg(long, default_value_t = 4 << 20)]
+    #[arg(long, default_value_t = 4 << 20, allow_negative_numbers = true, value_parser = |s: &str| crate::args::MAX_BODY_BYTES.parse(s))]
     pub max_body_bytes: usize,
 }
 
@@ -130,13 +130,13 @@ pub struct WorkArgs {
     #[arg(long)]
     pub token: Option<String>,
     /// Threads of this worker's solver pool.
-    #[arg(long, default_value_t = 1)]
+    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = |s: &str| crate::args::THREADS.parse(s))]
     pub threads: usize,
     /// Exit after this many seconds without a job (pilot jobs under a scheduler).
-    #[arg(long)]
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| crate::args::IDLE_EXIT_S.parse(s))]
     pub idle_exit_s: Option<f64>,
     /// On SIGTERM, let the running job finish for this many seconds before releasing it.
-    #[arg(long, default_value_t = 10.0)]
+    #[arg(long, default_value_t = 10.0, allow_negative_numbers = true, value_parser = |s: &str| crate::args::GRACE_S.parse(s))]
     pub grace_s: f64,
 }
 
