@@ -32,8 +32,8 @@ pub struct DpBenchArgs {
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true,
           value_parser = |s: &str| args::GAMMA.parse(s))]
     pub gamma: f64,
-    /// Initial SoC of the forward pass.
-    #[arg(long, default_value_t = 0.9, allow_negative_numbers = true,
+    /// Initial SoC of the forward pass (70 %: where the campaigns and Table 3.1's CD runs start).
+    #[arg(long, default_value_t = 0.7, allow_negative_numbers = true,
           value_parser = |s: &str| args::SOC.parse(s))]
     pub soc0: f64,
     /// Folder of the shipped routes the week is built from.

@@ -762,8 +762,17 @@ struct Candidate {
     soc_next: f64,
 }
 
+/// Which of the feasible controls [`candidates`] keeps.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+enum Keep {
+    /// Only the best (the usual forward step).
+    Best,
+    /// All of them, best first: backing out of a dead end, or matching an imposed control.
+    AllSorted,
+}
+
 /// Every feasible control from the continuous state (soc, v) at stage k with a finite value,
-/// best first (ties: first control index).
+/// best first (ties: first control index); `keep` says whether all or only the best are kept.
 #[allow(clippy::too_many_arguments)]
 fn candidates(
     problem: &Problem,
@@ -773,7 +782,7 @@ fn candidates(
     v: f64,
     j_next: &[f64],
     out: &mut Vec<Candidate>,
-    all_sorted: bool,
+    keep: Keep,
 ) {
     let battery = &problem.vehicle.battery;
     let grid = &problem.grid;
@@ -802,7 +811,7 @@ fn candidates(
                     })
             }),
     );
-    if all_sorted {
+    if keep == Keep::AllSorted {
         // Stable: equal totals keep the control order.
         out.sort_by(|x, y| x.total.total_cmp(&y.total));
     } else if let Some(best) = (0..out.len()).min_by(|&x, &y| out[x].total.total_cmp(&out[y].total))
@@ -1050,7 +1059,11 @@ pub fn forward_from(
             v,
             table,
             &mut buf,
-            rank > 0 || forced.is_some(),
+            if rank > 0 || forced.is_some() {
+                Keep::AllSorted
+            } else {
+                Keep::Best
+            },
         );
         if let Some(forced) = forced {
             // Imposed control: keep only that candidate (no backtracking into the prefix).
