@@ -2,7 +2,9 @@
 //! across jobs) → assemble → write, with progress (a bar with ETA on a terminal, plain lines
 //! otherwise).
 
+use std::collections::HashSet;
 use std::io::IsTerminal;
+use std::path::Path;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
 use std::sync::Mutex;
@@ -11,7 +13,7 @@ use std::time::Instant;
 use anyhow::Context;
 use clap::Args;
 use rayon::prelude::*;
-use shared::campaign::{self, Campaign, JobResult, JobSpec};
+use shared::campaign::{self, Campaign, JobResult, JobSpec, RegionResult, WorkSummary};
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -26,19 +28,30 @@ pub struct RunArgs {
     /// Print the plan (jobs, stages against a plain solve) and stop.
     #[arg(long)]
     dry_run: bool,
+    /// A folder of region results by content key (`<key>.json`): regions found there are not
+    /// solved again, and new ones are added. Campaigns sharing work share it.
+    #[arg(long)]
+    cache: Option<PathBuf>,
 }
 
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let campaign = Campaign::from_file(&args.campaign)?;
-    let jobs = campaign.plan();
-    let (plain_backward, plain_forward) = campaign.plain_stages();
+    let cached = match &args.cache {
+        Some(dir) => read_cache(&campaign, dir)?,
+        None => Vec::new(),
+    };
+    let known: HashSet<String> = cached.iter().map(|r| r.key.clone()).collect();
+    if !cached.is_empty() {
+        eprintln!("{} region results from the cache", cached.len());
+    }
+    let jobs = campaign.plan_excluding(&known);
     let total: u64 = jobs
         .iter()
         .map(|j| j.backward_stages + j.forward_stages / 10)
         .sum();
     eprintln!(
-        "{}: {} variations × {} modes over {} routes ({:.1} km); {} jobs, {} backward stages (a plain solve: {plain_backward}), {} forward stages (plain: {plain_forward})",
+        "{}: {} variations × {} modes over {} routes ({:.1} km); {} jobs, {} backward stages (a plain solve: {}), {} forward stages (plain: {})",
         campaign.file.name,
         campaign.variations.len(),
         campaign.modes().len(),
@@ -46,7 +59,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         campaign.course.length_m() / 1e3,
         jobs.len(),
         jobs.iter().map(|j| j.backward_stages).sum::<u64>(),
+        campaign.plain_stages().0,
         jobs.iter().map(|j| j.forward_stages).sum::<u64>(),
+        campaign.plain_stages().1,
     );
     if args.dry_run {
         for job in &jobs {
@@ -72,6 +87,9 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             .with_max_len(1)
             .try_for_each(|job| -> anyhow::Result<()> {
                 let result = campaign::execute(&campaign, job)?;
+                if let Some(dir) = &args.cache {
+                    write_cache(dir, &result)?;
+                }
                 progress.done(job, &result);
                 results
                     .lock()
@@ -82,15 +100,35 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
     })?;
     progress.finish();
     let results = results.into_inner().expect("no job panics");
-    let outputs = campaign.assemble(&results)?;
+    let (plain_backward, plain_forward) = campaign.plain_stages();
+    let work = WorkSummary {
+        jobs: results.len(),
+        backward_stages_solved: results.iter().map(|(_, r)| r.stats.backward_stages).sum(),
+        forward_stages_solved: results.iter().map(|(_, r)| r.stats.forward_stages).sum(),
+        backward_stages_plain: plain_backward,
+        forward_stages_plain: plain_forward,
+    };
+    let regions: Vec<&RegionResult> = results
+        .iter()
+        .flat_map(|(_, r)| r.regions.iter())
+        .chain(cached.iter())
+        .collect();
+    let outputs = campaign.assemble_regions(&regions, work)?;
     outputs.write(&args.out)?;
     let w = &outputs.summary.work;
+    let fewer = if w.backward_stages_solved == 0 {
+        "every region from the cache".to_owned()
+    } else {
+        format!(
+            "{:.1}× fewer",
+            w.backward_stages_plain as f64 / w.backward_stages_solved as f64
+        )
+    };
     eprintln!(
-        "done in {:.1} s: {} backward stages solved (plain {}, {:.1}× fewer), {} forward (plain {}); wrote {}",
+        "done in {:.1} s: {} backward stages solved (plain {}, {fewer}), {} forward (plain {}); wrote {}",
         started.elapsed().as_secs_f64(),
         w.backward_stages_solved,
         w.backward_stages_plain,
-        w.backward_stages_plain as f64 / w.backward_stages_solved.max(1) as f64,
         w.forward_stages_solved,
         w.forward_stages_plain,
         args.out.display()
@@ -160,4 +198,44 @@ impl Progress {
             bar.finish();
         }
     }
+}
+
+/// The region results of `campaign` that the cache holds.
+fn read_cache(campaign: &Campaign, dir: &Path) -> anyhow::Result<Vec<RegionResult>> {
+    let mut out = Vec::new();
+    for &mode in campaign.modes() {
+        for (&(s, e), &trace) in &campaign.regions_needed() {
+            let key = campaign.region_key(mode, s, e, trace);
+            let path = dir.join(format!("{key}.json"));
+            if !path.is_file() {
+                continue;
+            }
+            let text = std::fs::read_to_string(&path)
+                .with_context(|| format!("reading {}", path.display()))?;
+            let r: RegionResult = serde_json::from_str(&text)
+                .with_context(|| format!("reading {}", path.display()))?;
+            anyhow::ensure!(
+                r.key == key,
+                "{}: holds the result of key {}",
+                path.display(),
+                r.key
+            );
+            out.push(r);
+        }
+    }
+    Ok(out)
+}
+
+/// Adds a job's region results to the cache (written to a temporary name, then renamed, so a
+/// reader never sees half a file).
+fn write_cache(dir: &Path, result: &JobResult) -> anyhow::Result<()> {
+    std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
+    for r in &result.regions {
+        let path = dir.join(format!("{}.json", r.key));
+        let tmp = dir.join(format!("{}.json.{}", r.key, std::process::id()));
+        std::fs::write(&tmp, serde_json::to_vec(r)?)
+            .with_context(|| format!("writing {}", tmp.display()))?;
+        std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
+    }
+    Ok(())
 }

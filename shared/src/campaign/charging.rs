@@ -124,12 +124,8 @@ pub fn day_points(week: &Week) -> Vec<DayPoints> {
         .iter()
         .map(|day| {
             let routes = day.first..day.first + day.count;
-            let last_at = |kind: LocationKind| {
-                routes
-                    .clone()
-                    .filter(|&r| week.routes[r].to_kind == kind)
-                    .next_back()
-            };
+            let last_at =
+                |kind: LocationKind| routes.clone().rfind(|&r| week.routes[r].to_kind == kind);
             let mut places: Vec<&str> = Vec::new();
             for r in routes.clone() {
                 let w = &week.routes[r];
@@ -139,12 +135,7 @@ pub fn day_points(week: &Week) -> Vec<DayPoints> {
             }
             let public = places
                 .iter()
-                .filter_map(|p| {
-                    routes
-                        .clone()
-                        .filter(|&r| week.routes[r].to == *p)
-                        .next_back()
-                })
+                .filter_map(|p| routes.clone().rfind(|&r| week.routes[r].to == *p))
                 .collect();
             DayPoints {
                 home: last_at(LocationKind::Home),

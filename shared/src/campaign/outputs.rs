@@ -93,11 +93,28 @@ fn region_label(i: usize, n: usize) -> String {
 impl Campaign {
     /// The outputs from every job's result (in any order).
     pub fn assemble(&self, results: &[(JobSpec, JobResult)]) -> Result<Outputs, CampaignError> {
+        let regions: Vec<&RegionResult> =
+            results.iter().flat_map(|(_, r)| r.regions.iter()).collect();
+        let (plain_backward, plain_forward) = self.plain_stages();
+        let work = WorkSummary {
+            jobs: results.len(),
+            backward_stages_solved: results.iter().map(|(_, r)| r.stats.backward_stages).sum(),
+            forward_stages_solved: results.iter().map(|(_, r)| r.stats.forward_stages).sum(),
+            backward_stages_plain: plain_backward,
+            forward_stages_plain: plain_forward,
+        };
+        self.assemble_regions(&regions, work)
+    }
+
+    /// The outputs from region results (from jobs or a cache), with the work they took.
+    pub fn assemble_regions(
+        &self,
+        results: &[&RegionResult],
+        work: WorkSummary,
+    ) -> Result<Outputs, CampaignError> {
         let mut by_key: HashMap<&str, &RegionResult> = HashMap::new();
-        for (_, result) in results {
-            for r in &result.regions {
-                by_key.insert(&r.key, r);
-            }
+        for r in results {
+            by_key.insert(&r.key, r);
         }
         let need = self.regions_needed();
         let region = |mode: Mode, (s, e): (usize, usize)| -> Result<&RegionResult, CampaignError> {
@@ -244,14 +261,6 @@ impl Campaign {
             }
         }
         let sample = self.sample_rows(&weeks);
-        let (backward_plain, forward_plain) = self.plain_stages();
-        let work = WorkSummary {
-            jobs: results.len(),
-            backward_stages_solved: results.iter().map(|(_, r)| r.stats.backward_stages).sum(),
-            forward_stages_solved: results.iter().map(|(_, r)| r.stats.forward_stages).sum(),
-            backward_stages_plain: backward_plain,
-            forward_stages_plain: forward_plain,
-        };
         let summary = Summary {
             campaign: self.file.name.clone(),
             variations: self.variations.len(),

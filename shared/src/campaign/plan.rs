@@ -90,6 +90,13 @@ impl Campaign {
 
     /// The distinct work: one grouped job per region end, one route-by-route job for all chains.
     pub fn plan(&self) -> Vec<JobSpec> {
+        self.plan_excluding(&std::collections::HashSet::new())
+    }
+
+    /// The plan of the regions whose keys are not in `known` (results a cache already holds):
+    /// a grouped job then starts its backward pass at its earliest unknown start, a chain at its
+    /// furthest unknown end.
+    pub fn plan_excluding(&self, known: &std::collections::HashSet<String>) -> Vec<JobSpec> {
         let need = self.regions_needed();
         let spec = |mode: Mode, (s, e): (usize, usize), trace: bool| RegionSpec {
             start: s,
@@ -101,10 +108,10 @@ impl Campaign {
         if self.modes().contains(&Mode::Grouped) {
             let mut by_end: BTreeMap<usize, Vec<RegionSpec>> = BTreeMap::new();
             for (&(s, e), &trace) in &need {
-                by_end
-                    .entry(e)
-                    .or_default()
-                    .push(spec(Mode::Grouped, (s, e), trace));
+                let region = spec(Mode::Grouped, (s, e), trace);
+                if !known.contains(&region.key) {
+                    by_end.entry(e).or_default().push(region);
+                }
             }
             for (e, regions) in by_end {
                 let first = regions.iter().map(|r| r.start).min().expect("one region");
@@ -116,6 +123,7 @@ impl Campaign {
             let regions: Vec<RegionSpec> = need
                 .iter()
                 .map(|(&r, &trace)| spec(Mode::RouteByRoute, r, trace))
+                .filter(|r| !known.contains(&r.key))
                 .collect();
             if !regions.is_empty() {
                 let routes: BTreeSet<usize> = regions.iter().flat_map(|r| r.start..r.end).collect();

@@ -5,8 +5,11 @@ use std::path::Path;
 
 /// A small week with Table 4.1's shape (seven days, 36 trips, the same places) whose routes are
 /// short synthetic ones (`len_m` each, one stop in the middle), so that tests solve fast.
+/// (label, destination, charging kind) of one trip.
+type Trip = (&'static str, &'static str, &'static str);
+
 fn table_4_1_manifest() -> String {
-    let days: [(&str, bool, &[(&str, &str, &str)]); 7] = [
+    let days: [(&str, bool, &[Trip]); 7] = [
         (
             "Monday",
             false,
@@ -595,4 +598,30 @@ fn bad_specs_are_refused_with_the_field_path_and_the_allowed_range() {
         .unwrap_err()
         .to_string();
     assert!(err.contains("line"), "{err}");
+}
+
+#[test]
+fn the_first_days_of_a_week_share_result_keys_with_the_whole_week() {
+    let text = "name: w\nweek: {routes: test}\ncharging: {seed: 1, extended: {frequencies: [2, 2], variations: 1}}\n";
+    let f: CampaignFile = serde_saphyr::from_str(text).unwrap();
+    let whole = Campaign::with_week(f.clone(), test_week(600.0), "w.yaml", Path::new(".")).unwrap();
+    let part =
+        Campaign::with_week(f, test_week(600.0).first_days(3), "w.yaml", Path::new(".")).unwrap();
+    assert_eq!(part.joins[..], whole.joins[..15]);
+    for (s, e) in [(0, 1), (1, 10), (10, 14), (0, 14)] {
+        for mode in [Mode::Grouped, Mode::RouteByRoute] {
+            assert_eq!(
+                part.region_key(mode, s, e, false),
+                whole.region_key(mode, s, e, false)
+            );
+        }
+    }
+    // Other content, other keys: a different γ.
+    let text = "name: w\ngamma: 0.31\nweek: {routes: test}\ncharging: {seed: 1, extended: {frequencies: [2, 2], variations: 1}}\n";
+    let f: CampaignFile = serde_saphyr::from_str(text).unwrap();
+    let other = Campaign::with_week(f, test_week(600.0), "w.yaml", Path::new(".")).unwrap();
+    assert_ne!(
+        other.region_key(Mode::Grouped, 0, 1, false),
+        whole.region_key(Mode::Grouped, 0, 1, false)
+    );
 }

@@ -41,6 +41,9 @@ pub struct Week {
     pub name: String,
     pub days: Vec<Day>,
     pub routes: Vec<WeekRoute>,
+    /// The whole manifest's routes: their concatenation fixes the stage length, so that the
+    /// first days of a week are cut exactly as in the whole week (and share results with it).
+    pub cut_routes: Vec<Route>,
 }
 
 impl Week {
@@ -147,10 +150,12 @@ impl Week {
                 });
             }
         }
+        let cut_routes = routes.iter().map(|r| r.route.clone()).collect();
         Ok(Week {
             name: m.name,
             days,
             routes,
+            cut_routes,
         })
     }
 
@@ -168,20 +173,27 @@ impl Week {
     }
 
     /// The week cut into stages of about `ds_m` as one course (a stop at every join), and the
-    /// node where each route starts, plus the last node.
+    /// node where each route starts, plus the last node. The cut is the whole manifest's
+    /// ([`Week::cut_routes`]), sliced to the routes driven.
     pub fn course(&self, ds_m: f64) -> Result<(Course, Vec<usize>), SolveError> {
-        let parts: Vec<Route> = self.routes.iter().map(|r| r.route.clone()).collect();
-        let route = Route::concat(&self.name, &parts);
+        let parts = &self.cut_routes;
+        let route = Route::concat(&self.name, parts);
         let course = Course::from_route(&route, ds_m)?;
         let mut joins = Vec::with_capacity(parts.len() + 1);
         let mut s = 0.0;
         joins.push(0);
-        for part in &parts {
+        for part in parts {
             s += part.length_m;
             joins.push((s / course.ds_m).round() as usize);
         }
-        let n = course.n_stages();
-        *joins.last_mut().expect("at least one route") = n;
+        *joins.last_mut().expect("at least one route") = course.n_stages();
+        joins.truncate(self.routes.len() + 1);
+        let n = *joins.last().expect("at least one route");
+        let course = if n == course.n_stages() {
+            course
+        } else {
+            course.slice(0, n)
+        };
         for (r, w) in joins.windows(2).enumerate() {
             if w[1] < w[0] + 2 {
                 return Err(SolveError::Route(format!(
