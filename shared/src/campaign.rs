@@ -32,7 +32,12 @@
 //!   solver's speed rows, the forward passes of a job). An infeasible route is a
 //!   [`CampaignError::Infeasible`] naming the route(s) and the reason.
 //! - [`Campaign::assemble`] needs one result for every region of the plan (matched by region key)
-//!   and fails, naming the first missing region, otherwise.
+//!   and fails, naming the first missing region, otherwise. [`Campaign::assemble_regions`] does
+//!   the same from region results gathered any way (jobs, a cache, a database).
+//! - [`Campaign::plan_excluding`] plans only the regions whose keys are not already known (a
+//!   cache): `phevlab run --cache DIR` keeps `<region key>.json` files, and two campaigns that
+//!   share work share them. [`Campaign::regions_needed`] and [`Campaign::region_key`] list the
+//!   keys a campaign needs. JSON round trips are exact (serde_json `float_roundtrip`).
 //!
 //! # Never the same subproblem twice
 //!
