@@ -95,8 +95,13 @@ impl Ticks {
         (0..=n).map(|i| self.lo + self.step * i as f64).collect()
     }
     fn label(&self, v: f64) -> String {
-        let digits = (-self.step.log10().floor()).max(0.0) as usize
-            + usize::from(((self.step / 10f64.powf(self.step.log10().floor())) % 1.0).abs() > 1e-6);
+        // The fewest decimals that write every tick exactly (25 → 0, 2.5 → 1, 0.25 → 2).
+        let digits = (0..6)
+            .find(|d| {
+                let scaled = self.step * 10f64.powi(*d);
+                (scaled - scaled.round()).abs() < 1e-6 * scaled.max(1.0)
+            })
+            .unwrap_or(6) as usize;
         let v = if v.abs() < 1e-12 * self.step.max(1.0) {
             0.0
         } else {
