@@ -19,9 +19,10 @@ use shared::campaign::{self, Campaign, JobResult, JobSpec, RegionResult, WorkSum
 pub struct RunArgs {
     /// The campaign spec (YAML), e.g. campaigns/quick.yaml.
     campaign: PathBuf,
-    /// Output folder: summary.json, variations.csv, regions.csv, sample.csv, figures/.
+    /// Output folder: summary.json, variations.csv, regions.csv, sample.csv, figures/
+    /// (default: out/<campaign name>).
     #[arg(long)]
-    out: PathBuf,
+    out: Option<PathBuf>,
     /// Jobs run at once (each also uses rayon inside); default 2.
     #[arg(long, default_value_t = 2)]
     jobs: usize,
@@ -37,6 +38,10 @@ pub struct RunArgs {
 pub fn run(args: RunArgs) -> anyhow::Result<()> {
     let started = Instant::now();
     let campaign = Campaign::from_file(&args.campaign)?;
+    let out_dir = args
+        .out
+        .clone()
+        .unwrap_or_else(|| Path::new("out").join(&campaign.file.name));
     let cached = match &args.cache {
         Some(dir) => read_cache(&campaign, dir)?,
         None => Vec::new(),
@@ -114,7 +119,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         .chain(cached.iter())
         .collect();
     let outputs = campaign.assemble_regions(&regions, work)?;
-    outputs.write(&args.out)?;
+    outputs.write(&out_dir)?;
     let w = &outputs.summary.work;
     let fewer = if w.backward_stages_solved == 0 {
         "every region from the cache".to_owned()
@@ -131,7 +136,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         w.backward_stages_plain,
         w.forward_stages_solved,
         w.forward_stages_plain,
-        args.out.display()
+        out_dir.display()
     );
     Ok(())
 }
