@@ -223,15 +223,21 @@ pub struct RunArgs {
     /// Print the plan (jobs, stages against a plain solve) and stop.
     #[arg(long)]
     pub dry_run: bool,
+    /// With --in-process: a folder of region results by content key (`<key>.json`); regions
+    /// found there are not solved again, and new ones are added, so campaigns sharing work share
+    /// it.
+    #[arg(long, requires = "in_process")]
+    pub cache: Option<PathBuf>,
 }
 
 pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
     if args.in_process || args.dry_run {
         return crate::run::run(crate::run::RunArgs {
             campaign: args.campaign,
-            out: args.out,
+            out: Some(args.out),
             jobs: args.workers.unwrap_or(2),
             dry_run: args.dry_run,
+            cache: args.cache,
         });
     }
     crate::serve::init_logging("warn");
