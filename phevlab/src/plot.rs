@@ -6,67 +6,7 @@ use std::fmt::Write as _;
 
 use shared::dp::TrajectoryPoint;
 
-/// Axis range and ticks: "nice" steps of 1, 2, 2.5 or 5 × 10^k, about five of them.
-#[derive(Debug, Clone, PartialEq)]
-pub(crate) struct Ticks {
-    pub lo: f64,
-    pub hi: f64,
-    pub step: f64,
-}
-
-impl Ticks {
-    pub fn new(min: f64, max: f64) -> Ticks {
-        let (mut min, mut max) = (min, max);
-        let spans = max - min > 1e-9 * max.abs().max(min.abs()).max(1e-12);
-        if !spans {
-            let pad = if min.abs() > 1e-9 {
-                0.1 * min.abs()
-            } else {
-                1.0
-            };
-            min -= pad;
-            max += pad;
-        }
-        let raw = (max - min) / 5.0;
-        let mag = 10f64.powf(raw.log10().floor());
-        let step = [1.0, 2.0, 2.5, 5.0, 10.0]
-            .iter()
-            .map(|m| m * mag)
-            .find(|s| *s >= raw)
-            .unwrap_or(10.0 * mag);
-        let lo = (min / step).floor() * step;
-        let hi = (max / step).ceil() * step;
-        Ticks { lo, hi, step }
-    }
-    pub fn values(&self) -> Vec<f64> {
-        let n = ((self.hi - self.lo) / self.step).round() as usize;
-        (0..=n).map(|i| self.lo + self.step * i as f64).collect()
-    }
-    pub fn label(&self, v: f64) -> String {
-        let exponent = self.step.log10().floor();
-        let mantissa = self.step / 10f64.powf(exponent);
-        let digits =
-            (-exponent).max(0.0) as usize + usize::from((mantissa - mantissa.round()).abs() > 1e-6);
-        let v = if v.abs() < 1e-12 * self.step.max(1.0) {
-            0.0
-        } else {
-            v
-        };
-        format!("{v:.digits$}")
-    }
-    /// 0 at lo, 1 at hi.
-    pub fn frac(&self, v: f64) -> f64 {
-        (v - self.lo) / (self.hi - self.lo)
-    }
-}
-
-/// Text as SVG/XML character data.
-pub(crate) fn escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-        .replace('"', "&quot;")
-}
+pub(crate) use shared::svg::{escape, Ticks};
 
 /// One panel of the trajectory figure: its axis label, colour and the value it draws.
 type Panel = (&'static str, &'static str, fn(&TrajectoryPoint) -> f64);

@@ -13,5 +13,6 @@ pub mod grid;
 pub mod protocol;
 pub mod route;
 pub mod sim;
+pub mod svg;
 pub mod units;
 pub mod vehicle;

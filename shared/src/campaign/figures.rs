@@ -8,6 +8,7 @@ use std::sync::{Arc, OnceLock};
 
 use super::outputs::{Week, WeekMetrics};
 use super::{Campaign, Mode, VariationKind};
+use crate::svg::{escape, Ticks};
 
 /// One figure: a file stem and its SVG text.
 #[derive(Debug, Clone)]
@@ -36,78 +37,6 @@ fn mode_name(mode: Mode) -> &'static str {
     match mode {
         Mode::RouteByRoute => "route by route",
         Mode::Grouped => "grouped",
-    }
-}
-
-fn escape(s: &str) -> String {
-    s.replace('&', "&amp;")
-        .replace('<', "&lt;")
-        .replace('>', "&gt;")
-}
-
-/// "Nice" axis ticks: steps of 1, 2, 2.5 or 5 × 10^k, about five of them.
-#[derive(Debug, Clone, Copy)]
-struct Ticks {
-    lo: f64,
-    hi: f64,
-    step: f64,
-}
-
-impl Ticks {
-    fn new(min: f64, max: f64) -> Ticks {
-        let (mut min, mut max) = if min.is_finite() && max.is_finite() {
-            (min, max)
-        } else {
-            (0.0, 1.0)
-        };
-        if max - min < 1e-9 * max.abs().max(min.abs()).max(1e-12) {
-            let pad = if min.abs() > 1e-9 {
-                0.1 * min.abs()
-            } else {
-                1.0
-            };
-            min -= pad;
-            max += pad;
-        }
-        let raw = (max - min) / 5.0;
-        let mag = 10f64.powf(raw.log10().floor());
-        let step = [1.0, 2.0, 2.5, 5.0, 10.0]
-            .iter()
-            .map(|m| m * mag)
-            .find(|s| *s >= raw)
-            .unwrap_or(10.0 * mag);
-        Ticks {
-            lo: (min / step).floor() * step,
-            hi: (max / step).ceil() * step,
-            step,
-        }
-    }
-    fn of(values: impl Iterator<Item = f64>) -> Ticks {
-        let (lo, hi) = values
-            .filter(|v| v.is_finite())
-            .fold((f64::INFINITY, f64::NEG_INFINITY), |(a, b), v| {
-                (a.min(v), b.max(v))
-            });
-        Ticks::new(lo, hi)
-    }
-    fn values(&self) -> Vec<f64> {
-        let n = ((self.hi - self.lo) / self.step).round() as usize;
-        (0..=n).map(|i| self.lo + self.step * i as f64).collect()
-    }
-    fn label(&self, v: f64) -> String {
-        // The fewest decimals that write every tick exactly (25 → 0, 2.5 → 1, 0.25 → 2).
-        let digits = (0..6)
-            .find(|d| {
-                let scaled = self.step * 10f64.powi(*d);
-                (scaled - scaled.round()).abs() < 1e-6 * scaled.max(1.0)
-            })
-            .unwrap_or(6) as usize;
-        let v = if v.abs() < 1e-12 * self.step.max(1.0) {
-            0.0
-        } else {
-            v
-        };
-        format!("{v:.digits$}")
     }
 }
 
