@@ -210,7 +210,7 @@ pub struct RunArgs {
     /// Solver threads per worker.
     #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = |s: &str| crate::args::THREADS.parse(s))]
     pub threads: usize,
-    /// The queue's SQLite file (default: <out>/queue.sqlite); the same file resumes.
+    /// The queue's SQLite file (default: `<out>/queue.sqlite`); the same file resumes.
     #[arg(long)]
     pub db: Option<PathBuf>,
     /// Output folder: summary.json, variations.csv, regions.csv, sample.csv, figures/.

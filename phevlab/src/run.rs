@@ -20,7 +20,7 @@ pub struct RunArgs {
     /// The campaign spec (YAML), e.g. campaigns/quick.yaml.
     pub(crate) campaign: PathBuf,
     /// Output folder: summary.json, variations.csv, regions.csv, sample.csv, figures/
-    /// (default: out/<campaign name>).
+    /// (default: `out/<campaign name>`).
     #[arg(long)]
     pub(crate) out: Option<PathBuf>,
     /// Jobs run at once (each also uses rayon inside); default 2.

@@ -6,7 +6,7 @@
 //!   ([`super::naive`]) — the speed-ups are algebraic (split model, pruned arcs, a 1-D slice of
 //!   the cost-to-go per (v, a)), never a coarser problem.
 //! - Infeasible neighbours never bias the optimum. No large-penalty number ever enters an
-//!   interpolation. Each stored table carries, per speed node, the feasibility boundary b[j]: the
+//!   interpolation. Each stored table carries, per speed node, the feasibility boundary `b[j]`: the
 //!   least SoC from which the end is reachable, propagated exactly backwards through the battery
 //!   dynamics. A next state below the boundary is infeasible; between finite nodes the cost-to-go
 //!   is interpolated; in the one cell that holds the boundary it is the line through the nearest
@@ -17,7 +17,7 @@
 //! - Nothing is allocated inside a stage: per-stage buffers are allocated once per solve.
 //!
 //! Cost-to-go layout: `J[j·n_soc + i]` for speed node j, SoC node i (SoC contiguous), then the
-//! n_speed boundaries (see [`table_len`]).
+//! n_speed boundaries (see `table_len`).
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -947,7 +947,7 @@ const MAX_BACKTRACKS: usize = 100_000;
 ///
 /// The cost-to-go is known on the speed nodes; between them a continuous state can, rarely, turn
 /// out to have no feasible continuation although the nodes around it do. The pass then backs up
-/// one stage and takes the next-best control there (depth-first, at most [`MAX_BACKTRACKS`]
+/// one stage and takes the next-best control there (depth-first, at most `MAX_BACKTRACKS`
 /// times), so that the trajectory it returns obeys the exact continuous dynamics and every
 /// constraint. The count is reported.
 pub fn forward(problem: &Problem, ctg: &CostToGo, soc0: f64) -> Result<Trajectory, SolveError> {
