@@ -52,6 +52,11 @@ pub enum DiagnoseError {
     },
 }
 
+/// Windows of one effect closer than this, s, are one window.
+pub const WINDOW_GAP_S: f64 = 10.0;
+/// Windows shorter than this, s, are dropped.
+pub const WINDOW_MIN_S: f64 = 3.0;
+
 /// The channel each candidate acts on first (for its windows).
 pub fn primary_channel(id: &str) -> usize {
     match id {
@@ -223,9 +228,12 @@ pub fn run(
                 .zip(wo.get(ch))
                 .map(|(a, b)| a - b)
                 .collect();
+            // The difference is noiseless, so it is flagged sample by sample (no smoothing,
+            // which would widen every window by half its span).
+            let flag: Vec<bool> = d.iter().map(|x| x.abs() > 0.5 * sigma[ch]).collect();
             windows.insert(
                 r.name.clone(),
-                compare::departures(&r.time_s, &d, 0.5 * sigma[ch]).1,
+                compare::windows_of(&r.time_s, &flag, WINDOW_GAP_S, WINDOW_MIN_S),
             );
         }
         let combos = t

@@ -26,6 +26,9 @@ const PAIR_P_VALUE_Z: f64 = 3.72;
 pub const MIN_PAIR_GAIN: f64 = 0.15;
 /// Most knots of a grade profile.
 const MAX_GRADE_KNOTS: usize = 40;
+/// Most starting points tried on a grid before Levenberg-Marquardt (33 SoC_min × 4 V_min × 4
+/// taper widths for the discharge limit).
+const MAX_START_GRID: usize = 600;
 
 /// Recordings made ready for replay.
 #[derive(Debug)]
@@ -357,12 +360,16 @@ pub fn fit(
     let mut best_cost = cost(&best);
     let p = spec.len();
     let mut evaluations = 1;
-    if p <= 2 && start.is_none() {
+    let levels: Vec<Vec<f64>> = (0..p)
+        .map(|i| start_levels(&spec, i, cal, vehicle))
+        .collect();
+    let grid_size: usize = levels.iter().map(Vec::len).product();
+    if p <= 3 && grid_size <= MAX_START_GRID && start.is_none() {
         let mut grid = vec![Vec::new()];
-        for i in 0..p {
+        for l_i in &levels {
             let mut next = Vec::new();
             for g in &grid {
-                for l in start_levels(&spec, i, cal, vehicle) {
+                for &l in l_i {
                     let mut g2: Vec<f64> = g.clone();
                     g2.push(l);
                     next.push(g2);
@@ -452,6 +459,8 @@ fn start_levels(spec: &Spec, i: usize, cal: &Set, vehicle: &Vehicle) -> Vec<f64>
                 v_least,
             ]
         }
+        // 0 is the hard floor of Eq. (2.25); the rest span a BMS's usual derating bands.
+        "taper_width" => vec![0.0, 0.01, 0.02, 0.04],
         "max_charge_power" => (0..12)
             .map(|j| lo * (hi / lo).powf(j as f64 / 11.0))
             .collect(),

@@ -38,8 +38,12 @@ const fn p(name: &'static str, unit: &'static str, lo: f64, hi: f64) -> ParamSpe
 pub const CANDIDATES: [Candidate; 14] = [
     Candidate {
         id: "battery_power_limit",
-        description: "the BMS caps discharge power near minimum SoC and minimum voltage (Eqs. 2.25-2.33); the logged MGA torque is the request before that cap",
-        params: &[p("soc_min", "fraction", 0.0, 0.6), p("v_min", "V", 150.0, 450.0)],
+        description: "the BMS caps discharge power near minimum SoC and minimum voltage (Eqs. 2.25-2.33), derating it over a taper above SoC_min; the logged MGA torque is the request before that cap",
+        params: &[
+            p("soc_min", "fraction", 0.0, 0.6),
+            p("v_min", "V", 150.0, 450.0),
+            p("taper_width", "fraction", 0.0, 0.1),
+        ],
         needs_temperature: false,
         profile: false,
     },
@@ -144,7 +148,7 @@ pub fn candidate(id: &str) -> Option<&'static Candidate> {
 /// The nominal value of each parameter of `c` (the unextended model).
 pub fn nominal(c: &Candidate, vehicle: &Vehicle) -> Vec<f64> {
     match c.id {
-        "battery_power_limit" => vec![vehicle.battery.soc_min, vehicle.battery.v_min],
+        "battery_power_limit" => vec![vehicle.battery.soc_min, vehicle.battery.v_min, 0.0],
         "fuel_map_scale" => vec![1.0],
         "hidden_aux_load" => vec![0.0],
         "capacity_fade" | "resistance_scale" | "motor_loss_scale" => vec![1.0],
@@ -163,6 +167,7 @@ pub fn apply(c: &Candidate, x: &[f64], terms: &mut Terms) {
         "battery_power_limit" => {
             terms.soc_min = x[0];
             terms.v_min_v = x[1];
+            terms.soc_taper_width = x[2];
         }
         "fuel_map_scale" => terms.fuel_scale = x[0],
         "hidden_aux_load" => terms.hidden_aux_w = x[0],

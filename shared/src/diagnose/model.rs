@@ -29,6 +29,9 @@ pub const REFERENCE_TEMP_C: f64 = 25.0;
 pub struct Terms {
     pub soc_min: f64,
     pub v_min_v: f64,
+    /// SoC span above `soc_min` over which the discharge limit derates linearly from the pack's
+    /// peak power to zero; 0 is the hard floor of Eq. (2.25).
+    pub soc_taper_width: f64,
     pub fuel_scale: f64,
     pub hidden_aux_w: f64,
     pub capacity_scale: f64,
@@ -53,6 +56,7 @@ impl Terms {
         Terms {
             soc_min: vehicle.battery.soc_min,
             v_min_v: vehicle.battery.v_min,
+            soc_taper_width: 0.0,
             fuel_scale: 1.0,
             hidden_aux_w: 0.0,
             capacity_scale: 1.0,
@@ -366,7 +370,16 @@ fn electric(
     let ocv_lim = terminal_power_at_current_w(voc, r0, (voc - terms.v_min_v) / r0);
     // A discharge limit never asks the pack to charge: below SoC_min it is zero (the printed
     // Eq. 2.25 turns negative there and would force regeneration).
-    let lim = soc_lim.min(ocv_lim).max(0.0);
+    // The candidate's derating: the pack's peak power (its current limit at V_min, Eq. 2.26)
+    // scaled linearly from full at SoC_min + width to zero at SoC_min.
+    let taper_lim = if terms.soc_taper_width > 0.0 {
+        let i_peak = bat.max_discharge_current_a.min((voc - terms.v_min_v) / r0);
+        terminal_power_at_current_w(voc, r0, i_peak)
+            * ((soc - terms.soc_min) / terms.soc_taper_width).clamp(0.0, 1.0)
+    } else {
+        f64::INFINITY
+    };
+    let lim = soc_lim.min(ocv_lim).min(taper_lim).max(0.0);
     let mut limited = false;
     if pbat > lim {
         limited = true;

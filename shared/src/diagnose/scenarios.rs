@@ -559,7 +559,8 @@ fn run_drive(
     level: f64,
     rng: &mut Rng,
     log_machines: bool,
-) -> (Recording, Vec<bool>) {
+    hidden: &[&'static str],
+) -> (Recording, BTreeMap<&'static str, Vec<bool>>) {
     let plant = TruthPlant::new(model, fx.clone());
     let tables = EmsTables::new(controller);
     let mut ems = CdCsController::new(controller, &tables, Strategy::CdCs, soc0);
@@ -576,7 +577,7 @@ fn run_drive(
         wind_mps: 0.0,
     };
     let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
-    let mut active = Vec::new();
+    let mut active: BTreeMap<&'static str, Vec<bool>> = BTreeMap::new();
     let push = |cols: &mut BTreeMap<&'static str, Vec<f64>>, k: &'static str, v: f64| {
         cols.entry(k).or_default().push(v)
     };
@@ -674,43 +675,26 @@ fn run_drive(
         push(&mut cols, "w_mga", sig.mga_radps);
         push(&mut cols, "w_mgb", sig.mgb_radps);
         push(&mut cols, "temp", sig.temp_c);
-        // Where a hidden effect acts on what it touches first.
+        // Where each hidden effect acts: it moves what it touches first by more than half that
+        // sensor's white noise (effects that act on every sample are flagged throughout).
         let v_b = sig.voltage_v.max(1.0);
-        let mut act = false;
-        // Acting: the effect moves what it touches by more than half that sensor's white noise.
         let half_i = 0.5 * sensor("i").white * level;
         let half_f = 0.5 * sensor("fuel").white * level;
-        if fx.power_taper.is_some() && sig.cut_w / v_b > half_i {
-            act = true;
+        for &id in hidden {
+            let act = match id {
+                "battery_power_limit" => sig.cut_w / v_b > half_i,
+                "regen_limit" => -sig.cut_w / v_b > half_i,
+                "fuel_map_scale" => fx
+                    .fuel_gain
+                    .is_some_and(|(g, _)| sig.fuel_gps * (1.0 - 1.0 / g).abs() > half_f),
+                "engine_warmup" => fx.warmup.is_some_and(|(a, tau)| {
+                    let m = a * (-on / tau).exp();
+                    sig.fuel_gps * m / (1.0 + m) > half_f
+                }),
+                _ => true,
+            };
+            active.entry(id).or_insert_with(Vec::new).push(act);
         }
-        if fx.regen_cap_w.is_some() && -sig.cut_w / v_b > half_i {
-            act = true;
-        }
-        if let Some((g, _)) = fx.fuel_gain {
-            if sig.fuel_gps * (1.0 - 1.0 / g).abs() > half_f {
-                act = true;
-            }
-        }
-        if let Some((a, tau)) = fx.warmup {
-            let m = a * (-on / tau).exp();
-            if sig.fuel_gps * m / (1.0 + m) > half_f {
-                act = true;
-            }
-        }
-        if fx.hvac.is_some()
-            || fx.capacity.is_some()
-            || fx.resistance.is_some()
-            || fx.arrhenius.is_some()
-            || fx.ocv.is_some()
-            || fx.hills.is_some()
-            || fx.mass_delta_kg.is_some()
-            || fx.road_load.is_some()
-            || fx.motor_loss.is_some()
-            || fx.current_bias.is_some()
-        {
-            act = true;
-        }
-        active.push(act);
     }
     let c = |k: &str| cols.get(k).cloned().unwrap_or_default();
     let rec = Recording {
@@ -876,6 +860,7 @@ pub fn generate_case(
         spec.noise_level,
         &mut rng,
         log_machines,
+        &spec.hidden,
     );
     let (mut v_rec, v_act) = run_drive(
         &model,
@@ -886,19 +871,20 @@ pub fn generate_case(
         spec.noise_level,
         &mut rng,
         log_machines,
+        &spec.hidden,
     );
     let stem = spec.name.replace(['+', '@'], "-");
     c_rec.name = format!("{stem}-cal-{}.csv", c_rec.name);
     v_rec.name = format!("{stem}-val-{}.csv", v_rec.name);
-    let mut truth_windows = BTreeMap::new();
-    truth_windows.insert(
-        c_rec.name.clone(),
-        windows_of(&c_rec.time_s, &c_act, 10.0, 3.0),
-    );
-    truth_windows.insert(
-        v_rec.name.clone(),
-        windows_of(&v_rec.time_s, &v_act, 10.0, 3.0),
-    );
+    let mut truth_windows: BTreeMap<String, BTreeMap<String, Vec<[f64; 2]>>> = BTreeMap::new();
+    for (rec, act) in [(&c_rec, &c_act), (&v_rec, &v_act)] {
+        for (id, flag) in act {
+            truth_windows.entry((*id).to_owned()).or_default().insert(
+                rec.name.clone(),
+                windows_of(&rec.time_s, flag, super::WINDOW_GAP_S, super::WINDOW_MIN_S),
+            );
+        }
+    }
     // Library equivalents that depend on the run.
     if let Some((f, c)) = fx.resistance {
         let mean_i = c_rec.current_a.iter().map(|i| i.abs()).sum::<f64>() / c_rec.len() as f64;

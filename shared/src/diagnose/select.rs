@@ -53,7 +53,16 @@ fn credible(t: &Tried, sigma: &[f64; 5]) -> bool {
     if t.held_out.effect_rms[ch] < sigma[ch] {
         return false;
     }
-    let nominal_at_bound = |i: usize| t.fit.x[i] == s.hi[i] && s.names[i] == "max_charge_power";
+    // Parameters whose bound is the term's simpler form (no regeneration cap, the hard SoC
+    // floor): resting there is a finding, not a patch.
+    let nominal_at_bound = |i: usize| {
+        let w = s.hi[i] - s.lo[i];
+        match s.names[i].as_str() {
+            "max_charge_power" => s.hi[i] - t.fit.x[i] <= 0.005 * w,
+            "taper_width" => t.fit.x[i] - s.lo[i] <= 0.005 * w,
+            _ => false,
+        }
+    };
     t.held_out.accepted
         && (0..s.len()).all(|i| {
             let w = s.hi[i] - s.lo[i];

@@ -29,7 +29,8 @@ pub struct CaseScore {
     pub parameters: Vec<(String, String, f64, f64, f64)>,
     /// 1 − RMSE_after/RMSE_before on the held-out recordings, per hidden effect's channel.
     pub held_out_reduction: Vec<(String, f64)>,
-    /// Mean IoU of the named effects' windows with the truth's, over the recordings.
+    /// Mean IoU of each named hidden effect's windows with that effect's true windows, over the
+    /// recordings.
     pub iou: Option<f64>,
     pub elapsed_s: f64,
 }
@@ -71,7 +72,7 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
     }
     let mut ious = Vec::new();
     for e in r.effects.iter().filter(|e| m.hidden.contains(&e.name)) {
-        for (rec, truth) in &m.truth_windows {
+        for (rec, truth) in m.truth_windows.get(&e.name).into_iter().flatten() {
             if let Some(w) = e.windows.get(rec) {
                 ious.push(iou(w, truth));
             }

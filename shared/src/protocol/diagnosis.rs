@@ -177,6 +177,7 @@ pub struct ManifestCase {
     pub library_equivalent: BTreeMap<String, BTreeMap<String, f64>>,
     /// The truth's functional form, per effect.
     pub truth_form: BTreeMap<String, String>,
-    /// [start_s, end_s] per recording where a hidden effect acts.
-    pub truth_windows: BTreeMap<String, Vec<[f64; 2]>>,
+    /// Per hidden effect, per recording: the [start_s, end_s] windows where that effect moves
+    /// what it touches first by more than half that sensor's white noise.
+    pub truth_windows: BTreeMap<String, BTreeMap<String, Vec<[f64; 2]>>>,
 }
