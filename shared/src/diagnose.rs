@@ -116,18 +116,46 @@ fn split_halves(r: &Recording) -> (Recording, Recording) {
     (part(0, h, "first half"), part(h, n, "second half"))
 }
 
-fn parameters(t: &Tried, range: (usize, usize)) -> Vec<Parameter> {
+/// The parameters in `range` of a fit, with the held-out refit `refit` (same spec) widening
+/// each identified interval to include it.
+fn parameters(t: &Tried, range: (usize, usize), refit: Option<&[f64]>) -> Vec<Parameter> {
     let f = &t.fit;
     (range.0..range.1)
-        .map(|i| Parameter {
-            name: f.spec.names[i].clone(),
-            unit: f.spec.units[i].clone(),
-            value: f.x[i],
-            ci_low: f.identified[i].then(|| f.x[i] - f.half_width[i]),
-            ci_high: f.identified[i].then(|| f.x[i] + f.half_width[i]),
-            identified: f.identified[i],
+        .map(|i| {
+            let (x, hw) = (f.x[i], f.half_width[i]);
+            let other = refit.map(|r| r[i]);
+            let (lo, hi) = other.map_or((x - hw, x + hw), |o| ((x - hw).min(o), (x + hw).max(o)));
+            Parameter {
+                name: f.spec.names[i].clone(),
+                unit: f.spec.units[i].clone(),
+                value: x,
+                ci_low: f.identified[i].then_some(lo),
+                ci_high: f.identified[i].then_some(hi),
+                identified: f.identified[i],
+                noise_half_width: hw,
+                held_out_value: other,
+            }
         })
         .collect()
+}
+
+/// The accepted model's terms refitted on the held-out recordings, from the calibration fit:
+/// how far the estimate moves between drives bounds what a form the candidate only
+/// approximates does to it.
+fn held_out_refit(vehicle: &Vehicle, val: &Set, t: &Tried, sigma: &[f64; 5]) -> Option<Vec<f64>> {
+    if t.fit.spec.candidates.iter().any(|c| c.profile) || val.recs.is_empty() {
+        return None;
+    }
+    let base = Terms::nominal(vehicle);
+    let f = fit::fit(
+        vehicle,
+        val,
+        &base,
+        t.fit.spec.clone(),
+        sigma,
+        Some(&t.fit.x),
+    );
+    f.x.iter().all(|v| v.is_finite()).then_some(f.x)
 }
 
 fn rmse_map(before: &fit::ChannelStats, after: &fit::ChannelStats) -> BTreeMap<String, [f64; 2]> {
@@ -198,6 +226,11 @@ pub fn run(
         .chain(val.recs.iter().zip(vb.iter().zip(&va)))
         .map(|((r, p), (b, a))| (*r, p, b, a))
         .collect();
+    // The final model (the single, or the pair's joint fit) refitted on held-out data.
+    let refit = sel
+        .accepted
+        .last()
+        .and_then(|t| held_out_refit(vehicle, &val, t, &sel.sigma));
     for (i, t) in sel.accepted.iter().enumerate() {
         let c = t.fit.spec.candidates[i.min(t.fit.spec.candidates.len() - 1)];
         let range = t.fit.spec.ranges[i.min(t.fit.spec.ranges.len() - 1)];
@@ -256,8 +289,10 @@ pub fn run(
             description: c.description.to_owned(),
             // With a pair accepted, both terms' values come from the joint fit.
             parameters: match sel.accepted.last() {
-                Some(pair) if sel.accepted.len() == 2 => parameters(pair, pair.fit.spec.ranges[i]),
-                _ => parameters(t, range),
+                Some(pair) if sel.accepted.len() == 2 => {
+                    parameters(pair, pair.fit.spec.ranges[i], refit.as_deref())
+                }
+                _ => parameters(t, range, refit.as_deref()),
             },
             combinations: combos,
             rmse_calibration: rmse_map(&t.fit.cal_before, &t.fit.cal_after),
@@ -278,7 +313,7 @@ pub fn run(
         .map(|(c, t, note)| match t {
             Some(t) => CandidateResult {
                 name: c.id.to_owned(),
-                parameters: parameters(t, t.fit.spec.ranges[0]),
+                parameters: parameters(t, t.fit.spec.ranges[0], None),
                 calibration_gain: t.calibration_gain(&sigma),
                 held_out_lr: t.held_out.lr,
                 held_out_threshold: t.held_out.threshold,
@@ -287,8 +322,10 @@ pub fn run(
                     .accepted
                     .iter()
                     .any(|a| a.fit.spec.candidates.iter().any(|x| x.id == c.id)),
-                note: if t.held_out.accepted {
+                note: if t.held_out.accepted && select::credible(t, &sigma) {
                     "passes the held-out test alone".into()
+                } else if t.held_out.accepted {
+                    "passes the held-out test, but moves its channel less than the noise or rests on a bound".into()
                 } else {
                     "fails the held-out test".into()
                 },

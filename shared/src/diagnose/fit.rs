@@ -461,6 +461,7 @@ fn start_levels(spec: &Spec, i: usize, cal: &Set, vehicle: &Vehicle) -> Vec<f64>
         }
         // 0 is the hard floor of Eq. (2.25); the rest span a BMS's usual derating bands.
         "taper_width" => vec![0.0, 0.01, 0.02, 0.04],
+        "knee" => vec![0.0, 0.25, 0.5, 0.75],
         "max_charge_power" => (0..12)
             .map(|j| lo * (hi / lo).powf(j as f64 / 11.0))
             .collect(),

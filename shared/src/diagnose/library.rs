@@ -91,8 +91,11 @@ pub const CANDIDATES: [Candidate; 14] = [
     },
     Candidate {
         id: "regen_limit",
-        description: "regeneration is capped at a charge power below the model's current limit; the rest goes to the friction brake",
-        params: &[p("max_charge_power", "W", 1_000.0, 200_000.0)],
+        description: "regeneration saturates at a charge power below the model's current limit, sharply or over a soft knee; the rest goes to the friction brake",
+        params: &[
+            p("max_charge_power", "W", 1_000.0, 200_000.0),
+            p("knee", "1", 0.0, 1.0),
+        ],
         needs_temperature: false,
         profile: false,
     },
@@ -153,7 +156,7 @@ pub fn nominal(c: &Candidate, vehicle: &Vehicle) -> Vec<f64> {
         "hidden_aux_load" => vec![0.0],
         "capacity_fade" | "resistance_scale" | "motor_loss_scale" => vec![1.0],
         "resistance_temperature" | "ocv_offset" | "current_sensor_bias" => vec![0.0],
-        "regen_limit" => vec![c.params[0].hi],
+        "regen_limit" => vec![c.params[0].hi, 0.0],
         "mass_error" => vec![0.0],
         "road_load_error" => vec![1.0, 1.0],
         "engine_warmup" => vec![0.0, 300.0],
@@ -175,7 +178,10 @@ pub fn apply(c: &Candidate, x: &[f64], terms: &mut Terms) {
         "resistance_scale" => terms.resistance_scale = x[0],
         "resistance_temperature" => terms.resistance_beta_per_k = x[0],
         "ocv_offset" => terms.ocv_offset_v = x[0],
-        "regen_limit" => terms.regen_max_w = x[0],
+        "regen_limit" => {
+            terms.regen_max_w = x[0];
+            terms.regen_knee = x[1];
+        }
         "road_grade" => terms.grade_knots_rad = x.to_vec(),
         "mass_error" => terms.mass_delta_kg = x[0],
         "road_load_error" => {

@@ -39,6 +39,9 @@ pub struct Terms {
     pub resistance_beta_per_k: f64,
     pub ocv_offset_v: f64,
     pub regen_max_w: f64,
+    /// Softness of the regeneration cap: 0 is a hard clip at `regen_max_w`; above 0 the charge
+    /// power saturates as P_c·u/(1 + u^(1/knee))^knee with u = −P/P_c.
+    pub regen_knee: f64,
     /// Grade at knots every `grade_spacing_m` from 0 m; zero beyond the last knot.
     pub grade_knots_rad: Vec<f64>,
     pub grade_spacing_m: f64,
@@ -64,6 +67,7 @@ impl Terms {
             resistance_beta_per_k: 0.0,
             ocv_offset_v: 0.0,
             regen_max_w: f64::INFINITY,
+            regen_knee: 0.0,
             grade_knots_rad: Vec::new(),
             grade_spacing_m: 250.0,
             mass_delta_kg: 0.0,
@@ -401,9 +405,10 @@ fn electric(
     }
     // Charge limit (the pack's current limit) and the candidate regeneration cap.
     let ic = -bat.max_charge_current_a;
-    let charge_lim = (ic * (voc - ic * r0).min(bat.v_max)).max(-terms.regen_max_w);
-    if pbat < charge_lim {
-        pbat = charge_lim;
+    let pack_lim = ic * (voc - ic * r0).min(bat.v_max);
+    pbat = pbat.max(pack_lim);
+    if pbat < 0.0 && terms.regen_max_w.is_finite() {
+        pbat = -soft_cap_w(-pbat, terms.regen_max_w, terms.regen_knee);
     }
     Electric {
         battery_power_w: pbat,
@@ -411,6 +416,22 @@ fn electric(
         mgb_power_w: pb,
         mga_torque_nm: ta,
         limited,
+    }
+}
+
+/// A charge power `p_w` ≥ 0 through a cap `cap_w` of softness `knee` (0: min(p, cap); else the
+/// algebraic saturation cap·u/(1 + u^n)^(1/n), n = 1/knee, evaluated without overflow).
+#[inline]
+fn soft_cap_w(p_w: f64, cap_w: f64, knee: f64) -> f64 {
+    if knee <= 1e-3 {
+        return p_w.min(cap_w);
+    }
+    let n = 1.0 / knee;
+    let u = p_w / cap_w;
+    if u <= 1.0 {
+        cap_w * u * (1.0 + u.powf(n)).powf(-knee)
+    } else {
+        cap_w * (1.0 + u.powf(-n)).powf(-knee)
     }
 }
 

@@ -10,10 +10,13 @@ use super::recording::Recording;
 use super::Diagnosis;
 
 fn fmt_param(p: &crate::protocol::diagnosis::Parameter) -> String {
+    let refit = p.held_out_value.map_or(String::new(), |v| {
+        format!("; refitted on held-out data: {v:.5}")
+    });
     match (p.ci_low, p.ci_high) {
         (Some(a), Some(b)) => format!(
-            "{} = {:.5} {} (95 %: {:.5} … {:.5})",
-            p.name, p.value, p.unit, a, b
+            "{} = {:.5} {} (95 %: {:.5} … {:.5}; noise alone ±{:.5}{refit})",
+            p.name, p.value, p.unit, a, b, p.noise_half_width
         ),
         _ => format!(
             "{} = {:.5} {} (not identified alone)",

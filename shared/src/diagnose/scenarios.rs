@@ -421,7 +421,6 @@ fn draw(
                 fx.fuel_gain = Some((g, 0.03));
                 put(&mut truep, id, "gain", g);
                 put(&mut truep, id, "load_slope", 0.03);
-                put(&mut equiv, id, "fuel_gain", g);
                 form.insert(id.into(), "fuel × gain × (1 + 0.03·(T/T_max − ½))".into());
             }
             "hidden_aux_load" => {
@@ -430,7 +429,6 @@ fn draw(
                 fx.hvac = Some((m, 0.3, per));
                 put(&mut truep, id, "mean_w", m);
                 put(&mut truep, id, "period_s", per);
-                put(&mut equiv, id, "power", m);
                 form.insert(
                     id.into(),
                     "HVAC compressor cycling ±30 % about its mean, missing from the logged P_AUX"
@@ -547,6 +545,14 @@ fn draw(
     (fx, truep, equiv, form, ems_target)
 }
 
+/// One truth drive: the recording, where each hidden effect acts, and the least-squares sums
+/// of the hidden fuel scale (Σ m²·k, Σ m² over the map's fuel rate m and the scale k).
+struct DriveOut {
+    rec: Recording,
+    active: BTreeMap<&'static str, Vec<bool>>,
+    fuel_scale_sums: (f64, f64),
+}
+
 /// Closed-loop truth run of one drive: the CD-CS controller on the truth plant, logged with
 /// noise and concealment.
 #[expect(clippy::too_many_arguments, reason = "one run's settings")]
@@ -560,7 +566,7 @@ fn run_drive(
     rng: &mut Rng,
     log_machines: bool,
     hidden: &[&'static str],
-) -> (Recording, BTreeMap<&'static str, Vec<bool>>) {
+) -> DriveOut {
     let plant = TruthPlant::new(model, fx.clone());
     let tables = EmsTables::new(controller);
     let mut ems = CdCsController::new(controller, &tables, Strategy::CdCs, soc0);
@@ -578,6 +584,7 @@ fn run_drive(
     };
     let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     let mut active: BTreeMap<&'static str, Vec<bool>> = BTreeMap::new();
+    let mut fuel_scale_sums = (0.0, 0.0);
     let push = |cols: &mut BTreeMap<&'static str, Vec<f64>>, k: &'static str, v: f64| {
         cols.entry(k).or_default().push(v)
     };
@@ -670,6 +677,9 @@ fn run_drive(
         push(&mut cols, "i", sig.current_a + bias);
         push(&mut cols, "v_batt", sig.voltage_v);
         push(&mut cols, "fuel", sig.fuel_gps);
+        let m2 = sig.fuel_map_gps * sig.fuel_map_gps;
+        fuel_scale_sums.0 += m2 * sig.fuel_scale;
+        fuel_scale_sums.1 += m2;
         push(&mut cols, "p_mga", sig.mga_power_w);
         push(&mut cols, "p_mgb", sig.mgb_power_w);
         push(&mut cols, "w_mga", sig.mga_radps);
@@ -682,8 +692,8 @@ fn run_drive(
         let half_f = 0.5 * sensor("fuel").white * level;
         for &id in hidden {
             let act = match id {
-                "battery_power_limit" => sig.cut_w / v_b > half_i,
-                "regen_limit" => -sig.cut_w / v_b > half_i,
+                "battery_power_limit" => sig.taper_cut_w / v_b > half_i,
+                "regen_limit" => sig.regen_cut_w / v_b > half_i,
                 "fuel_map_scale" => fx
                     .fuel_gain
                     .is_some_and(|(g, _)| sig.fuel_gps * (1.0 - 1.0 / g).abs() > half_f),
@@ -728,7 +738,11 @@ fn run_drive(
         temp_c: Some(noisy(&c("temp"), sensor("temp"), level, rng, None)),
         soc_true: Some(c("soc")),
     };
-    (rec, active)
+    DriveOut {
+        rec,
+        active,
+        fuel_scale_sums,
+    }
 }
 
 pub use super::compare::windows_of;
@@ -851,7 +865,11 @@ pub fn generate_case(
         (pool[a].clone(), pool[b].clone(), s0, s1)
     };
     let log_machines = spec.thesis || rng.uniform() < 0.5;
-    let (mut c_rec, c_act) = run_drive(
+    let DriveOut {
+        rec: mut c_rec,
+        active: c_act,
+        fuel_scale_sums,
+    } = run_drive(
         &model,
         &controller,
         &fx,
@@ -862,7 +880,11 @@ pub fn generate_case(
         log_machines,
         &spec.hidden,
     );
-    let (mut v_rec, v_act) = run_drive(
+    let DriveOut {
+        rec: mut v_rec,
+        active: v_act,
+        ..
+    } = run_drive(
         &model,
         &controller,
         &fx,
@@ -894,6 +916,20 @@ pub fn generate_case(
             "resistance_factor",
             f * (1.0 + c * mean_i / 100.0),
         );
+    }
+    if fx.fuel_gain.is_some() && fuel_scale_sums.1 > 0.0 {
+        // The constant gain that best stands for the load-dependent one on the fitted drive.
+        put(
+            &mut equiv,
+            "fuel_map_scale",
+            "fuel_gain",
+            fuel_scale_sums.0 / fuel_scale_sums.1,
+        );
+    }
+    if fx.hvac.is_some() {
+        // A constant load stands for the cycling one by its mean over the fitted drive.
+        let mean = c_rec.time_s.iter().map(|t| fx.hvac_w(*t)).sum::<f64>() / c_rec.len() as f64;
+        put(&mut equiv, "hidden_aux_load", "power", mean);
     }
     if let Some((o, s)) = fx.ocv {
         let mean_soc = c_rec.soc.iter().sum::<f64>() / c_rec.len() as f64;

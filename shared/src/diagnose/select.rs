@@ -44,7 +44,7 @@ pub struct Selection {
 /// Accepted on held-out data, material (it moves the channel it acts on by at least that
 /// channel's noise scale), and no parameter pinned to its bound (a term used as a patch for
 /// something else, not a physical estimate).
-fn credible(t: &Tried, sigma: &[f64; 5]) -> bool {
+pub fn credible(t: &Tried, sigma: &[f64; 5]) -> bool {
     let s = &t.fit.spec;
     let Some(last) = s.candidates.last() else {
         return false;
@@ -53,13 +53,13 @@ fn credible(t: &Tried, sigma: &[f64; 5]) -> bool {
     if t.held_out.effect_rms[ch] < sigma[ch] {
         return false;
     }
-    // Parameters whose bound is the term's simpler form (no regeneration cap, the hard SoC
-    // floor): resting there is a finding, not a patch.
+    // Parameters whose bound is the term's simpler form (no regeneration cap, a hard cap, the
+    // hard SoC floor): resting there is a finding, not a patch.
     let nominal_at_bound = |i: usize| {
         let w = s.hi[i] - s.lo[i];
         match s.names[i].as_str() {
             "max_charge_power" => s.hi[i] - t.fit.x[i] <= 0.005 * w,
-            "taper_width" => t.fit.x[i] - s.lo[i] <= 0.005 * w,
+            "taper_width" | "knee" => t.fit.x[i] - s.lo[i] <= 0.005 * w,
             _ => false,
         }
     };

@@ -27,6 +27,9 @@ pub struct CaseScore {
     pub null_clean: Option<bool>,
     /// (effect, parameter, truth, fitted, relative error).
     pub parameters: Vec<(String, String, f64, f64, f64)>,
+    /// Per entry of `parameters`: the reported 95 % interval holds the truth (None: the
+    /// parameter was not identified alone, so no interval was given).
+    pub covered: Vec<Option<bool>>,
     /// 1 − RMSE_after/RMSE_before on the held-out recordings, per hidden effect's channel.
     pub held_out_reduction: Vec<(String, f64)>,
     /// Mean IoU of each named hidden effect's windows with that effect's true windows, over the
@@ -41,6 +44,7 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
     let named: Vec<String> = r.effects.iter().map(|e| e.name.clone()).collect();
     let null = m.hidden.is_empty();
     let mut params = Vec::new();
+    let mut covered = Vec::new();
     for e in &r.effects {
         if let Some(eq) = m.library_equivalent.get(&e.name) {
             for p in &e.parameters {
@@ -51,6 +55,10 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
                         p.value - truth
                     };
                     params.push((e.name.clone(), p.name.clone(), *truth, p.value, rel));
+                    covered.push(match (p.ci_low, p.ci_high) {
+                        (Some(a), Some(b)) => Some(a <= *truth && *truth <= b),
+                        _ => None,
+                    });
                 }
             }
         }
@@ -93,6 +101,7 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
         named,
         verdict: r.verdict.clone(),
         parameters: params,
+        covered,
         held_out_reduction: reduction,
         iou: (!ious.is_empty()).then(|| ious.iter().sum::<f64>() / ious.len() as f64),
         elapsed_s: r.elapsed_s,
@@ -178,6 +187,17 @@ pub fn table(scores: &[CaseScore]) -> String {
         "comparable parameters within 5 %: {within}/{} ({:.0} %)",
         ps.len(),
         pct(within, ps.len())
+    );
+    let cov: Vec<bool> = scores
+        .iter()
+        .flat_map(|c| c.covered.iter().flatten().copied())
+        .collect();
+    let cov_ok = cov.iter().filter(|c| **c).count();
+    let _ = writeln!(
+        s,
+        "95 % intervals holding the truth: {cov_ok}/{} ({:.0} %)",
+        cov.len(),
+        pct(cov_ok, cov.len())
     );
     let _ = writeln!(s, "held-out RMSE of the hidden effect's channel reduced ≥ 50 %: {red_ok}/{} ({:.0} %), median {:.0} %", reds.len(), pct(red_ok, reds.len()), median(&reds) * 100.0);
     let _ = writeln!(

@@ -234,3 +234,47 @@ fn a_term_outside_the_library_shows_in_the_residual_hint() {
     );
     assert!(super::report::text(&d).contains("residual hint (voltage)"));
 }
+
+#[test]
+fn a_mismatch_no_candidate_explains_is_called_unexplained() {
+    // The logged voltage carries a speed-dependent error with no mean over each drive:
+    // +0.006 V per (m/s)^2 about the drive's mean square speed (an unmodelled sensing path,
+    // say). No candidate has that form (an OCV offset has a mean, a resistance error follows the
+    // current), so none may be named; the verdict must still say where, and give the form.
+    let v = Vehicle::pacifica_hybrid();
+    let mut out =
+        scenarios::generate_case(&v, &drives(), &spec("null2", &[], false), 11).expect("case");
+    for r in out.calibrate.iter_mut().chain(out.validate.iter_mut()) {
+        let mean_v2 = r.speed_mps.iter().map(|x| x * x).sum::<f64>() / r.len() as f64;
+        for k in 0..r.len() {
+            r.voltage_v[k] += 0.006 * (r.speed_mps[k] * r.speed_mps[k] - mean_v2);
+        }
+    }
+    let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+    let r = &d.report;
+    let named: Vec<&str> = r.effects.iter().map(|e| e.name.as_str()).collect();
+    assert_eq!(r.verdict, "unexplained", "named {named:?}");
+    assert!(named.is_empty(), "named {named:?}");
+    let hint = r
+        .residual_hints
+        .iter()
+        .find(|h| h.significant && h.signal == "voltage")
+        .expect("a significant voltage hint");
+    let c = hint.terms.get("v²").copied().unwrap_or(0.0);
+    assert!(
+        (c - 0.006).abs() < 0.0006,
+        "v² coefficient {c}: {:?}",
+        hint.terms
+    );
+    // Where and when: voltage windows on the recordings, with their conditions.
+    assert!(
+        r.mismatches
+            .iter()
+            .any(|m| m.signal == "voltage" && !m.windows.is_empty()),
+        "{:?}",
+        r.mismatches
+    );
+    assert_ne!(r.located.component, "none");
+    let text = super::report::text(&d);
+    assert!(text.contains("unexplained"), "{text}");
+}

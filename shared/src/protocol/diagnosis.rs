@@ -55,10 +55,18 @@ pub struct Parameter {
     pub name: String,
     pub unit: String,
     pub value: f64,
-    /// 95 % interval; null where the data does not identify the parameter alone.
+    /// 95 % interval; null where the data does not identify the parameter alone. It spans the
+    /// noise interval of the calibration fit and the value refitted on the held-out recordings,
+    /// so a form the candidate only approximates widens it.
     pub ci_low: Option<f64>,
     pub ci_high: Option<f64>,
     pub identified: bool,
+    /// Half-width of the noise-only 95 % interval (the calibration fit's covariance, with the
+    /// residual's autocorrelation).
+    pub noise_half_width: f64,
+    /// The same term refitted on the held-out recordings (null for a grade profile, which only
+    /// transfers along the same road, or where no held-out refit was possible).
+    pub held_out_value: Option<f64>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]

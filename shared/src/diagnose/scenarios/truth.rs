@@ -57,6 +57,13 @@ impl Effects {
             dh.atan()
         })
     }
+    /// The hidden HVAC load at time t, W: a compressor cycling about its mean.
+    pub fn hvac_w(&self, t_s: f64) -> f64 {
+        self.hvac.map_or(0.0, |(m, sw, per)| {
+            let ph = 2.0 * std::f64::consts::PI * t_s / per;
+            (m * (1.0 + sw * (ph.sin() + 0.3 * (3.0 * ph).sin()))).max(0.0)
+        })
+    }
     /// Pack temperature at time t, °C.
     pub fn temperature_c(&self, t_s: f64) -> f64 {
         self.arrhenius
@@ -82,6 +89,10 @@ pub struct TruthSignals {
     pub current_a: f64,
     pub voltage_v: f64,
     pub fuel_gps: f64,
+    /// Fuel rate of the map before the hidden fuel terms, g/s.
+    pub fuel_map_gps: f64,
+    /// The hidden map scale's factor on this step (1 without it).
+    pub fuel_scale: f64,
     pub mga_power_w: f64,
     pub mgb_power_w: f64,
     pub mga_radps: f64,
@@ -89,8 +100,10 @@ pub struct TruthSignals {
     pub hvac_w: f64,
     pub temp_c: f64,
     pub grade_rad: f64,
-    /// Battery power the taper or the regen cap took away, W (+: less discharge).
-    pub cut_w: f64,
+    /// Battery power the hidden taper took away from what the pack's own limits allow, W (≥ 0).
+    pub taper_cut_w: f64,
+    /// Charge power the hidden regeneration cap took away, W (≥ 0).
+    pub regen_cut_w: f64,
 }
 
 fn smoothstep(x: f64) -> f64 {
@@ -217,10 +230,7 @@ impl<'a> TruthPlant<'a> {
         let f_rl = kr * (b.road_load_a_n + b.road_load_b_nspm * x.v_mps)
             + ka * b.road_load_c_ns2pm2 * va * va.abs()
             + self.m_eq * G_MPS2 * grade.sin();
-        let hvac = self.fx.hvac.map_or(0.0, |(m, sw, per)| {
-            let ph = 2.0 * std::f64::consts::PI * x.t_s / per;
-            (m * (1.0 + sw * (ph.sin() + 0.3 * (3.0 * ph).sin()))).max(0.0)
-        });
+        let hvac = self.fx.hvac_w(x.t_s);
         let aux = aux_w + hvac;
         let advance = |ta: f64, tb: f64, brake: f64| {
             let t_out = tr.output_torque_nm(ta, tb, w0, e);
@@ -253,6 +263,7 @@ impl<'a> TruthPlant<'a> {
                 .max(0.0);
             let i_soc = i_soc.min(voc / (2.0 * r));
             p_max = p_max.min(voc * i_soc - r * i_soc * i_soc);
+            let p_max_untapered = p_max;
             if let Some((s0, width)) = self.fx.power_taper {
                 p_max *= smoothstep((x.soc - s0) / width);
             }
@@ -276,8 +287,12 @@ impl<'a> TruthPlant<'a> {
             let ic = -bat.max_charge_current_a;
             let p_min = ic * (voc - ic * r).min(bat.v_max);
             let mut q = p.max(p_min);
+            out.taper_cut_w = (demand.min(p_max_untapered) - p).max(0.0);
+            out.regen_cut_w = 0.0;
             if let (Some(cap), true) = (self.fx.regen_cap_w, q < 0.0) {
+                let uncapped = q;
                 q = -cap * (-q / cap).tanh();
+                out.regen_cut_w = q - uncapped;
             }
             if q > p && wb.abs() > 1.0 && tb * wb < 0.0 {
                 let before = tr.output_torque_nm(ta, tb, w0, e);
@@ -288,7 +303,6 @@ impl<'a> TruthPlant<'a> {
                 brake += ((after - before) / r_w).max(0.0);
                 let _ = pb;
             }
-            out.cut_w = demand - q;
             let pmax_c = voc * voc / (4.0 * r);
             let disc = (voc * voc - 4.0 * q.min(pmax_c) * r).max(0.0);
             i = (voc - disc.sqrt()) / (2.0 * r);
@@ -306,13 +320,16 @@ impl<'a> TruthPlant<'a> {
         }
         let t_ice = tr.engine_torque_nm(ta, e);
         let mut fuel = veh.engine.fuel_rate_gps(e, t_ice);
+        out.fuel_map_gps = fuel;
+        out.fuel_scale = 1.0;
         if let Some((g, slope)) = self.fx.fuel_gain {
             let tmax = if e > 0.0 {
                 veh.engine.max_torque_nm(e)
             } else {
                 1.0
             };
-            fuel *= g * (1.0 + slope * (t_ice / tmax - 0.5));
+            out.fuel_scale = g * (1.0 + slope * (t_ice / tmax - 0.5));
+            fuel *= out.fuel_scale;
         }
         if let Some((extra, tau)) = self.fx.warmup {
             fuel *= 1.0 + extra * (-x.engine_on_s / tau).exp();
