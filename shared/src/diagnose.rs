@@ -57,6 +57,24 @@ pub const WINDOW_GAP_S: f64 = 10.0;
 /// Windows shorter than this, s, are dropped.
 pub const WINDOW_MIN_S: f64 = 3.0;
 
+/// Index of the speed channel in [`model::CHANNELS`].
+const SPEED_CHANNEL: usize = 4;
+
+/// One step's part of a speed-channel difference `d`: d[k+1] − d[k], and 0 where the channel
+/// re-anchors to the logged speed (there the difference restarts from zero).
+fn per_step_speed_effect(d: &[f64], dt_s: f64) -> Vec<f64> {
+    let window = ((model::SPEED_WINDOW_S / dt_s).round() as usize).max(2);
+    (0..d.len())
+        .map(|k| {
+            if k + 1 < d.len() && (k + 1) % window != 0 {
+                d[k + 1] - d[k]
+            } else {
+                0.0
+            }
+        })
+        .collect()
+}
+
 /// The channel each candidate acts on first (for its windows).
 pub fn primary_channel(id: &str) -> usize {
     match id {
@@ -255,12 +273,17 @@ pub fn run(
             })
             .collect();
         for (((r, _, _, _), w), wo) in all.iter().zip(&with).zip(&without) {
-            let d: Vec<f64> = w
+            let mut d: Vec<f64> = w
                 .get(ch)
                 .iter()
                 .zip(wo.get(ch))
                 .map(|(a, b)| a - b)
                 .collect();
+            if ch == SPEED_CHANNEL {
+                // The speed channel integrates forces between re-anchors; the term acts where
+                // it changes one step's speed change (the noise scale is per step too).
+                d = per_step_speed_effect(&d, r.dt_s);
+            }
             // The difference is noiseless, so it is flagged sample by sample (no smoothing,
             // which would widen every window by half its span).
             let flag: Vec<bool> = d.iter().map(|x| x.abs() > 0.5 * sigma[ch]).collect();
@@ -551,6 +574,11 @@ pub fn run(
         residual_hints: hints,
         table,
         signals,
+        noise_scale: model::CHANNELS
+            .iter()
+            .zip(sigma)
+            .map(|(c, s)| ((*c).to_owned(), s))
+            .collect(),
         elapsed_s: t0.elapsed().as_secs_f64(),
     };
     Ok(Diagnosis {

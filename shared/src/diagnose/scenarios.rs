@@ -21,6 +21,7 @@ use crate::protocol::diagnosis::{Manifest, ManifestCase};
 use crate::route::Route;
 use crate::sim::driver::{DriverStyle, RouteDriver, TraceDriver};
 use crate::sim::ems::{CdCsController, EmsInputs, EmsTables, Strategy};
+use crate::units::G_MPS2;
 use crate::vehicle::Vehicle;
 
 /// Why scenarios could not be made.
@@ -360,6 +361,11 @@ pub struct CaseOut {
     pub validate: Vec<Recording>,
     /// The model vehicle for this case, when it is not the given one.
     pub model_vehicle: Option<Vehicle>,
+    /// Per recording, per hidden effect that acts on some samples only: how much the effect
+    /// moves what it touches first, per sample, in that channel's unit (A of battery current
+    /// for the discharge and charge limits, g/s of fuel for the fuel terms, m/s of one step's
+    /// speed change for the force terms). Effects that act on every sample have none.
+    pub magnitudes: BTreeMap<String, BTreeMap<String, Vec<f64>>>,
 }
 
 type ParamMap = BTreeMap<String, BTreeMap<String, f64>>;
@@ -550,6 +556,7 @@ fn draw(
 struct DriveOut {
     rec: Recording,
     active: BTreeMap<&'static str, Vec<bool>>,
+    magnitude: BTreeMap<&'static str, Vec<f64>>,
     fuel_scale_sums: (f64, f64),
 }
 
@@ -585,6 +592,7 @@ fn run_drive(
     let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     let mut active: BTreeMap<&'static str, Vec<bool>> = BTreeMap::new();
     let mut fuel_scale_sums = (0.0, 0.0);
+    let mut magnitude: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
     let push = |cols: &mut BTreeMap<&'static str, Vec<f64>>, k: &'static str, v: f64| {
         cols.entry(k).or_default().push(v)
     };
@@ -647,6 +655,7 @@ fn run_drive(
             dt,
         );
         let (soc, v, on) = (x.soc, x.v_mps, x.engine_on_s);
+        let (s_before, wind) = (x.s_m, x.wind_mps);
         let sig = plant.step(
             &mut x,
             u.engine_radps,
@@ -690,20 +699,45 @@ fn run_drive(
         let v_b = sig.voltage_v.max(1.0);
         let half_i = 0.5 * sensor("i").white * level;
         let half_f = 0.5 * sensor("fuel").white * level;
+        let half_v = 0.5 * sensor("v").white * level;
+        let moving = if v > 0.0 || x.v_mps > 0.0 { 1.0 } else { 0.0 };
         for &id in hidden {
-            let act = match id {
-                "battery_power_limit" => sig.taper_cut_w / v_b > half_i,
-                "regen_limit" => sig.regen_cut_w / v_b > half_i,
-                "fuel_map_scale" => fx
-                    .fuel_gain
-                    .is_some_and(|(g, _)| sig.fuel_gps * (1.0 - 1.0 / g).abs() > half_f),
-                "engine_warmup" => fx.warmup.is_some_and(|(a, tau)| {
-                    let m = a * (-on / tau).exp();
-                    sig.fuel_gps * m / (1.0 + m) > half_f
+            let size = match id {
+                "battery_power_limit" => Some((sig.taper_cut_w / v_b, half_i)),
+                "regen_limit" => Some((sig.regen_cut_w / v_b, half_i)),
+                "fuel_map_scale" => Some((
+                    sig.fuel_gps * (1.0 - 1.0 / sig.fuel_scale.max(1e-9)).abs(),
+                    half_f,
+                )),
+                // Extra mass only acts through inertia: the step's speed change would have
+                // been Δm/m larger with the file's mass.
+                "mass_error" => fx
+                    .mass_delta_kg
+                    .map(|dm| ((x.v_mps - v).abs() * dm / m_eq, half_v)),
+                // Force terms: one step's speed change from the force the model lacks, while
+                // the vehicle moves (at rest the brake holds it).
+                "road_grade" => {
+                    let g = fx.grade_rad(s_before);
+                    Some((moving * G_MPS2 * g.sin().abs() * dt, half_v))
+                }
+                "road_load_error" => fx.road_load.map(|(kr, ka, _)| {
+                    let b = &model.body;
+                    let va = v + wind;
+                    let df = (kr - 1.0) * (b.road_load_a_n + b.road_load_b_nspm * v)
+                        + b.road_load_c_ns2pm2 * (ka * va * va.abs() - v * v);
+                    (moving * df.abs() * dt / m_eq, half_v)
                 }),
-                _ => true,
+                "engine_warmup" => fx.warmup.map(|(a, tau)| {
+                    let m = a * (-on / tau).exp();
+                    (sig.fuel_gps * m / (1.0 + m), half_f)
+                }),
+                _ => None,
             };
+            let act = size.is_none_or(|(m, half)| m > half);
             active.entry(id).or_insert_with(Vec::new).push(act);
+            if let Some((m, _)) = size {
+                magnitude.entry(id).or_insert_with(Vec::new).push(m);
+            }
         }
     }
     let c = |k: &str| cols.get(k).cloned().unwrap_or_default();
@@ -741,6 +775,7 @@ fn run_drive(
     DriveOut {
         rec,
         active,
+        magnitude,
         fuel_scale_sums,
     }
 }
@@ -868,6 +903,7 @@ pub fn generate_case(
     let DriveOut {
         rec: mut c_rec,
         active: c_act,
+        magnitude: c_mag,
         fuel_scale_sums,
     } = run_drive(
         &model,
@@ -883,6 +919,7 @@ pub fn generate_case(
     let DriveOut {
         rec: mut v_rec,
         active: v_act,
+        magnitude: v_mag,
         ..
     } = run_drive(
         &model,
@@ -898,6 +935,19 @@ pub fn generate_case(
     let stem = spec.name.replace(['+', '@'], "-");
     c_rec.name = format!("{stem}-cal-{}.csv", c_rec.name);
     v_rec.name = format!("{stem}-val-{}.csv", v_rec.name);
+    let mut magnitudes = BTreeMap::new();
+    for (rec, mag) in [(&c_rec, c_mag), (&v_rec, v_mag)] {
+        if !mag.is_empty() {
+            magnitudes.insert(
+                rec.name.clone(),
+                mag.into_iter().map(|(k, v)| (k.to_owned(), v)).collect(),
+            );
+        }
+    }
+    let truth_magnitude_files = magnitudes
+        .keys()
+        .map(|r: &String| (r.clone(), truth_file_name(r)))
+        .collect();
     let mut truth_windows: BTreeMap<String, BTreeMap<String, Vec<[f64; 2]>>> = BTreeMap::new();
     for (rec, act) in [(&c_rec, &c_act), (&v_rec, &v_act)] {
         for (id, flag) in act {
@@ -976,13 +1026,38 @@ pub fn generate_case(
         library_equivalent: equiv,
         truth_form: form,
         truth_windows,
+        truth_magnitude_files,
     };
     Ok(CaseOut {
         manifest,
         calibrate: vec![c_rec],
         validate: vec![v_rec],
         model_vehicle: spec.thesis.then_some(model),
+        magnitudes,
     })
+}
+
+/// The file beside recording `name` holding its hidden effects' per-sample magnitudes.
+fn truth_file_name(name: &str) -> String {
+    format!("{}.truth.csv", name.trim_end_matches(".csv"))
+}
+
+/// The magnitudes of one recording as CSV: `t_s` and one column per effect.
+fn magnitudes_csv(rec: &Recording, m: &BTreeMap<String, Vec<f64>>) -> String {
+    use std::fmt::Write as _;
+    let mut s = String::from("t_s");
+    for k in m.keys() {
+        let _ = write!(s, ",{k}");
+    }
+    s.push('\n');
+    for (i, t) in rec.time_s.iter().enumerate() {
+        let _ = write!(s, "{t}");
+        for v in m.values() {
+            let _ = write!(s, ",{}", v.get(i).copied().unwrap_or(0.0));
+        }
+        s.push('\n');
+    }
+    s
 }
 
 /// Writes the cases' recordings, the thesis model vehicle (exported) and `manifest.json`.
@@ -1001,6 +1076,10 @@ pub fn write(
         for r in c.calibrate.iter().chain(&c.validate) {
             let p = dir.join(&r.name);
             std::fs::write(&p, r.to_csv()).map_err(io(&p))?;
+            if let Some(m) = c.magnitudes.get(&r.name) {
+                let p = dir.join(truth_file_name(&r.name));
+                std::fs::write(&p, magnitudes_csv(r, m)).map_err(io(&p))?;
+            }
         }
         if let Some(v) = &c.model_vehicle {
             let d = dir.join("thesis-model-vehicle");

@@ -30,11 +30,20 @@ pub struct CaseScore {
     /// Per entry of `parameters`: the reported 95 % interval holds the truth (None: the
     /// parameter was not identified alone, so no interval was given).
     pub covered: Vec<Option<bool>>,
-    /// 1 − RMSE_after/RMSE_before on the held-out recordings, per hidden effect's channel.
+    /// 1 − RMSE_after/RMSE_before on the held-out recordings, per hidden effect, on the channel
+    /// it acts on first.
     pub held_out_reduction: Vec<(String, f64)>,
+    /// The same on the channel where the hidden effect's held-out mismatch is strongest (largest
+    /// RMSE before, in units of that channel's noise), among the channels its named term moves:
+    /// (effect, channel, reduction).
+    pub strongest_reduction: Vec<(String, String, f64)>,
     /// Mean IoU of each named hidden effect's windows with that effect's true windows, over the
-    /// recordings.
+    /// recordings; the truth's windows are taken where its magnitude exceeds half the
+    /// diagnosis's noise scale (the threshold of the diagnosis's own windows).
     pub iou: Option<f64>,
+    /// The same against the manifest's windows (the truth thresholded at half the sensor's
+    /// white noise, a yardstick the diagnosis cannot see).
+    pub iou_fixed: Option<f64>,
     pub elapsed_s: f64,
 }
 
@@ -63,9 +72,8 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
             }
         }
     }
-    let mut reduction = Vec::new();
-    for h in &m.hidden {
-        let ch = super::model::CHANNELS[super::primary_channel(h)];
+    // Held-out RMS before and after on one component channel, over the validation recordings.
+    let held_out_rms = |ch: &str| {
         let (mut before, mut after, mut n) = (0.0, 0.0, 0usize);
         for s in &r.signals {
             if s.replay == "component" && s.signal == ch && m.validate.contains(&s.recording) {
@@ -74,16 +82,65 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
                 n += 1;
             }
         }
-        if n > 0 && before > 0.0 {
-            reduction.push((h.clone(), 1.0 - (after / before).sqrt()));
+        (n > 0 && before > 0.0).then(|| ((before / n as f64).sqrt(), (after / n as f64).sqrt()))
+    };
+    let mut reduction = Vec::new();
+    let mut strongest = Vec::new();
+    for h in &m.hidden {
+        let ch = super::model::CHANNELS[super::primary_channel(h)];
+        if let Some((b, a)) = held_out_rms(ch) {
+            reduction.push((h.clone(), 1.0 - a / b));
+        }
+        let moved: Vec<&str> = r
+            .effects
+            .iter()
+            .filter(|e| &e.name == h)
+            .flat_map(|e| e.rmse_validation.keys().map(String::as_str))
+            .collect();
+        let best = moved
+            .iter()
+            .chain(std::iter::once(&ch))
+            .filter_map(|c| {
+                let (b, a) = held_out_rms(c)?;
+                let noise = r.noise_scale.get(*c).copied().unwrap_or(1.0).max(1e-12);
+                Some((*c, b / noise, 1.0 - a / b))
+            })
+            .max_by(|x, y| x.1.total_cmp(&y.1));
+        if let Some((c, _, red)) = best {
+            strongest.push((h.clone(), c.to_owned(), red));
         }
     }
+    // Truth windows at the diagnosis's own threshold (half its noise scale on the effect's
+    // channel) where the truth's magnitudes are known, else the manifest's windows.
     let mut ious = Vec::new();
+    let mut ious_fixed = Vec::new();
     for e in r.effects.iter().filter(|e| m.hidden.contains(&e.name)) {
+        let ch = super::model::CHANNELS[super::primary_channel(&e.name)];
+        let half = 0.5 * r.noise_scale.get(ch).copied().unwrap_or(0.0);
         for (rec, truth) in m.truth_windows.get(&e.name).into_iter().flatten() {
-            if let Some(w) = e.windows.get(rec) {
-                ious.push(iou(w, truth));
-            }
+            let Some(w) = e.windows.get(rec) else {
+                continue;
+            };
+            ious_fixed.push(iou(w, truth));
+            let same_yardstick = out
+                .magnitudes
+                .get(rec)
+                .and_then(|mm| mm.get(&e.name))
+                .and_then(|mag| {
+                    let r = out
+                        .calibrate
+                        .iter()
+                        .chain(&out.validate)
+                        .find(|x| &x.name == rec)?;
+                    let flag: Vec<bool> = mag.iter().map(|v| v.abs() > half).collect();
+                    Some(super::compare::windows_of(
+                        &r.time_s,
+                        &flag,
+                        super::WINDOW_GAP_S,
+                        super::WINDOW_MIN_S,
+                    ))
+                });
+            ious.push(iou(w, same_yardstick.as_deref().unwrap_or(truth)));
         }
     }
     CaseScore {
@@ -103,7 +160,10 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
         parameters: params,
         covered,
         held_out_reduction: reduction,
+        strongest_reduction: strongest,
         iou: (!ious.is_empty()).then(|| ious.iter().sum::<f64>() / ious.len() as f64),
+        iou_fixed: (!ious_fixed.is_empty())
+            .then(|| ious_fixed.iter().sum::<f64>() / ious_fixed.len() as f64),
         elapsed_s: r.elapsed_s,
     }
 }
@@ -113,8 +173,8 @@ pub fn table(scores: &[CaseScore]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>6}",
-        "case", "verdict", "named", "first", "params≤5%", "ΔRMSE", "IoU"
+        "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>15} {:>6}",
+        "case", "verdict", "named", "first", "params≤5%", "ΔRMSE", "ΔRMSE strongest", "IoU"
     );
     for c in scores {
         let within = c
@@ -127,9 +187,14 @@ pub fn table(scores: &[CaseScore]) -> String {
             .iter()
             .map(|x| x.1)
             .fold(f64::INFINITY, f64::min);
+        let strong = c
+            .strongest_reduction
+            .iter()
+            .min_by(|a, b| a.2.total_cmp(&b.2))
+            .map_or("-".into(), |(_, ch, r)| format!("{:.0}% {ch}", r * 100.0));
         let _ = writeln!(
             s,
-            "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>6}",
+            "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>15} {:>6}",
             c.case,
             c.verdict,
             c.named.join("+"),
@@ -143,6 +208,7 @@ pub fn table(scores: &[CaseScore]) -> String {
             } else {
                 "-".into()
             },
+            strong,
             c.iou.map_or("-".into(), |v| format!("{v:.2}")),
         );
     }
@@ -164,8 +230,15 @@ pub fn table(scores: &[CaseScore]) -> String {
         .flat_map(|c| c.held_out_reduction.iter().map(|x| x.1))
         .collect();
     let red_ok = reds.iter().filter(|r| **r >= 0.5).count();
+    let strong: Vec<f64> = effect_cases
+        .iter()
+        .flat_map(|c| c.strongest_reduction.iter().map(|x| x.2))
+        .collect();
+    let strong_ok = strong.iter().filter(|r| **r >= 0.5).count();
     let ious: Vec<f64> = scores.iter().filter_map(|c| c.iou).collect();
     let iou_ok = ious.iter().filter(|v| **v >= 0.8).count();
+    let fixed: Vec<f64> = scores.iter().filter_map(|c| c.iou_fixed).collect();
+    let fixed_ok = fixed.iter().filter(|v| **v >= 0.8).count();
     let pct = |a: usize, b: usize| {
         if b > 0 {
             100.0 * a as f64 / b as f64
@@ -202,10 +275,29 @@ pub fn table(scores: &[CaseScore]) -> String {
     let _ = writeln!(s, "held-out RMSE of the hidden effect's channel reduced ≥ 50 %: {red_ok}/{} ({:.0} %), median {:.0} %", reds.len(), pct(red_ok, reds.len()), median(&reds) * 100.0);
     let _ = writeln!(
         s,
-        "window IoU ≥ 0.8: {iou_ok}/{} ({:.0} %), median {:.2}",
+        "held-out RMSE on the effect's strongest channel reduced ≥ 50 %: {strong_ok}/{} ({:.0} %), median {:.0} %",
+        strong.len(),
+        pct(strong_ok, strong.len()),
+        median(&strong) * 100.0
+    );
+    let mean_iou = if ious.is_empty() {
+        f64::NAN
+    } else {
+        ious.iter().sum::<f64>() / ious.len() as f64
+    };
+    let _ = writeln!(
+        s,
+        "window IoU ≥ 0.8: {iou_ok}/{} ({:.0} %), median {:.2}, mean {mean_iou:.2}",
         ious.len(),
         pct(iou_ok, ious.len()),
         median(&ious)
+    );
+    let _ = writeln!(
+        s,
+        "window IoU ≥ 0.8 against the manifest's windows (half the sensor's white noise): {fixed_ok}/{} ({:.0} %), median {:.2}",
+        fixed.len(),
+        pct(fixed_ok, fixed.len()),
+        median(&fixed)
     );
     let t: f64 = scores.iter().map(|c| c.elapsed_s).sum();
     let _ = writeln!(s, "diagnosis time: {t:.1} s for {} cases", scores.len());

@@ -35,6 +35,9 @@ fn reduced_suite_names_the_hidden_effect_and_nothing_on_null_cases() {
         spec("resistance_scale", &["resistance_scale"], false),
         spec("mass_error", &["mass_error"], false),
         spec("engine_warmup", &["engine_warmup"], false),
+        spec("battery_power_limit", &["battery_power_limit"], false),
+        spec("regen_limit", &["regen_limit"], false),
+        spec("current_sensor_bias", &["current_sensor_bias"], false),
         spec("null1", &[], false),
         spec("null2", &[], false),
     ];
@@ -107,9 +110,17 @@ fn reduced_suite_names_the_hidden_effect_and_nothing_on_null_cases() {
             (_, Some(clean)) => assert!(clean, "{}: claimed {:?} on a null case", s.case, s.named),
             _ => unreachable!(),
         }
+        assert!(
+            s.named_all,
+            "{}: named {:?}, hidden {:?}",
+            s.case, s.named, s.hidden
+        );
+        if let Some(iou) = s.iou {
+            assert!(iou >= 0.8, "{}: window IoU {iou:.2}", s.case);
+        }
         for p in &s.parameters {
             assert!(
-                p.4.abs() < 0.10,
+                p.4.abs() <= suite::PARAMETER_TOLERANCE,
                 "{}: {} {} fitted {} against {}",
                 s.case,
                 p.0,
@@ -118,10 +129,10 @@ fn reduced_suite_names_the_hidden_effect_and_nothing_on_null_cases() {
                 p.2
             );
         }
-        for (h, r) in &s.held_out_reduction {
+        for (h, ch, r) in &s.strongest_reduction {
             assert!(
-                *r > 0.3,
-                "{}: held-out RMSE of {h} fell only {:.0} %",
+                *r >= 0.5,
+                "{}: held-out RMSE of {h} on {ch} fell only {:.0} %",
                 s.case,
                 r * 100.0
             );

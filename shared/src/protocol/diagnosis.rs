@@ -28,6 +28,9 @@ pub struct DiagnosisReport {
     pub table: Vec<TableRow>,
     /// Per signal and recording, the comparison metrics before and after.
     pub signals: Vec<SignalMetrics>,
+    /// Each component channel's noise scale (the calibration residual's first differences),
+    /// in the channel's unit: the yardstick of every threshold above.
+    pub noise_scale: BTreeMap<String, f64>,
     pub elapsed_s: f64,
 }
 
@@ -188,4 +191,12 @@ pub struct ManifestCase {
     /// Per hidden effect, per recording: the [start_s, end_s] windows where that effect moves
     /// what it touches first by more than half that sensor's white noise.
     pub truth_windows: BTreeMap<String, BTreeMap<String, Vec<[f64; 2]>>>,
+    /// Per recording, the CSV (beside it) of the hidden effects' per-sample magnitudes, for the
+    /// effects that act on some samples only: `t_s`, then one column per effect, in the unit of
+    /// the channel it touches first (A of battery current, g/s of fuel, m/s of one step's speed
+    /// change). Scoring thresholds
+    /// these at the diagnosis's own noise scale, so truth and diagnosis windows share one
+    /// yardstick.
+    #[serde(default)]
+    pub truth_magnitude_files: BTreeMap<String, String>,
 }
