@@ -629,6 +629,23 @@ fn chi2_threshold_at(dof: usize, z: f64) -> f64 {
     k * (1.0 - a + z * a.sqrt()).powi(3)
 }
 
+/// RMS change of each channel's model output between `a` and `b` over a set.
+pub fn effect_rms(vehicle: &Vehicle, set: &Set, a: &Terms, b: &Terms) -> [f64; 5] {
+    let (oa, ob) = (replay(vehicle, set, a), replay(vehicle, set, b));
+    let mut rms = [0.0; 5];
+    for (c, e) in rms.iter_mut().enumerate() {
+        let (mut ss, mut n) = (0.0, 0usize);
+        for (x, y) in oa.iter().zip(&ob) {
+            for (p, q) in x.get(c).iter().zip(y.get(c)) {
+                ss += (p - q) * (p - q);
+                n += 1;
+            }
+        }
+        *e = (ss / n.max(1) as f64).sqrt();
+    }
+    rms
+}
+
 pub fn held_out(
     vehicle: &Vehicle,
     val: &Set,

@@ -71,6 +71,14 @@ pub fn credible(t: &Tried, sigma: &[f64; 5]) -> bool {
         })
 }
 
+/// How well an accepted candidate explains the held-out recordings, for choosing among
+/// several: the drop of the noise-weighted held-out sum of squares. (The likelihood ratio also
+/// divides by each residual's own autocorrelation, which favours a term that explains less
+/// but leaves whiter residuals; it decides acceptance, not rank.)
+fn rank(t: &Tried, sigma: &[f64; 5]) -> f64 {
+    t.held_out.before.weighted(sigma) - t.held_out.after.weighted(sigma)
+}
+
 fn dof(c: &Candidate, spec: &Spec) -> usize {
     if c.profile {
         spec.len()
@@ -106,7 +114,7 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
     let mut best: Option<&Tried> = None;
     for (_, t, _) in &singles {
         if let Some(t) = t {
-            if credible(t, &sigma) && best.is_none_or(|b| t.held_out.lr > b.held_out.lr) {
+            if credible(t, &sigma) && best.is_none_or(|b| rank(t, &sigma) > rank(b, &sigma)) {
                 best = Some(t);
             }
         }
@@ -133,7 +141,16 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
             let d = dof(c, &Spec::new(&[c], vehicle, cal));
             let f = fit::fit(vehicle, cal, &base, spec, &sigma, Some(&start));
             let h = fit::held_out(vehicle, val, &first.fit.terms, &f.terms, d, &sigma, true);
-            Some(Tried {
+            // The partner must itself move its channel: the pair without it (its parameters
+            // back at nominal, the first term as jointly fitted) against the pair. Otherwise
+            // the held-out gain is only the first term refitted.
+            let (a, b) = f.spec.ranges[1];
+            let mut x0 = f.x.clone();
+            x0[a..b].copy_from_slice(&f.spec.nominal(vehicle)[a..b]);
+            let without = f.spec.terms(&base, &x0);
+            let ch = super::primary_channel(c.id);
+            let partner_rms = fit::effect_rms(vehicle, val, &without, &f.terms)[ch];
+            (partner_rms >= sigma[ch]).then_some(Tried {
                 fit: f,
                 held_out: h,
                 note: String::new(),
@@ -143,7 +160,7 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
     let second = pairs
         .into_iter()
         .filter(|p| credible(p, &sigma))
-        .max_by(|a, b| a.held_out.lr.total_cmp(&b.held_out.lr));
+        .max_by(|a, b| rank(a, &sigma).total_cmp(&rank(b, &sigma)));
     let mut accepted = vec![first.clone()];
     let terms = match second {
         Some(p) => {
