@@ -306,6 +306,8 @@ pub fn run(
                 half_width: *hw,
             })
             .collect();
+        // Before and after this term: the model with the terms named before it, then with it.
+        let cal_before = fit::stats(&cal, &fit::replay(vehicle, &cal, &prev_terms));
         let val_before = fit::stats(&val, &fit::replay(vehicle, &val, &prev_terms));
         effects.push(Effect {
             name: c.id.to_owned(),
@@ -318,7 +320,7 @@ pub fn run(
                 _ => parameters(t, range, refit.as_deref()),
             },
             combinations: combos,
-            rmse_calibration: rmse_map(&t.fit.cal_before, &t.fit.cal_after),
+            rmse_calibration: rmse_map(&cal_before, &t.fit.cal_after),
             rmse_validation: rmse_map(&val_before, &t.held_out.after),
             held_out_lr: t.held_out.lr,
             held_out_threshold: t.held_out.threshold,

@@ -13,15 +13,18 @@ fn fmt_param(p: &crate::protocol::diagnosis::Parameter) -> String {
     let refit = p.held_out_value.map_or(String::new(), |v| {
         format!("; refitted on held-out data: {v:.5}")
     });
+    // Dimensionless parameters carry the unit "1", which reads badly after a number.
+    let unit = if p.unit == "1" {
+        String::new()
+    } else {
+        format!(" {}", p.unit)
+    };
     match (p.ci_low, p.ci_high) {
         (Some(a), Some(b)) => format!(
-            "{} = {:.5} {} (95 %: {:.5} … {:.5}; noise alone ±{:.5}{refit})",
-            p.name, p.value, p.unit, a, b, p.noise_half_width
+            "{} = {:.5}{unit} (95 %: {:.5} … {:.5}; noise alone ±{:.5}{refit})",
+            p.name, p.value, a, b, p.noise_half_width
         ),
-        _ => format!(
-            "{} = {:.5} {} (not identified alone)",
-            p.name, p.value, p.unit
-        ),
+        _ => format!("{} = {:.5}{unit} (not identified alone)", p.name, p.value),
     }
 }
 
@@ -92,12 +95,22 @@ pub fn text(d: &Diagnosis) -> String {
             e.held_out_threshold,
             e.held_out_gain * 100.0
         );
-        for (k, v) in &e.rmse_calibration {
-            let val = e.rmse_validation.get(k).copied().unwrap_or([f64::NAN; 2]);
+        let channels: std::collections::BTreeSet<&String> = e
+            .rmse_calibration
+            .keys()
+            .chain(e.rmse_validation.keys())
+            .collect();
+        let pair = |v: Option<&[f64; 2]>| {
+            v.map_or("unchanged".to_owned(), |v| {
+                format!("{:.4} → {:.4}", v[0], v[1])
+            })
+        };
+        for k in channels {
             let _ = writeln!(
                 s,
-                "  RMSE {k}: calibration {:.4} → {:.4}, held out {:.4} → {:.4}",
-                v[0], v[1], val[0], val[1]
+                "  RMSE {k}: calibration {}, held out {}",
+                pair(e.rmse_calibration.get(k)),
+                pair(e.rmse_validation.get(k))
             );
         }
     }
