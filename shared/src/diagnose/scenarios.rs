@@ -515,8 +515,6 @@ fn draw(
                 put(&mut truep, id, "rolling_factor", kr);
                 put(&mut truep, id, "aero_factor", ka);
                 put(&mut truep, id, "gust_sigma_mps", 1.0);
-                put(&mut equiv, id, "rolling_factor", kr);
-                put(&mut equiv, id, "aero_factor", ka);
                 form.insert(
                     id.into(),
                     "rolling × factor, aero × factor on (v + gusting wind)²".into(),
@@ -558,6 +556,10 @@ struct DriveOut {
     active: BTreeMap<&'static str, Vec<bool>>,
     magnitude: BTreeMap<&'static str, Vec<f64>>,
     fuel_scale_sums: (f64, f64),
+    /// Normal equations of the road-load factors that best stand for the truth's road load
+    /// (gusts included) while moving: [Σx₁², Σx₁x₂, Σx₂², Σx₁y, Σx₂y] with x₁ = A + B·v,
+    /// x₂ = C·v² and y the truth's road-load force.
+    road_load_sums: [f64; 5],
 }
 
 /// Closed-loop truth run of one drive: the CD-CS controller on the truth plant, logged with
@@ -593,6 +595,7 @@ fn run_drive(
     let mut active: BTreeMap<&'static str, Vec<bool>> = BTreeMap::new();
     let mut fuel_scale_sums = (0.0, 0.0);
     let mut magnitude: BTreeMap<&'static str, Vec<f64>> = BTreeMap::new();
+    let mut road_load_sums = [0.0; 5];
     let push = |cols: &mut BTreeMap<&'static str, Vec<f64>>, k: &'static str, v: f64| {
         cols.entry(k).or_default().push(v)
     };
@@ -656,6 +659,22 @@ fn run_drive(
         );
         let (soc, v, on) = (x.soc, x.v_mps, x.engine_on_s);
         let (s_before, wind) = (x.s_m, x.wind_mps);
+        if let (Some((kr, ka, _)), true) = (fx.road_load, v > 0.0) {
+            let b = &model.body;
+            let (x1, x2) = (
+                b.road_load_a_n + b.road_load_b_nspm * v,
+                b.road_load_c_ns2pm2 * v * v,
+            );
+            let va = v + wind;
+            let y = kr * x1 + ka * b.road_load_c_ns2pm2 * va * va.abs();
+            for (acc, add) in
+                road_load_sums
+                    .iter_mut()
+                    .zip([x1 * x1, x1 * x2, x2 * x2, x1 * y, x2 * y])
+            {
+                *acc += add;
+            }
+        }
         let sig = plant.step(
             &mut x,
             u.engine_radps,
@@ -734,9 +753,9 @@ fn run_drive(
                 _ => None,
             };
             let act = size.is_none_or(|(m, half)| m > half);
-            active.entry(id).or_insert_with(Vec::new).push(act);
+            active.entry(id).or_default().push(act);
             if let Some((m, _)) = size {
-                magnitude.entry(id).or_insert_with(Vec::new).push(m);
+                magnitude.entry(id).or_default().push(m);
             }
         }
     }
@@ -777,6 +796,7 @@ fn run_drive(
         active,
         magnitude,
         fuel_scale_sums,
+        road_load_sums,
     }
 }
 
@@ -905,6 +925,7 @@ pub fn generate_case(
         active: c_act,
         magnitude: c_mag,
         fuel_scale_sums,
+        road_load_sums,
     } = run_drive(
         &model,
         &controller,
@@ -974,6 +995,24 @@ pub fn generate_case(
             "fuel_map_scale",
             "fuel_gain",
             fuel_scale_sums.0 / fuel_scale_sums.1,
+        );
+    }
+    let [s11, s12, s22, s1y, s2y] = road_load_sums;
+    let det = s11 * s22 - s12 * s12;
+    if fx.road_load.is_some() && det.abs() > 1e-12 * s11 * s22 {
+        // The factors that best stand for the truth's road load, gusts included, on the fitted
+        // drive (a gust realisation moves them a few per cent off the truth's own factors).
+        put(
+            &mut equiv,
+            "road_load_error",
+            "rolling_factor",
+            (s22 * s1y - s12 * s2y) / det,
+        );
+        put(
+            &mut equiv,
+            "road_load_error",
+            "aero_factor",
+            (s11 * s2y - s12 * s1y) / det,
         );
     }
     if fx.hvac.is_some() {
