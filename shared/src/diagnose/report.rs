@@ -214,18 +214,8 @@ fn panel(
 ) {
     let (x0, w, h) = (60.0, 820.0, 170.0);
     let t_max = time.last().copied().unwrap_or(1.0).max(1e-9);
-    let (mut lo, mut hi) = (f64::INFINITY, f64::NEG_INFINITY);
-    for (v, _, _) in series {
-        for &x in v.iter() {
-            if x.is_finite() {
-                lo = lo.min(x);
-                hi = hi.max(x);
-            }
-        }
-    }
-    if hi.partial_cmp(&lo) != Some(std::cmp::Ordering::Greater) {
-        hi = lo + 1.0;
-    }
+    let ticks = crate::svg::Ticks::of(series.iter().flat_map(|(v, _, _)| v.iter().copied()));
+    let (lo, hi) = (ticks.lo, ticks.hi);
     let px = |t: f64| x0 + t / t_max * w;
     let py = |v: f64| y0 + h - (v - lo) / (hi - lo) * h;
     let _ = writeln!(
@@ -246,14 +236,27 @@ fn panel(
         s,
         r##"<rect x="{x0}" y="{y0}" width="{w}" height="{h}" fill="none" stroke="#888"/>"##
     );
-    let _ = writeln!(
-        s,
-        r##"<text x="4" y="{:.0}" font-size="10">{:.4}</text><text x="4" y="{:.0}" font-size="10">{:.4}</text>"##,
-        y0 + 10.0,
-        hi,
-        y0 + h,
-        lo
-    );
+    for v in ticks.values() {
+        let y = py(v);
+        let _ = writeln!(
+            s,
+            r##"<line x1="{x0}" y1="{y:.1}" x2="{:.1}" y2="{y:.1}" stroke="#ddd"/><text x="{:.0}" y="{:.1}" font-size="10" text-anchor="end">{}</text>"##,
+            x0 + w,
+            x0 - 4.0,
+            y + 3.5,
+            ticks.label(v)
+        );
+    }
+    let t_ticks = crate::svg::Ticks::new(0.0, t_max);
+    for t in t_ticks.values().into_iter().filter(|t| *t <= t_max + 1e-9) {
+        let _ = writeln!(
+            s,
+            r##"<text x="{:.1}" y="{:.0}" font-size="9" fill="#666" text-anchor="middle">{} s</text>"##,
+            px(t),
+            y0 + h + 11.0,
+            t_ticks.label(t)
+        );
+    }
     for (i, (v, colour, label)) in series.iter().enumerate() {
         let step = (v.len() / 1500).max(1);
         let pts: Vec<String> = v
