@@ -130,7 +130,8 @@ fn score(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()>
     for c in cases {
         let v = c.model_vehicle.as_ref().unwrap_or(vehicle);
         let d = shared::diagnose::run(v, c.calibrate.clone(), c.validate.clone())?;
-        let s = suite::score(c, &d);
+        let mut s = suite::score(c, &d);
+        s.oracle_reduction = suite::oracle_reduction(v, c);
         scores.push(s);
         write_residuals(
             &d,

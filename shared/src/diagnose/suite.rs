@@ -7,8 +7,10 @@
 use std::fmt::Write as _;
 
 use super::compare::iou;
+use super::model::Terms;
 use super::scenarios::CaseOut;
-use super::Diagnosis;
+use super::{fit, library, Diagnosis};
+use crate::vehicle::Vehicle;
 
 /// A parameter's relative error counts as recovered within this.
 pub const PARAMETER_TOLERANCE: f64 = 0.05;
@@ -33,6 +35,8 @@ pub struct CaseScore {
     /// 1 − RMSE_after/RMSE_before on the held-out recordings, per hidden effect, on the channel
     /// it acts on first.
     pub held_out_reduction: Vec<(String, f64)>,
+    /// What [`oracle_reduction`] gives (filled in by the caller that has the vehicle).
+    pub oracle_reduction: Vec<(String, f64)>,
     /// The same on the channel where the hidden effect's held-out mismatch is strongest (largest
     /// RMSE before, in units of that channel's noise), among the channels its named term moves:
     /// (effect, channel, reduction).
@@ -45,6 +49,35 @@ pub struct CaseScore {
     /// white noise, a yardstick the diagnosis cannot see).
     pub iou_fixed: Option<f64>,
     pub elapsed_s: f64,
+}
+
+/// The held-out RMSE reduction the library could reach with the truth's own library-equivalent
+/// parameters (the best its forms can do against noise the truth adds, such as gusts), per
+/// hidden effect, on the channel it acts on first. Only cases whose every hidden effect has an
+/// equivalent for each of its parameters have one.
+pub fn oracle_reduction(vehicle: &Vehicle, out: &CaseOut) -> Vec<(String, f64)> {
+    let m = &out.manifest;
+    let mut terms = Terms::nominal(vehicle);
+    for h in &m.hidden {
+        let (Some(c), Some(eq)) = (library::candidate(h), m.library_equivalent.get(h)) else {
+            return Vec::new();
+        };
+        if c.profile || c.params.iter().any(|p| !eq.contains_key(p.name)) {
+            return Vec::new();
+        }
+        let x: Vec<f64> = c.params.iter().map(|p| eq[p.name]).collect();
+        library::apply(c, &x, &mut terms);
+    }
+    let val = fit::Set::new(vehicle, &out.validate);
+    let before = fit::stats(&val, &fit::replay(vehicle, &val, &Terms::nominal(vehicle)));
+    let after = fit::stats(&val, &fit::replay(vehicle, &val, &terms));
+    m.hidden
+        .iter()
+        .filter_map(|h| {
+            let c = super::primary_channel(h);
+            (before.ssr[c] > 0.0).then(|| (h.clone(), 1.0 - after.rmse(c) / before.rmse(c)))
+        })
+        .collect()
 }
 
 pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
@@ -161,6 +194,7 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
         covered,
         held_out_reduction: reduction,
         strongest_reduction: strongest,
+        oracle_reduction: Vec::new(),
         iou: (!ious.is_empty()).then(|| ious.iter().sum::<f64>() / ious.len() as f64),
         iou_fixed: (!ious_fixed.is_empty())
             .then(|| ious_fixed.iter().sum::<f64>() / ious_fixed.len() as f64),
@@ -173,8 +207,16 @@ pub fn table(scores: &[CaseScore]) -> String {
     let mut s = String::new();
     let _ = writeln!(
         s,
-        "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>15} {:>6}",
-        "case", "verdict", "named", "first", "params≤5%", "ΔRMSE", "ΔRMSE strongest", "IoU"
+        "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>6} {:>15} {:>6}",
+        "case",
+        "verdict",
+        "named",
+        "first",
+        "params≤5%",
+        "ΔRMSE",
+        "oracle",
+        "ΔRMSE strongest",
+        "IoU"
     );
     for c in scores {
         let within = c
@@ -194,7 +236,7 @@ pub fn table(scores: &[CaseScore]) -> String {
             .map_or("-".into(), |(_, ch, r)| format!("{:.0}% {ch}", r * 100.0));
         let _ = writeln!(
             s,
-            "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>15} {:>6}",
+            "{:<44} {:<12} {:<52} {:>6} {:>9} {:>6} {:>6} {:>15} {:>6}",
             c.case,
             c.verdict,
             c.named.join("+"),
@@ -207,6 +249,18 @@ pub fn table(scores: &[CaseScore]) -> String {
                 format!("{:.0}%", red * 100.0)
             } else {
                 "-".into()
+            },
+            {
+                let o = c
+                    .oracle_reduction
+                    .iter()
+                    .map(|x| x.1)
+                    .fold(f64::INFINITY, f64::min);
+                if o.is_finite() {
+                    format!("{:.0}%", o * 100.0)
+                } else {
+                    "-".into()
+                }
             },
             strong,
             c.iou.map_or("-".into(), |v| format!("{v:.2}")),
@@ -230,6 +284,18 @@ pub fn table(scores: &[CaseScore]) -> String {
         .flat_map(|c| c.held_out_reduction.iter().map(|x| x.1))
         .collect();
     let red_ok = reds.iter().filter(|r| **r >= 0.5).count();
+    // Reductions against what the truth's own library-equivalent parameters reach.
+    let (mut vs_oracle, mut vs_oracle_ok) = (0usize, 0usize);
+    for c in &effect_cases {
+        for (h, o) in &c.oracle_reduction {
+            if let Some((_, r)) = c.held_out_reduction.iter().find(|x| &x.0 == h) {
+                vs_oracle += 1;
+                if *r >= o - 0.05 {
+                    vs_oracle_ok += 1;
+                }
+            }
+        }
+    }
     let strong: Vec<f64> = effect_cases
         .iter()
         .flat_map(|c| c.strongest_reduction.iter().map(|x| x.2))
@@ -273,6 +339,11 @@ pub fn table(scores: &[CaseScore]) -> String {
         pct(cov_ok, cov.len())
     );
     let _ = writeln!(s, "held-out RMSE of the hidden effect's channel reduced ≥ 50 %: {red_ok}/{} ({:.0} %), median {:.0} %", reds.len(), pct(red_ok, reds.len()), median(&reds) * 100.0);
+    let _ = writeln!(
+        s,
+        "held-out RMSE reduced to within 5 points of the truth parameters' own reduction: {vs_oracle_ok}/{vs_oracle} ({:.0} %)",
+        pct(vs_oracle_ok, vs_oracle)
+    );
     let _ = writeln!(
         s,
         "held-out RMSE on the effect's strongest channel reduced ≥ 50 %: {strong_ok}/{} ({:.0} %), median {:.0} %",
