@@ -200,6 +200,8 @@ pub const SEED: Count = Count {
 };
 /// Sensor noise level of the scenarios, a multiple of each sensor's base noise.
 pub const NOISE_LEVEL: Range = Range::closed(0.0, 100.0, "(× the base noise)");
+/// Sample step of generated recordings, s.
+pub const SAMPLE_STEP: Range = Range::closed(0.05, 5.0, "s");
 
 /// Route driver style (IDM parameters of `shared::sim::driver`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]

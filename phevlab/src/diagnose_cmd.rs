@@ -40,8 +40,17 @@ fn read_all(paths: &[PathBuf], resample: bool) -> anyhow::Result<Vec<Recording>>
     paths
         .iter()
         .map(|p| {
-            Recording::from_file(p, resample)
-                .with_context(|| format!("reading recording {}", p.display()))
+            let r = Recording::from_file(p, resample)
+                .with_context(|| format!("reading recording {}", p.display()))?;
+            if !r.ignored_columns.is_empty() {
+                // stderr, so that `--json` output stays parseable.
+                eprintln!(
+                    "warning: {}: ignoring columns the recording format does not know: {}",
+                    p.display(),
+                    r.ignored_columns.join(", ")
+                );
+            }
+            Ok(r)
         })
         .collect()
 }
@@ -97,12 +106,16 @@ pub struct ScenariosArgs {
     /// Write only the timing case: a hidden HVAC load over two drives of about an hour each.
     #[arg(long)]
     pub hour: bool,
+    /// Sample step of the recordings, s (the truth plant and its controller step at it too)
+    #[arg(long, default_value_t = 1.0, allow_negative_numbers = true,
+          value_parser = |s: &str| crate::args::SAMPLE_STEP.parse(s))]
+    pub dt: f64,
 }
 
 pub fn run_scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
     let vehicle = load_vehicle(args.vehicle.as_deref())?;
     let drives = Drives::load(&args.routes_dir, args.cycles_dir.as_deref())?;
-    let specs: Vec<_> = if args.hour {
+    let mut specs: Vec<_> = if args.hour {
         args.noise
             .iter()
             .map(|&l| scenarios::hour_case(l))
@@ -113,6 +126,9 @@ pub fn run_scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
             .flat_map(|&l| scenarios::suite(l))
             .collect()
     };
+    for s in &mut specs {
+        s.dt_s = args.dt;
+    }
     let cases: Vec<CaseOut> = specs
         .par_iter()
         .map(|s| scenarios::generate_case(&vehicle, &drives, s, args.seed))

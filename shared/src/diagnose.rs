@@ -128,7 +128,7 @@ fn split_halves(r: &Recording) -> (Recording, Recording) {
             engine_torque_nm: o(&r.engine_torque_nm),
             output_torque_nm: o(&r.output_torque_nm),
             temp_c: o(&r.temp_c),
-            soc_true: o(&r.soc_true),
+            ignored_columns: r.ignored_columns.clone(),
         }
     };
     (part(0, h, "first half"), part(h, n, "second half"))

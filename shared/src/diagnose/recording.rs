@@ -25,7 +25,7 @@ pub const REQUIRED_COLUMNS: [&str; 11] = [
 ];
 
 /// Columns a recording may have.
-pub const OPTIONAL_COLUMNS: [&str; 9] = [
+pub const OPTIONAL_COLUMNS: [&str; 8] = [
     "grade_rad",
     "p_mga_w",
     "p_mgb_w",
@@ -34,7 +34,6 @@ pub const OPTIONAL_COLUMNS: [&str; 9] = [
     "t_ice_nm",
     "t_out_nm",
     "temp_c",
-    "soc_true_pct",
 ];
 
 /// Fewest samples a recording may have.
@@ -50,21 +49,18 @@ pub enum RecordingError {
         file: String,
         source: std::io::Error,
     },
-    #[error("{file}: line 1: required column `{column}` is missing (required: {required})")]
+    #[error(
+        "{file}: line 1: required column `{column}` is missing (required: {required}){unknown}"
+    )]
     MissingColumn {
         file: String,
         column: String,
         required: String,
+        /// "; columns not recognised: …" when the header has any (a misspelling, usually).
+        unknown: String,
     },
     #[error("{file}: line 1: column `{column}` appears twice")]
     DuplicateColumn { file: String, column: String },
-    #[error("{file}: line 1: unknown column `{column}` (known: the required {required} and the optional {optional})")]
-    UnknownColumn {
-        file: String,
-        column: String,
-        required: String,
-        optional: String,
-    },
     #[error("{file}: line {line}: {found} fields, the header has {expected}")]
     FieldCount {
         file: String,
@@ -144,8 +140,8 @@ pub struct Recording {
     pub engine_torque_nm: Option<Vec<f64>>,
     pub output_torque_nm: Option<Vec<f64>>,
     pub temp_c: Option<Vec<f64>>,
-    /// Never used by the diagnosis: scenario files may carry the noiseless SoC for scoring.
-    pub soc_true: Option<Vec<f64>>,
+    /// Header columns that are neither required nor optional, ignored (the command line warns).
+    pub ignored_columns: Vec<String>,
 }
 
 impl Recording {
@@ -199,21 +195,25 @@ impl Recording {
                     column: n.clone(),
                 });
             }
-            if !REQUIRED_COLUMNS.contains(&n.as_str()) && !OPTIONAL_COLUMNS.contains(&n.as_str()) {
-                return Err(RecordingError::UnknownColumn {
-                    file: file.to_owned(),
-                    column: n.clone(),
-                    required: REQUIRED_COLUMNS.join(", "),
-                    optional: OPTIONAL_COLUMNS.join(", "),
-                });
-            }
         }
+        let unknown: Vec<String> = names
+            .iter()
+            .filter(|n| {
+                !REQUIRED_COLUMNS.contains(&n.as_str()) && !OPTIONAL_COLUMNS.contains(&n.as_str())
+            })
+            .cloned()
+            .collect();
         for req in REQUIRED_COLUMNS {
             if !names.iter().any(|n| n == req) {
                 return Err(RecordingError::MissingColumn {
                     file: file.to_owned(),
                     column: req.to_owned(),
                     required: REQUIRED_COLUMNS.join(", "),
+                    unknown: if unknown.is_empty() {
+                        String::new()
+                    } else {
+                        format!("; columns not recognised: {}", unknown.join(", "))
+                    },
                 });
             }
         }
@@ -311,7 +311,7 @@ impl Recording {
             engine_torque_nm: col("t_ice_nm"),
             output_torque_nm: col("t_out_nm"),
             temp_c: col("temp_c"),
-            soc_true: col("soc_true_pct").map(|v| v.iter().map(|s| s / 100.0).collect()),
+            ignored_columns: unknown,
             time_s,
         };
         if let Some(k) = uneven {
@@ -371,7 +371,7 @@ impl Recording {
             engine_torque_nm: opt(&self.engine_torque_nm),
             output_torque_nm: opt(&self.output_torque_nm),
             temp_c: opt(&self.temp_c),
-            soc_true: opt(&self.soc_true),
+            ignored_columns: self.ignored_columns.clone(),
             time_s: grid,
         }
     }
@@ -405,9 +405,6 @@ impl Recording {
             if let Some(c) = c {
                 cols.push((name, c.clone()));
             }
-        }
-        if let Some(s) = &self.soc_true {
-            cols.push(("soc_true_pct", s.iter().map(|s| s * 100.0).collect()));
         }
         let mut out = String::with_capacity(self.len() * cols.len() * 10);
         let header: Vec<&str> = cols.iter().map(|c| c.0).collect();
@@ -456,9 +453,19 @@ mod tests {
             .unwrap_err()
             .to_string();
         assert!(
-            e.contains("line 1") && e.contains("unknown column `fuel`"),
+            e.contains("line 1")
+                && e.contains("`fuel_gps` is missing")
+                && e.contains("columns not recognised: fuel"),
             "{e}"
         );
+        // A column the format does not know is ignored, and said so.
+        let extra = text(40, |k| format!("{},7", row(k as f64))).replacen(
+            "fuel_gps",
+            "fuel_gps,hvac_truth_w",
+            1,
+        );
+        let r = Recording::from_csv_str(&extra, "a.csv", false).unwrap();
+        assert_eq!(r.ignored_columns, ["hvac_truth_w"]);
         let missing = ok.replacen(",fuel_gps", "", 1);
         let e = Recording::from_csv_str(&missing, "a.csv", false)
             .unwrap_err()

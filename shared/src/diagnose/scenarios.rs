@@ -287,6 +287,8 @@ pub struct CaseSpec {
     pub thesis: bool,
     /// Both recordings about an hour long (route 19 and the mixed highway, alternated).
     pub long: bool,
+    /// The recordings' sample step, s (the truth plant and its controller step at it too).
+    pub dt_s: f64,
 }
 
 /// The case used to time the diagnosis: a hidden HVAC load over two one-hour drives.
@@ -297,6 +299,7 @@ pub fn hour_case(noise_level: f64) -> CaseSpec {
         noise_level,
         thesis: false,
         long: true,
+        dt_s: 1.0,
     }
 }
 
@@ -317,6 +320,7 @@ fn suite_cases(noise_level: f64) -> Vec<CaseSpec> {
         noise_level,
         thesis: true,
         long: false,
+        dt_s: 1.0,
     }];
     for c in super::library::CANDIDATES {
         v.push(CaseSpec {
@@ -325,6 +329,7 @@ fn suite_cases(noise_level: f64) -> Vec<CaseSpec> {
             noise_level,
             thesis: false,
             long: false,
+            dt_s: 1.0,
         });
     }
     for pair in [
@@ -339,6 +344,7 @@ fn suite_cases(noise_level: f64) -> Vec<CaseSpec> {
             noise_level,
             thesis: false,
             long: false,
+            dt_s: 1.0,
         });
     }
     for i in 1..=3 {
@@ -348,6 +354,7 @@ fn suite_cases(noise_level: f64) -> Vec<CaseSpec> {
             noise_level,
             thesis: false,
             long: false,
+            dt_s: 1.0,
         });
     }
     v
@@ -575,13 +582,14 @@ fn run_drive(
     rng: &mut Rng,
     log_machines: bool,
     hidden: &[&'static str],
+    drive_dt_s: f64,
 ) -> DriveOut {
     let plant = TruthPlant::new(model, fx.clone());
     let tables = EmsTables::new(controller);
     let mut ems = CdCsController::new(controller, &tables, Strategy::CdCs, soc0);
     let m_eq = model.equivalent_mass_kg();
     let r_w = model.body.wheel_radius_m;
-    let dt = 1.0;
+    let dt = drive_dt_s;
     let mut x = TruthState {
         t_s: 0.0,
         soc: soc0,
@@ -607,9 +615,10 @@ fn run_drive(
             None,
         ),
         Drive::Route(r, style) => {
-            let limit = r.length_m / 2.0 + 1200.0;
+            // Steps enough for the slowest driver (2 m/s on average) plus 20 min of stops.
+            let limit_s = r.length_m / 2.0 + 1200.0;
             (
-                limit as usize,
+                (limit_s / dt).ceil() as usize,
                 None,
                 Some(RouteDriver::new(r, *style, m_eq, r_w)),
             )
@@ -789,7 +798,7 @@ fn run_drive(
         engine_torque_nm: None,
         output_torque_nm: None,
         temp_c: Some(noisy(&c("temp"), sensor("temp"), level, rng, None)),
-        soc_true: Some(c("soc")),
+        ignored_columns: Vec::new(),
     };
     DriveOut {
         rec,
@@ -936,6 +945,7 @@ pub fn generate_case(
         &mut rng,
         log_machines,
         &spec.hidden,
+        spec.dt_s,
     );
     let DriveOut {
         rec: mut v_rec,
@@ -952,6 +962,7 @@ pub fn generate_case(
         &mut rng,
         log_machines,
         &spec.hidden,
+        spec.dt_s,
     );
     let stem = spec.name.replace(['+', '@'], "-");
     c_rec.name = format!("{stem}-cal-{}.csv", c_rec.name);

@@ -21,6 +21,7 @@ fn spec(name: &str, hidden: &[&'static str], thesis: bool) -> CaseSpec {
         noise_level: 1.0,
         thesis,
         long: false,
+        dt_s: 1.0,
     }
 }
 
@@ -154,6 +155,7 @@ fn the_model_without_terms_replays_like_the_simulator() {
             noise_level: 0.0,
             thesis: false,
             long: false,
+            dt_s: 1.0,
         },
         3,
     )
