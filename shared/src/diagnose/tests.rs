@@ -291,3 +291,26 @@ fn a_mismatch_no_candidate_explains_is_called_unexplained() {
     let text = super::report::text(&d);
     assert!(text.contains("unexplained"), "{text}");
 }
+
+#[test]
+fn works_at_another_sample_step() {
+    // Recordings at 2 Hz (the truth plant and its controller stepping at 0.5 s): the windows,
+    // the SoC and speed channels and the noise scales are all in seconds, so the diagnosis
+    // names the hidden fuel-map scale and sizes it as at 1 Hz.
+    let v = Vehicle::pacifica_hybrid();
+    let mut c = spec("fuel_map_scale", &["fuel_map_scale"], false);
+    c.dt_s = 0.5;
+    let out = scenarios::generate_case(&v, &drives(), &c, 3).expect("case");
+    assert!((out.calibrate[0].dt_s - 0.5).abs() < 1e-12);
+    let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+    let s = suite::score(&out, &d);
+    assert_eq!(s.named, ["fuel_map_scale"], "{:?}", s.named);
+    assert!(
+        s.parameters
+            .iter()
+            .all(|p| p.4.abs() <= suite::PARAMETER_TOLERANCE),
+        "{:?}",
+        s.parameters
+    );
+    assert!(s.iou.is_some_and(|i| i >= 0.8), "IoU {:?}", s.iou);
+}
