@@ -20,10 +20,20 @@ pub fn ratio(data: &[f64], model: &[f64]) -> f64 {
     if r.len() < 3 {
         return 0.0;
     }
-    let mut d: Vec<f64> = r.windows(2).map(|w| (w[1] - w[0]).abs()).collect();
+    // A gated signal (fuel with the engine off) reads exactly zero for long stretches, where its
+    // residual does not move: its noise scale is measured where it is on.
+    let on: Vec<f64> = (1..r.len())
+        .filter(|&k| data[k] != 0.0 && data[k - 1] != 0.0)
+        .map(|k| (r[k] - r[k - 1]).abs())
+        .collect();
+    let mut d: Vec<f64> = if on.len() >= 10 {
+        on
+    } else {
+        r.windows(2).map(|w| (w[1] - w[0]).abs()).collect()
+    };
     d.sort_by(f64::total_cmp);
-    // A signal that is mostly exactly zero (fuel with the engine off) has a zero median step:
-    // the scale is then floored at 1e-3 of the data's RMS.
+    // A signal that is exactly zero throughout has a zero median step: the scale is then floored
+    // at 1e-3 of the data's RMS.
     let rms_data = (data.iter().map(|v| v * v).sum::<f64>() / data.len() as f64).sqrt();
     let sigma = (1.4826 * d[d.len() / 2] / std::f64::consts::SQRT_2)
         .max(1e-3 * rms_data)
@@ -193,17 +203,23 @@ pub fn walk(rec: &Recording, p: &Prepared, ch: &Channels, ol: &OpenLoop) -> Loca
             }
         }
     }
+    // The trace follows the first located component only; later ones are listed as also
+    // disagreeing.
     if fuel.bad() {
+        if found.is_empty() {
+            trace.push(fuel.name.to_owned());
+        }
         if tice.bad() {
             found.push("engine torque (Eq. 2.13, from T_MGA)");
         } else {
             found.push("engine fuel map ψ(ω, T)");
         }
-        trace.push(fuel.name.to_owned());
     }
     if speed.bad() {
+        if found.is_empty() {
+            trace.push(speed.name.to_owned());
+        }
         found.push("longitudinal dynamics (road load, grade, mass)");
-        trace.push(speed.name.to_owned());
     }
     let mut evidence: Vec<String> = [
         &soc_ol, &cur_ol, &cur, &circuit, &coulomb, &power, &pa, &pb, &aux, &wa, &wb, &fuel, &tice,

@@ -287,7 +287,20 @@ fn a_mismatch_no_candidate_explains_is_called_unexplained() {
         "{:?}",
         r.mismatches
     );
-    assert_ne!(r.located.component, "none");
+    assert_eq!(
+        r.located.component, "battery circuit (V_oc, R_0)",
+        "{:#?}",
+        r.located
+    );
+    // Nothing else is wrong: the fuel and speed components agree.
+    assert!(
+        r.located
+            .evidence
+            .iter()
+            .all(|e| !e.starts_with("also disagreeing")),
+        "{:#?}",
+        r.located.evidence
+    );
     let text = super::report::text(&d);
     assert!(text.contains("unexplained"), "{text}");
 }
