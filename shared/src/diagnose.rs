@@ -467,7 +467,17 @@ pub fn run(
             trace: Vec::new(),
         }
     } else {
-        locate::walk(cal.recs[0].0, &cal.recs[0].1, &cb[0], &open_before[0])
+        let mut l = locate::walk(cal.recs[0].0, &cal.recs[0].1, &cb[0], &open_before[0]);
+        if l.component == "none" {
+            // The held-out test found the mismatch, but on this recording no single node stands
+            // out of its noise: say so rather than "none".
+            l.component = format!(
+                "not localised (no recorded node departs by {}× its noise on {})",
+                locate::DISAGREE_RATIO,
+                cal.recs[0].0.name
+            );
+        }
+        l
     };
 
     // Table 2.4 layout and per-signal metrics.
