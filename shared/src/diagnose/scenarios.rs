@@ -748,11 +748,12 @@ fn run_drive(
                     let g = fx.grade_rad(s_before);
                     Some((moving * G_MPS2 * g.sin().abs() * dt, half_v))
                 }
+                // The factors' part only: the gusts are wind noise on top, which no road-load
+                // term (nor any other) predicts.
                 "road_load_error" => fx.road_load.map(|(kr, ka, _)| {
                     let b = &model.body;
-                    let va = v + wind;
                     let df = (kr - 1.0) * (b.road_load_a_n + b.road_load_b_nspm * v)
-                        + b.road_load_c_ns2pm2 * (ka * va * va.abs() - v * v);
+                        + (ka - 1.0) * b.road_load_c_ns2pm2 * v * v;
                     (moving * df.abs() * dt / m_eq, half_v)
                 }),
                 "engine_warmup" => fx.warmup.map(|(a, tau)| {
