@@ -93,9 +93,10 @@ pub struct ScenariosArgs {
     #[arg(long, num_args = 1.., default_values_t = scenarios::NOISE_LEVELS.to_vec(),
           allow_negative_numbers = true, value_parser = |s: &str| crate::args::NOISE_LEVEL.parse(s))]
     pub noise: Vec<f64>,
-    /// Folder of the route files.
-    #[arg(long, default_value = "campaigns/routes")]
-    pub routes_dir: PathBuf,
+    /// Read route19.yaml, mixed-highway.yaml and short-urban.yaml from this folder instead of the
+    /// built-in copies of campaigns/routes
+    #[arg(long)]
+    pub routes_dir: Option<PathBuf>,
     /// Read udds.csv and hwfet.csv (for FTP-75 and the modified MCT) from this folder instead of
     /// the built-in EPA schedules.
     #[arg(long)]
@@ -114,7 +115,7 @@ pub struct ScenariosArgs {
 
 pub fn run_scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
     let vehicle = load_vehicle(args.vehicle.as_deref())?;
-    let drives = Drives::load(&args.routes_dir, args.cycles_dir.as_deref())?;
+    let drives = Drives::load(args.routes_dir.as_deref(), args.cycles_dir.as_deref())?;
     let mut specs: Vec<_> = if args.hour {
         args.noise
             .iter()

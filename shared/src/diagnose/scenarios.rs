@@ -222,6 +222,23 @@ fn gated(clean: &[f64], s: Sensor, level: f64, rng: &mut Rng) -> Vec<f64> {
         .collect()
 }
 
+/// The shipped routes the scenarios drive, built in so that `phevlab scenarios` runs from any
+/// folder.
+const BUILT_IN_ROUTES: [(&str, &str); 3] = [
+    (
+        "route19.yaml",
+        include_str!("../../../campaigns/routes/route19.yaml"),
+    ),
+    (
+        "mixed-highway.yaml",
+        include_str!("../../../campaigns/routes/mixed-highway.yaml"),
+    ),
+    (
+        "short-urban.yaml",
+        include_str!("../../../campaigns/routes/short-urban.yaml"),
+    ),
+];
+
 /// A drive: a speed trace or a route with a driver style, and its initial SoC.
 #[derive(Debug, Clone)]
 pub enum Drive {
@@ -250,13 +267,30 @@ pub struct Drives {
 }
 
 impl Drives {
-    pub fn load(routes_dir: &Path, cycles_dir: Option<&Path>) -> Result<Drives, ScenarioError> {
-        let route = |n: &str| {
-            let p = routes_dir.join(n);
-            Route::from_file(&p).map_err(|e| ScenarioError::Route {
-                path: p.display().to_string(),
-                message: e.to_string(),
-            })
+    /// The drives, with the routes read from `routes_dir` or, without one, the shipped routes
+    /// built into the binary (`campaigns/routes`).
+    pub fn load(
+        routes_dir: Option<&Path>,
+        cycles_dir: Option<&Path>,
+    ) -> Result<Drives, ScenarioError> {
+        let route = |n: &str| match routes_dir {
+            Some(dir) => {
+                let p = dir.join(n);
+                Route::from_file(&p).map_err(|e| ScenarioError::Route {
+                    path: p.display().to_string(),
+                    message: e.to_string(),
+                })
+            }
+            None => {
+                let text = BUILT_IN_ROUTES
+                    .iter()
+                    .find(|r| r.0 == n)
+                    .map_or("", |r| r.1);
+                Route::from_yaml_str(text, n).map_err(|e| ScenarioError::Route {
+                    path: format!("built-in {n}"),
+                    message: e.to_string(),
+                })
+            }
         };
         // Built into the binary unless a folder overrides them (`Cycle::resolve`).
         let (ftp, mct) = (

@@ -1,17 +1,14 @@
 //! The diagnosis on concealed-effect scenarios (a reduced suite: CI runs it), the model with no
 //! term against the simulator, and a vehicle other than the default.
 
-use std::path::Path;
-
 use super::scenarios::{self, CaseSpec, Drives};
 use super::{model, run, suite};
 use crate::sim::step::StepInput;
 use crate::vehicle::Vehicle;
 
 fn drives() -> Drives {
-    let root = Path::new(env!("CARGO_MANIFEST_DIR")).join("..");
-    // FTP-75 and the modified MCT come from the built-in EPA schedules.
-    Drives::load(&root.join("campaigns/routes"), None).expect("routes load")
+    // The shipped routes and the EPA schedules (FTP-75, the modified MCT) are built in.
+    Drives::load(None, None).expect("routes load")
 }
 
 fn spec(name: &str, hidden: &[&'static str], thesis: bool) -> CaseSpec {
