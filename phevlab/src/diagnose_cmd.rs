@@ -40,8 +40,8 @@ fn read_all(paths: &[PathBuf], resample: bool) -> anyhow::Result<Vec<Recording>>
     paths
         .iter()
         .map(|p| {
-            let r = Recording::from_file(p, resample)
-                .with_context(|| format!("reading recording {}", p.display()))?;
+            // The error names the file and line already.
+            let r = Recording::from_file(p, resample)?;
             if !r.ignored_columns.is_empty() {
                 // stderr, so that `--json` output stays parseable.
                 eprintln!(
@@ -56,6 +56,19 @@ fn read_all(paths: &[PathBuf], resample: bool) -> anyhow::Result<Vec<Recording>>
 }
 
 pub fn run_diagnose(args: DiagnoseArgs) -> anyhow::Result<()> {
+    // A held-out test on the data it was fitted on proves nothing.
+    for v in &args.validate {
+        let same = |c: &PathBuf| match (c.canonicalize(), v.canonicalize()) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => c == v,
+        };
+        if let Some(c) = args.calibrate.iter().find(|c| same(c)) {
+            anyhow::bail!(
+                "{} is given both to --calibrate and to --validate; held-out recordings must be other drives (or leave --validate out to hold out the last calibration recording, or a single one's second half)",
+                c.display()
+            );
+        }
+    }
     let vehicle = load_vehicle(args.vehicle.as_deref())?;
     let cal = read_all(&args.calibrate, args.resample)?;
     let val = read_all(&args.validate, args.resample)?;
@@ -66,9 +79,16 @@ pub fn run_diagnose(args: DiagnoseArgs) -> anyhow::Result<()> {
         std::fs::create_dir_all(dir).with_context(|| format!("creating {}", dir.display()))?;
         std::fs::write(dir.join("report.txt"), &text)?;
         std::fs::write(dir.join("report.json"), &json)?;
-        for (name, svg) in report::figures(&d) {
-            std::fs::write(dir.join(&name), svg).with_context(|| format!("writing {name}"))?;
+        let figures = report::figures(&d);
+        for (name, svg) in &figures {
+            std::fs::write(dir.join(name), svg).with_context(|| format!("writing {name}"))?;
         }
+        // stderr, so that the report (or --json) on stdout stays clean.
+        eprintln!(
+            "wrote report.txt, report.json and {} figure(s) to {}",
+            figures.len(),
+            dir.display()
+        );
     }
     if args.json {
         println!("{json}");

@@ -43,12 +43,18 @@ pub enum DiagnoseError {
     #[error(transparent)]
     Recording(#[from] recording::RecordingError),
     #[error(
-        "{file}: time step {dt_s} s differs from the first calibration recording's {first_s} s"
+        "{file}: time step {dt_s:.4} s differs from the first calibration recording's {first_s:.4} s (every recording of one diagnosis must share a step: resample them onto one grid first)"
     )]
     StepMismatch {
         file: String,
         dt_s: f64,
         first_s: f64,
+    },
+    #[error("{file}: {samples} samples is too short to hold its second half out (each half needs {min}); give held-out recordings with --validate")]
+    TooShortToSplit {
+        file: String,
+        samples: usize,
+        min: usize,
     },
 }
 
@@ -214,13 +220,21 @@ pub fn run(
     } else if cal_in.len() >= 2 {
         let mut c = cal_in;
         let v = c.pop().map(|r| vec![r]).unwrap_or_default();
-        (c, v, "last calibration recording held out")
+        (c, v, "the last calibration recording held out")
     } else {
+        let n = cal_in[0].len();
+        if n / 2 < recording::MIN_SAMPLES {
+            return Err(DiagnoseError::TooShortToSplit {
+                file: cal_in[0].name.clone(),
+                samples: n,
+                min: recording::MIN_SAMPLES,
+            });
+        }
         let (a, b) = split_halves(&cal_in[0]);
         (
             vec![a],
             vec![b],
-            "time halves (first fitted, second held out)",
+            "the recording's second half held out, its first half fitted",
         )
     };
     let cal = Set::new(vehicle, &cal_v);
@@ -347,12 +361,15 @@ pub fn run(
                     .accepted
                     .iter()
                     .any(|a| a.fit.spec.candidates.iter().any(|x| x.id == c.id)),
-                note: if t.held_out.accepted && select::credible(t, &sigma) {
-                    "passes the held-out test alone".into()
-                } else if t.held_out.accepted {
-                    "passes the held-out test, but moves its channel less than the noise or rests on a bound".into()
-                } else {
-                    "fails the held-out test".into()
+                note: match (t.held_out.accepted, select::doubt(t, &sigma)) {
+                    (true, None) => "passes the held-out test alone".into(),
+                    (true, Some(why)) => format!("passes the held-out test, but {why}"),
+                    (false, _) if t.held_out.lr > t.held_out.threshold => format!(
+                        "fails the held-out test: its likelihood ratio passes, but it cuts no channel's held-out sum of squares by {:.0} % (best {:.1} %)",
+                        fit::MIN_HELD_OUT_GAIN * 100.0,
+                        t.held_out.gain * 100.0
+                    ),
+                    (false, _) => "fails the held-out test: likelihood ratio below the threshold".into(),
                 },
             },
             None => CandidateResult {

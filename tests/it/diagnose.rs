@@ -116,4 +116,20 @@ fn a_bad_recording_is_refused_with_its_line() {
     assert!(!out.status.success());
     let err = String::from_utf8_lossy(&out.stderr);
     assert!(err.contains("line 14") && err.contains("v_mps"), "{err}");
+
+    // The same file to fit and to hold out is refused: the held-out test would prove nothing.
+    let good = dir.join("good.csv");
+    let mut text = String::from("t_s,v_mps,w_ice_radps,t_mga_nm,t_mgb_nm,f_brake_n,p_aux_w,soc_pct,i_batt_a,v_batt_v,fuel_gps\n");
+    for k in 0..80 {
+        text.push_str(&format!("{k},1,0,0,0,0,600,50,1,350,0\n"));
+    }
+    std::fs::write(&good, text).unwrap();
+    let g = good.to_str().unwrap();
+    let out = phevlab(&["diagnose", "--calibrate", g, "--validate", g]);
+    assert!(!out.status.success());
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        err.contains("both to --calibrate and to --validate"),
+        "{err}"
+    );
 }

@@ -197,17 +197,22 @@ pub fn conditions(
                 .collect();
             m.iter().filter(|&&b| b).count() as f64 / m.len().max(1) as f64
         };
+        // One decimal, and no "-0.0".
+        let show = |v: f64| {
+            let r = (v * 10.0).round() / 10.0;
+            format!("{:.1}", if r == 0.0 { 0.0 } else { r })
+        };
         if frac_out(&|x| x <= hi) < 0.4 {
             out.push(format!(
-                "only below {:.1} {} {}",
-                hi * f.scale,
+                "only below {} {} {}",
+                show(hi * f.scale),
                 f.unit,
                 f.name
             ));
         } else if frac_out(&|x| x >= lo) < 0.4 {
             out.push(format!(
-                "only above {:.1} {} {}",
-                lo * f.scale,
+                "only above {} {} {}",
+                show(lo * f.scale),
                 f.unit,
                 f.name
             ));

@@ -99,6 +99,10 @@ pub enum RecordingError {
         value: f64,
         range: &'static str,
     },
+    #[error("{file}: the file is empty")]
+    Empty { file: String },
+    #[error("{file}: column `soc_pct` never exceeds {max_pct} — it looks like a fraction, but the column is in percent (multiply by 100)")]
+    SocLooksLikeFraction { file: String, max_pct: f64 },
     #[error("{file}: {found} samples; at least {min} are needed")]
     TooShort {
         file: String,
@@ -174,6 +178,11 @@ impl Recording {
         file: &str,
         resample: bool,
     ) -> Result<Recording, RecordingError> {
+        if text.trim().is_empty() {
+            return Err(RecordingError::Empty {
+                file: file.to_owned(),
+            });
+        }
         let mut reader = csv::ReaderBuilder::new()
             .has_headers(true)
             .trim(csv::Trim::All)
@@ -279,6 +288,14 @@ impl Recording {
         let uneven =
             (1..n).find(|&k| ((time_s[k] - time_s[k - 1]) - dt_s).abs() > STEP_TOLERANCE * dt_s);
         let soc_pct = req("soc_pct");
+        let max_pct = soc_pct.iter().copied().fold(f64::NEG_INFINITY, f64::max);
+        if !soc_pct.is_empty() && max_pct <= 1.0 {
+            // No pack is driven below 1 % SoC throughout: this is a fraction in a percent column.
+            return Err(RecordingError::SocLooksLikeFraction {
+                file: file.to_owned(),
+                max_pct,
+            });
+        }
         for (k, &s) in soc_pct.iter().enumerate() {
             if !(-5.0..=105.0).contains(&s) {
                 return Err(RecordingError::OutOfRange {
@@ -458,6 +475,15 @@ mod tests {
                 && e.contains("columns not recognised: fuel"),
             "{e}"
         );
+        let e = Recording::from_csv_str("", "a.csv", false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("empty"), "{e}");
+        let fraction = text(40, |k| format!("{k},1,0,0,0,0,600,0.5,1,350,0"));
+        let e = Recording::from_csv_str(&fraction, "a.csv", false)
+            .unwrap_err()
+            .to_string();
+        assert!(e.contains("looks like a fraction"), "{e}");
         // A column the format does not know is ignored, and said so.
         let extra = text(40, |k| format!("{},7", row(k as f64))).replacen(
             "fuel_gps",

@@ -21,7 +21,7 @@ fn fmt_param(p: &crate::protocol::diagnosis::Parameter) -> String {
     };
     match (p.ci_low, p.ci_high) {
         (Some(a), Some(b)) => format!(
-            "{} = {:.5}{unit} (95 %: {:.5} … {:.5}; noise alone ±{:.5}{refit})",
+            "{} = {:.5}{unit} (interval {:.5} … {:.5}: the 95 % noise interval ±{:.5}, widened to take in the same term refitted on held-out data{refit})",
             p.name, p.value, a, b, p.noise_half_width
         ),
         _ => format!("{} = {:.5}{unit} (not identified alone)", p.name, p.value),
@@ -69,7 +69,7 @@ pub fn text(d: &Diagnosis) -> String {
             }
         );
     }
-    for e in &r.effects {
+    for (i, e) in r.effects.iter().enumerate() {
         let _ = writeln!(s, "\neffect: {} — {}", e.name, e.description);
         for p in &e.parameters {
             let _ = writeln!(s, "  {}", fmt_param(p));
@@ -88,9 +88,16 @@ pub fn text(d: &Diagnosis) -> String {
                 c.half_width
             );
         }
+        // The second term of a pair is tested against the model with the first, at the
+        // stricter pair level.
+        let test = if i == 0 {
+            "held-out test against the model"
+        } else {
+            "held-out pair test against the model with the term above"
+        };
         let _ = writeln!(
             s,
-            "  held-out likelihood ratio {:.1} (threshold {:.1}), best channel gain {:.0} %",
+            "  {test}: likelihood ratio {:.1} (threshold {:.1}), best channel gain {:.0} %",
             e.held_out_lr,
             e.held_out_threshold,
             e.held_out_gain * 100.0
@@ -133,20 +140,28 @@ pub fn text(d: &Diagnosis) -> String {
         );
     }
     let _ = writeln!(s, "\nTable 2.4 layout (model: open loop, before → after the accepted terms; errors: mean |Eq. 2.24| %)");
-    let _ = writeln!(s, "{:<44} {:>5} {:>8} {:>7} {:>9} {:>8} {:>8} {:>17} {:>17} {:>17} | {:>11} {:>11} {:>11} {:>11}",
-        "recording", "role", "dist m", "time s", "fuel g", "batt kWh", "tot MJ", "model fuel g", "model kWh", "model MJ", "SoC err %", "I err %", "V err %", "fuel err %");
+    // Recording names are printed whole: the column is as wide as the longest.
+    let wn = r
+        .table
+        .iter()
+        .map(|t| t.recording.chars().count())
+        .max()
+        .unwrap_or(9)
+        .max(9);
+    let _ = writeln!(s, "{:<wn$} {:>5} {:>8} {:>7} {:>9} {:>8} {:>8} {:>24} {:>17} {:>17} | {:>11} {:>11} {:>11} {:>11}",
+        "recording", "role", "dist m", "time s", "fuel g", "batt kWh", "tot MJ", "model fuel g (vs data)", "model kWh", "model MJ", "SoC err %", "I err %", "V err %", "fuel err %");
     for t in &r.table {
         let pct = |m: f64, d: f64| {
             if d.abs() > 1e-9 {
-                format!("{:+.1}%", (m - d) / d.abs() * 100.0)
+                format!("({:+.1}%)", (m - d) / d.abs() * 100.0)
             } else {
                 String::new()
             }
         };
         let _ = writeln!(
             s,
-            "{:<44} {:>5} {:>8.0} {:>7.0} {:>9.1} {:>8.3} {:>8.2} {:>7.1}→{:>7.1}{:>7} {:>6.3}→{:>6.3} {:>6.2}→{:>6.2} | {:>5.2}→{:>5.2} {:>5.1}→{:>5.1} {:>5.2}→{:>5.2} {:>5.1}→{:>5.1}",
-            t.recording.chars().take(44).collect::<String>(),
+            "{:<wn$} {:>5} {:>8.0} {:>7.0} {:>9.1} {:>8.3} {:>8.2} {:>7.1}→{:>7.1} {:>8} {:>6.3}→{:>6.3} {:>6.2}→{:>6.2} | {:>5.2}→{:>5.2} {:>5.1}→{:>5.1} {:>5.2}→{:>5.2} {:>5.1}→{:>5.1}",
+            t.recording,
             &t.role[..3],
             t.distance_m,
             t.travel_time_s,
@@ -316,13 +331,17 @@ fn histogram(s: &mut String, y0: f64, title: &str, before: &[u32], after: &[u32]
             bw / 2.0 - 3.0,
             ha
         );
+        // The end bins also hold every error beyond them.
+        let label = match i {
+            0 => "below −40 %".to_owned(),
+            9 => "above 40 %".to_owned(),
+            _ => format!("{}…{} %", -50 + 10 * i as i32, -40 + 10 * i as i32),
+        };
         let _ = writeln!(
             s,
-            r##"<text x="{:.1}" y="{:.1}" font-size="9">{}…{}%</text>"##,
+            r##"<text x="{:.1}" y="{:.1}" font-size="9">{label}</text>"##,
             x + 4.0,
             y0 + h + 11.0,
-            -50 + 10 * i as i32,
-            -40 + 10 * i as i32
         );
     }
     let _ = writeln!(

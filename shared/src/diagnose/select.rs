@@ -45,13 +45,23 @@ pub struct Selection {
 /// channel's noise scale), and no parameter pinned to its bound (a term used as a patch for
 /// something else, not a physical estimate).
 pub fn credible(t: &Tried, sigma: &[f64; 5]) -> bool {
+    t.held_out.accepted && doubt(t, sigma).is_none()
+}
+
+/// Why a term that may pass the held-out test is still not credible, in words (None: it is):
+/// it moves its own channel less than that channel's noise, or a parameter rests on a bound that
+/// is not the term's simpler form (a term used as a patch for something else).
+pub fn doubt(t: &Tried, sigma: &[f64; 5]) -> Option<String> {
     let s = &t.fit.spec;
-    let Some(last) = s.candidates.last() else {
-        return false;
-    };
+    let last = s.candidates.last()?;
     let ch = super::primary_channel(last.id);
     if t.held_out.effect_rms[ch] < sigma[ch] {
-        return false;
+        return Some(format!(
+            "it moves the held-out {} by {:.3} RMS, less than that channel's noise {:.3}",
+            super::model::CHANNELS[ch],
+            t.held_out.effect_rms[ch],
+            sigma[ch]
+        ));
     }
     // Parameters whose bound is the term's simpler form (no regeneration cap, a hard cap, the
     // hard SoC floor): resting there is a finding, not a patch.
@@ -63,11 +73,22 @@ pub fn credible(t: &Tried, sigma: &[f64; 5]) -> bool {
             _ => false,
         }
     };
-    t.held_out.accepted
-        && (0..s.len()).all(|i| {
+    if s.candidates.iter().any(|c| c.profile) {
+        return None;
+    }
+    (0..s.len())
+        .find(|&i| {
             let w = s.hi[i] - s.lo[i];
             let inside = t.fit.x[i] - s.lo[i] > 0.005 * w && s.hi[i] - t.fit.x[i] > 0.005 * w;
-            inside || nominal_at_bound(i) || s.candidates.iter().any(|c| c.profile)
+            !inside && !nominal_at_bound(i)
+        })
+        .map(|i| {
+            let bound = if t.fit.x[i] - s.lo[i] <= s.hi[i] - t.fit.x[i] {
+                s.lo[i]
+            } else {
+                s.hi[i]
+            };
+            format!("{} rests on its bound {bound} {}", s.names[i], s.units[i])
         })
 }
 

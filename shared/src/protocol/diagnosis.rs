@@ -11,7 +11,8 @@ pub struct DiagnosisReport {
     pub vehicle: String,
     pub calibrate: Vec<String>,
     pub validate: Vec<String>,
-    /// How held-out data was obtained: `validation recordings`, `leave-one-out`, `time halves`.
+    /// How held-out data was obtained: `validation recordings`, `the last calibration recording
+    /// held out`, or `the recording's second half held out, its first half fitted`.
     pub held_out: String,
     /// `no_mismatch` | `explained` | `unexplained`.
     pub verdict: String,
