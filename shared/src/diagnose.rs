@@ -58,11 +58,6 @@ pub enum DiagnoseError {
     },
 }
 
-/// Windows of one effect closer than this, s, are one window.
-pub const WINDOW_GAP_S: f64 = 10.0;
-/// Windows shorter than this, s, are dropped.
-pub const WINDOW_MIN_S: f64 = 3.0;
-
 /// Index of the speed channel in [`model::CHANNELS`].
 const SPEED_CHANNEL: usize = 4;
 
@@ -301,10 +296,7 @@ pub fn run(
             // The difference is noiseless, so it is flagged sample by sample (no smoothing,
             // which would widen every window by half its span).
             let flag: Vec<bool> = d.iter().map(|x| x.abs() > 0.5 * sigma[ch]).collect();
-            windows.insert(
-                r.name.clone(),
-                compare::windows_of(&r.time_s, &flag, WINDOW_GAP_S, WINDOW_MIN_S),
-            );
+            windows.insert(r.name.clone(), compare::windows_of(&r.time_s, &flag));
         }
         let combos = t
             .fit

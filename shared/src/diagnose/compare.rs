@@ -77,9 +77,16 @@ pub fn smooth(x: &[f64]) -> Vec<f64> {
         .collect()
 }
 
-/// Merges a per-sample flag into [start, end] windows: gaps up to `gap_s` bridged, windows
-/// shorter than `min_s` dropped.
-pub fn windows_of(time_s: &[f64], flag: &[bool], gap_s: f64, min_s: f64) -> Vec<[f64; 2]> {
+/// Windows closer than this, s, are one window.
+pub const WINDOW_GAP_S: f64 = 10.0;
+/// Windows shorter than this, s, are dropped.
+pub const WINDOW_MIN_S: f64 = 3.0;
+
+/// Merges a per-sample flag into [start, end] windows: gaps up to [`WINDOW_GAP_S`] bridged,
+/// windows shorter than [`WINDOW_MIN_S`] dropped. Every window of the diagnosis (residual
+/// departures, a term's action, the scenarios' truth) is cut by this one rule.
+pub fn windows_of(time_s: &[f64], flag: &[bool]) -> Vec<[f64; 2]> {
+    let (gap_s, min_s) = (WINDOW_GAP_S, WINDOW_MIN_S);
     let mut w: Vec<[f64; 2]> = Vec::new();
     let dt = if time_s.len() > 1 {
         time_s[1] - time_s[0]
@@ -105,7 +112,7 @@ pub fn windows_of(time_s: &[f64], flag: &[bool], gap_s: f64, min_s: f64) -> Vec<
 pub fn departures(time_s: &[f64], x: &[f64], threshold: f64) -> (Vec<bool>, Vec<[f64; 2]>) {
     let s = smooth(x);
     let flag: Vec<bool> = s.iter().map(|v| v.abs() > threshold).collect();
-    let w = windows_of(time_s, &flag, 10.0, 3.0);
+    let w = windows_of(time_s, &flag);
     let mut inside = vec![false; time_s.len()];
     for (k, t) in time_s.iter().enumerate() {
         inside[k] = w.iter().any(|w| *t >= w[0] && *t < w[1]);

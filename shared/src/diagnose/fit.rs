@@ -631,11 +631,15 @@ fn chi2_threshold_at(dof: usize, z: f64) -> f64 {
 
 /// RMS change of each channel's model output between `a` and `b` over a set.
 pub fn effect_rms(vehicle: &Vehicle, set: &Set, a: &Terms, b: &Terms) -> [f64; 5] {
-    let (oa, ob) = (replay(vehicle, set, a), replay(vehicle, set, b));
+    rms_difference(&replay(vehicle, set, a), &replay(vehicle, set, b))
+}
+
+/// RMS difference of each channel between two replays of the same recordings.
+fn rms_difference(a: &[Channels], b: &[Channels]) -> [f64; 5] {
     let mut rms = [0.0; 5];
     for (c, e) in rms.iter_mut().enumerate() {
         let (mut ss, mut n) = (0.0, 0usize);
-        for (x, y) in oa.iter().zip(&ob) {
+        for (x, y) in a.iter().zip(b) {
             for (p, q) in x.get(c).iter().zip(y.get(c)) {
                 ss += (p - q) * (p - q);
                 n += 1;
@@ -658,17 +662,7 @@ pub fn held_out(
     let before_out = replay(vehicle, val, base);
     let before = stats(val, &before_out);
     let after_out = replay(vehicle, val, fitted);
-    let mut effect_rms = [0.0; 5];
-    for (c, e) in effect_rms.iter_mut().enumerate() {
-        let (mut ss, mut n) = (0.0, 0usize);
-        for (b, a) in before_out.iter().zip(&after_out) {
-            for (x, y) in b.get(c).iter().zip(a.get(c)) {
-                ss += (x - y) * (x - y);
-                n += 1;
-            }
-        }
-        *e = (ss / n.max(1) as f64).sqrt();
-    }
+    let effect_rms = rms_difference(&before_out, &after_out);
     let after = stats(val, &after_out);
     // Gaussian likelihood with each channel's noise scale σ_c known from calibration:
     // Λ = Σ_c (SSR_before,c − SSR_after,c)/(σ_c²·κ_c), with κ_c = n_c/N_eff,c the variance

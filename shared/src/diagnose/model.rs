@@ -374,9 +374,9 @@ fn electric(
     let ocv_lim = terminal_power_at_current_w(voc, r0, (voc - terms.v_min_v) / r0);
     // A discharge limit never asks the pack to charge: below SoC_min it is zero (the printed
     // Eq. 2.25 turns negative there and would force regeneration).
-    // The candidate's derating: the pack's peak power (its current limit at V_min, Eq. 2.26)
-    // scaled linearly from full at SoC_min + width to zero at SoC_min.
-    // Only inside the taper band: above it the unextended limits apply unchanged.
+    // The candidate's derating, inside the taper band only (above it the unextended limits
+    // apply unchanged): the pack's peak power (its current limit at V_min, Eq. 2.26) scaled
+    // linearly from full at SoC_min + width to zero at SoC_min.
     let taper_lim = if terms.soc_taper_width > 0.0 && soc < terms.soc_min + terms.soc_taper_width {
         let i_peak = bat.max_discharge_current_a.min((voc - terms.v_min_v) / r0);
         terminal_power_at_current_w(voc, r0, i_peak)

@@ -702,12 +702,13 @@ fn run_drive(
         );
         let (soc, v, on) = (x.soc, x.v_mps, x.engine_on_s);
         let (s_before, wind) = (x.s_m, x.wind_mps);
+        // The file's rolling (A + B·v) and aerodynamic (C·v²) road load at this step's speed.
+        let b = &model.body;
+        let (x1, x2) = (
+            b.road_load_a_n + b.road_load_b_nspm * v,
+            b.road_load_c_ns2pm2 * v * v,
+        );
         if let (Some((kr, ka, _)), true) = (fx.road_load, v > 0.0) {
-            let b = &model.body;
-            let (x1, x2) = (
-                b.road_load_a_n + b.road_load_b_nspm * v,
-                b.road_load_c_ns2pm2 * v * v,
-            );
             let va = v + wind;
             let y = kr * x1 + ka * b.road_load_c_ns2pm2 * va * va.abs();
             for (acc, add) in
@@ -785,9 +786,7 @@ fn run_drive(
                 // The factors' part only: the gusts are wind noise on top, which no road-load
                 // term (nor any other) predicts.
                 "road_load_error" => fx.road_load.map(|(kr, ka, _)| {
-                    let b = &model.body;
-                    let df = (kr - 1.0) * (b.road_load_a_n + b.road_load_b_nspm * v)
-                        + (ka - 1.0) * b.road_load_c_ns2pm2 * v * v;
+                    let df = (kr - 1.0) * x1 + (ka - 1.0) * x2;
                     (moving * df.abs() * dt / m_eq, half_v)
                 }),
                 "engine_warmup" => fx.warmup.map(|(a, tau)| {
@@ -1018,10 +1017,10 @@ pub fn generate_case(
     let mut truth_windows: BTreeMap<String, BTreeMap<String, Vec<[f64; 2]>>> = BTreeMap::new();
     for (rec, act) in [(&c_rec, &c_act), (&v_rec, &v_act)] {
         for (id, flag) in act {
-            truth_windows.entry((*id).to_owned()).or_default().insert(
-                rec.name.clone(),
-                windows_of(&rec.time_s, flag, super::WINDOW_GAP_S, super::WINDOW_MIN_S),
-            );
+            truth_windows
+                .entry((*id).to_owned())
+                .or_default()
+                .insert(rec.name.clone(), windows_of(&rec.time_s, flag));
         }
     }
     // Library equivalents that depend on the run.

@@ -166,12 +166,7 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
                         .chain(&out.validate)
                         .find(|x| &x.name == rec)?;
                     let flag: Vec<bool> = mag.iter().map(|v| v.abs() > half).collect();
-                    Some(super::compare::windows_of(
-                        &r.time_s,
-                        &flag,
-                        super::WINDOW_GAP_S,
-                        super::WINDOW_MIN_S,
-                    ))
+                    Some(super::compare::windows_of(&r.time_s, &flag))
                 });
             ious.push(iou(w, same_yardstick.as_deref().unwrap_or(truth)));
         }
@@ -195,9 +190,8 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
         held_out_reduction: reduction,
         strongest_reduction: strongest,
         oracle_reduction: Vec::new(),
-        iou: (!ious.is_empty()).then(|| ious.iter().sum::<f64>() / ious.len() as f64),
-        iou_fixed: (!ious_fixed.is_empty())
-            .then(|| ious_fixed.iter().sum::<f64>() / ious_fixed.len() as f64),
+        iou: mean(&ious),
+        iou_fixed: mean(&ious_fixed),
         elapsed_s: r.elapsed_s,
     }
 }
@@ -351,11 +345,7 @@ pub fn table(scores: &[CaseScore]) -> String {
         pct(strong_ok, strong.len()),
         median(&strong) * 100.0
     );
-    let mean_iou = if ious.is_empty() {
-        f64::NAN
-    } else {
-        ious.iter().sum::<f64>() / ious.len() as f64
-    };
+    let mean_iou = mean(&ious).unwrap_or(f64::NAN);
     let _ = writeln!(
         s,
         "window IoU ≥ 0.8: {iou_ok}/{} ({:.0} %), median {:.2}, mean {mean_iou:.2}",
@@ -373,6 +363,11 @@ pub fn table(scores: &[CaseScore]) -> String {
     let t: f64 = scores.iter().map(|c| c.elapsed_s).sum();
     let _ = writeln!(s, "diagnosis time: {t:.1} s for {} cases", scores.len());
     s
+}
+
+/// The mean, or None for no values.
+fn mean(v: &[f64]) -> Option<f64> {
+    (!v.is_empty()).then(|| v.iter().sum::<f64>() / v.len() as f64)
 }
 
 fn median(v: &[f64]) -> f64 {
