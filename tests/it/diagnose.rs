@@ -1,7 +1,7 @@
 //! `phevlab scenarios` and `phevlab diagnose` end to end: the thesis's case from the generated
 //! files, through the real binary, with `--vehicle`, `--json` and `--out`; strict parsing errors.
 
-use crate::support::{phevlab, temp_dir};
+use crate::support::{failure, phevlab, temp_dir};
 
 #[test]
 fn thesis_case_from_generated_files() {
@@ -101,33 +101,24 @@ fn thesis_case_from_generated_files() {
 fn a_bad_recording_is_refused_with_its_line() {
     let tmp = temp_dir("diagnose-bad");
     let dir = tmp.path();
+    // A recording of `rows` samples with speed `v(k)` and everything else constant.
+    let recording = |rows: usize, v: &dyn Fn(usize) -> &'static str| {
+        let mut text = String::from("t_s,v_mps,w_ice_radps,t_mga_nm,t_mgb_nm,f_brake_n,p_aux_w,soc_pct,i_batt_a,v_batt_v,fuel_gps\n");
+        for k in 0..rows {
+            text.push_str(&format!("{k},{},0,0,0,0,600,50,1,350,0\n", v(k)));
+        }
+        text
+    };
     let p = dir.join("bad.csv");
-    let mut text = String::from("t_s,v_mps,w_ice_radps,t_mga_nm,t_mgb_nm,f_brake_n,p_aux_w,soc_pct,i_batt_a,v_batt_v,fuel_gps\n");
-    for k in 0..40 {
-        let v = if k == 12 {
-            "nan".to_owned()
-        } else {
-            "1".to_owned()
-        };
-        text.push_str(&format!("{k},{v},0,0,0,0,600,50,1,350,0\n"));
-    }
-    std::fs::write(&p, text).unwrap();
-    let out = phevlab(&["diagnose", "--calibrate", p.to_str().unwrap()]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    std::fs::write(&p, recording(40, &|k| if k == 12 { "nan" } else { "1" })).unwrap();
+    let err = failure(&["diagnose", "--calibrate", p.to_str().unwrap()]);
     assert!(err.contains("line 14") && err.contains("v_mps"), "{err}");
 
     // The same file to fit and to hold out is refused: the held-out test would prove nothing.
     let good = dir.join("good.csv");
-    let mut text = String::from("t_s,v_mps,w_ice_radps,t_mga_nm,t_mgb_nm,f_brake_n,p_aux_w,soc_pct,i_batt_a,v_batt_v,fuel_gps\n");
-    for k in 0..80 {
-        text.push_str(&format!("{k},1,0,0,0,0,600,50,1,350,0\n"));
-    }
-    std::fs::write(&good, text).unwrap();
+    std::fs::write(&good, recording(80, &|_| "1")).unwrap();
     let g = good.to_str().unwrap();
-    let out = phevlab(&["diagnose", "--calibrate", g, "--validate", g]);
-    assert!(!out.status.success());
-    let err = String::from_utf8_lossy(&out.stderr);
+    let err = failure(&["diagnose", "--calibrate", g, "--validate", g]);
     assert!(
         err.contains("both to --calibrate and to --validate"),
         "{err}"
