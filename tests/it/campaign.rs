@@ -3,7 +3,7 @@
 
 use std::process::Command;
 
-use crate::support::{phevlab, repo_root, temp_dir};
+use crate::support::{phevlab, repo_root, success, temp_dir};
 
 const ONE_DAY: &str = "name: one day\n\
 grid:\n  ds_m: 25\n  soc: {min_percent: 20, max_percent: 90, step_percent: 2.5}\n  speed: {min_mps: 0, max_mps: 30, step_mps: 3}\n  accel: {min_mps2: -3, max_mps2: 2.4, step_mps2: 0.6}\n  engine_power: {max_kw: 133, points: 8}\n\
@@ -142,7 +142,7 @@ fn import_sumo_turns_a_sumo_run_into_a_route_with_lane_limits_and_stops() {
         ],
     );
     let route = dir.join("route.yaml");
-    let o = phevlab(&[
+    success(&[
         "route",
         "import-sumo",
         "--net",
@@ -154,7 +154,6 @@ fn import_sumo_turns_a_sumo_run_into_a_route_with_lane_limits_and_stops() {
         "--out",
         route.to_str().unwrap(),
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let r = shared::route::Route::from_file(&route).unwrap();
     // Distance driven: the two edges (netconvert shortens them at the junction, the internal
     // lane adds its length back).
@@ -174,7 +173,7 @@ fn import_sumo_turns_a_sumo_run_into_a_route_with_lane_limits_and_stops() {
         r.stops
     );
     // It solves.
-    let o = phevlab(&[
+    success(&[
         "solve",
         "--route",
         route.to_str().unwrap(),
@@ -184,6 +183,5 @@ fn import_sumo_turns_a_sumo_run_into_a_route_with_lane_limits_and_stops() {
         "0.5",
         "--json",
     ]);
-    assert!(o.status.success(), "{}", String::from_utf8_lossy(&o.stderr));
     let _ = repo_root();
 }

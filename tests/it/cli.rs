@@ -5,7 +5,7 @@
 
 use std::path::{Path, PathBuf};
 
-use crate::support::{failure, phevlab, phevlab_in, repo_root, temp_dir};
+use crate::support::{failure, phevlab, repo_root, success, success_in, temp_dir};
 
 /// A 300 m route (30 stages): solves in well under a second.
 fn tiny_route(dir: &Path) -> PathBuf {
@@ -25,21 +25,19 @@ fn text(bytes: &[u8]) -> String {
 #[test]
 fn a_named_cycle_works_from_a_folder_outside_the_repository() {
     let elsewhere = temp_dir("elsewhere");
-    let out = phevlab_in(
+    let out = success_in(
         elsewhere.path(),
         &["simulate", "--cycle", "udds", "--soc0", "0.9", "--json"],
     );
-    assert!(out.status.success(), "{}", text(&out.stderr));
     let v: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     assert_eq!(v["travel_time_s"], 1369.0);
     let distance_m = v["distance_m"].as_f64().unwrap();
     assert!((distance_m - 11_990.0).abs() < 60.0, "{distance_m}");
     for cycle in ["hwfet", "us06", "ftp75", "mct"] {
-        let out = phevlab_in(
+        success_in(
             elsewhere.path(),
             &["simulate", "--cycle", cycle, "--soc0", "0.9", "--json"],
         );
-        assert!(out.status.success(), "{cycle}: {}", text(&out.stderr));
     }
 }
 
@@ -161,7 +159,7 @@ fn outputs_create_their_folders_and_dash_is_standard_output() {
         nested.join("pictures/t.svg"),
         nested.join("problem"),
     );
-    let out = phevlab(&[
+    success(&[
         "solve",
         "--route",
         route.to_str().unwrap(),
@@ -176,7 +174,6 @@ fn outputs_create_their_folders_and_dash_is_standard_output() {
         "--export-problem",
         export.to_str().unwrap(),
     ]);
-    assert!(out.status.success(), "{}", text(&out.stderr));
     assert!(std::fs::read_to_string(&csv).unwrap().starts_with("s_m,"));
     assert!(std::fs::read_to_string(&svg).unwrap().contains("<svg"));
     assert!(export.join("problem.json").is_file());
@@ -191,8 +188,7 @@ fn outputs_create_their_folders_and_dash_is_standard_output() {
         }
     }
     // `--out -`: the series on stdout, the summary on stderr.
-    let out = phevlab(&["simulate", "--cycle", "us06", "--soc0", "0.5", "--out", "-"]);
-    assert!(out.status.success(), "{}", text(&out.stderr));
+    let out = success(&["simulate", "--cycle", "us06", "--soc0", "0.5", "--out", "-"]);
     let stdout = text(&out.stdout);
     assert!(
         stdout.starts_with("time_s,"),
@@ -368,8 +364,7 @@ fn help_and_output_explain_themselves() {
 
 #[test]
 fn validate_prints_the_table_and_why_its_numbers_differ_from_the_thesis() {
-    let out = phevlab(&["validate"]);
-    assert!(out.status.success(), "{}", text(&out.stderr));
+    let out = success(&["validate"]);
     let stdout = text(&out.stdout);
     for part in [
         "1. Table 2.2",
@@ -440,7 +435,7 @@ fn test_folders_remove_themselves() {
 fn progress_is_not_drawn_when_standard_error_is_not_a_terminal() {
     let dir = temp_dir("progress");
     let route = tiny_route(dir.path());
-    let out = phevlab(&[
+    let out = success(&[
         "pareto",
         "--route",
         route.to_str().unwrap(),
@@ -449,7 +444,6 @@ fn progress_is_not_drawn_when_standard_error_is_not_a_terminal() {
         "--gammas",
         "0.2,0.8",
     ]);
-    assert!(out.status.success(), "{}", text(&out.stderr));
     let stderr = text(&out.stderr);
     assert!(
         !stderr.contains('\u{1b}') && !stderr.contains("left"),

@@ -1,19 +1,14 @@
 //! `phevlab scenarios` and `phevlab diagnose` end to end: the thesis's case from the generated
 //! files, through the real binary, with `--vehicle`, `--json` and `--out`; strict parsing errors.
 
-use crate::support::{failure, phevlab, temp_dir};
+use crate::support::{failure, success, temp_dir};
 
 #[test]
 fn thesis_case_from_generated_files() {
     let tmp = temp_dir("diagnose");
     let dir = tmp.path();
     let d = dir.to_str().unwrap();
-    let out = phevlab(&["scenarios", "--out", d, "--seed", "5", "--noise", "1"]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    success(&["scenarios", "--out", d, "--seed", "5", "--noise", "1"]);
     let manifest: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
     let cases = manifest["cases"].as_array().unwrap();
@@ -44,7 +39,7 @@ fn thesis_case_from_generated_files() {
         .display()
         .to_string();
     let report_dir = dir.join("report");
-    let out = phevlab(&[
+    let out = success(&[
         "diagnose",
         "--vehicle",
         &vehicle,
@@ -56,11 +51,6 @@ fn thesis_case_from_generated_files() {
         "--out",
         report_dir.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let r: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON report");
     assert_eq!(r["verdict"], "explained");
     let names: Vec<&str> = r["effects"]

@@ -5,7 +5,7 @@
 use std::collections::HashMap;
 use std::path::Path;
 
-use crate::support::{phevlab, temp_dir};
+use crate::support::{phevlab, success, temp_dir};
 
 const INF: f64 = f64::INFINITY;
 
@@ -295,7 +295,7 @@ fn an_evaluator_written_from_the_export_alone_reproduces_the_backward_value() {
     for (gamma, soc0) in [("0.4", "0.27"), ("0.5", "0.9")] {
         let tmp = temp_dir(&format!("export-eval-{gamma}-{soc0}"));
         let dir = tmp.path();
-        let out = phevlab(&[
+        let out = success(&[
             "solve",
             "--route",
             "campaigns/routes/short-urban.yaml",
@@ -307,11 +307,6 @@ fn an_evaluator_written_from_the_export_alone_reproduces_the_backward_value() {
             "--export-problem",
             dir.to_str().unwrap(),
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
         let d: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         let solver = d["backward_value"].as_f64().unwrap();
         let evaluator = Exported::read(dir).backward_value(num(soc0));
@@ -328,7 +323,7 @@ fn simulate_replays_a_solved_plan_beside_the_plans_own_totals() {
     let dir = temp_dir("replay-plan");
     let plan = dir.path().join("plan.json");
     let route = "campaigns/routes/short-urban.yaml";
-    let out = phevlab(&[
+    success(&[
         "solve",
         "--route",
         route,
@@ -339,12 +334,7 @@ fn simulate_replays_a_solved_plan_beside_the_plans_own_totals() {
         "--out",
         plan.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
-    let out = phevlab(&[
+    let out = success(&[
         "simulate",
         "--plan",
         plan.to_str().unwrap(),
@@ -354,11 +344,6 @@ fn simulate_replays_a_solved_plan_beside_the_plans_own_totals() {
         "0.5",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let d: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let (got, want) = (&d["replay"], &d["plan"]);
     let f = |v: &serde_json::Value, k: &str| v[k].as_f64().unwrap();
@@ -388,7 +373,7 @@ fn simulate_replays_a_solved_plan_beside_the_plans_own_totals() {
 
 #[test]
 fn solve_reports_its_certified_gap_and_the_gap_to_a_finer_grid() {
-    let out = phevlab(&[
+    let out = success(&[
         "solve",
         "--route",
         "campaigns/routes/short-urban.yaml",
@@ -400,11 +385,6 @@ fn solve_reports_its_certified_gap_and_the_gap_to_a_finer_grid() {
         "4",
         "--json",
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let d: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
     let f = |k: &str| d[k].as_f64().unwrap_or_else(|| panic!("{k} in {d}"));
     let (cost, back, gap) = (f("cost"), f("backward_value"), f("certified_gap"));

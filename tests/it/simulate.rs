@@ -3,7 +3,7 @@
 
 use std::path::Path;
 
-use crate::support::{phevlab, reference_data, repo_root, temp_dir};
+use crate::support::{phevlab, reference_data, repo_root, success, temp_dir};
 
 /// A small urban trace: two launches to 15 m/s and back, 1 Hz.
 fn write_synthetic_cycle(dir: &Path) -> std::path::PathBuf {
@@ -31,12 +31,7 @@ fn write_synthetic_cycle(dir: &Path) -> std::path::PathBuf {
 }
 
 fn json_of(args: &[&str]) -> serde_json::Value {
-    let out = phevlab(args);
-    assert!(
-        out.status.success(),
-        "phevlab {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = success(args);
     serde_json::from_slice(&out.stdout).expect("one JSON object")
 }
 
@@ -123,7 +118,7 @@ fn the_time_series_is_written_with_one_row_per_step() {
     let dir = temp_dir("sim-out");
     let cycle = write_synthetic_cycle(dir.path());
     let out_csv = dir.path().join("series.csv");
-    let out = phevlab(&[
+    let out = success(&[
         "simulate",
         "--cycle",
         cycle.to_str().unwrap(),
@@ -132,11 +127,6 @@ fn the_time_series_is_written_with_one_row_per_step() {
         "--out",
         out_csv.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let text = std::fs::read_to_string(&out_csv).unwrap();
     let mut lines = text.lines();
     let header = lines.next().unwrap();

@@ -1,7 +1,7 @@
 //! `phevlab solve` end to end: the JSON summary, the trajectory files, the exported problem and
 //! the errors a careless user gets.
 
-use crate::support::{phevlab, temp_dir};
+use crate::support::{phevlab, success, temp_dir};
 
 fn json(out: &std::process::Output) -> serde_json::Value {
     assert!(
@@ -64,7 +64,7 @@ fn trajectories_are_written_as_csv_and_json_with_a_row_per_node() {
     let dir = temp_dir("solve-out");
     let (csv, js) = (dir.path().join("t.csv"), dir.path().join("t.json"));
     for path in [&csv, &js] {
-        let out = phevlab(&[
+        success(&[
             "solve",
             "--route",
             "campaigns/routes/short-urban.yaml",
@@ -75,11 +75,6 @@ fn trajectories_are_written_as_csv_and_json_with_a_row_per_node() {
             "--out",
             path.to_str().unwrap(),
         ]);
-        assert!(
-            out.status.success(),
-            "{}",
-            String::from_utf8_lossy(&out.stderr)
-        );
     }
     let text = std::fs::read_to_string(&csv).unwrap();
     assert!(text.starts_with("s_m,v_mps,soc,a_mps2,p_ice_w,mode,"));
@@ -94,7 +89,7 @@ fn trajectories_are_written_as_csv_and_json_with_a_row_per_node() {
 #[test]
 fn the_exported_problem_is_complete_and_its_stage_costs_follow_the_documented_formula() {
     let dir = temp_dir("export-problem");
-    let out = phevlab(&[
+    success(&[
         "solve",
         "--route",
         "campaigns/routes/short-urban.yaml",
@@ -105,11 +100,6 @@ fn the_exported_problem_is_complete_and_its_stage_costs_follow_the_documented_fo
         "--export-problem",
         dir.path().to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let problem: serde_json::Value =
         serde_json::from_str(&std::fs::read_to_string(dir.path().join("problem.json")).unwrap())
             .unwrap();
@@ -235,7 +225,7 @@ fn bad_inputs_are_refused_with_what_and_where() {
 fn the_trajectory_picture_is_a_standalone_svg_with_four_panels_and_the_limit() {
     let dir = temp_dir("solve-svg");
     let svg = dir.path().join("t.svg");
-    let out = phevlab(&[
+    success(&[
         "solve",
         "--route",
         "campaigns/routes/short-urban.yaml",
@@ -246,11 +236,6 @@ fn the_trajectory_picture_is_a_standalone_svg_with_four_panels_and_the_limit() {
         "--svg",
         svg.to_str().unwrap(),
     ]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
     let text = std::fs::read_to_string(&svg).unwrap();
     assert!(text.starts_with("<svg") && text.trim_end().ends_with("</svg>"));
     assert_eq!(text.matches(r#"class="series""#).count(), 4);

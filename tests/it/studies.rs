@@ -1,17 +1,12 @@
 //! `phevlab pareto`, `study table31` and `compare` end to end on the short-urban route (the
 //! thesis grid solves it in about 0.2 s): the JSON fields scripts read, and a well-formed SVG.
 
-use crate::support::{phevlab, temp_dir};
+use crate::support::{phevlab, success, temp_dir};
 
 const ROUTE: &str = "campaigns/routes/short-urban.yaml";
 
 fn json_of(args: &[&str]) -> serde_json::Value {
-    let out = phevlab(args);
-    assert!(
-        out.status.success(),
-        "phevlab {args:?} failed: {}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    let out = success(args);
     serde_json::from_slice(&out.stdout).expect("stdout is one JSON object")
 }
 

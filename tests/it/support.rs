@@ -57,6 +57,23 @@ pub fn phevlab_in(dir: &std::path::Path, args: &[&str]) -> Output {
         .expect("run phevlab")
 }
 
+/// Runs the real binary with `args` in the repository root; it must succeed (its standard
+/// error is shown if not).
+pub fn success(args: &[&str]) -> Output {
+    success_in(&repo_root(), args)
+}
+
+/// Runs the real binary with `args` in `dir`; it must succeed.
+pub fn success_in(dir: &std::path::Path, args: &[&str]) -> Output {
+    let out = phevlab_in(dir, args);
+    assert!(
+        out.status.success(),
+        "phevlab {args:?}: {}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    out
+}
+
 /// Standard error of a run that must fail (exit code 1 or clap's 2), checked for no panic.
 pub fn failure(args: &[&str]) -> String {
     let out = phevlab(args);

@@ -1,17 +1,12 @@
 //! `phevlab vehicle export` writes maps that rebuild exactly the same vehicle.
 
-use crate::support::{phevlab, temp_dir};
+use crate::support::{success, temp_dir};
 use shared::vehicle::Vehicle;
 
 #[test]
 fn exported_maps_rebuild_exactly_the_same_vehicle() {
     let dir = temp_dir("export");
-    let out = phevlab(&["vehicle", "export", "--out", dir.path().to_str().unwrap()]);
-    assert!(
-        out.status.success(),
-        "{}",
-        String::from_utf8_lossy(&out.stderr)
-    );
+    success(&["vehicle", "export", "--out", dir.path().to_str().unwrap()]);
     let original = Vehicle::pacifica_hybrid();
     let rebuilt =
         Vehicle::from_file(&dir.path().join("vehicle.yaml")).expect("exported vehicle loads");
