@@ -12,6 +12,7 @@ pub mod dp;
 pub mod grid;
 pub mod protocol;
 pub mod route;
+pub mod search;
 pub mod sim;
 pub mod svg;
 pub mod units;

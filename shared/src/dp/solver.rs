@@ -905,37 +905,15 @@ fn refine(
             .and_then(|tr| candidate(problem, model, &circuit, soc, top, j_next, a, p, tr))
     };
     let total = |c: &Option<Candidate>| c.as_ref().map_or(f64::INFINITY, |c| c.total);
-    const INV_PHI: f64 = 0.618_033_988_749_894_9;
-    let (mut x0, mut x1) = (lo, hi);
-    let mut c = x1 - INV_PHI * (x1 - x0);
-    let mut d = x0 + INV_PHI * (x1 - x0);
-    let (mut fc, mut fd) = (eval(c), eval(d));
+    // The cheapest candidate evaluated anywhere, the grid's own included.
     let mut found = best;
-    for _ in 0..REFINE_STEPS {
-        for cand in [&fc, &fd].into_iter().flatten() {
+    crate::search::golden_section(lo, hi, REFINE_STEPS, eval, total, |cand| {
+        if let Some(cand) = cand {
             if cand.total < found.total {
                 found = *cand;
             }
         }
-        if total(&fc) <= total(&fd) {
-            x1 = d;
-            d = c;
-            fd = fc;
-            c = x1 - INV_PHI * (x1 - x0);
-            fc = eval(c);
-        } else {
-            x0 = c;
-            c = d;
-            fc = fd;
-            d = x0 + INV_PHI * (x1 - x0);
-            fd = eval(d);
-        }
-    }
-    for cand in [&fc, &fd].into_iter().flatten() {
-        if cand.total < found.total {
-            found = *cand;
-        }
-    }
+    });
     found
 }
 

@@ -564,27 +564,9 @@ fn torque_at_most_power(
     } else {
         a = t0;
     }
-    const INV_PHI: f64 = 0.618_033_988_749_894_9;
-    let mut c = b - INV_PHI * (b - a);
-    let mut d = a + INV_PHI * (b - a);
-    let (mut pc, mut pd) = (power(c), power(d));
-    for _ in 0..SOLVER_ITERATIONS {
-        if pc <= pd {
-            b = d;
-            d = c;
-            pd = pc;
-            c = b - INV_PHI * (b - a);
-            pc = power(c);
-        } else {
-            a = c;
-            c = d;
-            pc = pd;
-            d = a + INV_PHI * (b - a);
-            pd = power(d);
-        }
-    }
-    let mut best = if pc <= pd { c } else { d };
-    for t in [a, b] {
+    let g = crate::search::golden_section(a, b, SOLVER_ITERATIONS, power, |p| *p, |_| {});
+    let mut best = if g.c.1 <= g.d.1 { g.c.0 } else { g.d.0 };
+    for t in [g.a, g.b] {
         if power(t) < power(best) {
             best = t;
         }
