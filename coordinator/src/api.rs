@@ -11,6 +11,7 @@ use std::time::{Duration, Instant};
 use axum::body::Bytes;
 use axum::extract::{Path, Query, State};
 use axum::http::{header, HeaderMap, StatusCode};
+use axum::middleware;
 use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
@@ -19,23 +20,28 @@ use tokio::sync::Notify;
 
 use shared::protocol::queue::{
     ClaimRequest, CompleteRequest, FailDisposition, FailRequest, HeartbeatRequest, LeaseAnswer,
-    LeaseOutcome, RetryAnswer,
+    LeaseOutcome, RetryAnswer, BUNDLE_MEDIA_TYPE,
 };
 
 use crate::auth::{Role, Tokens};
 use crate::error::AppError;
 use crate::metrics::Metrics;
-use crate::plan::{self, SpecFormat};
+use crate::plan::{self, PlanLimits, SpecFormat};
 use crate::store::{Store, StoreError, StoredSpec};
 
 /// Longest long-poll a claim may ask for.
 pub const MAX_CLAIM_WAIT_MS: u64 = 30_000;
+
+/// Most files a submission may carry, and the longest logical path or source name.
+pub const MAX_BUNDLE_FILES: usize = 512;
+pub const MAX_NAME_BYTES: usize = 1024;
 
 /// Shared state of the handlers.
 #[derive(Debug)]
 pub struct App<S> {
     pub store: S,
     pub tokens: Tokens,
+    pub limits: PlanLimits,
     pub metrics: Metrics,
     /// Woken when jobs may have become claimable (submit, retry, re-queue).
     pub wakeup: Notify,
@@ -46,6 +52,37 @@ pub struct App<S> {
 type Shared<S> = State<Arc<App<S>>>;
 
 pub fn router<S: Store>(app: Arc<App<S>>, max_body_bytes: usize) -> Router {
+    // Authorisation runs as a route layer, before any extractor: a request without the role's
+    // token is 401/403 whatever its path parameters or body.
+    let submit = Router::new()
+        .route("/v1/campaigns", post(submit::<S>).get(list::<S>))
+        .route("/v1/campaigns/{id}", get(status::<S>).delete(cancel::<S>))
+        .route("/v1/campaigns/{id}/retry", post(retry::<S>))
+        .route("/v1/campaigns/{id}/summary", get(summary::<S>))
+        .route("/v1/campaigns/{id}/variations/{n}", get(variation::<S>))
+        .route("/v1/campaigns/{id}/results.csv", get(results_csv::<S>))
+        .route("/v1/campaigns/{id}/figures/{name}", get(figure::<S>))
+        .route("/v1/campaigns/{id}/files", get(file_list::<S>))
+        .route("/v1/campaigns/{id}/files/{*path}", get(file::<S>))
+        .route_layer(middleware::from_fn_with_state(
+            Arc::clone(&app),
+            require::<S, SUBMIT>,
+        ));
+    let worker = Router::new()
+        .route("/v1/jobs/claim", post(claim::<S>))
+        .route("/v1/jobs/{id}/heartbeat", post(heartbeat::<S>))
+        .route("/v1/jobs/{id}/complete", post(complete::<S>))
+        .route("/v1/jobs/{id}/fail", post(fail::<S>))
+        .route_layer(middleware::from_fn_with_state(
+            Arc::clone(&app),
+            require::<S, WORKER>,
+        ));
+    let either = Router::new()
+        .route("/v1/campaigns/{id}/spec", get(spec::<S>))
+        .route_layer(middleware::from_fn_with_state(
+            Arc::clone(&app),
+            require::<S, EITHER>,
+        ));
     Router::new()
         .route("/healthz", get(|| async { "ok\n" }))
         .route("/metrics", get(metrics::<S>))
@@ -53,22 +90,35 @@ pub fn router<S: Store>(app: Arc<App<S>>, max_body_bytes: usize) -> Router {
             "/v1/openapi.json",
             get(|| async { Json(crate::openapi::document()) }),
         )
-        .route("/v1/campaigns", post(submit::<S>).get(list::<S>))
-        .route("/v1/campaigns/{id}", get(status::<S>).delete(cancel::<S>))
-        .route("/v1/campaigns/{id}/retry", post(retry::<S>))
-        .route("/v1/campaigns/{id}/spec", get(spec::<S>))
-        .route("/v1/campaigns/{id}/summary", get(summary::<S>))
-        .route("/v1/campaigns/{id}/variations/{n}", get(variation::<S>))
-        .route("/v1/campaigns/{id}/results.csv", get(results_csv::<S>))
-        .route("/v1/campaigns/{id}/figures/{name}", get(figure::<S>))
-        .route("/v1/campaigns/{id}/files", get(file_list::<S>))
-        .route("/v1/campaigns/{id}/files/{*path}", get(file::<S>))
-        .route("/v1/jobs/claim", post(claim::<S>))
-        .route("/v1/jobs/{id}/heartbeat", post(heartbeat::<S>))
-        .route("/v1/jobs/{id}/complete", post(complete::<S>))
-        .route("/v1/jobs/{id}/fail", post(fail::<S>))
+        .merge(submit)
+        .merge(worker)
+        .merge(either)
+        .fallback(|| async {
+            AppError::NotFound("no such path (the API is described at /v1/openapi.json)".into())
+        })
+        .layer(middleware::from_fn(crate::error::problem_json_everywhere))
         .layer(axum::extract::DefaultBodyLimit::max(max_body_bytes))
         .with_state(app)
+}
+
+const SUBMIT: u8 = 0;
+const WORKER: u8 = 1;
+const EITHER: u8 = 2;
+
+/// The route layer of a role (`EITHER`: the worker's or the submitter's token).
+async fn require<S: Store, const ROLE: u8>(
+    State(app): Shared<S>,
+    request: axum::extract::Request,
+    next: middleware::Next,
+) -> Result<Response, AppError> {
+    let headers = request.headers();
+    match ROLE {
+        SUBMIT => authorize(&app.tokens, Role::Submit, headers)?,
+        WORKER => authorize(&app.tokens, Role::Worker, headers)?,
+        _ => authorize(&app.tokens, Role::Worker, headers)
+            .or_else(|_| authorize(&app.tokens, Role::Submit, headers))?,
+    }
+    Ok(next.run(request).await)
 }
 
 fn authorize(tokens: &Tokens, role: Role, headers: &HeaderMap) -> Result<(), AppError> {
@@ -87,12 +137,21 @@ fn json_body<T: DeserializeOwned>(body: &Bytes) -> Result<T, AppError> {
                 column: Some(e.column() as u64),
             }
         } else {
-            AppError::Invalid(e.to_string())
+            AppError::Invalid {
+                field: None,
+                message: e.to_string(),
+            }
         }
     })
 }
 
-async fn metrics<S: Store>(State(app): Shared<S>) -> Result<Response, AppError> {
+async fn metrics<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+) -> Result<Response, AppError> {
+    if app.tokens.metrics.is_some() {
+        authorize(&app.tokens, Role::Metrics, &headers)?;
+    }
     let gauges = app.store.gauges().await?;
     Ok((
         [(header::CONTENT_TYPE, "text/plain; version=0.0.4")],
@@ -101,51 +160,104 @@ async fn metrics<S: Store>(State(app): Shared<S>) -> Result<Response, AppError> 
         .into_response())
 }
 
-/// `?source=<file name>`: relative paths in the spec resolve against its folder.
+/// `?source=<file name>`: the name the spec is known by in messages (a bundle carries its own).
 #[derive(Debug, serde::Deserialize)]
 struct SubmitQuery {
     source: Option<String>,
 }
 
-/// The source assumed when none is given: relative paths resolve against the working folder.
+/// The source assumed when none is given.
 pub const DEFAULT_SOURCE: &str = "campaign.yaml";
 
-/// Header carrying a spec's source on `GET /v1/campaigns/{id}/spec`.
-pub const SOURCE_HEADER: &str = "x-phevlab-source";
-
-async fn submit<S: Store>(
-    State(app): Shared<S>,
-    headers: HeaderMap,
-    Query(query): Query<SubmitQuery>,
-    body: Bytes,
-) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Submit, &headers)?;
+/// The submission a request carries: a bundle (the spec and its files), or a bare YAML/JSON
+/// spec that names no files.
+fn submission(
+    headers: &HeaderMap,
+    query: SubmitQuery,
+    body: &Bytes,
+) -> Result<StoredSpec, AppError> {
     let content_type = headers
         .get(header::CONTENT_TYPE)
         .and_then(|v| v.to_str().ok())
         .unwrap_or("application/yaml");
-    let mime = content_type.split(';').next().unwrap_or("").trim();
-    let format = match mime {
-        "application/json" => SpecFormat::Json,
-        "application/yaml" | "application/x-yaml" | "text/yaml" | "text/plain" => SpecFormat::Yaml,
+    let mime = content_type
+        .split(';')
+        .next()
+        .unwrap_or("")
+        .trim()
+        .to_ascii_lowercase();
+    let text = |body: &Bytes| {
+        std::str::from_utf8(body)
+            .map(str::to_owned)
+            .map_err(|e| AppError::Malformed {
+                message: format!("the body is not UTF-8: {e}"),
+                line: None,
+                column: None,
+            })
+    };
+    let bundle = match mime.as_str() {
+        BUNDLE_MEDIA_TYPE => json_body::<StoredSpec>(body)?,
+        "application/json" | "application/yaml" | "application/x-yaml" | "text/yaml"
+        | "text/plain" => StoredSpec {
+            spec: text(body)?,
+            format: if mime == "application/json" {
+                SpecFormat::Json
+            } else {
+                SpecFormat::Yaml
+            },
+            source: query.source.unwrap_or_else(|| DEFAULT_SOURCE.to_owned()),
+            files: Default::default(),
+        },
         other => return Err(AppError::UnsupportedMediaType(other.to_owned())),
     };
-    let spec = std::str::from_utf8(&body).map_err(|e| AppError::Malformed {
-        message: format!("the body is not UTF-8: {e}"),
-        line: None,
-        column: None,
-    })?;
+    if bundle.source.is_empty() || bundle.source.len() > MAX_NAME_BYTES {
+        return Err(AppError::invalid(
+            "source",
+            format!(
+                "the spec's name is {} bytes; allowed 1..={MAX_NAME_BYTES}",
+                bundle.source.len()
+            ),
+        ));
+    }
+    if bundle.files.len() > MAX_BUNDLE_FILES {
+        return Err(AppError::invalid(
+            "files",
+            format!(
+                "{} files; a submission carries at most {MAX_BUNDLE_FILES}",
+                bundle.files.len()
+            ),
+        ));
+    }
+    if let Some(name) = bundle
+        .files
+        .keys()
+        .find(|n| n.is_empty() || n.len() > MAX_NAME_BYTES)
+    {
+        return Err(AppError::invalid(
+            "files",
+            format!(
+                "a file name of {} bytes; allowed 1..={MAX_NAME_BYTES}",
+                name.len()
+            ),
+        ));
+    }
+    Ok(bundle)
+}
+
+async fn submit<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+    query: Result<Query<SubmitQuery>, axum::extract::rejection::QueryRejection>,
+    body: Bytes,
+) -> Result<Response, AppError> {
+    let query = query.map_err(|e| AppError::BadRequest(format!("query string: {e}")))?;
+    let stored = submission(&headers, query.0, &body)?;
     // Planning a large campaign is CPU work: keep it off the async threads.
-    let stored = StoredSpec {
-        text: spec.to_owned(),
-        source: query.source.unwrap_or_else(|| DEFAULT_SOURCE.to_owned()),
-    };
     let for_planning = stored.clone();
-    let planned = tokio::task::spawn_blocking(move || {
-        plan::plan(&for_planning.text, format, &for_planning.source)
-    })
-    .await
-    .map_err(|e| AppError::Internal(format!("planning task: {e}")))??;
+    let limits = app.limits;
+    let planned = tokio::task::spawn_blocking(move || plan::plan(&for_planning, &limits))
+        .await
+        .map_err(|e| AppError::Internal(format!("planning task: {e}")))??;
     let created = app
         .store
         .submit(&planned.name, &stored, planned.jobs)
@@ -159,55 +271,35 @@ async fn submit<S: Store>(
     Ok((status, Json(created)).into_response())
 }
 
-async fn list<S: Store>(State(app): Shared<S>, headers: HeaderMap) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Submit, &headers)?;
+async fn list<S: Store>(State(app): Shared<S>) -> Result<Response, AppError> {
     Ok(Json(app.store.list().await?).into_response())
 }
 
 async fn status<S: Store>(
     State(app): Shared<S>,
-    headers: HeaderMap,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Submit, &headers)?;
     Ok(Json(app.store.status(id).await?).into_response())
 }
 
 async fn cancel<S: Store>(
     State(app): Shared<S>,
-    headers: HeaderMap,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Submit, &headers)?;
     app.store.cancel(id).await?;
     Ok(Json(app.store.status(id).await?).into_response())
 }
 
-async fn retry<S: Store>(
-    State(app): Shared<S>,
-    headers: HeaderMap,
-    Path(id): Path<i64>,
-) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Submit, &headers)?;
+async fn retry<S: Store>(State(app): Shared<S>, Path(id): Path<i64>) -> Result<Response, AppError> {
     let requeued = app.store.retry_failed(id).await?;
     app.wakeup.notify_waiters();
     Ok(Json(RetryAnswer { requeued }).into_response())
 }
 
-/// The spec as posted: users and workers (which need it to run a campaign's jobs) may read it.
-async fn spec<S: Store>(
-    State(app): Shared<S>,
-    headers: HeaderMap,
-    Path(id): Path<i64>,
-) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Worker, &headers)
-        .or_else(|_| authorize(&app.tokens, Role::Submit, &headers))?;
-    let spec = app.store.spec(id).await?;
-    let source = axum::http::HeaderValue::from_str(&spec.source)
-        .map_err(|e| AppError::Internal(format!("source `{}`: {e}", spec.source)))?;
-    let mut response = spec.text.into_response();
-    response.headers_mut().insert(SOURCE_HEADER, source);
-    Ok(response)
+/// The submission as posted (spec, format, source and files): users and workers (which need it
+/// to run a campaign's jobs) may read it. JSON only: nothing a client wrote goes into a header.
+async fn spec<S: Store>(State(app): Shared<S>, Path(id): Path<i64>) -> Result<Response, AppError> {
+    Ok(Json(app.store.spec(id).await?).into_response())
 }
 
 /// The campaign's outputs, assembled again only when more jobs are done than last time.
@@ -222,7 +314,7 @@ async fn assembled<S: Store>(app: &App<S>, id: i64) -> Result<Arc<plan::Assemble
     let done = app.store.done_jobs(id).await?;
     let n = done.len() as u64;
     let a = Arc::new(
-        tokio::task::spawn_blocking(move || plan::assemble(&spec.text, &spec.source, &done))
+        tokio::task::spawn_blocking(move || plan::assemble(&spec, &done))
             .await
             .map_err(|e| AppError::Internal(format!("assembly task: {e}")))??,
     );
@@ -231,10 +323,11 @@ async fn assembled<S: Store>(app: &App<S>, id: i64) -> Result<Arc<plan::Assemble
 }
 
 impl<S> App<S> {
-    pub fn new(store: S, tokens: Tokens) -> Self {
+    pub fn new(store: S, tokens: Tokens, limits: PlanLimits) -> Self {
         Self {
             store,
             tokens,
+            limits,
             metrics: Metrics::default(),
             wakeup: Notify::new(),
             assembled: Mutex::new(HashMap::new()),
@@ -252,19 +345,15 @@ impl<S> App<S> {
 
 async fn summary<S: Store>(
     State(app): Shared<S>,
-    headers: HeaderMap,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Submit, &headers)?;
     Ok(Json(assembled(&app, id).await?.summary.clone()).into_response())
 }
 
 async fn variation<S: Store>(
     State(app): Shared<S>,
-    headers: HeaderMap,
     Path((id, n)): Path<(i64, u64)>,
 ) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Submit, &headers)?;
     let all = assembled(&app, id).await?;
     let count = all.variations.len();
     let found = usize::try_from(n).ok().and_then(|i| all.variations.get(i));
@@ -278,20 +367,16 @@ async fn variation<S: Store>(
 
 async fn results_csv<S: Store>(
     State(app): Shared<S>,
-    headers: HeaderMap,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Submit, &headers)?;
     let csv = assembled(&app, id).await?.results_csv.clone();
     Ok(([(header::CONTENT_TYPE, "text/csv")], csv).into_response())
 }
 
 async fn figure<S: Store>(
     State(app): Shared<S>,
-    headers: HeaderMap,
     Path((id, name)): Path<(i64, String)>,
 ) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Submit, &headers)?;
     let all = assembled(&app, id).await?;
     let names: Vec<&str> = all.figures.iter().map(|(n, _)| n.as_str()).collect();
     let Some((_, svg)) = all.figures.iter().find(|(n, _)| *n == name) else {
@@ -305,10 +390,8 @@ async fn figure<S: Store>(
 
 async fn file_list<S: Store>(
     State(app): Shared<S>,
-    headers: HeaderMap,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Submit, &headers)?;
     let all = assembled(&app, id).await?;
     let names: Vec<&str> = all.files.iter().map(|(n, _)| n.as_str()).collect();
     Ok(Json(names).into_response())
@@ -316,10 +399,8 @@ async fn file_list<S: Store>(
 
 async fn file<S: Store>(
     State(app): Shared<S>,
-    headers: HeaderMap,
     Path((id, path)): Path<(i64, String)>,
 ) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Submit, &headers)?;
     let all = assembled(&app, id).await?;
     let Some((name, bytes)) = all.files.iter().find(|(n, _)| *n == path).cloned() else {
         return Err(AppError::NotFound(format!(
@@ -335,18 +416,16 @@ async fn file<S: Store>(
     Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response())
 }
 
-async fn claim<S: Store>(
-    State(app): Shared<S>,
-    headers: HeaderMap,
-    body: Bytes,
-) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Worker, &headers)?;
+async fn claim<S: Store>(State(app): Shared<S>, body: Bytes) -> Result<Response, AppError> {
     let request: ClaimRequest = json_body(&body)?;
     if request.wait_ms > MAX_CLAIM_WAIT_MS {
-        return Err(AppError::Invalid(format!(
-            "wait_ms = {} is outside the allowed range 0..={MAX_CLAIM_WAIT_MS}",
-            request.wait_ms
-        )));
+        return Err(AppError::invalid(
+            "wait_ms",
+            format!(
+                "wait_ms = {} is outside the allowed range 0..={MAX_CLAIM_WAIT_MS}",
+                request.wait_ms
+            ),
+        ));
     }
     let deadline = Instant::now() + Duration::from_millis(request.wait_ms);
     loop {
@@ -384,11 +463,9 @@ fn lease_answer(
 
 async fn heartbeat<S: Store>(
     State(app): Shared<S>,
-    headers: HeaderMap,
     Path(id): Path<i64>,
     body: Bytes,
 ) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Worker, &headers)?;
     let request: HeartbeatRequest = json_body(&body)?;
     let outcome = app.store.heartbeat(id, &request.lease_token).await;
     lease_answer(&app, outcome)
@@ -396,12 +473,19 @@ async fn heartbeat<S: Store>(
 
 async fn complete<S: Store>(
     State(app): Shared<S>,
-    headers: HeaderMap,
     Path(id): Path<i64>,
     body: Bytes,
 ) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Worker, &headers)?;
     let request: CompleteRequest = json_body(&body)?;
+    if !(request.duration_s.is_finite() && request.duration_s >= 0.0) {
+        return Err(AppError::invalid(
+            "duration_s",
+            format!("{} is not a duration (finite, ≥ 0 s)", request.duration_s),
+        ));
+    }
+    // The result must be what this job's kind returns, for this job: nothing else is stored.
+    let job = app.store.job(id).await?;
+    plan::check_result(&job.kind, &job.key, &job.payload, &request.result)?;
     let outcome = app
         .store
         .complete(
@@ -424,11 +508,9 @@ async fn complete<S: Store>(
 
 async fn fail<S: Store>(
     State(app): Shared<S>,
-    headers: HeaderMap,
     Path(id): Path<i64>,
     body: Bytes,
 ) -> Result<Response, AppError> {
-    authorize(&app.tokens, Role::Worker, &headers)?;
     let request: FailRequest = json_body(&body)?;
     let outcome = app
         .store

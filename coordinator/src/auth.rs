@@ -10,6 +10,8 @@ use crate::error::AppError;
 pub enum Role {
     Submit,
     Worker,
+    /// `/metrics`, when the operator set a token for it.
+    Metrics,
 }
 
 impl Role {
@@ -17,6 +19,7 @@ impl Role {
         match self {
             Self::Submit => "submit or query campaigns",
             Self::Worker => "claim or report jobs",
+            Self::Metrics => "read the metrics",
         }
     }
 }
@@ -26,6 +29,8 @@ impl Role {
 pub struct Tokens {
     pub submit: Option<String>,
     pub worker: Option<String>,
+    /// `None`: `/metrics` is open.
+    pub metrics: Option<String>,
 }
 
 impl std::fmt::Debug for Tokens {
@@ -33,17 +38,20 @@ impl std::fmt::Debug for Tokens {
         f.debug_struct("Tokens")
             .field("submit", &self.submit.as_ref().map(|_| "<set>"))
             .field("worker", &self.worker.as_ref().map(|_| "<set>"))
+            .field("metrics", &self.metrics.as_ref().map(|_| "<set>"))
             .finish()
     }
 }
 
 impl Tokens {
-    /// `PHEVLAB_SUBMIT_TOKEN` and `PHEVLAB_WORKER_TOKEN`, where set and non-empty.
+    /// `PHEVLAB_SUBMIT_TOKEN`, `PHEVLAB_WORKER_TOKEN` and `PHEVLAB_METRICS_TOKEN`, where set
+    /// and non-empty.
     pub fn from_env() -> Self {
         let read = |name: &str| std::env::var(name).ok().filter(|t| !t.is_empty());
         Self {
             submit: read("PHEVLAB_SUBMIT_TOKEN"),
             worker: read("PHEVLAB_WORKER_TOKEN"),
+            metrics: read("PHEVLAB_METRICS_TOKEN"),
         }
     }
 
@@ -57,6 +65,7 @@ impl Tokens {
         let expected = match role {
             Role::Submit => &self.submit,
             Role::Worker => &self.worker,
+            Role::Metrics => &self.metrics,
         };
         let Some(expected) = expected else {
             return Ok(());
@@ -81,6 +90,7 @@ mod tests {
         Tokens {
             submit: Some("s3cret".into()),
             worker: Some("w0rker".into()),
+            metrics: None,
         }
     }
 

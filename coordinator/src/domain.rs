@@ -3,35 +3,75 @@
 //! and the finished jobs are assembled by the same `Campaign::assemble` and written by the same
 //! `Outputs::write` as the in-process run, so the files served are the files `phevlab run` writes.
 //!
-//! Relative paths in a posted spec (`vehicle`, `week.routes`) resolve against the folder of the
-//! `source` file name the submitter gave (`?source=`; default `campaign.yaml`, i.e. the working
-//! folder), on the coordinator and on every worker; a spec naming only built-in inputs is
-//! self-contained.
+//! A campaign's named files (`vehicle`, `week.routes`, the routes and maps those name) come from
+//! the files sent with it (`shared::files::Bundle`), by logical path relative to its `source`'s
+//! folder: nothing here opens a path a client wrote, and a file edited after submission changes
+//! nothing. A spec naming only built-in inputs needs no files.
 
 use shared::campaign::{Campaign, CampaignError, JobResult, JobSpec};
+use shared::files::Bundle;
 
 use crate::error::AppError;
-use crate::plan::{Assembled, Planned};
-use crate::store::{DoneJob, NewJob};
+use crate::plan::{Assembled, PlanLimits, Planned, CAMPAIGN_JOBS_MAX};
+use crate::store::{DoneJob, NewJob, StoredSpec};
 
 /// The job kind of a phevlab campaign job.
 pub const CAMPAIGN_KIND: &str = "campaign";
 
 fn to_app_error(e: CampaignError) -> AppError {
     match e {
+        CampaignError::Invalid { ref field, .. } => AppError::Invalid {
+            field: Some(field.clone()),
+            message: e.to_string(),
+        },
         CampaignError::Parse { .. }
-        | CampaignError::Invalid { .. }
         | CampaignError::Io { .. }
-        | CampaignError::Infeasible { .. } => AppError::Invalid(e.to_string()),
+        | CampaignError::Infeasible { .. } => AppError::Invalid {
+            field: None,
+            message: e.to_string(),
+        },
         CampaignError::Results(_) => AppError::Conflict(e.to_string()),
         CampaignError::Solve(_) | CampaignError::Write { .. } => AppError::Internal(e.to_string()),
     }
 }
 
-pub fn plan(spec: &str, source: &str) -> Result<Planned, AppError> {
-    let campaign = Campaign::from_yaml_str(spec, source).map_err(to_app_error)?;
-    let jobs = campaign
-        .plan()
+/// The campaign of a submission, built from its text and its files only.
+pub fn campaign(spec: &StoredSpec) -> Result<Campaign, AppError> {
+    let files = Bundle::new(spec.files.clone());
+    Campaign::from_yaml_in(&spec.spec, &spec.source, &files).map_err(to_app_error)
+}
+
+pub fn plan(spec: &StoredSpec, limits: &PlanLimits) -> Result<Planned, AppError> {
+    let campaign = campaign(spec)?;
+    let planned = campaign.plan();
+    if planned.len() > CAMPAIGN_JOBS_MAX {
+        return Err(AppError::invalid(
+            "charging",
+            format!(
+                "the campaign plans {} jobs; at most {CAMPAIGN_JOBS_MAX} (fewer variations or routes)",
+                planned.len()
+            ),
+        ));
+    }
+    let grid = &campaign.grid.grid;
+    let states = (grid.soc.n as u64).saturating_mul(grid.speed_mps.len() as u64);
+    let work = planned.iter().fold(0u64, |sum, job| {
+        sum.saturating_add(
+            (job.backward_stages.saturating_add(job.forward_stages)).saturating_mul(states),
+        )
+    });
+    if work > limits.max_work {
+        return Err(AppError::invalid(
+            "grid",
+            format!(
+                "the campaign plans {work} stage-states (DP stages × SoC × speed nodes); this \
+                 coordinator allows at most {} per campaign (a coarser grid, a larger ds_m, fewer \
+                 days, or ask the operator for a larger --max-work)",
+                limits.max_work
+            ),
+        ));
+    }
+    let jobs = planned
         .into_iter()
         .map(|job| {
             Ok(NewJob {
@@ -45,11 +85,57 @@ pub fn plan(spec: &str, source: &str) -> Result<Planned, AppError> {
     Ok(Planned {
         name: campaign.file.name.clone(),
         jobs,
+        work,
     })
 }
 
-pub fn assemble(spec: &str, source: &str, done: &[DoneJob]) -> Result<Assembled, AppError> {
-    let campaign = Campaign::from_yaml_str(spec, source).map_err(to_app_error)?;
+/// A campaign job's result must be a `JobResult` for this job: its key, one region result per
+/// region in the payload's order with the same keys, every number finite.
+pub fn check_result(key: &str, payload: &str, result: &serde_json::Value) -> Result<(), AppError> {
+    let bad = AppError::BadRequest;
+    let job: JobSpec = serde_json::from_str(payload)
+        .map_err(|e| AppError::Internal(format!("stored payload of {key}: {e}")))?;
+    let r: JobResult = serde_json::from_value(result.clone()).map_err(|e| bad(e.to_string()))?;
+    if r.key != job.key {
+        return Err(bad(format!(
+            "key `{}` is not this job's `{}`",
+            r.key, job.key
+        )));
+    }
+    if r.regions.len() != job.regions.len() {
+        return Err(bad(format!(
+            "{} region results for the job's {} regions",
+            r.regions.len(),
+            job.regions.len()
+        )));
+    }
+    for (i, (got, want)) in r.regions.iter().zip(&job.regions).enumerate() {
+        if got.key != want.key || got.start != want.start || got.end != want.end {
+            return Err(bad(format!(
+                "regions[{i}] answers region {} ({}..{}), the job asked for {} ({}..{})",
+                got.key, got.start, got.end, want.key, want.start, want.end
+            )));
+        }
+        let numbers = [
+            got.energy_j,
+            got.fuel_g,
+            got.battery_kwh,
+            got.soc_end,
+            got.travel_time_s,
+            got.distance_m,
+            got.cost,
+            got.backward_value,
+            got.cd_distance_m,
+        ];
+        if numbers.iter().any(|v| !v.is_finite()) {
+            return Err(bad(format!("regions[{i}] has a number that is not finite")));
+        }
+    }
+    Ok(())
+}
+
+pub fn assemble(spec: &StoredSpec, done: &[DoneJob]) -> Result<Assembled, AppError> {
+    let campaign = campaign(spec)?;
     let pairs = done
         .iter()
         .map(|d| {

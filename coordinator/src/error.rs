@@ -1,13 +1,18 @@
-//! `AppError`: every way a request fails, mapped once to its HTTP status and a JSON body that
-//! says what was wrong and where. Server faults are logged with their cause chain, once.
+//! `AppError`: every way a request fails, mapped once to its HTTP status and an RFC 9457
+//! `application/problem+json` body that says what was wrong and where (`field` and range for a
+//! 422, `line`/`column` for a body that does not parse). Server faults are logged with their
+//! cause chain, once. `problem_json_everywhere` turns the framework's own refusals (an unknown
+//! path, a wrong method, a body over the limit) into the same shape.
 
-use axum::http::StatusCode;
+use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
-use axum::Json;
 
 use shared::protocol::queue::ApiErrorBody;
 
 use crate::store::StoreError;
+
+/// The media type of every error body.
+pub const PROBLEM_JSON: &str = "application/problem+json";
 
 #[derive(Debug, thiserror::Error)]
 pub enum AppError {
@@ -18,9 +23,17 @@ pub enum AppError {
         line: Option<u64>,
         column: Option<u64>,
     },
-    /// Well-formed but not a valid campaign or request: an unknown field, a value out of range (422).
+    /// Well-formed but not a valid campaign or request: an unknown field, a value out of range
+    /// (422); `field` is the path of the value at fault where one is known.
+    #[error("{message}")]
+    Invalid {
+        field: Option<String>,
+        message: String,
+    },
+    /// A request that is well-formed but wrong for its target (400): a result that does not
+    /// fit its job's schema.
     #[error("{0}")]
-    Invalid(String),
+    BadRequest(String),
     #[error("missing bearer token (send `Authorization: Bearer <token>`)")]
     Unauthorized,
     #[error("this token may not {0}")]
@@ -30,17 +43,45 @@ pub enum AppError {
     /// A stale lease or a state that forbids the request (409).
     #[error("{0}")]
     Conflict(String),
-    #[error("unsupported content type `{0}`: send application/yaml or application/json")]
+    #[error("{0}")]
+    TooLarge(String),
+    #[error("unsupported content type `{0}`: send application/yaml, application/json or {bundle}", bundle = shared::protocol::queue::BUNDLE_MEDIA_TYPE)]
     UnsupportedMediaType(String),
     #[error("internal error: {0}")]
     Internal(String),
+}
+
+impl AppError {
+    /// A 422 naming the field at fault.
+    pub fn invalid(field: &str, message: impl Into<String>) -> Self {
+        Self::Invalid {
+            field: Some(field.to_owned()),
+            message: message.into(),
+        }
+    }
+
+    pub fn status(&self) -> StatusCode {
+        match self {
+            Self::Malformed { .. } | Self::BadRequest(_) => StatusCode::BAD_REQUEST,
+            Self::Invalid { .. } => StatusCode::UNPROCESSABLE_ENTITY,
+            Self::Unauthorized => StatusCode::UNAUTHORIZED,
+            Self::Forbidden(_) => StatusCode::FORBIDDEN,
+            Self::NotFound(_) => StatusCode::NOT_FOUND,
+            Self::Conflict(_) => StatusCode::CONFLICT,
+            Self::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
+            Self::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
+            Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
+        }
+    }
 }
 
 impl From<StoreError> for AppError {
     fn from(e: StoreError) -> Self {
         match e {
             StoreError::NoCampaign(_) | StoreError::NoJob(_) => Self::NotFound(e.to_string()),
-            StoreError::StaleLease { .. } => Self::Conflict(e.to_string()),
+            StoreError::StaleLease { .. } | StoreError::Conflict { .. } => {
+                Self::Conflict(e.to_string())
+            }
             StoreError::Database(_) | StoreError::Migrate(_) | StoreError::WriterGone => {
                 Self::Internal(e.to_string())
             }
@@ -48,18 +89,37 @@ impl From<StoreError> for AppError {
     }
 }
 
+/// An RFC 9457 body for `status`.
+pub fn problem(status: StatusCode, detail: String, field: Option<String>) -> ApiErrorBody {
+    ApiErrorBody {
+        kind: "about:blank".to_owned(),
+        title: status.canonical_reason().unwrap_or("Error").to_owned(),
+        status: status.as_u16(),
+        error: detail.clone(),
+        detail,
+        field,
+        line: None,
+        column: None,
+    }
+}
+
+fn problem_response(status: StatusCode, body: &ApiErrorBody) -> Response {
+    let json = serde_json::to_vec(body).unwrap_or_default();
+    let mut response = (status, json).into_response();
+    response
+        .headers_mut()
+        .insert(header::CONTENT_TYPE, HeaderValue::from_static(PROBLEM_JSON));
+    if status == StatusCode::UNAUTHORIZED {
+        response
+            .headers_mut()
+            .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
+    }
+    response
+}
+
 impl IntoResponse for AppError {
     fn into_response(self) -> Response {
-        let status = match &self {
-            Self::Malformed { .. } => StatusCode::BAD_REQUEST,
-            Self::Invalid(_) => StatusCode::UNPROCESSABLE_ENTITY,
-            Self::Unauthorized => StatusCode::UNAUTHORIZED,
-            Self::Forbidden(_) => StatusCode::FORBIDDEN,
-            Self::NotFound(_) => StatusCode::NOT_FOUND,
-            Self::Conflict(_) => StatusCode::CONFLICT,
-            Self::UnsupportedMediaType(_) => StatusCode::UNSUPPORTED_MEDIA_TYPE,
-            Self::Internal(_) => StatusCode::INTERNAL_SERVER_ERROR,
-        };
+        let status = self.status();
         if status == StatusCode::INTERNAL_SERVER_ERROR {
             tracing::error!(error = %self, "request failed");
         }
@@ -67,21 +127,42 @@ impl IntoResponse for AppError {
             Self::Malformed { line, column, .. } => (*line, *column),
             _ => (None, None),
         };
-        let mut response = (
-            status,
-            Json(ApiErrorBody {
-                error: self.to_string(),
-                line,
-                column,
-            }),
-        )
-            .into_response();
-        if status == StatusCode::UNAUTHORIZED {
-            response.headers_mut().insert(
-                axum::http::header::WWW_AUTHENTICATE,
-                axum::http::HeaderValue::from_static("Bearer"),
-            );
-        }
-        response
+        let field = match &self {
+            Self::Invalid { field, .. } => field.clone(),
+            _ => None,
+        };
+        let mut body = problem(status, self.to_string(), field);
+        body.line = line;
+        body.column = column;
+        problem_response(status, &body)
     }
+}
+
+/// Middleware: an error answer that is not problem+json yet (axum's own refusals: 404 for an
+/// unknown path, 405, 413 for a body over the limit, 400 for a bad query string) becomes one,
+/// its text kept as the detail.
+pub async fn problem_json_everywhere(
+    request: axum::extract::Request,
+    next: axum::middleware::Next,
+) -> Response {
+    let response = next.run(request).await;
+    let status = response.status();
+    let is_problem = response
+        .headers()
+        .get(header::CONTENT_TYPE)
+        .and_then(|v| v.to_str().ok())
+        .is_some_and(|v| v.starts_with(PROBLEM_JSON));
+    if !(status.is_client_error() || status.is_server_error()) || is_problem {
+        return response;
+    }
+    let bytes = axum::body::to_bytes(response.into_body(), 64 << 10)
+        .await
+        .unwrap_or_default();
+    let text = String::from_utf8_lossy(&bytes).trim().to_owned();
+    let detail = if text.is_empty() {
+        status.canonical_reason().unwrap_or("error").to_owned()
+    } else {
+        text
+    };
+    problem_response(status, &problem(status, detail, None))
 }

@@ -20,7 +20,7 @@ use std::time::Duration;
 use anyhow::Context as _;
 
 pub use domain::CAMPAIGN_KIND;
-pub use plan::TRIVIAL_KIND;
+pub use plan::{PlanLimits, TRIVIAL_KIND};
 
 use crate::api::App;
 use crate::auth::Tokens;
@@ -37,6 +37,8 @@ pub struct Config {
     pub policy: LeasePolicy,
     /// Request bodies over this are refused with 413.
     pub max_body_bytes: usize,
+    /// What a submission may plan (`trivial` test jobs, the total-work budget).
+    pub limits: PlanLimits,
 }
 
 impl Config {
@@ -46,7 +48,8 @@ impl Config {
             listen,
             tokens: Tokens::default(),
             policy: LeasePolicy::default(),
-            max_body_bytes: 4 << 20,
+            max_body_bytes: 16 << 20,
+            limits: PlanLimits::default(),
         }
     }
 
@@ -87,7 +90,7 @@ pub async fn start(
     if !config.tokens.all_set() {
         tracing::warn!("no tokens configured for every role: listening on loopback only ({addr})");
     }
-    let app = Arc::new(App::new(store, config.tokens.clone()));
+    let app = Arc::new(App::new(store, config.tokens.clone(), config.limits));
     let reaper = tokio::spawn(reap_forever(
         Arc::clone(&app),
         Duration::from_millis((config.policy.lease_ms / 4).clamp(50, 1000)),

@@ -6,12 +6,14 @@
 //! Two kinds of spec: a phevlab campaign (the campaign domain of `shared::campaign`), and the
 //! `trivial:` spec, whose jobs do no physics (the queue's load test and fault tests use it).
 
+use serde::de::IgnoredAny;
 use serde::Deserialize;
 
+pub use shared::protocol::queue::SpecFormat;
 use shared::protocol::queue::{TrivialJob, TrivialResult};
 
 use crate::error::AppError;
-use crate::store::{DoneJob, NewJob};
+use crate::store::{DoneJob, NewJob, StoredSpec};
 
 /// The job kind of a trivial spec.
 pub const TRIVIAL_KIND: &str = "trivial";
@@ -20,18 +22,38 @@ pub const TRIVIAL_KIND: &str = "trivial";
 const TRIVIAL_JOBS_MAX: u64 = 1_000_000;
 const TRIVIAL_WORK_MS_MAX: u64 = 600_000;
 
+/// Most jobs a phevlab campaign may plan (the thesis's whole study plans a few hundred).
+pub const CAMPAIGN_JOBS_MAX: usize = 100_000;
+
+/// What the operator allows a submission.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PlanLimits {
+    /// Accept `trivial:` specs (the queue's load and fault tests); off in production.
+    pub test_jobs: bool,
+    /// Most work one campaign may plan: DP stages (backward and forward) × states (SoC × speed
+    /// nodes).
+    pub max_work: u64,
+}
+
+/// The default total-work budget: about 40 times the thesis's whole study on its own grid.
+pub const DEFAULT_MAX_WORK: u64 = 1_000_000_000_000;
+
+impl Default for PlanLimits {
+    fn default() -> Self {
+        Self {
+            test_jobs: false,
+            max_work: DEFAULT_MAX_WORK,
+        }
+    }
+}
+
 /// A planned campaign.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Planned {
     pub name: String,
     pub jobs: Vec<NewJob>,
-}
-
-/// How the body was sent.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
-pub enum SpecFormat {
-    Yaml,
-    Json,
+    /// Stages × states planned (0 for trivial specs).
+    pub work: u64,
 }
 
 /// `trivial: {name, jobs, work_ms, fail}`: `jobs` jobs numbered from 0, each sleeping `work_ms`
@@ -53,23 +75,41 @@ struct TrivialSpec {
     fail: Vec<u64>,
 }
 
-/// Parses a spec into a generic document first: only real syntax faults are `Malformed`.
-fn parse_document(spec: &str, format: SpecFormat) -> Result<serde_json::Value, AppError> {
+/// Which kind of spec a document is: only the key matters here, every other field is left to
+/// the typed parse (a non-mapping document is neither, and the typed parse says why).
+#[derive(Debug, Deserialize)]
+struct Probe {
+    #[serde(default)]
+    trivial: Option<IgnoredAny>,
+}
+
+/// Checks the syntax alone (400 with the position when it is not YAML/JSON at all); values are
+/// not interpreted, so `1e999` or `.nan` reach the typed parse, which names their field (422).
+fn check_syntax(spec: &str, format: SpecFormat) -> Result<bool, AppError> {
     match format {
-        SpecFormat::Json => serde_json::from_str(spec).map_err(|e| AppError::Malformed {
-            message: format!("malformed JSON: {e}"),
-            line: Some(e.line() as u64),
-            column: Some(e.column() as u64),
-        }),
-        SpecFormat::Yaml => serde_saphyr::from_str(spec).map_err(|e| {
-            let message = e.to_string();
-            let (line, column) = yaml_position(&message).unzip();
-            AppError::Malformed {
-                message: format!("malformed YAML: {message}"),
-                line,
-                column,
-            }
-        }),
+        SpecFormat::Json => {
+            serde_json::from_str::<IgnoredAny>(spec).map_err(|e| AppError::Malformed {
+                message: format!("malformed JSON: {e}"),
+                line: Some(e.line() as u64),
+                column: Some(e.column() as u64),
+            })?;
+            Ok(serde_json::from_str::<Probe>(spec).is_ok_and(|p| p.trivial.is_some()))
+        }
+        SpecFormat::Yaml => {
+            // Values are the typed parse's business: a non-finite float is syntax here.
+            let mut options = serde_saphyr::Options::default();
+            options.non_finite_float_policy = serde_saphyr::NonFiniteFloatPolicy::PassThrough;
+            serde_saphyr::from_str_with_options::<IgnoredAny>(spec, options).map_err(|e| {
+                let message = e.to_string();
+                let (line, column) = yaml_position(&message).unzip();
+                AppError::Malformed {
+                    message: format!("malformed YAML: {message}"),
+                    line,
+                    column,
+                }
+            })?;
+            Ok(serde_saphyr::from_str::<Probe>(spec).is_ok_and(|p| p.trivial.is_some()))
+        }
     }
 }
 
@@ -86,30 +126,58 @@ fn yaml_position(message: &str) -> Option<(u64, u64)> {
     ))
 }
 
-/// Expands a spec into its jobs; `source` is the file name its relative paths resolve against.
-pub fn plan(spec: &str, format: SpecFormat, source: &str) -> Result<Planned, AppError> {
-    let document = parse_document(spec, format)?;
-    if document.get("trivial").is_some() {
-        return plan_trivial(document);
+/// Expands a submission into its jobs; the files it names come from the submission alone.
+pub fn plan(spec: &StoredSpec, limits: &PlanLimits) -> Result<Planned, AppError> {
+    if check_syntax(&spec.spec, spec.format)? {
+        if !limits.test_jobs {
+            return Err(AppError::invalid(
+                "trivial",
+                "the `trivial` test job kind is disabled on this coordinator (it is enabled \
+                 only by `phevlab serve --test-jobs`)",
+            ));
+        }
+        return plan_trivial(spec);
     }
-    crate::domain::plan(spec, source)
+    crate::domain::plan(spec, limits)
 }
 
-fn plan_trivial(document: serde_json::Value) -> Result<Planned, AppError> {
-    let file: TrivialFile =
-        serde_json::from_value(document).map_err(|e| AppError::Invalid(format!("trivial: {e}")))?;
-    let spec = file.trivial;
+fn parse_trivial(spec: &StoredSpec) -> Result<TrivialSpec, AppError> {
+    let file: TrivialFile = match spec.format {
+        SpecFormat::Json => serde_json::from_str(&spec.spec).map_err(|e| e.to_string()),
+        SpecFormat::Yaml => serde_saphyr::from_str(&spec.spec).map_err(|e| e.to_string()),
+    }
+    .map_err(|e| AppError::Invalid {
+        field: Some("trivial".into()),
+        message: format!("trivial: {e}"),
+    })?;
+    Ok(file.trivial)
+}
+
+fn plan_trivial(stored: &StoredSpec) -> Result<Planned, AppError> {
+    let spec = parse_trivial(stored)?;
     if !(1..=TRIVIAL_JOBS_MAX).contains(&spec.jobs) {
-        return Err(AppError::Invalid(format!(
-            "trivial.jobs = {} is outside the allowed range 1..={TRIVIAL_JOBS_MAX}",
-            spec.jobs
-        )));
+        return Err(AppError::invalid(
+            "trivial.jobs",
+            format!(
+                "trivial.jobs = {} is outside the allowed range 1..={TRIVIAL_JOBS_MAX}",
+                spec.jobs
+            ),
+        ));
     }
     if spec.work_ms > TRIVIAL_WORK_MS_MAX {
-        return Err(AppError::Invalid(format!(
-            "trivial.work_ms = {} is outside the allowed range 0..={TRIVIAL_WORK_MS_MAX}",
-            spec.work_ms
-        )));
+        return Err(AppError::invalid(
+            "trivial.work_ms",
+            format!(
+                "trivial.work_ms = {} is outside the allowed range 0..={TRIVIAL_WORK_MS_MAX}",
+                spec.work_ms
+            ),
+        ));
+    }
+    if spec.fail.len() > 10_000 {
+        return Err(AppError::invalid(
+            "trivial.fail",
+            format!("{} entries; at most 10000", spec.fail.len()),
+        ));
     }
     let jobs = (0..spec.jobs)
         .map(|index| NewJob {
@@ -126,6 +194,7 @@ fn plan_trivial(document: serde_json::Value) -> Result<Planned, AppError> {
     Ok(Planned {
         name: spec.name,
         jobs,
+        work: 0,
     })
 }
 
@@ -143,18 +212,50 @@ pub struct Assembled {
     pub files: Vec<(String, Vec<u8>)>,
 }
 
-/// Assembles what the finished jobs of a spec give.
-pub fn assemble(spec: &str, source: &str, done: &[DoneJob]) -> Result<Assembled, AppError> {
-    let format = if spec.trim_start().starts_with('{') {
-        SpecFormat::Json
-    } else {
-        SpecFormat::Yaml
-    };
-    let document = parse_document(spec, format)?;
-    if document.get("trivial").is_some() {
+/// Assembles what the finished jobs of a submission give.
+pub fn assemble(spec: &StoredSpec, done: &[DoneJob]) -> Result<Assembled, AppError> {
+    if check_syntax(&spec.spec, spec.format)? {
         return assemble_trivial(done);
     }
-    crate::domain::assemble(spec, source, done)
+    crate::domain::assemble(spec, done)
+}
+
+/// Checks a completion's result against its job before anything is stored: the result must
+/// be what the job's kind returns, for this very job (400 otherwise).
+pub fn check_result(
+    kind: &str,
+    key: &str,
+    payload: &str,
+    result: &serde_json::Value,
+) -> Result<(), AppError> {
+    let bad = |m: String| AppError::BadRequest(format!("result of a `{kind}` job: {m}"));
+    match kind {
+        TRIVIAL_KIND => {
+            let job: TrivialJob = serde_json::from_str(payload)
+                .map_err(|e| AppError::Internal(format!("stored payload of {key}: {e}")))?;
+            let r: TrivialResult =
+                serde_json::from_value(result.clone()).map_err(|e| bad(e.to_string()))?;
+            if r.index != job.index || r.value != job.index.wrapping_mul(job.index) {
+                return Err(bad(format!(
+                    "index {} value {} do not answer job {} (index², {})",
+                    r.index,
+                    r.value,
+                    job.index,
+                    job.index.wrapping_mul(job.index)
+                )));
+            }
+            Ok(())
+        }
+        crate::domain::CAMPAIGN_KIND => {
+            crate::domain::check_result(key, payload, result).map_err(|m| match m {
+                AppError::BadRequest(m) => bad(m),
+                other => other,
+            })
+        }
+        other => Err(AppError::Internal(format!(
+            "job {key} has unknown kind `{other}`"
+        ))),
+    }
 }
 
 fn assemble_trivial(done: &[DoneJob]) -> Result<Assembled, AppError> {
@@ -187,12 +288,27 @@ fn assemble_trivial(done: &[DoneJob]) -> Result<Assembled, AppError> {
 mod tests {
     use super::*;
 
+    fn stored(spec: &str, format: SpecFormat) -> StoredSpec {
+        StoredSpec {
+            spec: spec.to_owned(),
+            format,
+            source: "t.yaml".to_owned(),
+            files: Default::default(),
+        }
+    }
+
+    fn testing() -> PlanLimits {
+        PlanLimits {
+            test_jobs: true,
+            ..PlanLimits::default()
+        }
+    }
+
     #[test]
     fn broken_yaml_is_malformed_with_its_position() {
         let err = plan(
-            "trivial:\n  name: [unclosed\n  jobs: 3\n",
-            SpecFormat::Yaml,
-            "t.yaml",
+            &stored("trivial:\n  name: [unclosed\n  jobs: 3\n", SpecFormat::Yaml),
+            &testing(),
         )
         .unwrap_err();
         let AppError::Malformed { line, column, .. } = err else {
@@ -204,36 +320,81 @@ mod tests {
     #[test]
     fn an_unknown_field_or_a_range_is_invalid_naming_it() {
         let err = plan(
-            "trivial:\n  name: x\n  jobs: 3\n  colour: red\n",
-            SpecFormat::Yaml,
-            "t.yaml",
+            &stored(
+                "trivial:\n  name: x\n  jobs: 3\n  colour: red\n",
+                SpecFormat::Yaml,
+            ),
+            &testing(),
         )
         .unwrap_err();
         assert!(
-            matches!(&err, AppError::Invalid(m) if m.contains("colour")),
+            matches!(&err, AppError::Invalid { message, .. } if message.contains("colour")),
             "{err:?}"
         );
         let err = plan(
-            "trivial:\n  name: x\n  jobs: 0\n",
-            SpecFormat::Yaml,
-            "t.yaml",
+            &stored("trivial:\n  name: x\n  jobs: 0\n", SpecFormat::Yaml),
+            &testing(),
         )
         .unwrap_err();
         assert!(
-            matches!(&err, AppError::Invalid(m) if m.contains("trivial.jobs") && m.contains("1..=")),
+            matches!(&err, AppError::Invalid { field: Some(f), message } if f == "trivial.jobs" && message.contains("1..=")),
             "{err:?}"
         );
     }
 
     #[test]
-    fn a_trivial_spec_gives_one_job_per_index() {
-        let planned = plan(
+    fn a_trivial_spec_gives_one_job_per_index_only_when_test_jobs_are_on() {
+        let spec = stored(
             r#"{"trivial": {"name": "t", "jobs": 4, "fail": [2]}}"#,
             SpecFormat::Json,
-            "t.yaml",
-        )
-        .unwrap();
+        );
+        let planned = plan(&spec, &testing()).unwrap();
         assert_eq!(planned.jobs.len(), 4);
         assert!(planned.jobs[2].payload.contains("\"fail\":true"));
+        let err = plan(&spec, &PlanLimits::default()).unwrap_err();
+        assert!(
+            matches!(&err, AppError::Invalid { field: Some(f), .. } if f == "trivial"),
+            "{err:?}"
+        );
+    }
+
+    #[test]
+    fn numbers_no_float_holds_reach_the_typed_parse_and_name_their_field() {
+        for value in [
+            "1e999",
+            "-1e999",
+            ".nan",
+            ".inf",
+            "2^64",
+            "18446744073709551616",
+        ] {
+            let text = format!("name: x\ngamma: {value}\nweek: {{routes: representative, days: 1}}\ncharging: {{seed: 1, extended: {{frequencies: [1, 1], variations: 1}}}}\n");
+            let err = plan(&stored(&text, SpecFormat::Yaml), &PlanLimits::default()).unwrap_err();
+            assert!(
+                matches!(&err, AppError::Invalid { .. }),
+                "gamma: {value}: expected 422, got {err:?}"
+            );
+            assert!(err.to_string().contains("gamma"), "gamma: {value}: {err}");
+        }
+    }
+
+    #[test]
+    fn a_garbage_result_is_refused_for_its_kind() {
+        let payload = r#"{"index": 3, "work_ms": 0, "fail": false}"#;
+        assert!(check_result(
+            TRIVIAL_KIND,
+            "k",
+            payload,
+            &serde_json::json!({"index": 3, "value": 9})
+        )
+        .is_ok());
+        for bad in [
+            serde_json::json!({"garbage": true}),
+            serde_json::json!({"index": 3, "value": 10}),
+            serde_json::json!(null),
+        ] {
+            let err = check_result(TRIVIAL_KIND, "k", payload, &bad).unwrap_err();
+            assert!(matches!(err, AppError::BadRequest(_)), "{bad}: {err:?}");
+        }
     }
 }

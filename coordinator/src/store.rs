@@ -30,11 +30,36 @@ pub struct DoneJob {
     pub result: String,
 }
 
-/// A campaign's spec as posted, and the file name its relative paths resolve against.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct StoredSpec {
-    pub text: String,
-    pub source: String,
+/// A campaign as stored: the spec, its format and every file it names.
+pub type StoredSpec = shared::protocol::queue::CampaignBundle;
+
+/// The identity of a submission: SHA-256 over its format, source, spec and files (each
+/// length-prefixed, so no two different submissions encode alike).
+pub fn digest(spec: &StoredSpec) -> String {
+    use sha2::{Digest, Sha256};
+    let mut h = Sha256::new();
+    let mut put = |bytes: &[u8]| {
+        h.update((bytes.len() as u64).to_le_bytes());
+        h.update(bytes);
+    };
+    put(spec.format.as_str().as_bytes());
+    put(spec.source.as_bytes());
+    put(spec.spec.as_bytes());
+    for (name, text) in &spec.files {
+        put(name.as_bytes());
+        put(text.as_bytes());
+    }
+    h.finalize().iter().map(|b| format!("{b:02x}")).collect()
+}
+
+/// What the API needs of a job to check a completion against it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct JobInfo {
+    pub campaign_id: i64,
+    pub kind: String,
+    pub key: String,
+    /// JSON text.
+    pub payload: String,
 }
 
 /// Timing of the lease protocol.
@@ -86,6 +111,9 @@ pub enum StoreError {
     StaleLease { job_id: i64, reason: String },
     #[error("the store's writer has stopped")]
     WriterGone,
+    /// The request does not fit the campaign's state (retrying a cancelled campaign).
+    #[error("campaign {campaign_id}: {reason}")]
+    Conflict { campaign_id: i64, reason: String },
 }
 
 /// Queue depth for `/metrics`.
@@ -99,8 +127,10 @@ pub struct QueueGauges {
 
 /// Storage of campaigns and their jobs. All methods are atomic.
 pub trait Store: Send + Sync + 'static {
-    /// Stores a campaign and its jobs, or, when the identical spec (text and source) exists and
-    /// is not cancelled, returns that one (`resumed`) with its finished jobs kept.
+    /// Stores a campaign and its jobs, or, when the identical submission (spec, format, source
+    /// and files: [`digest`]) exists and is not cancelled, returns that one (`resumed`) with
+    /// its finished jobs kept. The jobs go in in chunks, each its own transaction, so other
+    /// writes wait at most one chunk; they become claimable together once all are in.
     fn submit(
         &self,
         name: &str,
@@ -115,9 +145,12 @@ pub trait Store: Send + Sync + 'static {
         campaign_id: i64,
     ) -> impl Future<Output = Result<CampaignStatus, StoreError>> + Send;
 
-    /// The spec as posted.
+    /// The spec as posted, with its files.
     fn spec(&self, campaign_id: i64)
         -> impl Future<Output = Result<StoredSpec, StoreError>> + Send;
+
+    /// A job's kind, key and payload.
+    fn job(&self, job_id: i64) -> impl Future<Output = Result<JobInfo, StoreError>> + Send;
 
     /// Cancels every job not yet done; their leases stop being current.
     fn cancel(&self, campaign_id: i64) -> impl Future<Output = Result<(), StoreError>> + Send;
@@ -176,24 +209,14 @@ pub fn now_ms() -> i64 {
         .map_or(0, |d| i64::try_from(d.as_millis()).unwrap_or(i64::MAX))
 }
 
-/// A fresh, unguessable lease token: 128 bits from two independently keyed SipHashes of a
-/// process-wide counter and the clock.
+/// A fresh, unguessable token: 128 bits from the operating system's CSPRNG (`getrandom`).
 pub fn fresh_token() -> String {
-    use std::hash::{BuildHasher, Hasher};
-    use std::sync::atomic::{AtomicU64, Ordering};
-    static COUNTER: AtomicU64 = AtomicU64::new(0);
-    let n = COUNTER.fetch_add(1, Ordering::Relaxed);
-    let nanos = std::time::SystemTime::now()
-        .duration_since(std::time::UNIX_EPOCH)
-        .map_or(0, |d| d.as_nanos());
-    let mut halves = [0u64; 2];
-    for half in &mut halves {
-        let mut h = std::collections::hash_map::RandomState::new().build_hasher();
-        h.write_u64(n);
-        h.write_u128(nanos);
-        *half = h.finish();
-    }
-    format!("{:016x}{:016x}", halves[0], halves[1])
+    let mut bytes = [0u8; 16];
+    // The OS's generator does not fail on a running Linux, macOS or Windows; if it ever did, a
+    // token must not be predictable, so this is the one place that stops the process.
+    #[allow(clippy::expect_used)]
+    getrandom::fill(&mut bytes).expect("the operating system's random number generator");
+    bytes.iter().map(|b| format!("{b:02x}")).collect()
 }
 
 #[cfg(test)]

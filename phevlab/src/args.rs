@@ -177,6 +177,12 @@ pub const MAX_ATTEMPTS: Count = Count {
     unit: "deliveries",
 };
 /// Largest request body the coordinator accepts.
+/// The coordinator's total-work budget per campaign, stage-states.
+pub const MAX_WORK: Count = Count {
+    min: 1,
+    max: 1 << 62,
+    unit: "stage-states",
+};
 pub const MAX_BODY_BYTES: Count = Count {
     min: 1024,
     max: 1 << 30,

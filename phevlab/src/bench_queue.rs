@@ -54,7 +54,7 @@ pub fn run(args: QueueBenchArgs) -> anyhow::Result<()> {
     let _ = std::fs::remove_dir_all(&dir);
     std::fs::create_dir_all(&dir).with_context(|| format!("creating {}", dir.display()))?;
     let mut child = Command::new(std::env::current_exe()?)
-        .args(["serve", "--listen", "127.0.0.1:0", "--db"])
+        .args(["serve", "--test-jobs", "--listen", "127.0.0.1:0", "--db"])
         .arg(dir.join("queue.sqlite"))
         .env("RUST_LOG", "error")
         .stdout(Stdio::piped())

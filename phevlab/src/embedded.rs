@@ -11,8 +11,9 @@ use std::time::{Duration, Instant};
 use anyhow::Context as _;
 use tokio::sync::watch;
 
+use coordinator::auth::Tokens;
 use coordinator::Config;
-use shared::protocol::queue::{CampaignState, CampaignStatus};
+use shared::protocol::queue::{CampaignBundle, CampaignState, CampaignStatus};
 use worker::client::Client;
 
 /// How the embedded service is set up.
@@ -34,13 +35,13 @@ pub struct Finished {
     pub wall_s: f64,
 }
 
-/// Runs `spec` to completion on an embedded service and fetches its outputs.
-/// `source` is the spec's file name: its relative paths resolve against its folder.
-pub fn run(spec: &str, source: &str, setup: &Embedded) -> anyhow::Result<Finished> {
-    crate::serve::runtime()?.block_on(run_async(spec, source, setup))
+/// Runs a campaign (its spec and every file it names) to completion on an embedded service and
+/// fetches its outputs.
+pub fn run(bundle: &CampaignBundle, setup: &Embedded) -> anyhow::Result<Finished> {
+    crate::serve::runtime()?.block_on(run_async(bundle, setup))
 }
 
-async fn run_async(spec: &str, source: &str, setup: &Embedded) -> anyhow::Result<Finished> {
+async fn run_async(bundle: &CampaignBundle, setup: &Embedded) -> anyhow::Result<Finished> {
     let started = Instant::now();
     if let Some(parent) = setup.db.parent().filter(|p| !p.as_os_str().is_empty()) {
         std::fs::create_dir_all(parent)
@@ -48,24 +49,33 @@ async fn run_async(spec: &str, source: &str, setup: &Embedded) -> anyhow::Result
     }
     let mut config = Config::new(setup.db.clone(), "127.0.0.1:0".parse()?);
     config.policy = crate::serve::policy(setup.lease_s, 3, 1.0)?;
+    // Fresh random tokens for this run alone: another local user cannot list, read or claim
+    // anything of it although it listens on loopback.
+    let tokens = Tokens {
+        submit: Some(coordinator::store::fresh_token()),
+        worker: Some(coordinator::store::fresh_token()),
+        metrics: Some(coordinator::store::fresh_token()),
+    };
+    config.tokens = tokens.clone();
     let (shutdown_tx, shutdown_rx) = tokio::sync::oneshot::channel::<()>();
     let running = coordinator::start(config, async {
         let _ = shutdown_rx.await;
     })
     .await?;
     let url = format!("http://{}", running.addr);
-    let client = Client::new(&url, None)?;
+    let client = Client::new(&url, tokens.submit.clone())?;
     let (stop_tx, stop_rx) = watch::channel(false);
     let mut workers = Vec::new();
     for i in 0..setup.workers.max(1) {
         let mut w = worker::WorkerConfig::new(&url);
+        w.token = tokens.worker.clone();
         w.threads = setup.threads.max(1);
         w.name = format!("{}-local{i}", worker::default_name());
         w.claim_wait = Duration::from_secs(1);
         workers.push(tokio::spawn(worker::run(w, stop_rx.clone())));
     }
     let created = client
-        .submit_from(spec, Some(source))
+        .submit_bundle(bundle)
         .await
         .context("submitting the campaign")?;
     if created.resumed {
@@ -241,8 +251,9 @@ pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
         });
     }
     crate::serve::init_logging("warn");
-    let spec = std::fs::read_to_string(&args.campaign)
-        .with_context(|| format!("reading {}", args.campaign.display()))?;
+    // The spec and every file it names, validated here (the same checks as the coordinator's):
+    // the service and its workers read nothing from this disk.
+    let (_, bundle) = shared::campaign::Campaign::bundle_file(&args.campaign)?;
     let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     let workers = args.workers.unwrap_or(cores);
     if !(1..=256).contains(&workers) || !(1..=1024).contains(&args.threads) {
@@ -254,11 +265,7 @@ pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
         threads: args.threads,
         lease_s: 30.0,
     };
-    let source = std::path::absolute(&args.campaign)
-        .unwrap_or_else(|_| args.campaign.clone())
-        .display()
-        .to_string();
-    let finished = run(&spec, &source, &setup)?;
+    let finished = run(&bundle, &setup)?;
     write_files(&args.out, &finished.files)?;
     if finished.summary.get("cells").is_some() {
         print!("{}", summary_table(&finished.summary));

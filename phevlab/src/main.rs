@@ -66,6 +66,8 @@ enum Command {
     Run(embedded::RunArgs),
     /// The campaign coordinator: REST API and job queue on a SQLite file.
     Serve(serve::ServeArgs),
+    /// Submit a campaign (its spec and every file it names) to a coordinator; prints its id and URL.
+    Submit(serve::SubmitArgs),
     /// A worker: pulls jobs from a coordinator until stopped (SIGTERM releases or finishes its job).
     Work(serve::WorkArgs),
 }
@@ -86,6 +88,7 @@ fn main() {
         Command::Route(cmd) => route_cmd::run(cmd),
         Command::Run(args) => embedded::run_command(args),
         Command::Serve(args) => serve::run_serve(args),
+        Command::Submit(args) => serve::run_submit(args),
         Command::Work(args) => serve::run_work(args),
     };
     if let Err(err) = result {

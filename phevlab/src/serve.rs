@@ -13,6 +13,8 @@ use coordinator::auth::Tokens;
 use coordinator::store::LeasePolicy;
 use coordinator::Config;
 
+use crate::say;
+
 #[derive(Debug, Args)]
 pub struct ServeArgs {
     /// SQLite database file (created if missing; reopening it resumes every campaign).
@@ -32,8 +34,16 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = |s: &str| crate::args::BACKOFF_S.parse(s))]
     pub backoff_s: f64,
     /// Request bodies over this many bytes are refused with 413.
-    #[arg(long, default_value_t = 4 << 20, allow_negative_numbers = true, value_parser = |s: &str| crate::args::MAX_BODY_BYTES.parse(s))]
+    #[arg(long, default_value_t = 16 << 20, allow_negative_numbers = true, value_parser = |s: &str| crate::args::MAX_BODY_BYTES.parse(s))]
     pub max_body_bytes: usize,
+    /// Most work one campaign may plan, in DP stage-states (stages × SoC × speed nodes); larger
+    /// submissions are refused with 422.
+    #[arg(long, default_value_t = coordinator::plan::DEFAULT_MAX_WORK, allow_negative_numbers = true, value_parser = |s: &str| crate::args::MAX_WORK.parse(s).map(|n| n as u64))]
+    pub max_work: u64,
+    /// Accept `trivial:` test specs (jobs that sleep and square a number: the queue's load and
+    /// fault tests). Off unless asked for.
+    #[arg(long)]
+    pub test_jobs: bool,
 }
 
 fn seconds_to_ms(name: &str, s: f64, range: std::ops::RangeInclusive<f64>) -> anyhow::Result<u64> {
@@ -105,6 +115,10 @@ pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
     config.tokens = Tokens::from_env();
     config.policy = policy(args.lease_s, args.max_attempts, args.backoff_s)?;
     config.max_body_bytes = args.max_body_bytes;
+    config.limits = coordinator::PlanLimits {
+        test_jobs: args.test_jobs,
+        max_work: args.max_work,
+    };
     runtime()?.block_on(async move {
         let running = coordinator::start(config.clone(), termination()).await?;
         if config.tokens.all_set() {
@@ -174,4 +188,42 @@ pub fn run_work(args: WorkArgs) -> anyhow::Result<()> {
         );
         Ok(())
     })
+}
+
+#[derive(Debug, Args)]
+pub struct SubmitArgs {
+    /// The campaign spec (YAML or JSON); every file it names is sent with it.
+    pub campaign: PathBuf,
+    /// The coordinator's URL, e.g. http://127.0.0.1:8080.
+    #[arg(long)]
+    pub coordinator: String,
+    /// Submit token (default: PHEVLAB_SUBMIT_TOKEN from the environment).
+    #[arg(long)]
+    pub token: Option<String>,
+}
+
+/// `phevlab submit`: the spec and every file it names, posted as one bundle; prints the
+/// campaign's id and URL.
+pub fn run_submit(args: SubmitArgs) -> anyhow::Result<()> {
+    let (_, bundle) = shared::campaign::Campaign::bundle_file(&args.campaign)?;
+    let token = args.token.or_else(|| {
+        std::env::var("PHEVLAB_SUBMIT_TOKEN")
+            .ok()
+            .filter(|t| !t.is_empty())
+    });
+    let client = worker::client::Client::new(&args.coordinator, token)?;
+    let created = runtime()?
+        .block_on(client.submit_bundle(&bundle))
+        .context("submitting the campaign")?;
+    let base = args.coordinator.trim_end_matches('/');
+    say!(
+        "campaign {} ({}){}: {} jobs, {} files sent\n{base}/v1/campaigns/{}",
+        created.id,
+        created.name,
+        if created.resumed { ", resumed" } else { "" },
+        created.jobs.total(),
+        bundle.files.len(),
+        created.id
+    );
+    Ok(())
 }

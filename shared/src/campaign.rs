@@ -61,7 +61,9 @@ mod plan;
 mod week;
 mod week_builtin;
 
-use std::path::{Path, PathBuf};
+use std::path::Path;
+
+use crate::files::FileSource;
 
 pub use crate::protocol::campaign::{
     CampaignFile, JobResult, JobSpec, LegResult, Mode, RegionResult, RegionRow, RegionSpec,
@@ -138,25 +140,71 @@ pub struct Campaign {
 impl Campaign {
     pub fn from_file(path: &Path) -> Result<Campaign, CampaignError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| CampaignError::Io {
+        let text = crate::files::read_regular_file(path).map_err(|source| CampaignError::Io {
             file: file.clone(),
             source,
         })?;
         Campaign::from_yaml_str(&text, &file)
     }
 
-    /// Parses and validates a campaign; relative paths resolve against `file`'s folder.
+    /// Reads the campaign file at `path` and every file it names, validated: what a client sends
+    /// to the coordinator. The bundle's file names are logical paths relative to the campaign
+    /// file's folder, so no path of this machine travels with it.
+    pub fn bundle_file(
+        path: &Path,
+    ) -> Result<(Campaign, crate::protocol::queue::CampaignBundle), CampaignError> {
+        use crate::protocol::queue::{CampaignBundle, SpecFormat};
+        let file = path.display().to_string();
+        let text = crate::files::read_regular_file(path).map_err(|source| CampaignError::Io {
+            file: file.clone(),
+            source,
+        })?;
+        let dir = path.parent().unwrap_or(Path::new(""));
+        let name = path
+            .file_name()
+            .map(|n| n.to_string_lossy().into_owned())
+            .unwrap_or_else(|| "campaign.yaml".to_owned());
+        let disk = crate::files::Disk::rooted(dir);
+        let recorder = crate::files::Recorder::new(&disk);
+        let campaign = Campaign::from_yaml_in(&text, &name, &recorder)?;
+        let format = if path
+            .extension()
+            .is_some_and(|e| e.eq_ignore_ascii_case("json"))
+        {
+            SpecFormat::Json
+        } else {
+            SpecFormat::Yaml
+        };
+        let bundle = CampaignBundle {
+            spec: text,
+            format,
+            source: name,
+            files: recorder.into_bundle().files,
+        };
+        Ok((campaign, bundle))
+    }
+
+    /// Parses and validates a campaign; relative paths resolve against `file`'s folder on disk.
     pub fn from_yaml_str(text: &str, file: &str) -> Result<Campaign, CampaignError> {
+        Campaign::from_yaml_in(text, file, &crate::files::Disk::here())
+    }
+
+    /// Parses and validates a campaign whose named files (vehicle, week, routes, maps) come from
+    /// `files`, by logical path relative to `file`'s folder: the coordinator and the workers
+    /// pass the [`crate::files::Bundle`] sent with the submission and never open a path.
+    pub fn from_yaml_in(
+        text: &str,
+        file: &str,
+        files: &dyn FileSource,
+    ) -> Result<Campaign, CampaignError> {
         let parsed: CampaignFile =
             serde_saphyr::from_str(text).map_err(|e| CampaignError::Parse {
                 file: file.to_owned(),
                 message: e.to_string(),
             })?;
-        let base = Path::new(file)
-            .parent()
-            .map(Path::to_path_buf)
-            .unwrap_or_else(|| PathBuf::from("."));
-        Campaign::from_parsed(parsed, file, &base)
+        let base = crate::files::parent(file);
+        let week = Week::load(&parsed.week, file, files, base)?;
+        Campaign::with_week_in(parsed, week, file, files, base)
     }
 
     pub fn from_parsed(
@@ -164,16 +212,31 @@ impl Campaign {
         file: &str,
         base_dir: &Path,
     ) -> Result<Campaign, CampaignError> {
-        let week = Week::load(&f.week, file, base_dir)?;
-        Campaign::with_week(f, week, file, base_dir)
+        let disk = crate::files::Disk::here();
+        let base = base_dir.display().to_string();
+        let week = Week::load(&f.week, file, &disk, &base)?;
+        Campaign::with_week_in(f, week, file, &disk, &base)
     }
 
-    /// A campaign on a week already read (`f.week` is then only a label).
+    /// A campaign on a week already read (`f.week` is then only a label); a vehicle file is
+    /// read from the disk relative to `base_dir`.
     pub fn with_week(
         f: CampaignFile,
         week: Week,
         file: &str,
         base_dir: &Path,
+    ) -> Result<Campaign, CampaignError> {
+        let base = base_dir.display().to_string();
+        Campaign::with_week_in(f, week, file, &crate::files::Disk::here(), &base)
+    }
+
+    /// [`Campaign::with_week`] reading the vehicle file from `files` (logical folder `base`).
+    pub fn with_week_in(
+        f: CampaignFile,
+        week: Week,
+        file: &str,
+        files: &dyn FileSource,
+        base: &str,
     ) -> Result<Campaign, CampaignError> {
         let invalid = |field: &str, message: String| CampaignError::Invalid {
             file: file.to_owned(),
@@ -192,7 +255,7 @@ impl Campaign {
         let vehicle = if f.vehicle == "builtin" {
             Vehicle::pacifica_hybrid()
         } else {
-            Vehicle::from_file(&base_dir.join(&f.vehicle))
+            Vehicle::from_source(files, &crate::files::join(base, &f.vehicle))
                 .map_err(|e| invalid("vehicle", e.to_string()))?
         };
         let grid = match &f.grid {

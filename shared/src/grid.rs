@@ -215,8 +215,19 @@ impl Table1 {
 
     /// Reads the two-column form written by [`Table1::to_csv`]; the header must match exactly.
     pub fn read_csv(path: &Path, header_x: &str, header_y: &str) -> Result<Self, GridError> {
-        let rows = read_rows(path)?;
         let p = path.display().to_string();
+        Self::from_csv_str(&read_text(path)?, &p, header_x, header_y)
+    }
+
+    /// [`Table1::read_csv`] on text already read; `p` names it in messages.
+    pub fn from_csv_str(
+        text: &str,
+        p: &str,
+        header_x: &str,
+        header_y: &str,
+    ) -> Result<Self, GridError> {
+        let rows = read_rows(text, p)?;
+        let p = p.to_owned();
         let expected = format!("{header_x},{header_y}");
         let header = rows.first().map(|r| r.join(",")).unwrap_or_default();
         if header.replace(' ', "") != expected {
@@ -331,8 +342,14 @@ impl Table2 {
     /// Reads the form written by [`Table2::to_csv`]; the corner cell must equal `corner`, so a
     /// map in other units or with swapped axes is refused rather than misread.
     pub fn read_csv(path: &Path, corner: &str) -> Result<Self, GridError> {
-        let rows = read_rows(path)?;
         let p = path.display().to_string();
+        Self::from_csv_str(&read_text(path)?, &p, corner)
+    }
+
+    /// [`Table2::read_csv`] on text already read; `p` names it in messages.
+    pub fn from_csv_str(text: &str, p: &str, corner: &str) -> Result<Self, GridError> {
+        let rows = read_rows(text, p)?;
+        let p = p.to_owned();
         let Some(head) = rows.first() else {
             return Err(GridError::Csv {
                 path: p,
@@ -378,21 +395,23 @@ impl Table2 {
     }
 }
 
-fn read_rows(path: &Path) -> Result<Vec<Vec<String>>, GridError> {
-    let p = path.display().to_string();
+fn read_text(path: &Path) -> Result<String, GridError> {
+    crate::files::read_regular_file(path).map_err(|e| GridError::Csv {
+        path: path.display().to_string(),
+        message: e.to_string(),
+    })
+}
+
+fn read_rows(text: &str, p: &str) -> Result<Vec<Vec<String>>, GridError> {
     let mut reader = csv::ReaderBuilder::new()
         .has_headers(false)
         .flexible(true)
         .trim(csv::Trim::All)
-        .from_path(path)
-        .map_err(|e| GridError::Csv {
-            path: p.clone(),
-            message: e.to_string(),
-        })?;
+        .from_reader(text.as_bytes());
     let mut rows = Vec::new();
     for record in reader.records() {
         let record = record.map_err(|e| GridError::Csv {
-            path: p.clone(),
+            path: p.to_owned(),
             message: e.to_string(),
         })?;
         rows.push(record.iter().map(str::to_owned).collect());

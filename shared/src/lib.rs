@@ -9,6 +9,7 @@ pub mod campaign;
 pub mod cycle;
 pub mod diagnose;
 pub mod dp;
+pub mod files;
 pub mod grid;
 pub mod protocol;
 pub mod route;

@@ -17,6 +17,7 @@ use std::path::Path;
 
 pub use read::VehicleError;
 
+use crate::files::FileSource;
 use crate::grid::{Table1, Table2};
 use crate::protocol::vehicle_file::{
     ControllerFile, FuelMapFile, MeshLossFile, MotorFile, MotorLossFile, SpinLossFile, VehicleFile,
@@ -76,30 +77,66 @@ impl Vehicle {
 
     /// Reads and validates a vehicle file; CSV maps are found relative to its folder.
     pub fn from_file(path: &Path) -> Result<Vehicle, VehicleError> {
-        let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| VehicleError::Io {
-            file: file.clone(),
-            source,
-        })?;
-        let base = path.parent().unwrap_or(Path::new("."));
-        Vehicle::from_yaml_str(&text, &file, base)
+        Vehicle::from_source(&crate::files::Disk::here(), &path.display().to_string())
     }
 
+    /// Reads and validates the vehicle file at logical path `path` of `files` (see
+    /// [`crate::files`]); the CSV maps it names are read from `files` too.
+    pub fn from_source(files: &dyn FileSource, path: &str) -> Result<Vehicle, VehicleError> {
+        let text = files.read(path).map_err(|source| VehicleError::Io {
+            file: path.to_owned(),
+            source,
+        })?;
+        Vehicle::from_yaml_in(&text, path, files, crate::files::parent(path))
+    }
+
+    /// A vehicle file's text; CSV maps are read from the disk, relative to `base_dir`.
     pub fn from_yaml_str(text: &str, file: &str, base_dir: &Path) -> Result<Vehicle, VehicleError> {
+        Vehicle::from_yaml_in(
+            text,
+            file,
+            &crate::files::Disk::here(),
+            &base_dir.display().to_string(),
+        )
+    }
+
+    /// A vehicle file's text; the CSV maps it names are read from `files`, relative to the
+    /// logical folder `base`.
+    pub fn from_yaml_in(
+        text: &str,
+        file: &str,
+        files: &dyn FileSource,
+        base: &str,
+    ) -> Result<Vehicle, VehicleError> {
         let parsed: VehicleFile =
             serde_saphyr::from_str(text).map_err(|e| VehicleError::Parse {
                 file: file.to_owned(),
                 message: read::with_yaml_path(text, crate::protocol::yaml_error(&e, file)),
             })?;
-        Vehicle::from_parsed(parsed, file, base_dir)
+        Vehicle::from_parsed_in(parsed, file, files, base)
     }
 
+    /// A parsed vehicle file; CSV maps are read from the disk, relative to `base_dir`.
     pub fn from_parsed(
         f: VehicleFile,
         file: &str,
         base_dir: &Path,
     ) -> Result<Vehicle, VehicleError> {
-        let r = FieldReader { file, base_dir };
+        Vehicle::from_parsed_in(
+            f,
+            file,
+            &crate::files::Disk::here(),
+            &base_dir.display().to_string(),
+        )
+    }
+
+    pub fn from_parsed_in(
+        f: VehicleFile,
+        file: &str,
+        files: &dyn FileSource,
+        base: &str,
+    ) -> Result<Vehicle, VehicleError> {
+        let r = FieldReader { file, files, base };
         use Dimension as D;
 
         let b = &f.body;
@@ -254,7 +291,8 @@ impl Vehicle {
                 engine::willans_fuel_map(&model, &max_torque, idle, max, w.speed_points, step)
                     .map_err(|e| r.error(p, e.to_string()))?
             }
-            FuelMapFile::Csv(rel) => Table2::read_csv(&r.path(rel), engine::FUEL_MAP_CORNER)
+            FuelMapFile::Csv(rel) => r
+                .table2(rel, engine::FUEL_MAP_CORNER)
                 .map_err(|e| r.error("engine.fuel_map.csv", e.to_string()))?,
         };
         let fuel_map_csv = match &e.fuel_map {
@@ -447,10 +485,9 @@ impl Vehicle {
                     transmission::mesh_loss_map(&m, pmax, wmax)
                         .map_err(|e| r.error(p, e.to_string()))?
                 }
-                MeshLossFile::Csv(rel) => {
-                    Table2::read_csv(&r.path(rel), transmission::MESH_LOSS_CORNER)
-                        .map_err(|e| r.error("transmission.mesh_loss.csv", e.to_string()))?
-                }
+                MeshLossFile::Csv(rel) => r
+                    .table2(rel, transmission::MESH_LOSS_CORNER)
+                    .map_err(|e| r.error("transmission.mesh_loss.csv", e.to_string()))?,
             },
             spin_loss: match &t.spin_loss {
                 SpinLossFile::Model {
@@ -503,10 +540,9 @@ impl Vehicle {
                     transmission::spin_loss_map(&m, wmax, emax)
                         .map_err(|e| r.error(p, e.to_string()))?
                 }
-                SpinLossFile::Csv(rel) => {
-                    Table2::read_csv(&r.path(rel), transmission::SPIN_LOSS_CORNER)
-                        .map_err(|e| r.error("transmission.spin_loss.csv", e.to_string()))?
-                }
+                SpinLossFile::Csv(rel) => r
+                    .table2(rel, transmission::SPIN_LOSS_CORNER)
+                    .map_err(|e| r.error("transmission.spin_loss.csv", e.to_string()))?,
             },
         };
         for (field, table) in [
@@ -662,7 +698,8 @@ fn read_motor(r: &FieldReader<'_>, name: &str, m: &MotorFile) -> Result<Motor, V
             )
             .map_err(|e| r.error(&f, e.to_string()))?
         }
-        MotorLossFile::Csv(rel) => Table2::read_csv(&r.path(rel), motor::LOSS_MAP_CORNER)
+        MotorLossFile::Csv(rel) => r
+            .table2(rel, motor::LOSS_MAP_CORNER)
             .map_err(|e| r.error(&format!("{name}.loss_map.csv"), e.to_string()))?,
     };
     if let Some(v) = loss_map.values().iter().find(|v| **v < 0.0) {
@@ -752,11 +789,11 @@ fn read_controller(
 fn check_fuel_map(
     r: &FieldReader<'_>,
     map: &Table2,
-    csv: Option<&Path>,
+    csv: Option<&str>,
 ) -> Result<(), VehicleError> {
     let ny = map.y_axis().len();
     let place = |ix: usize, iy: usize| match csv {
-        Some(path) => format!(" ({}, line {}, column {})", path.display(), ix + 2, iy + 2),
+        Some(path) => format!(" ({path}, line {}, column {})", ix + 2, iy + 2),
         None => String::new(),
     };
     if let Some(i) = map.values().iter().position(|v| *v < 0.0) {

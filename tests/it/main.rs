@@ -7,6 +7,7 @@ mod campaign;
 mod cli;
 mod diagnose;
 mod dp_export;
+mod hostile;
 mod service;
 mod simulate;
 mod solve;

@@ -16,7 +16,7 @@ use worker::client::Client;
 use crate::support::{repo_root, temp_dir};
 
 /// A child process killed (SIGKILL) when dropped.
-struct Proc(Child);
+pub(crate) struct Proc(pub(crate) Child);
 
 impl Drop for Proc {
     fn drop(&mut self) {
@@ -26,22 +26,52 @@ impl Drop for Proc {
 }
 
 impl Proc {
-    fn sigkill(mut self) {
+    pub(crate) fn sigkill(mut self) {
         self.0.kill().expect("SIGKILL");
         let _ = self.0.wait();
     }
 }
 
-fn bin() -> Command {
+pub(crate) fn bin() -> Command {
     let mut c = Command::new(env!("CARGO_BIN_EXE_phevlab"));
     c.current_dir(repo_root()).env("RUST_LOG", "warn");
     c
 }
 
 /// Starts `phevlab serve` on `listen` and returns it with its URL (read from its first line).
-fn serve(db: &Path, listen: &str, extra: &[&str], env: &[(&str, &str)]) -> (Proc, String) {
+pub(crate) fn serve(
+    db: &Path,
+    listen: &str,
+    extra: &[&str],
+    env: &[(&str, &str)],
+) -> (Proc, String) {
+    let mut with_tests = vec!["--test-jobs"];
+    with_tests.extend_from_slice(extra);
+    serve_as(db, listen, &with_tests, env)
+}
+
+/// `phevlab serve` with exactly these flags (`serve` adds `--test-jobs`).
+pub(crate) fn serve_as(
+    db: &Path,
+    listen: &str,
+    extra: &[&str],
+    env: &[(&str, &str)],
+) -> (Proc, String) {
     let mut c = bin();
-    c.args(["serve", "--db"])
+    c.arg("serve");
+    serve_with(c, db, listen, extra, env)
+}
+
+/// Starts `c` (`phevlab serve`, or a wrapper that execs it with `serve` as its first argument)
+/// with the database, address and flags, and returns it with its URL (read from its first line).
+pub(crate) fn serve_with(
+    mut c: Command,
+    db: &Path,
+    listen: &str,
+    extra: &[&str],
+    env: &[(&str, &str)],
+) -> (Proc, String) {
+    c.arg("--db")
         .arg(db)
         .args(["--listen", listen])
         .args(extra)
@@ -64,7 +94,7 @@ fn serve(db: &Path, listen: &str, extra: &[&str], env: &[(&str, &str)]) -> (Proc
     (Proc(child), url)
 }
 
-fn work(url: &str, extra: &[&str]) -> Proc {
+pub(crate) fn work(url: &str, extra: &[&str]) -> Proc {
     let child = bin()
         .args(["work", "--coordinator", url])
         .args(extra)
@@ -75,7 +105,7 @@ fn work(url: &str, extra: &[&str]) -> Proc {
     Proc(child)
 }
 
-fn rt() -> tokio::runtime::Runtime {
+pub(crate) fn rt() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_current_thread()
         .enable_all()
         .build()
@@ -83,7 +113,7 @@ fn rt() -> tokio::runtime::Runtime {
 }
 
 /// Polls until `done(status)` or the deadline.
-fn wait_for(
+pub(crate) fn wait_for(
     rt: &tokio::runtime::Runtime,
     client: &Client,
     id: i64,
@@ -282,7 +312,7 @@ fn a_late_completion_from_an_expired_lease_is_refused_and_a_repeat_is_a_no_op() 
 }
 
 /// Sends a raw request and returns (status, body).
-fn raw(
+pub(crate) fn raw(
     rt: &tokio::runtime::Runtime,
     method: reqwest::Method,
     url: &str,
@@ -353,12 +383,13 @@ fn every_bad_input_gets_its_status_and_the_server_stays_up() {
         "trivial: {name: x, jobs: 2, colour: red}\n",
     );
     assert_eq!(s, 422, "{b}");
-    assert!(b["error"].as_str().unwrap().contains("colour"), "{b}");
+    assert!(b["detail"].as_str().unwrap().contains("colour"), "{b}");
     let (s, b) = post(user, "application/yaml", "trivial: {name: x, jobs: 0}\n");
     assert_eq!(s, 422, "{b}");
     assert!(
-        b["error"].as_str().unwrap().contains("trivial.jobs")
-            && b["error"].as_str().unwrap().contains("1..="),
+        b["detail"].as_str().unwrap().contains("trivial.jobs")
+            && b["detail"].as_str().unwrap().contains("1..=")
+            && b["field"] == "trivial.jobs",
         "{b}"
     );
     let (s, _) = post(
@@ -426,10 +457,8 @@ fn every_bad_input_gets_its_status_and_the_server_stays_up() {
     // An infeasible route inside a campaign: the jobs that drive it fail with the reason, the
     // rest completes.
     let source = repo_root().join("tests/it/fixtures/ev-campaign.yaml");
-    let spec = std::fs::read_to_string(&source).unwrap();
-    let ev = rt
-        .block_on(client.submit_from(&spec, Some(&source.display().to_string())))
-        .unwrap();
+    let (_, bundle) = shared::campaign::Campaign::bundle_file(&source).unwrap();
+    let ev = rt.block_on(client.submit_bundle(&bundle)).unwrap();
     let st = wait_for(
         &rt,
         &client,
@@ -533,7 +562,7 @@ fn the_queue_bench_completes_every_job_exactly_once_under_eight_concurrent_worke
 }
 
 /// Every output file of a folder, by relative path.
-fn files_under(root: &Path) -> Vec<(String, Vec<u8>)> {
+pub(crate) fn files_under(root: &Path) -> Vec<(String, Vec<u8>)> {
     fn walk(root: &Path, dir: &Path, out: &mut Vec<(String, Vec<u8>)>) {
         for entry in std::fs::read_dir(dir).unwrap() {
             let p = entry.unwrap().path();
@@ -599,10 +628,8 @@ fn three_workers_give_the_embedded_runs_outputs_and_a_second_embedded_run_resume
     let workers: Vec<Proc> = (0..3).map(|_| work(&url, &[])).collect();
     let rt = rt();
     let client = Client::new(&url, None).unwrap();
-    let spec = std::fs::read_to_string(&campaign).unwrap();
-    let created = rt
-        .block_on(client.submit_from(&spec, Some(&campaign.display().to_string())))
-        .unwrap();
+    let (_, bundle) = shared::campaign::Campaign::bundle_file(&campaign).unwrap();
+    let created = rt.block_on(client.submit_bundle(&bundle)).unwrap();
     let st = wait_for(
         &rt,
         &client,

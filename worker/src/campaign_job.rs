@@ -1,7 +1,8 @@
 //! The `campaign` job kind: one unit of a phevlab campaign's distinct work (`JobSpec`), run by
-//! `shared::campaign::execute` against its campaign, rebuilt from the spec text the coordinator
-//! serves. Parsed campaigns are cached by their spec text (content-keyed; a miss only costs the
-//! parse), so correctness never depends on the cache.
+//! `shared::campaign::execute` against its campaign, rebuilt from the submission the coordinator
+//! serves (the spec and the files it names: the worker reads nothing from its own disk). Parsed
+//! campaigns are cached by that content (a miss only costs the parse), so correctness never
+//! depends on the cache.
 
 use std::sync::{Arc, Mutex};
 
@@ -23,8 +24,12 @@ fn campaign_for(spec: &SpecText) -> Result<Arc<Campaign>, JobError> {
         return Ok(Arc::clone(c));
     }
     let campaign = Arc::new(
-        Campaign::from_yaml_str(&spec.text, &spec.source)
-            .map_err(|e| JobError::Permanent(format!("campaign spec: {e}")))?,
+        Campaign::from_yaml_in(
+            &spec.spec,
+            &spec.source,
+            &shared::files::Bundle::new(spec.files.clone()),
+        )
+        .map_err(|e| JobError::Permanent(format!("campaign spec: {e}")))?,
     );
     if cache.len() >= CACHE_CAMPAIGNS {
         cache.remove(0);

@@ -1,6 +1,7 @@
 //! The coordinator's HTTP client, for workers (`/v1/jobs/...`) and for users (`/v1/campaigns...`).
-//! A network fault or a 5xx is `Unreachable` (worth retrying with back-off); any other refusal
-//! is `Refused` with the status and the server's message.
+//! A network fault is `Unreachable` and a 5xx is `Server` (both worth retrying with back-off, each
+//! within its own bound: see the worker's `RetryPolicy`); any other refusal is `Refused` with the
+//! status and the server's message.
 
 use std::time::Duration;
 
@@ -9,14 +10,18 @@ use serde::de::DeserializeOwned;
 use serde::Serialize;
 
 use shared::protocol::queue::{
-    ApiErrorBody, CampaignCreated, CampaignStatus, ClaimRequest, CompleteRequest, FailDisposition,
-    FailRequest, HeartbeatRequest, LeaseAnswer, LeaseOutcome, LeasedJob,
+    ApiErrorBody, CampaignBundle, CampaignCreated, CampaignStatus, ClaimRequest, CompleteRequest,
+    FailDisposition, FailRequest, HeartbeatRequest, LeaseAnswer, LeaseOutcome, LeasedJob,
+    BUNDLE_MEDIA_TYPE,
 };
 
 #[derive(Debug, thiserror::Error)]
 pub enum ClientError {
     #[error("coordinator unreachable: {0}")]
     Unreachable(String),
+    /// The coordinator answered with a server error.
+    #[error("coordinator failed ({status}): {message}")]
+    Server { status: u16, message: String },
     #[error("coordinator refused ({status}): {message}")]
     Refused { status: u16, message: String },
     #[error("coordinator sent a body this client does not understand: {0}")]
@@ -25,7 +30,7 @@ pub enum ClientError {
 
 impl ClientError {
     pub fn is_transient(&self) -> bool {
-        matches!(self, Self::Unreachable(_))
+        matches!(self, Self::Unreachable(_) | Self::Server { .. })
     }
 
     /// The status of a refusal (409: the lease is not current).
@@ -96,10 +101,13 @@ impl Client {
         }
         let text = response.text().await.unwrap_or_default();
         let message = serde_json::from_str::<ApiErrorBody>(&text)
-            .map(|b| b.error)
+            .map(|b| b.detail)
             .unwrap_or(text);
         if status.is_server_error() {
-            Err(ClientError::Unreachable(format!("{status}: {message}")))
+            Err(ClientError::Server {
+                status: status.as_u16(),
+                message,
+            })
         } else {
             Err(ClientError::Refused {
                 status: status.as_u16(),
@@ -219,25 +227,10 @@ impl Client {
         Ok(answer.outcome)
     }
 
-    /// The campaign spec as posted, and the file name its relative paths resolve against.
-    pub async fn spec(&self, campaign_id: i64) -> Result<(String, String), ClientError> {
-        let r = self.request(
-            reqwest::Method::GET,
-            &format!("/v1/campaigns/{campaign_id}/spec"),
-            CALL_TIMEOUT,
-        );
-        let response = self.send(r).await?;
-        let source = response
-            .headers()
-            .get("x-phevlab-source")
-            .and_then(|v| v.to_str().ok())
-            .unwrap_or("campaign.yaml")
-            .to_owned();
-        let text = response
-            .text()
+    /// The campaign as submitted: its spec and every file it names.
+    pub async fn spec(&self, campaign_id: i64) -> Result<CampaignBundle, ClientError> {
+        self.get_json(&format!("/v1/campaigns/{campaign_id}/spec"))
             .await
-            .map_err(|e| ClientError::Unreachable(error_chain(&e)))?;
-        Ok((text, source))
     }
 
     // ---- user calls ----
@@ -265,6 +258,19 @@ impl Client {
         let r = r
             .header(reqwest::header::CONTENT_TYPE, content_type)
             .body(spec.to_owned());
+        Self::json(self.send(r).await?).await
+    }
+
+    /// Posts a campaign with every file it names (`shared::campaign::Campaign::bundle_file`
+    /// makes one): the coordinator and its workers need nothing else.
+    pub async fn submit_bundle(
+        &self,
+        bundle: &CampaignBundle,
+    ) -> Result<CampaignCreated, ClientError> {
+        let r = self
+            .request(reqwest::Method::POST, "/v1/campaigns", CALL_TIMEOUT)
+            .header(reqwest::header::CONTENT_TYPE, BUNDLE_MEDIA_TYPE)
+            .json(bundle);
         Self::json(self.send(r).await?).await
     }
 

@@ -17,13 +17,9 @@ pub enum JobError {
     Transient(String),
 }
 
-/// What a job kind needs besides its payload: its campaign's spec (text, and the file name its
-/// relative paths resolve against), fetched once per campaign.
-#[derive(Debug, Clone, PartialEq, Eq)]
-pub struct SpecText {
-    pub text: Arc<str>,
-    pub source: Arc<str>,
-}
+/// What a job kind needs besides its payload: its campaign as submitted (the spec and every
+/// file it names), fetched once per campaign.
+pub type SpecText = Arc<shared::protocol::queue::CampaignBundle>;
 
 /// The job kinds this worker runs.
 pub fn execute(job: &LeasedJob, spec: Option<&SpecText>) -> Result<serde_json::Value, JobError> {

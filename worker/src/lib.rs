@@ -36,6 +36,9 @@ pub struct WorkerConfig {
     pub idle_exit: Option<Duration>,
     /// On a stop request, how long the running job may take before it is released.
     pub grace: Duration,
+    /// How long claiming keeps trying an unreachable or failing coordinator before the worker
+    /// exits with the error.
+    pub claim_retry: RetryPolicy,
 }
 
 impl WorkerConfig {
@@ -48,6 +51,10 @@ impl WorkerConfig {
             claim_wait: Duration::from_secs(10),
             idle_exit: None,
             grace: Duration::from_secs(10),
+            claim_retry: RetryPolicy {
+                unreachable_for: Duration::from_secs(3600),
+                server_tries: 20,
+            },
         }
     }
 }
@@ -84,10 +91,32 @@ fn backoff(try_number: u32) -> Duration {
     Duration::from_millis(100u64.saturating_mul(1 << try_number.min(6)).min(5_000))
 }
 
-/// Calls `f` until it succeeds or is refused; network faults wait and retry, until `stop`.
+/// How long a call keeps retrying, for each kind of transient error. A coordinator that cannot
+/// be reached (restarting, a network outage) is waited for up to `unreachable_for`; one that
+/// answers with a server error is asked `server_tries` times. Past either bound the call gives
+/// up with the last error: a job then fails (attempt used, back-off on the coordinator) with the
+/// reason, so one bad campaign never holds a worker for longer than these bounds.
+#[derive(Debug, Clone, Copy)]
+pub struct RetryPolicy {
+    pub unreachable_for: Duration,
+    pub server_tries: u32,
+}
+
+impl RetryPolicy {
+    /// Job calls (spec, complete, fail): an outage of up to 15 minutes costs no work; a server
+    /// error six times in a row (about 3 s of back-off) is given up.
+    pub const CALL: RetryPolicy = RetryPolicy {
+        unreachable_for: Duration::from_secs(900),
+        server_tries: 6,
+    };
+}
+
+/// Calls `f` until it succeeds, is refused, or its transient errors pass `policy`'s bound; stops
+/// early (`Ok(None)`) when `stop` becomes true.
 async fn with_retry<T, F, Fut>(
     what: &str,
     stop: &mut watch::Receiver<bool>,
+    policy: RetryPolicy,
     mut f: F,
 ) -> Result<Option<T>, ClientError>
 where
@@ -95,6 +124,8 @@ where
     Fut: std::future::Future<Output = Result<T, ClientError>>,
 {
     let mut try_number = 0;
+    let mut server_errors = 0;
+    let started = Instant::now();
     loop {
         let result = tokio::select! {
             r = f() => r,
@@ -103,6 +134,16 @@ where
         match result {
             Ok(v) => return Ok(Some(v)),
             Err(e) if e.is_transient() => {
+                if matches!(e, ClientError::Server { .. }) {
+                    server_errors += 1;
+                    if server_errors >= policy.server_tries {
+                        tracing::warn!(error = %e, "{what}: giving up after {server_errors} server errors");
+                        return Err(e);
+                    }
+                } else if started.elapsed() >= policy.unreachable_for {
+                    tracing::warn!(error = %e, "{what}: giving up after {:?}", policy.unreachable_for);
+                    return Err(e);
+                }
                 tracing::warn!(error = %e, "{what}: retrying");
                 tokio::select! {
                     () = tokio::time::sleep(backoff(try_number)) => {}
@@ -134,7 +175,7 @@ pub async fn run(
         if *stop.borrow() {
             break;
         }
-        let claimed = with_retry("claim", &mut stop, || {
+        let claimed = with_retry("claim", &mut stop, config.claim_retry, || {
             client.claim(&config.name, config.claim_wait)
         })
         .await
@@ -177,15 +218,14 @@ async fn spec_for(
     if let Some(s) = specs.get(&job.campaign_id) {
         return Ok(Some(s.clone()));
     }
-    let Some((text, source)) =
-        with_retry("fetch spec", stop, || client.spec(job.campaign_id)).await?
+    let Some(bundle) = with_retry("fetch spec", stop, RetryPolicy::CALL, || {
+        client.spec(job.campaign_id)
+    })
+    .await?
     else {
         return Ok(None);
     };
-    let spec = SpecText {
-        text: Arc::from(text.as_str()),
-        source: Arc::from(source.as_str()),
-    };
+    let spec: SpecText = Arc::new(bundle);
     specs.insert(job.campaign_id, spec.clone());
     Ok(Some(spec))
 }
@@ -275,7 +315,11 @@ async fn process(
                 result,
                 duration_s,
             };
-            match with_retry("complete", &mut never, || client.complete(job_id, &body)).await {
+            match with_retry("complete", &mut never, RetryPolicy::CALL, || {
+                client.complete(job_id, &body)
+            })
+            .await
+            {
                 Ok(Some(LeaseOutcome::Accepted | LeaseOutcome::Duplicate)) | Ok(None) => {
                     stats.completed += 1
                 }
@@ -325,7 +369,7 @@ async fn report_failure(
     disposition: FailDisposition,
     stop: &mut watch::Receiver<bool>,
 ) {
-    if let Err(e) = with_retry("report failure", stop, || {
+    if let Err(e) = with_retry("report failure", stop, RetryPolicy::CALL, || {
         client.fail(job_id, token, error, disposition)
     })
     .await

@@ -21,11 +21,23 @@ use shared::protocol::queue::{
 };
 
 use super::{
-    fresh_token, now_ms, DoneJob, LeasePolicy, NewJob, QueueGauges, Store, StoreError, StoredSpec,
+    fresh_token, now_ms, DoneJob, JobInfo, LeasePolicy, NewJob, QueueGauges, Store, StoreError,
+    StoredSpec,
 };
 
 /// Most commands folded into one write transaction.
 const MAX_BATCH: usize = 256;
+
+/// Jobs inserted per write transaction when a campaign is submitted: a few milliseconds of
+/// writing, so a heartbeat behind a million-job submission waits a tiny fraction of a lease.
+const INSERT_CHUNK: usize = 2_000;
+
+/// How a submission began.
+#[derive(Debug)]
+enum Begun {
+    Resumed(CampaignCreated),
+    New(i64),
+}
 
 /// The SQLite store; cheap to share behind an `Arc`.
 #[derive(Debug)]
@@ -38,11 +50,29 @@ type Reply<T> = oneshot::Sender<Result<T, StoreError>>;
 
 #[derive(Debug)]
 enum WriteOp {
-    Submit {
+    /// Finds the identical submission, or inserts the campaign, not yet ready.
+    SubmitBegin {
         name: String,
         spec: StoredSpec,
+        digest: String,
+        reply: Reply<Begun>,
+    },
+    /// Inserts one chunk of a new campaign's jobs, numbered from `first_seq`.
+    InsertJobs {
+        campaign_id: i64,
+        first_seq: usize,
         jobs: Vec<NewJob>,
-        reply: Reply<CampaignCreated>,
+        reply: Reply<()>,
+    },
+    /// Makes a campaign whose jobs are all in visible and claimable.
+    SubmitFinish {
+        campaign_id: i64,
+        reply: Reply<()>,
+    },
+    /// Removes a campaign whose insertion failed part way.
+    SubmitAbandon {
+        campaign_id: i64,
+        reply: Reply<()>,
     },
     Cancel {
         campaign_id: i64,
@@ -92,6 +122,7 @@ impl SqliteStore {
             .foreign_keys(true);
         let mut writer = SqliteConnection::connect_with(&options).await?;
         sqlx::migrate!("../migrations").run(&mut writer).await?;
+        recover(&mut writer, &policy).await?;
         let readers = SqlitePoolOptions::new()
             .max_connections(4)
             .connect_with(options)
@@ -176,8 +207,11 @@ fn deliver<T: Send + 'static>(reply: Reply<T>, result: Result<T, StoreError>) ->
 fn refuse(op: WriteOp) -> Answer {
     let error = StoreError::WriterGone;
     match op {
-        WriteOp::Submit { reply, .. } => deliver(reply, Err(error)),
-        WriteOp::Cancel { reply, .. } => deliver(reply, Err(error)),
+        WriteOp::SubmitBegin { reply, .. } => deliver(reply, Err(error)),
+        WriteOp::InsertJobs { reply, .. }
+        | WriteOp::SubmitFinish { reply, .. }
+        | WriteOp::SubmitAbandon { reply, .. }
+        | WriteOp::Cancel { reply, .. } => deliver(reply, Err(error)),
         WriteOp::Retry { reply, .. } | WriteOp::Reap { reply } => deliver(reply, Err(error)),
         WriteOp::Claim { reply, .. } => deliver(reply, Err(error)),
         WriteOp::Heartbeat { reply, .. }
@@ -204,12 +238,27 @@ async fn apply(
         (deliver(reply, result), db)
     }
     match op {
-        WriteOp::Submit {
+        WriteOp::SubmitBegin {
             name,
             spec,
+            digest,
+            reply,
+        } => split(reply, submit_begin(conn, &name, &spec, &digest).await),
+        WriteOp::InsertJobs {
+            campaign_id,
+            first_seq,
             jobs,
             reply,
-        } => split(reply, submit(conn, &name, &spec, jobs, policy).await),
+        } => split(
+            reply,
+            insert_jobs(conn, campaign_id, first_seq, &jobs, policy).await,
+        ),
+        WriteOp::SubmitFinish { campaign_id, reply } => {
+            split(reply, submit_finish(conn, campaign_id).await)
+        }
+        WriteOp::SubmitAbandon { campaign_id, reply } => {
+            split(reply, remove_campaign(conn, campaign_id).await)
+        }
         WriteOp::Cancel { campaign_id, reply } => split(reply, cancel(conn, campaign_id).await),
         WriteOp::Retry { campaign_id, reply } => {
             split(reply, retry_failed(conn, campaign_id, policy).await)
@@ -248,48 +297,89 @@ fn to_i64(v: u64) -> i64 {
     i64::try_from(v).unwrap_or(i64::MAX)
 }
 
-async fn submit(
+/// At start: a campaign whose insertion a crash interrupted is removed (its submitter got no
+/// answer and posts again), and every running lease gets one lease period of grace from now, so
+/// a coordinator outage longer than a lease costs no attempt and throws away no work: a worker
+/// that kept computing heartbeats or completes within the grace.
+async fn recover(conn: &mut SqliteConnection, policy: &LeasePolicy) -> Result<(), StoreError> {
+    let mut tx = conn.begin().await?;
+    sqlx::query("DELETE FROM jobs WHERE campaign_id IN (SELECT id FROM campaigns WHERE ready = 0)")
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query("DELETE FROM campaigns WHERE ready = 0")
+        .execute(&mut *tx)
+        .await?;
+    sqlx::query(
+        "UPDATE jobs SET lease_expires_ms = MAX(COALESCE(lease_expires_ms, 0), ?1)          WHERE state = 'running'",
+    )
+    .bind(now_ms() + to_i64(policy.lease_ms))
+    .execute(&mut *tx)
+    .await?;
+    tx.commit().await?;
+    Ok(())
+}
+
+async fn submit_begin(
     conn: &mut SqliteConnection,
     name: &str,
     spec: &StoredSpec,
-    jobs: Vec<NewJob>,
-    policy: &LeasePolicy,
-) -> Result<CampaignCreated, StoreError> {
-    let existing: Option<i64> = sqlx::query_scalar(
-        "SELECT id FROM campaigns WHERE spec = ?1 AND source = ?2 AND cancelled = 0 \
-         ORDER BY id DESC LIMIT 1",
+    digest: &str,
+) -> Result<Begun, StoreError> {
+    let existing = sqlx::query(
+        "SELECT id, ready FROM campaigns WHERE digest = ?1 AND cancelled = 0          ORDER BY id DESC LIMIT 1",
     )
-    .bind(&spec.text)
-    .bind(&spec.source)
+    .bind(digest)
     .fetch_optional(&mut *conn)
     .await?;
-    if let Some(id) = existing {
+    if let Some(row) = existing {
+        let id: i64 = row.try_get("id")?;
+        if row.try_get::<i64, _>("ready")? == 0 {
+            return Err(StoreError::Conflict {
+                campaign_id: id,
+                reason: "the identical campaign is being submitted right now; post again when                          that submission has been answered"
+                    .into(),
+            });
+        }
         let jobs = counts(&mut *conn, id).await?;
-        return Ok(CampaignCreated {
+        return Ok(Begun::Resumed(CampaignCreated {
             id,
             name: name.to_owned(),
             resumed: true,
             jobs,
-        });
+        }));
     }
-    let now = now_ms();
+    let files = serde_json::to_string(&spec.files)
+        .map_err(|e| StoreError::Database(sqlx::Error::Encode(Box::new(e))))?;
     let id: i64 = sqlx::query_scalar(
-        "INSERT INTO campaigns (name, spec, source, created_ms) VALUES (?1, ?2, ?3, ?4) \
-         RETURNING id",
+        "INSERT INTO campaigns (name, spec, source, created_ms, format, files, digest, ready)          VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, 0) RETURNING id",
     )
     .bind(name)
-    .bind(&spec.text)
+    .bind(&spec.spec)
     .bind(&spec.source)
-    .bind(now)
+    .bind(now_ms())
+    .bind(spec.format.as_str())
+    .bind(files)
+    .bind(digest)
     .fetch_one(&mut *conn)
     .await?;
-    for (seq, job) in jobs.iter().enumerate() {
+    Ok(Begun::New(id))
+}
+
+async fn insert_jobs(
+    conn: &mut SqliteConnection,
+    campaign_id: i64,
+    first_seq: usize,
+    jobs: &[NewJob],
+    policy: &LeasePolicy,
+) -> Result<(), StoreError> {
+    let now = now_ms();
+    for (i, job) in jobs.iter().enumerate() {
         sqlx::query(
             "INSERT INTO jobs (campaign_id, seq, kind, key, payload, state, max_attempts, \
              available_ms) VALUES (?1, ?2, ?3, ?4, ?5, 'queued', ?6, ?7)",
         )
-        .bind(id)
-        .bind(i64::try_from(seq).unwrap_or(i64::MAX))
+        .bind(campaign_id)
+        .bind(i64::try_from(first_seq + i).unwrap_or(i64::MAX))
         .bind(&job.kind)
         .bind(&job.key)
         .bind(&job.payload)
@@ -298,22 +388,36 @@ async fn submit(
         .execute(&mut *conn)
         .await?;
     }
-    Ok(CampaignCreated {
-        id,
-        name: name.to_owned(),
-        resumed: false,
-        jobs: JobCounts {
-            queued: jobs.len() as u64,
-            ..JobCounts::default()
-        },
-    })
+    Ok(())
+}
+
+async fn submit_finish(conn: &mut SqliteConnection, campaign_id: i64) -> Result<(), StoreError> {
+    sqlx::query("UPDATE campaigns SET ready = 1, created_ms = ?2 WHERE id = ?1")
+        .bind(campaign_id)
+        .bind(now_ms())
+        .execute(&mut *conn)
+        .await?;
+    Ok(())
+}
+
+async fn remove_campaign(conn: &mut SqliteConnection, campaign_id: i64) -> Result<(), StoreError> {
+    sqlx::query("DELETE FROM jobs WHERE campaign_id = ?1")
+        .bind(campaign_id)
+        .execute(&mut *conn)
+        .await?;
+    sqlx::query("DELETE FROM campaigns WHERE id = ?1 AND ready = 0")
+        .bind(campaign_id)
+        .execute(&mut *conn)
+        .await?;
+    Ok(())
 }
 
 async fn campaign_exists(conn: &mut SqliteConnection, id: i64) -> Result<(), StoreError> {
-    let found: Option<i64> = sqlx::query_scalar("SELECT id FROM campaigns WHERE id = ?1")
-        .bind(id)
-        .fetch_optional(&mut *conn)
-        .await?;
+    let found: Option<i64> =
+        sqlx::query_scalar("SELECT id FROM campaigns WHERE id = ?1 AND ready = 1")
+            .bind(id)
+            .fetch_optional(&mut *conn)
+            .await?;
     found.map(|_| ()).ok_or(StoreError::NoCampaign(id))
 }
 
@@ -339,6 +443,18 @@ async fn retry_failed(
     policy: &LeasePolicy,
 ) -> Result<u64, StoreError> {
     campaign_exists(conn, id).await?;
+    let cancelled: i64 = sqlx::query_scalar("SELECT cancelled FROM campaigns WHERE id = ?1")
+        .bind(id)
+        .fetch_one(&mut *conn)
+        .await?;
+    if cancelled != 0 {
+        return Err(StoreError::Conflict {
+            campaign_id: id,
+            reason: "the campaign is cancelled; its failed jobs are not retried (submit it \
+                     again to run it anew)"
+                .into(),
+        });
+    }
     let done = sqlx::query(
         "UPDATE jobs SET state = 'queued', max_attempts = attempt + ?2, available_ms = ?3, \
          lease_token = NULL, lease_expires_ms = NULL \
@@ -363,6 +479,7 @@ async fn claim(
         "UPDATE jobs SET state = 'running', attempt = attempt + 1, lease_token = ?1, \
          lease_expires_ms = ?2, worker = ?3 \
          WHERE id = (SELECT id FROM jobs WHERE state = 'queued' AND available_ms <= ?4 \
+                     AND campaign_id NOT IN (SELECT id FROM campaigns WHERE ready = 0) \
                      ORDER BY id LIMIT 1) \
          RETURNING id, campaign_id, kind, key, payload, attempt",
     )
@@ -411,6 +528,7 @@ async fn refusal(
         return Ok(LeaseOutcome::Duplicate);
     }
     let reason = match state.as_str() {
+        "running" if same_delivery => "the lease expired".to_owned(),
         "running" => "the job was re-leased to another worker".to_owned(),
         "queued" => "the lease expired and the job is queued again".to_owned(),
         other => format!("the job is {other}"),
@@ -426,11 +544,12 @@ async fn heartbeat(
 ) -> Result<LeaseOutcome, StoreError> {
     let done = sqlx::query(
         "UPDATE jobs SET lease_expires_ms = ?3 \
-         WHERE id = ?1 AND state = 'running' AND lease_token = ?2",
+         WHERE id = ?1 AND state = 'running' AND lease_token = ?2 AND lease_expires_ms >= ?4",
     )
     .bind(job_id)
     .bind(token)
     .bind(now_ms() + to_i64(policy.lease_ms))
+    .bind(now_ms())
     .execute(&mut *conn)
     .await?;
     if done.rows_affected() == 1 {
@@ -450,7 +569,7 @@ async fn complete(
     let done = sqlx::query(
         "UPDATE jobs SET state = 'done', result = ?3, duration_s = ?4, done_ms = ?5, \
          lease_expires_ms = NULL, error = NULL \
-         WHERE id = ?1 AND state = 'running' AND lease_token = ?2",
+         WHERE id = ?1 AND state = 'running' AND lease_token = ?2 AND lease_expires_ms >= ?5",
     )
     .bind(job_id)
     .bind(token)
@@ -476,10 +595,11 @@ async fn fail(
 ) -> Result<LeaseOutcome, StoreError> {
     let row = sqlx::query(
         "SELECT attempt, max_attempts FROM jobs \
-         WHERE id = ?1 AND state = 'running' AND lease_token = ?2",
+         WHERE id = ?1 AND state = 'running' AND lease_token = ?2 AND lease_expires_ms >= ?3",
     )
     .bind(job_id)
     .bind(token)
+    .bind(now_ms())
     .fetch_optional(&mut *conn)
     .await?;
     let Some(row) = row else {
@@ -581,20 +701,63 @@ impl Store for SqliteStore {
         spec: &StoredSpec,
         jobs: Vec<NewJob>,
     ) -> Result<CampaignCreated, StoreError> {
-        let (name, spec) = (name.to_owned(), spec.clone());
-        self.send(|reply| WriteOp::Submit {
-            name,
-            spec,
-            jobs,
-            reply,
+        let digest = super::digest(spec);
+        let (owned_name, owned_spec) = (name.to_owned(), spec.clone());
+        let begun = self
+            .send(|reply| WriteOp::SubmitBegin {
+                name: owned_name,
+                spec: owned_spec,
+                digest,
+                reply,
+            })
+            .await?;
+        let campaign_id = match begun {
+            Begun::Resumed(created) => return Ok(created),
+            Begun::New(id) => id,
+        };
+        let total = jobs.len() as u64;
+        let inserted = async {
+            let mut jobs = jobs;
+            let mut first_seq = 0;
+            while !jobs.is_empty() {
+                let rest = jobs.split_off(jobs.len().min(INSERT_CHUNK));
+                let chunk = std::mem::replace(&mut jobs, rest);
+                let n = chunk.len();
+                self.send(|reply| WriteOp::InsertJobs {
+                    campaign_id,
+                    first_seq,
+                    jobs: chunk,
+                    reply,
+                })
+                .await?;
+                first_seq += n;
+            }
+            self.send(|reply| WriteOp::SubmitFinish { campaign_id, reply })
+                .await
+        }
+        .await;
+        if let Err(e) = inserted {
+            let _ = self
+                .send(|reply| WriteOp::SubmitAbandon { campaign_id, reply })
+                .await;
+            return Err(e);
+        }
+        Ok(CampaignCreated {
+            id: campaign_id,
+            name: name.to_owned(),
+            resumed: false,
+            jobs: JobCounts {
+                queued: total,
+                ..JobCounts::default()
+            },
         })
-        .await
     }
 
     async fn list(&self) -> Result<Vec<CampaignStatus>, StoreError> {
-        let ids: Vec<i64> = sqlx::query_scalar("SELECT id FROM campaigns ORDER BY id")
-            .fetch_all(&self.readers)
-            .await?;
+        let ids: Vec<i64> =
+            sqlx::query_scalar("SELECT id FROM campaigns WHERE ready = 1 ORDER BY id")
+                .fetch_all(&self.readers)
+                .await?;
         let mut out = Vec::with_capacity(ids.len());
         for id in ids {
             out.push(self.status(id).await?);
@@ -603,11 +766,13 @@ impl Store for SqliteStore {
     }
 
     async fn status(&self, campaign_id: i64) -> Result<CampaignStatus, StoreError> {
-        let row = sqlx::query("SELECT name, cancelled, created_ms FROM campaigns WHERE id = ?1")
-            .bind(campaign_id)
-            .fetch_optional(&self.readers)
-            .await?
-            .ok_or(StoreError::NoCampaign(campaign_id))?;
+        let row = sqlx::query(
+            "SELECT name, cancelled, created_ms FROM campaigns WHERE id = ?1 AND ready = 1",
+        )
+        .bind(campaign_id)
+        .fetch_optional(&self.readers)
+        .await?
+        .ok_or(StoreError::NoCampaign(campaign_id))?;
         let name: String = row.try_get("name")?;
         let cancelled: bool = row.try_get::<i64, _>("cancelled")? != 0;
         let created_ms: i64 = row.try_get("created_ms")?;
@@ -662,14 +827,35 @@ impl Store for SqliteStore {
     }
 
     async fn spec(&self, campaign_id: i64) -> Result<StoredSpec, StoreError> {
-        let row = sqlx::query("SELECT spec, source FROM campaigns WHERE id = ?1")
-            .bind(campaign_id)
+        let row = sqlx::query(
+            "SELECT spec, source, format, files FROM campaigns WHERE id = ?1 AND ready = 1",
+        )
+        .bind(campaign_id)
+        .fetch_optional(&self.readers)
+        .await?
+        .ok_or(StoreError::NoCampaign(campaign_id))?;
+        let decode = |e: serde_json::Error| StoreError::Database(sqlx::Error::Decode(Box::new(e)));
+        let format: String = row.try_get("format")?;
+        let files: String = row.try_get("files")?;
+        Ok(StoredSpec {
+            spec: row.try_get("spec")?,
+            source: row.try_get("source")?,
+            format: serde_json::from_value(serde_json::Value::String(format)).map_err(decode)?,
+            files: serde_json::from_str(&files).map_err(decode)?,
+        })
+    }
+
+    async fn job(&self, job_id: i64) -> Result<JobInfo, StoreError> {
+        let row = sqlx::query("SELECT campaign_id, kind, key, payload FROM jobs WHERE id = ?1")
+            .bind(job_id)
             .fetch_optional(&self.readers)
             .await?
-            .ok_or(StoreError::NoCampaign(campaign_id))?;
-        Ok(StoredSpec {
-            text: row.try_get("spec")?,
-            source: row.try_get("source")?,
+            .ok_or(StoreError::NoJob(job_id))?;
+        Ok(JobInfo {
+            campaign_id: row.try_get("campaign_id")?,
+            kind: row.try_get("kind")?,
+            key: row.try_get("key")?,
+            payload: row.try_get("payload")?,
         })
     }
 

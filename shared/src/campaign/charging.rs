@@ -304,11 +304,11 @@ pub fn variations(
             &invalid,
         )?;
         let n_freq = x.frequencies[1] - x.frequencies[0] + 1;
-        if !(n_freq..=1_000_000).contains(&x.variations) {
+        if !(n_freq..=100_000).contains(&x.variations) {
             return Err(invalid(
                 "charging.extended.variations",
                 format!(
-                    "{} is outside the allowed range [{n_freq}, 1000000] (at least one per frequency)",
+                    "{} is outside the allowed range [{n_freq}, 100000] (at least one per frequency)",
                     x.variations
                 ),
             ));

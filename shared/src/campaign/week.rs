@@ -4,7 +4,7 @@
 //! Invariant: a [`Week`] has at least one day, every day at least one route, every route passed
 //! route validation, and the week's course has a stop at every join.
 
-use std::path::Path;
+use crate::files::FileSource;
 
 use super::CampaignError;
 use crate::dp::{Course, SolveError};
@@ -48,7 +48,14 @@ pub struct Week {
 
 impl Week {
     /// The week of a campaign's `week` section.
-    pub fn load(spec: &WeekFile, file: &str, base_dir: &Path) -> Result<Week, CampaignError> {
+    /// The week of a campaign's `week` section; a manifest and its route files are read from
+    /// `files`, relative to the logical folder `base` of the campaign file.
+    pub fn load(
+        spec: &WeekFile,
+        file: &str,
+        files: &dyn FileSource,
+        base: &str,
+    ) -> Result<Week, CampaignError> {
         let invalid = |field: &str, message: String| CampaignError::Invalid {
             file: file.to_owned(),
             field: field.to_owned(),
@@ -73,20 +80,19 @@ impl Week {
                 &read,
             )?
         } else {
-            let path = base_dir.join(&spec.routes);
-            let dir = path.parent().unwrap_or(Path::new(".")).to_path_buf();
-            let text = std::fs::read_to_string(&path).map_err(|source| CampaignError::Io {
-                file: path.display().to_string(),
+            let path = crate::files::join(base, &spec.routes);
+            let dir = crate::files::parent(&path).to_owned();
+            let text = files.read(&path).map_err(|source| CampaignError::Io {
+                file: path.clone(),
                 source,
             })?;
             let read = |name: &str| {
-                let p = dir.join(name);
-                std::fs::read_to_string(&p).map_err(|source| CampaignError::Io {
-                    file: p.display().to_string(),
-                    source,
-                })
+                let p = crate::files::join(&dir, name);
+                files
+                    .read(&p)
+                    .map_err(|source| CampaignError::Io { file: p, source })
             };
-            Week::from_manifest(&text, &path.display().to_string(), &read)?
+            Week::from_manifest(&text, &path, &read)?
         };
         match spec.days {
             None => Ok(week),

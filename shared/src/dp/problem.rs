@@ -32,6 +32,11 @@ impl SocAxis {
             )));
         }
         let n_f = (max - min) / step;
+        if n_f >= 10_000.0 {
+            return Err(SolveError::Grid(format!(
+                "soc: {n_f:.0} steps of {step}; allowed [2, 10000] points"
+            )));
+        }
         let n = n_f.round() as usize + 1;
         if (n_f - n_f.round()).abs() > 1e-6 {
             return Err(SolveError::Grid(format!(
@@ -155,6 +160,12 @@ impl DpGrid {
     }
 }
 
+/// Most points of a speed, acceleration or engine-power axis.
+pub const MAX_AXIS_POINTS: usize = 1000;
+
+/// Most stages a course is cut into (a week of 1,000 km at ds = 1 m).
+pub const MAX_STAGES: usize = 1_000_000;
+
 fn steps(what: &str, min: f64, max: f64, step: f64) -> Result<Vec<f64>, SolveError> {
     if !(min.is_finite() && max.is_finite() && step.is_finite()) || step <= 0.0 || max < min {
         return Err(SolveError::Grid(format!(
@@ -162,6 +173,11 @@ fn steps(what: &str, min: f64, max: f64, step: f64) -> Result<Vec<f64>, SolveErr
         )));
     }
     let n_f = (max - min) / step;
+    if n_f >= MAX_AXIS_POINTS as f64 {
+        return Err(SolveError::Grid(format!(
+            "{what}: {n_f:.0} steps of {step}; at most {MAX_AXIS_POINTS} points"
+        )));
+    }
     if (n_f - n_f.round()).abs() > 1e-6 {
         return Err(SolveError::Grid(format!(
             "{what}: (max − min) = {:.6} is not a whole number of steps of {step:.6}",
@@ -169,9 +185,9 @@ fn steps(what: &str, min: f64, max: f64, step: f64) -> Result<Vec<f64>, SolveErr
         )));
     }
     let n = n_f.round() as usize + 1;
-    if n > 1000 {
+    if n > MAX_AXIS_POINTS {
         return Err(SolveError::Grid(format!(
-            "{what}: {n} points; at most 1000"
+            "{what}: {n} points; at most {MAX_AXIS_POINTS}"
         )));
     }
     // Round to 12 digits so that −3 + 15·0.2 is exactly 0.
@@ -201,7 +217,14 @@ impl Course {
                 route.name
             )));
         }
-        let n = ((route.length_m / ds_m).round() as usize).max(2);
+        let n_f = (route.length_m / ds_m).round();
+        if !(n_f <= MAX_STAGES as f64) {
+            return Err(SolveError::Grid(format!(
+                "{}: {:.0} m at ds = {ds_m} m is {n_f:.0} stages; at most {MAX_STAGES} (use a larger ds)",
+                route.name, route.length_m
+            )));
+        }
+        let n = (n_f as usize).max(2);
         let ds = route.length_m / n as f64;
         let mut limit_mps: Vec<f64> = (0..=n)
             .map(|k| route.speed_limit_mps(k as f64 * ds))
@@ -481,12 +504,19 @@ impl GridSpec {
             }
             AxisFile::Values(v) => v.values.clone(),
         };
-        if f.engine_power.points < 1
-            || f.engine_power.max_kw.is_nan()
-            || f.engine_power.max_kw < 0.0
+        for (what, n) in [("speed.values", speed.len()), ("accel.values", accel.len())] {
+            if n > MAX_AXIS_POINTS {
+                return Err(SolveError::Grid(format!(
+                    "{file}: {what}: {n} points; at most {MAX_AXIS_POINTS}"
+                )));
+            }
+        }
+        if !(1..=MAX_AXIS_POINTS).contains(&f.engine_power.points)
+            || !(f.engine_power.max_kw >= 0.0 && f.engine_power.max_kw <= 10_000.0)
         {
             return Err(SolveError::Grid(format!(
-                "{file}: engine_power: need max_kw ≥ 0 and points ≥ 1"
+                "{file}: engine_power: need max_kw in [0, 10000] kW and points in [1, {MAX_AXIS_POINTS}], got max_kw {}, points {}",
+                f.engine_power.max_kw, f.engine_power.points
             )));
         }
         let n = f.engine_power.points;

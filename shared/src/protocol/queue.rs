@@ -142,14 +142,77 @@ pub enum LeaseOutcome {
     Duplicate,
 }
 
-/// Every error body the coordinator sends: a message a user can act on, and where it points.
+/// Every error body the coordinator sends, as `application/problem+json` (RFC 9457): the
+/// standard members, and where the fault points (`field` path and `allowed` range for a 422,
+/// `line`/`column` for a body that does not parse). `error` repeats `detail` for older clients.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct ApiErrorBody {
+    /// `about:blank`: the status says what kind of fault it is.
+    #[serde(rename = "type", default = "about_blank")]
+    pub kind: String,
+    /// The status's reason phrase.
+    #[serde(default)]
+    pub title: String,
+    #[serde(default)]
+    pub status: u16,
+    /// What was wrong, for a person.
+    pub detail: String,
+    #[serde(default)]
     pub error: String,
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub field: Option<String>,
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub line: Option<u64>,
-    #[serde(skip_serializing_if = "Option::is_none")]
+    #[serde(default, skip_serializing_if = "Option::is_none")]
     pub column: Option<u64>,
+}
+
+fn about_blank() -> String {
+    "about:blank".to_owned()
+}
+
+/// The media type of a [`CampaignBundle`].
+pub const BUNDLE_MEDIA_TYPE: &str = "application/vnd.phevlab.campaign+json";
+
+/// The format a spec was written in, recorded at submission (never guessed later).
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum SpecFormat {
+    #[default]
+    Yaml,
+    Json,
+}
+
+impl SpecFormat {
+    pub fn as_str(self) -> &'static str {
+        match self {
+            SpecFormat::Yaml => "yaml",
+            SpecFormat::Json => "json",
+        }
+    }
+}
+
+/// A campaign as submitted and as served to workers (`GET /v1/campaigns/{id}/spec`): the spec
+/// and every file it names, by the logical path the spec's readers ask for (relative to the
+/// spec's folder; `shared::files`). The coordinator and the workers read nothing else: a
+/// campaign is self-contained, and a file edited after submission changes nothing.
+#[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(deny_unknown_fields)]
+pub struct CampaignBundle {
+    /// The spec's text.
+    pub spec: String,
+    #[serde(default)]
+    pub format: SpecFormat,
+    /// The spec's file name, for messages and as the folder its relative names start from.
+    #[serde(default = "default_source")]
+    pub source: String,
+    /// Logical path → text.
+    #[serde(default)]
+    pub files: std::collections::BTreeMap<String, String>,
+}
+
+fn default_source() -> String {
+    "campaign.yaml".to_owned()
 }
 
 /// The payload of a `trivial` job (the queue's load and fault tests): sleep `work_ms`, answer

@@ -1,7 +1,8 @@
 //! Reading a vehicle file's fields: unit conversion, range checks and curve loading, each error
 //! naming the file, the field path and the allowed range.
 
-use std::path::{Path, PathBuf};
+use crate::files::FileSource;
+use crate::grid::{GridError, Table2};
 
 use crate::grid::{Axis, Table1};
 use crate::protocol::vehicle_file::{CurveFile, Quantity};
@@ -81,7 +82,9 @@ impl Range {
 /// Reads the fields of one vehicle file.
 pub(crate) struct FieldReader<'a> {
     pub file: &'a str,
-    pub base_dir: &'a Path,
+    /// Where the CSV maps it names are read from, and the logical folder they are relative to.
+    pub files: &'a dyn FileSource,
+    pub base: &'a str,
 }
 
 impl FieldReader<'_> {
@@ -153,8 +156,24 @@ impl FieldReader<'_> {
         Ok(v)
     }
 
-    pub fn path(&self, relative: &str) -> PathBuf {
-        self.base_dir.join(relative)
+    /// The logical path of a file the vehicle file names.
+    pub fn path(&self, relative: &str) -> String {
+        crate::files::join(self.base, relative)
+    }
+
+    fn csv_text(&self, relative: &str) -> Result<(String, String), GridError> {
+        let path = self.path(relative);
+        let text = self.files.read(&path).map_err(|e| GridError::Csv {
+            path: path.clone(),
+            message: format!("cannot read: {e}"),
+        })?;
+        Ok((text, path))
+    }
+
+    /// A 2-D map from the CSV file `relative` names.
+    pub fn table2(&self, relative: &str, corner: &str) -> Result<Table2, GridError> {
+        let (text, path) = self.csv_text(relative)?;
+        Table2::from_csv_str(&text, &path, corner)
     }
 
     /// A curve from points or CSV, converted to SI; y values checked against `y_range`.
@@ -193,7 +212,9 @@ impl FieldReader<'_> {
                 Table1::new(&format!("{field}.y"), axis, yv)
                     .map_err(|e| self.error(field, e.to_string()))?
             }
-            CurveFile::Csv(rel) => Table1::read_csv(&self.path(rel), x.1, y.1)
+            CurveFile::Csv(rel) => self
+                .csv_text(rel)
+                .and_then(|(text, path)| Table1::from_csv_str(&text, &path, x.1, y.1))
                 .map_err(|e| self.error(field, e.to_string()))?,
         };
         let (y_dim, _, y_range) = y;
