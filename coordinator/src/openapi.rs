@@ -3,6 +3,13 @@
 
 use serde_json::{json, Value};
 
+fn problem(description: &str) -> Value {
+    json!({
+        "description": description,
+        "content": { "application/problem+json": { "schema": { "$ref": "#/components/schemas/Problem" } } }
+    })
+}
+
 fn op(
     summary: &str,
     role: Option<&str>,
@@ -11,22 +18,35 @@ fn op(
 ) -> Value {
     let mut o = json!({ "summary": summary, "responses": {} });
     for (code, what) in responses {
-        o["responses"][*code] = json!({ "description": what });
+        o["responses"][*code] = if code.starts_with('4') || code.starts_with('5') {
+            problem(what)
+        } else {
+            json!({ "description": what })
+        };
     }
     if let Some(role) = role {
         o["security"] = json!([{ "bearer": [] }]);
         o["x-role"] = json!(role);
-        o["responses"]["401"] = json!({ "description": "no bearer token sent" });
-        o["responses"]["403"] = json!({ "description": "the token is not this role's" });
+        o["responses"]["401"] = problem("no bearer token sent (checked before anything else)");
+        o["responses"]["403"] = problem("the token is not this role's");
     }
     if let Some(media) = request {
         o["requestBody"] = json!({ "required": true, "content": { media: {} } });
+        o["responses"]["400"] = problem("the body does not parse: {detail, line, column}");
+        o["responses"]["413"] = problem("body over the size limit");
+        o["responses"]["422"] =
+            problem("a value out of range or of the wrong type: {detail, field}");
     }
+    o["responses"]["500"] = problem("a fault of the server (logged)");
     o
 }
 
-fn id_param(name: &str) -> Value {
-    json!({ "name": name, "in": "path", "required": true, "schema": { "type": "integer" } })
+fn path_param(name: &str) -> Value {
+    let schema = match name {
+        "id" | "n" => json!({ "type": "integer", "format": "int64" }),
+        _ => json!({ "type": "string" }),
+    };
+    json!({ "name": name, "in": "path", "required": true, "schema": schema })
 }
 
 pub fn document() -> Value {
@@ -35,7 +55,8 @@ pub fn document() -> Value {
     let mut paths = serde_json::Map::new();
     let mut add = |path: &str, method: &str, mut o: Value, params: &[&str]| {
         if !params.is_empty() {
-            o["parameters"] = Value::Array(params.iter().map(|p| id_param(p)).collect());
+            o["parameters"] = Value::Array(params.iter().map(|p| path_param(p)).collect());
+            o["responses"]["400"] = problem("a path parameter that is not a whole number");
         }
         paths.entry(path.to_owned()).or_insert_with(|| json!({}))[method] = o;
     };
@@ -52,7 +73,11 @@ pub fn document() -> Value {
             "Prometheus metrics: queue depth, lease expiries, job durations",
             None,
             None,
-            &[("200", "text exposition 0.0.4")],
+            &[
+                ("200", "text exposition 0.0.4"),
+                ("401", "a metrics token is configured and none was sent"),
+                ("403", "the token sent is not the metrics token"),
+            ],
         ),
         &[],
     );
@@ -62,30 +87,38 @@ pub fn document() -> Value {
         op("this document", None, None, &[("200", "OpenAPI 3.1")]),
         &[],
     );
-    add(
-        "/v1/campaigns",
-        "post",
-        op(
-            "submit a campaign (application/yaml or application/json)",
-            s,
-            Some("application/yaml"),
-            &[
-                ("201", "created: CampaignCreated {id, name, resumed, jobs}"),
-                (
-                    "200",
-                    "the identical spec exists: resumed, its finished jobs kept",
-                ),
-                ("400", "malformed YAML/JSON: {error, line, column}"),
-                ("413", "body over the size limit"),
-                ("415", "unsupported content type"),
-                (
-                    "422",
-                    "unknown field or value out of range: {error} names the field path and range",
-                ),
-            ],
-        ),
-        &[],
+    let mut submit = op(
+        "submit a campaign: a bundle (the spec and every file it names, as `phevlab submit` \
+         sends it), or a bare YAML/JSON spec that names only built-in inputs",
+        s,
+        None,
+        &[
+            ("201", "created: CampaignCreated {id, name, resumed, jobs}"),
+            (
+                "200",
+                "the identical submission exists: resumed, its finished jobs kept",
+            ),
+            ("400", "malformed YAML/JSON, or a bad query string: {detail, line, column}"),
+            ("409", "the identical submission is being stored right now"),
+            ("413", "body over the size limit"),
+            ("415", "unsupported content type"),
+            (
+                "422",
+                "unknown field, a value out of range, a file not sent, over a limit: {detail, field}",
+            ),
+        ],
     );
+    submit["parameters"] = json!([{
+        "name": "source", "in": "query", "required": false,
+        "description": "the name a bare spec is known by in messages (a bundle carries its own)",
+        "schema": { "type": "string" }
+    }]);
+    submit["requestBody"] = json!({ "required": true, "content": {
+        shared::protocol::queue::BUNDLE_MEDIA_TYPE: { "schema": { "$ref": "#/components/schemas/CampaignBundle" } },
+        "application/yaml": { "schema": { "type": "string" } },
+        "application/json": { "schema": { "type": "object" } }
+    }});
+    add("/v1/campaigns", "post", submit, &[]);
     add(
         "/v1/campaigns",
         "get",
@@ -126,7 +159,11 @@ pub fn document() -> Value {
             "re-queue only the failed jobs",
             s,
             None,
-            &[("200", "{requeued}"), ("404", "unknown campaign")],
+            &[
+                ("200", "{requeued}"),
+                ("404", "unknown campaign"),
+                ("409", "the campaign is cancelled"),
+            ],
         ),
         &["id"],
     );
@@ -134,10 +171,11 @@ pub fn document() -> Value {
         "/v1/campaigns/{id}/spec",
         "get",
         op(
-            "the spec as posted (submit or worker role)",
+            "the submission as posted, JSON CampaignBundle {spec, format, source, files} \
+             (submit or worker role)",
             w,
             None,
-            &[("200", "YAML or JSON text"), ("404", "unknown campaign")],
+            &[("200", "CampaignBundle"), ("404", "unknown campaign")],
         ),
         &["id"],
     );
@@ -252,6 +290,10 @@ pub fn document() -> Value {
             &[
                 ("200", "{outcome: accepted|duplicate}"),
                 (
+                    "400",
+                    "the result is not what this job's kind returns for this job",
+                ),
+                (
                     "409",
                     "the token is not current (late completion of an expired lease)",
                 ),
@@ -264,7 +306,42 @@ pub fn document() -> Value {
     json!({
         "openapi": "3.1.0",
         "info": { "title": "phevlab coordinator", "version": env!("CARGO_PKG_VERSION") },
-        "components": { "securitySchemes": { "bearer": { "type": "http", "scheme": "bearer" } } },
+        "components": {
+            "securitySchemes": { "bearer": { "type": "http", "scheme": "bearer" } },
+            "schemas": {
+                "Problem": {
+                    "type": "object",
+                    "description": "RFC 9457 problem details, with where the fault points",
+                    "required": ["type", "title", "status", "detail"],
+                    "properties": {
+                        "type": { "type": "string" },
+                        "title": { "type": "string" },
+                        "status": { "type": "integer" },
+                        "detail": { "type": "string" },
+                        "error": { "type": "string", "description": "= detail (older clients)" },
+                        "field": { "type": "string", "description": "path of the value at fault" },
+                        "line": { "type": "integer" },
+                        "column": { "type": "integer" }
+                    }
+                },
+                "CampaignBundle": {
+                    "type": "object",
+                    "required": ["spec"],
+                    "additionalProperties": false,
+                    "properties": {
+                        "spec": { "type": "string", "description": "the spec's text" },
+                        "format": { "enum": ["yaml", "json"], "default": "yaml" },
+                        "source": { "type": "string", "description": "the spec's file name", "maxLength": 1024 },
+                        "files": {
+                            "type": "object",
+                            "maxProperties": 512,
+                            "description": "logical path (relative to the spec's folder) -> file text",
+                            "additionalProperties": { "type": "string" }
+                        }
+                    }
+                }
+            }
+        },
         "paths": Value::Object(paths),
     })
 }

@@ -292,7 +292,7 @@ fn a_late_completion_from_an_expired_lease_is_refused_and_a_repeat_is_a_no_op() 
         result: serde_json::json!({"index": 0, "value": value}),
         duration_s: 0.0,
     };
-    let late = rt.block_on(client.complete(first.job_id, &result(&first.lease_token, 999)));
+    let late = rt.block_on(client.complete(first.job_id, &result(&first.lease_token, 0)));
     assert_eq!(late.unwrap_err().status(), Some(409));
     let hb = rt.block_on(client.heartbeat(first.job_id, &first.lease_token));
     assert_eq!(hb.unwrap_err().status(), Some(409));
@@ -304,7 +304,7 @@ fn a_late_completion_from_an_expired_lease_is_refused_and_a_repeat_is_a_no_op() 
         .block_on(client.complete(second.job_id, &result(&second.lease_token, 0)))
         .unwrap();
     assert_eq!(again, LeaseOutcome::Duplicate);
-    let late_again = rt.block_on(client.complete(first.job_id, &result(&first.lease_token, 999)));
+    let late_again = rt.block_on(client.complete(first.job_id, &result(&first.lease_token, 0)));
     assert_eq!(late_again.unwrap_err().status(), Some(409));
     let s = rt.block_on(client.status(created.id)).unwrap();
     assert_eq!(s.state, CampaignState::Done);
