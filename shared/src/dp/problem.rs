@@ -511,9 +511,10 @@ impl GridSpec {
                 )));
             }
         }
-        if !(1..=MAX_AXIS_POINTS).contains(&f.engine_power.points)
-            || !(f.engine_power.max_kw >= 0.0 && f.engine_power.max_kw <= 10_000.0)
-        {
+        let power_ok = (1..=MAX_AXIS_POINTS).contains(&f.engine_power.points)
+            && f.engine_power.max_kw >= 0.0
+            && f.engine_power.max_kw <= 10_000.0;
+        if !power_ok {
             return Err(SolveError::Grid(format!(
                 "{file}: engine_power: need max_kw in [0, 10000] kW and points in [1, {MAX_AXIS_POINTS}], got max_kw {}, points {}",
                 f.engine_power.max_kw, f.engine_power.points
