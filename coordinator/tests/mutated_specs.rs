@@ -103,8 +103,9 @@ fn mutate(rng: &mut rand_chacha::ChaCha8Rng, text: &str) -> String {
                     .rev()
                     .find(|&c| text.is_char_boundary(c))
                     .unwrap_or(0);
+                let alphabet = b"{}[]:,&*!|>'\"\t\n\x01#%@`- azZ09";
                 let junk: String = (0..1 + pick(rng, 8))
-                    .map(|_| char::from(b"{}[]:,&*!|>'\"\t\n\x01#%@`- azZ09"[pick(rng, 31)]))
+                    .map(|_| char::from(alphabet[pick(rng, alphabet.len())]))
                     .collect();
                 text.insert_str(at, &junk);
             }
