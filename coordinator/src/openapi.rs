@@ -30,8 +30,10 @@ fn op(
         o["responses"]["401"] = problem("no bearer token sent (checked before anything else)");
         o["responses"]["403"] = problem("the token is not this role's");
     }
-    if let Some(media) = request {
-        o["requestBody"] = json!({ "required": true, "content": { media: {} } });
+    if let Some(schema) = request {
+        o["requestBody"] = json!({ "required": true, "content": { "application/json": {
+            "schema": { "$ref": format!("#/components/schemas/{schema}") }
+        } } });
         o["responses"]["400"] = problem("the body does not parse: {detail, line, column}");
         o["responses"]["413"] = problem("body over the size limit");
         o["responses"]["422"] =
@@ -43,7 +45,8 @@ fn op(
 
 fn path_param(name: &str) -> Value {
     let schema = match name {
-        "id" | "n" => json!({ "type": "integer", "format": "int64" }),
+        "id" => json!({ "type": "integer", "format": "int64" }),
+        "n" => json!({ "type": "integer", "minimum": 0 }),
         _ => json!({ "type": "string" }),
     };
     json!({ "name": name, "in": "path", "required": true, "schema": schema })
@@ -111,7 +114,7 @@ pub fn document() -> Value {
     submit["parameters"] = json!([{
         "name": "source", "in": "query", "required": false,
         "description": "the name a bare spec is known by in messages (a bundle carries its own)",
-        "schema": { "type": "string" }
+        "schema": { "type": "string", "minLength": 1, "maxLength": 1024 }
     }]);
     submit["requestBody"] = json!({ "required": true, "content": {
         shared::protocol::queue::BUNDLE_MEDIA_TYPE: { "schema": { "$ref": "#/components/schemas/CampaignBundle" } },
@@ -257,7 +260,7 @@ pub fn document() -> Value {
         op(
             "long-poll for a job: ClaimRequest {worker, wait_ms ≤ 30000}",
             w,
-            Some("application/json"),
+            Some("ClaimRequest"),
             &[
                 ("200", "LeasedJob with a fresh lease_token"),
                 ("204", "no job before wait_ms ran out"),
@@ -271,7 +274,7 @@ pub fn document() -> Value {
         op(
             "extend the lease: HeartbeatRequest {lease_token}",
             w,
-            Some("application/json"),
+            Some("HeartbeatRequest"),
             &[
                 ("200", "{outcome: accepted}"),
                 ("409", "the token is not current"),
@@ -286,7 +289,7 @@ pub fn document() -> Value {
         op(
             "store the result: CompleteRequest {lease_token, result, duration_s}",
             w,
-            Some("application/json"),
+            Some("CompleteRequest"),
             &[
                 ("200", "{outcome: accepted|duplicate}"),
                 (
@@ -302,7 +305,7 @@ pub fn document() -> Value {
         ),
         &["id"],
     );
-    add("/v1/jobs/{id}/fail", "post", op("report a failure: FailRequest {lease_token, error, disposition: retry|permanent|release}", w, Some("application/json"), &[("200", "{outcome}"), ("409", "the token is not current"), ("404", "unknown job")]), &["id"]);
+    add("/v1/jobs/{id}/fail", "post", op("report a failure: FailRequest {lease_token, error, disposition: retry|permanent|release}", w, Some("FailRequest"), &[("200", "{outcome}"), ("409", "the token is not current"), ("404", "unknown job")]), &["id"]);
     json!({
         "openapi": "3.1.0",
         "info": { "title": "phevlab coordinator", "version": env!("CARGO_PKG_VERSION") },
@@ -322,6 +325,35 @@ pub fn document() -> Value {
                         "field": { "type": "string", "description": "path of the value at fault" },
                         "line": { "type": "integer" },
                         "column": { "type": "integer" }
+                    }
+                },
+                "ClaimRequest": {
+                    "type": "object", "additionalProperties": false, "required": ["worker"],
+                    "properties": {
+                        "worker": { "type": "string" },
+                        "wait_ms": { "type": "integer", "minimum": 0, "maximum": 30000 }
+                    }
+                },
+                "HeartbeatRequest": {
+                    "type": "object", "additionalProperties": false, "required": ["lease_token"],
+                    "properties": { "lease_token": { "type": "string" } }
+                },
+                "CompleteRequest": {
+                    "type": "object", "additionalProperties": false,
+                    "required": ["lease_token", "result", "duration_s"],
+                    "properties": {
+                        "lease_token": { "type": "string" },
+                        "result": { "description": "what the job's kind returns (checked: 400 otherwise)" },
+                        "duration_s": { "type": "number", "minimum": 0 }
+                    }
+                },
+                "FailRequest": {
+                    "type": "object", "additionalProperties": false,
+                    "required": ["lease_token", "error", "disposition"],
+                    "properties": {
+                        "lease_token": { "type": "string" },
+                        "error": { "type": "string" },
+                        "disposition": { "enum": ["retry", "permanent", "release"] }
                     }
                 },
                 "CampaignBundle": {
