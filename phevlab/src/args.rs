@@ -1,83 +1,35 @@
 //! Arguments that several subcommands share, and the one definition of every numeric flag's
-//! allowed range: a quantity (SoC, γ, P_aux, Δt, …) is checked against the same range, with the
-//! same message, in every command, before any file is read or any computation starts.
+//! allowed range: a quantity (SoC, Δt, counts, …) is checked against the same range, with the
+//! same message, in every command, before any file is read or any computation starts. The
+//! settings of a scenario (γ, ṁ_norm, SoC_T, P_aux) are parsed as plain numbers and checked by
+//! the library, once, where they enter a model (`shared::dp::Scenario`, `shared::sim`), with
+//! ranges from `shared::limits`: SoC_T's depends on the vehicle and the grid.
 //!
-//! Every numeric flag parses through one of the ranges below and accepts a leading minus sign
-//! (`allow_negative_numbers`), so `--aux-w -6` gets "-6 is out of range; allowed [0, 20000] W"
-//! rather than clap's "unexpected argument '-6'". A test walks the whole command tree to hold this.
+//! Every numeric flag accepts a leading minus sign (`allow_negative_numbers`), so `--aux-w -6`
+//! gets "aux_power_w: -6 is out of range; allowed [0, 20000] W" rather than clap's "unexpected
+//! argument '-6'". A test walks the whole command tree to hold this.
 
 use std::path::{Path, PathBuf};
 
 use anyhow::Context;
-use shared::dp::problem::{CostSettings, GridSpec};
-use shared::dp::{self, Course, Problem};
+use shared::dp::problem::GridSpec;
+use shared::dp::{self, CostOptions, Problem, Scenario};
 use shared::route::Route;
 use shared::sim::DriverStyle;
 
 use crate::vehicle_cmd::load_vehicle;
 
-/// An allowed interval of a real-valued flag, in the flag's unit.
-#[derive(Debug, Clone, Copy)]
-pub struct Range {
-    pub min: f64,
-    pub max: f64,
-    /// The minimum itself is not allowed: (min, max].
-    pub min_open: bool,
-    /// Unit as printed after the interval (empty for a fraction).
-    pub unit: &'static str,
-}
+/// An allowed interval of a real-valued flag, in the flag's unit (the library's type, so a flag
+/// and a file field speak the same interval).
+pub use shared::limits::Range;
 
-impl Range {
-    const fn closed(min: f64, max: f64, unit: &'static str) -> Range {
-        Range {
-            min,
-            max,
-            min_open: false,
-            unit,
-        }
-    }
-    const fn open_below(min: f64, max: f64, unit: &'static str) -> Range {
-        Range {
-            min,
-            max,
-            min_open: true,
-            unit,
-        }
-    }
-
-    pub fn contains(&self, value: f64) -> bool {
-        let above = if self.min_open {
-            value > self.min
-        } else {
-            value >= self.min
-        };
-        above && value <= self.max
-    }
-
-    /// The interval as printed in messages: `[0, 20000] W`, `(0, 2] s`.
-    pub fn describe(&self) -> String {
-        let open = if self.min_open { '(' } else { '[' };
-        let unit = if self.unit.is_empty() {
-            String::new()
-        } else {
-            format!(" {}", self.unit)
-        };
-        format!("{open}{}, {}]{unit}", self.min, self.max)
-    }
-
-    /// The clap value parser: a finite number within the range.
-    pub fn parse(&self, text: &str) -> Result<f64, String> {
-        let value: f64 = text
-            .trim()
-            .parse()
-            .map_err(|_| format!("`{text}` is not a number; allowed {}", self.describe()))?;
-        if !value.is_finite() || !self.contains(value) {
-            return Err(format!(
-                "{value} is out of range; allowed {}",
-                self.describe()
-            ));
-        }
-        Ok(value)
+/// The value parser of the settings whose ranges the library checks where they enter a model
+/// (γ, ṁ_norm, SoC_T and P_aux: `shared::dp::Scenario`, and the simulator for P_aux): a finite
+/// number, whose range is then checked once, there, with the same message in every command.
+pub fn number(text: &str) -> Result<f64, String> {
+    match text.trim().parse::<f64>() {
+        Ok(value) if value.is_finite() => Ok(value),
+        _ => Err(format!("`{text}` is not a finite number")),
     }
 }
 
@@ -108,18 +60,12 @@ impl Count {
 
 /// A state of charge, as a fraction (0.35 for 35 %); the battery window or the SoC grid narrows
 /// it further once the vehicle or grid is known.
-pub const SOC: Range = Range::closed(0.0, 1.0, "(a fraction: 0.35 for 35 %)");
-/// γ of Eq. (3.4).
-pub const GAMMA: Range = Range::closed(0.0, 1.0, "");
-/// Auxiliary electrical load P_aux, W (simulator and DP alike).
-pub const AUX_W: Range = Range::closed(0.0, 20_000.0, "W");
+pub const SOC: Range = shared::limits::SOC;
 /// Test mass, kg (the vehicle's own check, `Vehicle::with_mass_kg`, uses the same bounds).
 pub const MASS_KG: Range = Range::closed(300.0, 20_000.0, "kg");
 /// Simulator time step, s: beyond 2 s the driver and the explicit Euler steps of Eqs. 2.3 and
 /// 2.19 stop tracking the trace.
 pub const DT_S: Range = Range::open_below(0.0, 2.0, "s");
-/// ṁ_norm of Eq. (3.4), g/s.
-pub const FUEL_NORM_GPS: Range = Range::open_below(0.0, 100.0, "g/s");
 /// Travel-time tolerance of a bisection, s.
 pub const TOLERANCE_S: Range = Range::open_below(0.0, 600.0, "s");
 /// Memory for stored cost-to-go tables, MiB (1 TiB at most).
@@ -230,17 +176,18 @@ pub struct CommonArgs {
     /// Vehicle file (default: the built-in 2017 Pacifica Hybrid).
     #[arg(long)]
     pub vehicle: Option<PathBuf>,
-    /// Terminal SoC constraint SoC_T of Eq. (3.6), a fraction within the SoC grid.
+    /// Terminal SoC constraint SoC_T of Eq. (3.6), a fraction within the battery's window and
+    /// the SoC grid.
     #[arg(long, default_value_t = dp::problem::DEFAULT_SOC_TERMINAL,
-          allow_negative_numbers = true, value_parser = |s: &str| SOC.parse(s))]
+          allow_negative_numbers = true, value_parser = number)]
     pub soc_terminal: f64,
-    /// ṁ_norm of Eq. (3.4), g/s.
+    /// ṁ_norm of Eq. (3.4), g/s, in (0, 100].
     #[arg(long, default_value_t = dp::problem::DEFAULT_FUEL_NORM_GPS,
-          allow_negative_numbers = true, value_parser = |s: &str| FUEL_NORM_GPS.parse(s))]
+          allow_negative_numbers = true, value_parser = number)]
     pub fuel_norm_gps: f64,
-    /// Auxiliary power P_aux, W (default: the vehicle file's).
-    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| AUX_W.parse(s))]
-    pub aux_w: Option<f64>,
+    /// Auxiliary power P_aux, W, in [0, 20000] (default: the vehicle file's).
+    #[arg(long = "aux-w", allow_negative_numbers = true, value_parser = number)]
+    pub aux_power_w: Option<f64>,
     /// Memory for stored cost-to-go tables, MiB; beyond it the forward pass recomputes from
     /// checkpoints.
     #[arg(long, default_value_t = 1024,
@@ -249,13 +196,14 @@ pub struct CommonArgs {
 }
 
 impl CommonArgs {
-    /// The cost settings, with P_aux from `--aux-w` or else the vehicle file.
-    pub fn cost(&self, gamma: f64, vehicle: &shared::vehicle::Vehicle) -> CostSettings {
-        CostSettings {
+    /// The cost options at `gamma`: P_aux from `--aux-w`, or else the vehicle file's (resolved
+    /// and checked by `Scenario::new`).
+    pub fn options(&self, gamma: f64) -> CostOptions {
+        CostOptions {
             gamma,
             fuel_norm_gps: self.fuel_norm_gps,
             soc_terminal: self.soc_terminal,
-            aux_power_w: self.aux_w.unwrap_or(vehicle.aux_power_w),
+            aux_power_w: self.aux_power_w,
         }
     }
 }
@@ -274,7 +222,8 @@ pub fn load_route(path: &Path) -> anyhow::Result<Route> {
     Route::from_file(path).context("reading the route")
 }
 
-/// The DP problem of `route` on `grid` with the common settings and `gamma`.
+/// The DP problem of `route` on `grid` with the common settings and `gamma`: the scenario
+/// (vehicle, grid, settings; every range checked there) applied to the route's course.
 pub fn load_problem(
     route: &Path,
     grid: Option<&Path>,
@@ -285,8 +234,9 @@ pub fn load_problem(
     let route_file = route;
     let route = load_route(route)?;
     let spec = load_grid(grid)?;
-    let course = Course::from_route(&route, spec.ds_m)
+    let scenario = Scenario::new(vehicle, spec, &common.options(gamma))?;
+    let course = scenario
+        .course(&route)
         .with_context(|| format!("cutting {} into stages", route_file.display()))?;
-    let cost = common.cost(gamma, &vehicle);
-    Ok(Problem::new(vehicle, course, spec.grid, cost)?)
+    Ok(scenario.problem(course))
 }

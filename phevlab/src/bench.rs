@@ -90,7 +90,7 @@ fn bench_sim(args: SimBenchArgs) -> anyhow::Result<()> {
             engine_radps: s.engine_radps[i],
             mga_torque_nm: s.mga_torque_nm[i],
             mgb_torque_nm: s.mgb_torque_nm[i],
-            aux_w: config.aux_w,
+            aux_w: config.aux_power_w,
             grade_rad: s.grade_rad[i],
             brake_n: s.brake_n[i],
         })

@@ -9,8 +9,8 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::{bail, Context};
-use shared::dp::problem::{CostSettings, DpGrid};
-use shared::dp::{self, naive, Course, Problem, Storage, Terminal};
+use shared::dp::problem::GridSpec;
+use shared::dp::{self, naive, CostOptions, Course, Scenario, Storage, Terminal};
 use shared::route::Route;
 
 use crate::args;
@@ -30,7 +30,7 @@ pub struct DpBenchArgs {
     pub naive_stages: usize,
     /// γ of the benchmark problem.
     #[arg(long, default_value_t = 0.5, allow_negative_numbers = true,
-          value_parser = |s: &str| args::GAMMA.parse(s))]
+          value_parser = args::number)]
     pub gamma: f64,
     /// Initial SoC of the forward pass (70 %: where the campaigns and Table 3.1's CD runs start).
     #[arg(long, default_value_t = 0.7, allow_negative_numbers = true,
@@ -103,8 +103,8 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     }
     let vehicle = load_vehicle(None)?;
     let course = week_course(&args.routes_dir, args.stages)?;
-    let cost = CostSettings::for_vehicle(args.gamma, &vehicle);
-    let problem = Problem::new(vehicle, course, DpGrid::thesis(), cost)?;
+    let scenario = Scenario::new(vehicle, GridSpec::thesis(), &CostOptions::new(args.gamma))?;
+    let problem = scenario.problem(course);
     let threads = rayon::current_num_threads();
     let storage = Storage::within(&problem, args.memory_mib << 20);
 
@@ -120,12 +120,7 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
         if let Some(end) = course.limit_mps.last_mut() {
             *end = 0.0;
         }
-        let sample = Problem::new(
-            problem.vehicle.clone(),
-            course,
-            problem.grid.clone(),
-            problem.cost,
-        )?;
+        let sample = scenario.problem(course);
         dp::backward(
             &sample,
             Terminal::SocAtLeast(problem.cost.soc_terminal),

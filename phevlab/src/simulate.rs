@@ -51,9 +51,9 @@ pub struct SimulateArgs {
     /// Test mass, kg (default: the vehicle file's, 2,599 kg = 5,730 lb).
     #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::MASS_KG.parse(s))]
     pub mass_kg: Option<f64>,
-    /// Auxiliary electrical load, W (default: the vehicle file's).
-    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::AUX_W.parse(s))]
-    pub aux_w: Option<f64>,
+    /// Auxiliary electrical load, W, in [0, 20000] (default: the vehicle file's).
+    #[arg(long = "aux-w", allow_negative_numbers = true, value_parser = args::number)]
+    pub aux_power_w: Option<f64>,
     /// Time step, s (at most 2 s: the driver and the explicit Euler steps of Eqs. 2.3 and 2.19
     /// stop tracking the trace beyond that).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true,
@@ -94,7 +94,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     }
     let config = SimConfig {
         dt_s: args.dt_s,
-        aux_w: args.aux_w.unwrap_or(vehicle.aux_power_w),
+        aux_power_w: args.aux_power_w.unwrap_or(vehicle.aux_power_w),
         strategy: match args.strategy {
             StrategyArg::CdCs => Strategy::CdCs,
             StrategyArg::ElectricOnly => Strategy::ElectricOnly,
@@ -102,7 +102,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         driver: args.driver.style(),
     };
     if let (Some(plan), Some(route)) = (&args.plan, &args.route) {
-        return replay(&args, &vehicle, plan, route, config.aux_w, out);
+        return replay(&args, &vehicle, plan, route, config.aux_power_w, out);
     }
     let (result, trace, trace_kind, driver, key_off_s) = match (&args.cycle, &args.route) {
         (Some(spec), _) => {
@@ -148,7 +148,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             strategy: config.strategy.name().to_owned(),
             driver,
             mass_kg: vehicle.body.mass_kg,
-            aux_w: config.aux_w,
+            aux_w: config.aux_power_w,
             dt_s: config.dt_s,
             key_off_s,
         },

@@ -16,7 +16,7 @@ pub struct SolveArgs {
     #[arg(long)]
     pub route: PathBuf,
     /// γ of Eq. (3.4): weight of energy against travel time, in [0, 1].
-    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::GAMMA.parse(s))]
+    #[arg(long, allow_negative_numbers = true, value_parser = args::number)]
     pub gamma: f64,
     /// Initial SoC, a fraction on the SoC grid.
     #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::SOC.parse(s))]
@@ -259,18 +259,7 @@ fn check_gap(
     let step = g.step / refinement as f64;
     let soc = dp::problem::SocAxis::new(g.min, g.max(), step)
         .context("--check-gap: the finer SoC grid")?;
-    let grid = dp::DpGrid::new(
-        soc,
-        problem.grid.speed_mps.values().to_vec(),
-        problem.grid.accel_mps2.clone(),
-        problem.grid.engine_power_w.clone(),
-    )?;
-    let fine = Problem::new(
-        problem.vehicle.clone(),
-        problem.course.clone(),
-        grid,
-        problem.cost,
-    )?;
+    let fine = problem.with_soc_axis(soc)?;
     let storage = match storage {
         Storage::All => Storage::All,
         Storage::Checkpoints { .. } => Storage::within(&fine, 1 << 30),
@@ -307,20 +296,10 @@ fn refine_in_band(
     }
     let (lo, hi) = (g.min + lo_i * step, g.min + hi_i * step);
     let soc = dp::problem::SocAxis::new(lo, hi, step).context("--refine: the band's SoC grid")?;
-    let grid = dp::DpGrid::new(
-        soc,
-        problem.grid.speed_mps.values().to_vec(),
-        problem.grid.accel_mps2.clone(),
-        problem.grid.engine_power_w.clone(),
-    )?;
-    let Ok(fine) = Problem::new(
-        problem.vehicle.clone(),
-        problem.course.clone(),
-        grid.clone(),
-        problem.cost,
-    ) else {
+    let Ok(fine) = problem.with_soc_axis(soc) else {
         return Ok(None);
     };
+    let grid = fine.grid.clone();
     let storage = Storage::within(&fine, 1 << 30);
     let Ok((_, t)) = dp::solve(&fine, soc0, storage) else {
         return Ok(None);

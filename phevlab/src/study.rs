@@ -32,7 +32,7 @@ pub struct ParetoArgs {
         value_delimiter = ',',
         default_value = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9",
         allow_negative_numbers = true,
-        value_parser = |s: &str| args::GAMMA.parse(s)
+        value_parser = args::number
     )]
     pub gammas: Vec<f64>,
     /// Grid file (default: the thesis grid).
@@ -134,6 +134,10 @@ pub fn run_pareto(args: ParetoArgs) -> anyhow::Result<()> {
         .as_deref()
         .map(|p| OutputFile::check("--svg", p, &[Format::Svg]))
         .transpose()?;
+    // Every γ is checked before the first solve (the check `Problem::with_gamma` makes).
+    for &gamma in &args.gammas {
+        args.common.options(gamma).check()?;
+    }
     let problem = template(&args.route, args.grid.as_deref(), &args.common)?;
     let mut fronts = Vec::with_capacity(args.soc0.len());
     let bar = crate::progress::bar(

@@ -111,7 +111,7 @@ const TABLE_2_2: [ThesisRow; 6] = [
 
 fn simulate(vehicle: &Vehicle, cycle: &Cycle, soc0: f64) -> anyhow::Result<SimMetrics> {
     let config = SimConfig {
-        aux_w: AUX_W,
+        aux_power_w: AUX_W,
         ..SimConfig::for_vehicle(vehicle)
     };
     let result = simulate_cycle(vehicle, cycle, soc0, &config)

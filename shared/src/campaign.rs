@@ -74,7 +74,8 @@ pub use outputs::Outputs;
 pub use week::{Week, WeekRoute};
 
 use crate::dp::problem::GridSpec;
-use crate::dp::{CostSettings, Course};
+use crate::dp::{CostOptions, Course, Scenario};
+use crate::limits::OutOfRange;
 use crate::vehicle::Vehicle;
 
 /// Everything that can be wrong with a campaign.
@@ -116,10 +117,9 @@ pub struct Campaign {
     pub file: CampaignFile,
     /// Where the spec came from (for messages).
     pub source: String,
-    pub vehicle: Vehicle,
-    pub grid: GridSpec,
-    /// γ, SoC_T and the rest of Eqs. (3.4)-(3.6).
-    pub cost: CostSettings,
+    /// The vehicle, the grid and γ, SoC_T, P_aux (the vehicle file's) of Eqs. (3.4)-(3.6):
+    /// every problem of the campaign is `scenario.problem(a slice of course)`.
+    pub scenario: Scenario,
     /// The SoC a charge restores and the week starts at.
     pub soc_full: f64,
     pub week: Week,
@@ -183,12 +183,6 @@ impl Campaign {
         if f.name.trim().is_empty() {
             return Err(invalid("name", "must not be empty".into()));
         }
-        if !(0.0..=1.0).contains(&f.gamma) {
-            return Err(invalid(
-                "gamma",
-                format!("{} is outside the allowed range [0, 1]", f.gamma),
-            ));
-        }
         let vehicle = if f.vehicle == "builtin" {
             Vehicle::pacifica_hybrid()
         } else {
@@ -206,18 +200,14 @@ impl Campaign {
                 })?
             }
         };
-        let (soc_lo, soc_hi) = (grid.grid.soc.min, grid.grid.soc.max());
-        let soc_min_pct = (vehicle.battery.soc_min.max(soc_lo)) * 100.0;
-        if !(f.soc_terminal_percent >= soc_min_pct && f.soc_terminal_percent <= soc_hi * 100.0) {
-            return Err(invalid(
-                "soc_terminal_percent",
-                format!(
-                    "{} is outside the allowed range [{soc_min_pct:.2}, {:.2}] (the battery's SoC_min and the SoC grid)",
-                    f.soc_terminal_percent,
-                    soc_hi * 100.0
-                ),
-            ));
-        }
+        let soc_hi = grid.grid.soc.max();
+        // γ and SoC_T are checked by the scenario, as for `solve`; P_aux is the vehicle file's.
+        let options = CostOptions {
+            soc_terminal: f.soc_terminal_percent / 100.0,
+            ..CostOptions::new(f.gamma)
+        };
+        let scenario =
+            Scenario::new(vehicle, grid, &options).map_err(|e| scenario_error(e, file))?;
         if !(f.soc_full_percent > f.soc_terminal_percent && f.soc_full_percent <= soc_hi * 100.0) {
             return Err(invalid(
                 "soc_full_percent",
@@ -235,14 +225,12 @@ impl Campaign {
                 "name at least one of route_by_route, grouped".into(),
             ));
         }
-        let mut cost = CostSettings::new(f.gamma);
-        cost.soc_terminal = f.soc_terminal_percent / 100.0;
-        let (course, joins) = week
-            .course(grid.ds_m)
-            .map_err(|e| CampaignError::Infeasible {
-                what: format!("week {}", week.name),
-                reason: e.to_string(),
-            })?;
+        let (course, joins) =
+            week.course(scenario.grid().ds_m)
+                .map_err(|e| CampaignError::Infeasible {
+                    what: format!("week {}", week.name),
+                    reason: e.to_string(),
+                })?;
         let variations = charging::variations(&f.charging, &week, file)?;
         let sample = if f.outputs.sample {
             charging::sample(&week)
@@ -255,7 +243,7 @@ impl Campaign {
                 "no variations: give charging.realistic or charging.extended".into(),
             ));
         }
-        let settings_key = plan::settings_key(&vehicle, &grid, &cost, f.soc_full_percent / 100.0);
+        let settings_key = plan::settings_key(&scenario, f.soc_full_percent / 100.0);
         let route_keys = (0..week.routes.len())
             .map(|r| plan::course_key(&course.slice(joins[r], joins[r + 1])))
             .collect();
@@ -263,9 +251,7 @@ impl Campaign {
             source: file.to_owned(),
             soc_full: f.soc_full_percent / 100.0,
             file: f,
-            vehicle,
-            grid,
-            cost,
+            scenario,
             week,
             course,
             joins,
@@ -283,6 +269,27 @@ impl Campaign {
     /// Stages of routes `start..end`.
     pub fn stages(&self, start: usize, end: usize) -> u64 {
         (self.joins[end] - self.joins[start]) as u64
+    }
+}
+
+/// A scenario's range error in the campaign file's terms: its field path, SoC in percent.
+fn scenario_error(e: OutOfRange, file: &str) -> CampaignError {
+    let (field, value, allowed) = match e.field {
+        "soc_terminal" => (
+            "soc_terminal_percent",
+            e.value * 100.0,
+            format!(
+                "[{:.2}, {:.2}]",
+                e.allowed.min * 100.0,
+                e.allowed.max * 100.0
+            ),
+        ),
+        other => (other, e.value, e.allowed.to_string()),
+    };
+    CampaignError::Invalid {
+        file: file.to_owned(),
+        field: field.to_owned(),
+        message: format!("{value} is outside the allowed range {allowed}{}", e.why),
     }
 }
 

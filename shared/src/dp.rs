@@ -15,12 +15,14 @@ pub mod export;
 pub mod model;
 pub mod naive;
 pub mod problem;
+pub mod scenario;
 pub mod solver;
 pub mod studies;
 mod table;
 
 pub use crate::protocol::trajectory::{Totals, Trajectory, TrajectoryPoint};
 pub use problem::{CostSettings, Course, DpGrid, Problem};
+pub use scenario::{CostOptions, Scenario};
 pub use solver::{backward, forward, forward_from, Control, CostToGo, Storage, Terminal};
 
 /// What can go wrong setting up or solving a problem.

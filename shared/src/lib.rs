@@ -10,10 +10,13 @@ pub mod cycle;
 pub mod diagnose;
 pub mod dp;
 pub mod grid;
+pub mod limits;
 pub mod protocol;
 pub mod route;
 pub mod search;
 pub mod sim;
 pub mod svg;
+#[cfg(test)]
+mod test_support;
 pub mod units;
 pub mod vehicle;

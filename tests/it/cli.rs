@@ -217,7 +217,10 @@ fn every_numeric_flag_takes_a_negative_number_and_answers_with_its_range() {
         ),
         (solve("--aux-w", "-6"), "allowed [0, 20000] W"),
         (solve("--aux-w", "1e6"), "allowed [0, 20000] W"),
-        (solve("--soc-terminal", "-0.1"), "allowed [0, 1]"),
+        (
+            solve("--soc-terminal", "-0.1"),
+            "soc_terminal: -0.1 is out of range; allowed [0.2583, 0.9]",
+        ),
         (solve("--fuel-norm-gps", "-1"), "allowed (0, 100] g/s"),
         (solve("--memory-mib", "-5"), "allowed [1, 1048576] MiB"),
         (

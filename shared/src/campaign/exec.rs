@@ -88,17 +88,11 @@ fn solve_error(campaign: &Campaign, start: usize, end: usize, e: SolveError) -> 
 }
 
 /// The problem over routes `start..end`, ending at SoC ≥ SoC_T at rest.
-fn problem(campaign: &Campaign, start: usize, end: usize) -> Result<Problem, CampaignError> {
+fn problem(campaign: &Campaign, start: usize, end: usize) -> Problem {
     let course = campaign
         .course
         .slice(campaign.joins[start], campaign.joins[end]);
-    Problem::new(
-        campaign.vehicle.clone(),
-        course,
-        campaign.grid.grid.clone(),
-        campaign.cost,
-    )
-    .map_err(|e| solve_error(campaign, start, end, e))
+    campaign.scenario.problem(course)
 }
 
 /// Totals of trajectory points (each with the stage that follows it).
@@ -130,7 +124,7 @@ fn region_result(
     points: &[TrajectoryPoint],
     backward_value: f64,
 ) -> RegionResult {
-    let lhv = campaign.vehicle.engine.fuel_lhv_jpg;
+    let lhv = campaign.scenario.vehicle().engine.fuel_lhv_jpg;
     let ds = campaign.course.ds_m;
     let base = campaign.joins[spec.start];
     let mut legs = Vec::with_capacity(spec.end - spec.start);
@@ -151,7 +145,7 @@ fn region_result(
             soc_end: points[b].soc,
         });
     }
-    let threshold = campaign.cost.soc_terminal + CD_MARGIN;
+    let threshold = campaign.scenario.cost().soc_terminal + CD_MARGIN;
     let n = points.len() - 1;
     let cd_nodes = points.iter().position(|p| p.soc <= threshold).unwrap_or(n);
     let trace = if spec.trace {
@@ -198,10 +192,10 @@ type Solved = (Vec<RegionResult>, u64, u64);
 fn grouped(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved, CampaignError> {
     let end = regions[0].end;
     let first = regions.iter().map(|r| r.start).min().expect("one region");
-    let p = problem(campaign, first, end)?;
+    let p = problem(campaign, first, end);
     let ctg = backward(
         &p,
-        Terminal::SocAtLeast(campaign.cost.soc_terminal),
+        Terminal::SocAtLeast(campaign.scenario.cost().soc_terminal),
         Storage::All,
     )
     .map_err(|e| solve_error(campaign, first, end, e))?;
@@ -256,10 +250,10 @@ fn route_by_route(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved,
         if active.is_empty() {
             continue;
         }
-        let p = problem(campaign, route, route + 1)?;
+        let p = problem(campaign, route, route + 1);
         let ctg = backward(
             &p,
-            Terminal::SocAtLeast(campaign.cost.soc_terminal),
+            Terminal::SocAtLeast(campaign.scenario.cost().soc_terminal),
             Storage::All,
         )
         .map_err(|e| solve_error(campaign, route, route + 1, e))?;

@@ -9,9 +9,7 @@ use std::collections::{BTreeMap, BTreeSet};
 use sha2::{Digest, Sha256};
 
 use super::{Campaign, ChargeVariation, JobSpec, Mode, RegionSpec};
-use crate::dp::problem::GridSpec;
-use crate::dp::{CostSettings, Course};
-use crate::vehicle::Vehicle;
+use crate::dp::{Course, Scenario};
 
 /// Bumped whenever what a key's content means changes (solver semantics, result fields).
 const KEY_SCHEMA: &str = "phevlab-campaign-v1";
@@ -24,14 +22,12 @@ fn hex(hasher: Sha256) -> String {
         .collect()
 }
 
-/// Everything a result depends on besides the routes. `Debug` of the resolved values prints
-/// every f64 in its shortest round-trip form, so equal text means equal values.
-pub(super) fn settings_key(
-    vehicle: &Vehicle,
-    grid: &GridSpec,
-    cost: &CostSettings,
-    soc_full: f64,
-) -> String {
+/// Everything a result depends on besides the routes: the scenario (resolved vehicle models,
+/// grids, ds, the cost settings with the P_aux the problems use) and the full SoC. `Debug` of
+/// the resolved values prints every f64 in its shortest round-trip form, so equal text means
+/// equal values.
+pub(super) fn settings_key(scenario: &Scenario, soc_full: f64) -> String {
+    let (vehicle, grid, cost) = (scenario.vehicle(), scenario.grid(), scenario.cost());
     let mut h = Sha256::new();
     h.update(KEY_SCHEMA);
     h.update(env!("CARGO_PKG_VERSION"));

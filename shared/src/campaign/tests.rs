@@ -378,18 +378,12 @@ fn each_region_is_answered_by_exactly_one_job_and_grouped_jobs_share_one_end() {
 /// A plain solve of one region: grouped = one problem over its routes from the full SoC;
 /// route by route = each route solved on its own from the previous route's end.
 fn plain(c: &Campaign, mode: Mode, s: usize, e: usize) -> (f64, f64, f64, f64, f64, f64) {
-    use crate::dp::{solve, Problem, Storage};
+    use crate::dp::{solve, Storage};
     let solve_slice = |a: usize, b: usize, soc0: f64| {
-        let p = Problem::new(
-            c.vehicle.clone(),
-            c.course.slice(c.joins[a], c.joins[b]),
-            c.grid.grid.clone(),
-            c.cost,
-        )
-        .unwrap();
+        let p = c.scenario.problem(c.course.slice(c.joins[a], c.joins[b]));
         solve(&p, soc0, Storage::All).unwrap().1
     };
-    let lhv = c.vehicle.engine.fuel_lhv_jpg;
+    let lhv = c.scenario.vehicle().engine.fuel_lhv_jpg;
     let trajectories = match mode {
         Mode::Grouped => vec![solve_slice(s, e, c.soc_full)],
         Mode::RouteByRoute => {

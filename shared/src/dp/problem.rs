@@ -1,5 +1,6 @@
 //! The discretised optimal control problem of §3.1-3.2: grids, the course (a route cut into
-//! stages of length ds), and the cost settings (γ, ṁ_norm, terminal SoC).
+//! stages of length ds), and the cost settings (γ, ṁ_norm, terminal SoC, P_aux). The settings'
+//! ranges are checked by [`super::scenario`], the one way a [`Problem`] is built.
 //!
 //! Invariant: a [`Problem`] is feasible-looking by construction — grids validated, stops on
 //! distinct non-adjacent nodes, every speed limit finite and ≥ 0, the start and the end at rest —
@@ -292,7 +293,7 @@ pub struct CostSettings {
     pub fuel_norm_gps: f64,
     /// SoC_T of Eq. (3.6).
     pub soc_terminal: f64,
-    /// P_aux, W (600 W in §3.1.2).
+    /// P_aux, W: the vehicle file's `auxiliary_power` unless overridden (600 W in §3.1.2).
     pub aux_power_w: f64,
 }
 
@@ -304,33 +305,9 @@ pub struct CostSettings {
 pub const DEFAULT_FUEL_NORM_GPS: f64 = 1.0;
 /// SoC_T of Table 3.1: "the minimum terminal state of charge" (26 %).
 pub const DEFAULT_SOC_TERMINAL: f64 = 0.26;
-/// P_aux of §3.1.2.
-pub const DEFAULT_AUX_POWER_W: f64 = 600.0;
 
-impl CostSettings {
-    /// The defaults of Table 3.1 with the thesis's P_aux of 600 W (§3.1.2). A vehicle file's own
-    /// auxiliary power is taken by [`CostSettings::for_vehicle`].
-    pub fn new(gamma: f64) -> CostSettings {
-        CostSettings {
-            gamma,
-            fuel_norm_gps: DEFAULT_FUEL_NORM_GPS,
-            soc_terminal: DEFAULT_SOC_TERMINAL,
-            aux_power_w: DEFAULT_AUX_POWER_W,
-        }
-    }
-}
-
-impl CostSettings {
-    /// The defaults of Table 3.1 with the vehicle file's auxiliary power.
-    pub fn for_vehicle(gamma: f64, vehicle: &Vehicle) -> CostSettings {
-        CostSettings {
-            aux_power_w: vehicle.aux_power_w,
-            ..CostSettings::new(gamma)
-        }
-    }
-}
-
-/// Everything the solver needs.
+/// Everything the solver needs. Built by [`super::scenario::Scenario::problem`], which has
+/// checked every setting's range.
 #[derive(Debug, Clone)]
 pub struct Problem {
     pub vehicle: Vehicle,
@@ -340,52 +317,6 @@ pub struct Problem {
 }
 
 impl Problem {
-    pub fn new(
-        vehicle: Vehicle,
-        course: Course,
-        grid: DpGrid,
-        cost: CostSettings,
-    ) -> Result<Problem, SolveError> {
-        if !(0.0..=1.0).contains(&cost.gamma) {
-            return Err(SolveError::Settings(format!(
-                "gamma must be in [0, 1], got {}",
-                cost.gamma
-            )));
-        }
-        if !(cost.fuel_norm_gps > 0.0 && cost.fuel_norm_gps.is_finite()) {
-            return Err(SolveError::Settings(format!(
-                "fuel_norm must be a positive rate, got {} g/s",
-                cost.fuel_norm_gps
-            )));
-        }
-        if !(cost.soc_terminal >= grid.soc.min && cost.soc_terminal <= grid.soc.max()) {
-            return Err(SolveError::Settings(format!(
-                "terminal SoC {} lies outside the SoC grid [{:.4}, {:.4}]",
-                cost.soc_terminal,
-                grid.soc.min,
-                grid.soc.max()
-            )));
-        }
-        if cost.soc_terminal > vehicle.battery.soc_max {
-            return Err(SolveError::Settings(format!(
-                "terminal SoC {} lies above the battery's SoC_max {:.4}",
-                cost.soc_terminal, vehicle.battery.soc_max
-            )));
-        }
-        if !(cost.aux_power_w >= 0.0 && cost.aux_power_w.is_finite()) {
-            return Err(SolveError::Settings(format!(
-                "auxiliary power must be ≥ 0 W, got {}",
-                cost.aux_power_w
-            )));
-        }
-        Ok(Problem {
-            vehicle,
-            course,
-            grid,
-            cost,
-        })
-    }
-
     /// The SoC window of Eq. (3.6) on this grid: [SoC_min, SoC_max] of the battery (the
     /// manufacturer's limits the simulator enforces, Eq. 2.25) within the grid. The floor is
     /// max(grid min, SoC_min), a continuous value (the cost-to-go's boundary knot holds it); the

@@ -80,20 +80,15 @@ pub enum StudyError {
     },
     #[error("settings: {0}")]
     Settings(String),
+    #[error(transparent)]
+    Range(#[from] crate::limits::OutOfRange),
     #[error("baseline drive: {0}")]
     Baseline(#[from] SimError),
 }
 
-/// The template with γ replaced.
+/// The template with γ replaced (the range is checked by [`Problem::with_gamma`]).
 pub fn with_gamma(template: &Problem, gamma: f64) -> Result<Problem, StudyError> {
-    if !(0.0..=1.0).contains(&gamma) {
-        return Err(StudyError::Settings(format!(
-            "gamma must be in [0, 1], got {gamma}"
-        )));
-    }
-    let mut problem = template.clone();
-    problem.cost.gamma = gamma;
-    Ok(problem)
+    Ok(template.with_gamma(gamma)?)
 }
 
 /// Solves the template at γ from `soc0`.
@@ -394,7 +389,7 @@ pub fn baseline_drive(
 ) -> Result<SimResult, StudyError> {
     let config = SimConfig {
         dt_s,
-        aux_w: template.cost.aux_power_w,
+        aux_power_w: template.cost.aux_power_w,
         strategy: Strategy::CdCs,
         driver,
     };

@@ -1,8 +1,9 @@
 //! Tests of the DP solver: optimality properties, not snapshots.
 
-use super::problem::{CostSettings, DpGrid, SocAxis};
+use super::problem::{DpGrid, SocAxis};
 use super::*;
 use crate::route::Route;
+use crate::test_support::vehicle_yaml_with;
 use crate::vehicle::Vehicle;
 
 /// A short urban course: 600 m, a stop sign at 250 m, 25 then 35 mph.
@@ -16,13 +17,10 @@ fn short_route() -> Route {
 
 fn problem(route: &Route, grid: DpGrid, gamma: f64) -> Problem {
     let course = Course::from_route(route, 10.0).expect("course");
-    Problem::new(
-        Vehicle::pacifica_hybrid(),
-        course,
-        grid,
-        CostSettings::new(gamma),
-    )
-    .expect("problem")
+    let grid = problem::GridSpec { grid, ds_m: 10.0 };
+    Scenario::new(Vehicle::pacifica_hybrid(), grid, &CostOptions::new(gamma))
+        .expect("scenario")
+        .problem(course)
 }
 
 /// A coarse grid that keeps the naive solver quick.
@@ -541,65 +539,6 @@ fn stops_closer_than_two_stages_are_rejected_with_their_positions() {
 }
 
 #[test]
-fn gamma_outside_the_unit_interval_and_grids_that_miss_the_terminal_soc_are_refused() {
-    let route = short_route();
-    let course = Course::from_route(&route, 10.0).unwrap();
-    let err = Problem::new(
-        Vehicle::pacifica_hybrid(),
-        course.clone(),
-        DpGrid::thesis(),
-        CostSettings::new(1.5),
-    )
-    .unwrap_err()
-    .to_string();
-    assert!(err.contains("gamma must be in [0, 1]"), "{err}");
-    let mut cost = CostSettings::new(0.5);
-    cost.soc_terminal = 0.95;
-    let err = Problem::new(Vehicle::pacifica_hybrid(), course, DpGrid::thesis(), cost)
-        .unwrap_err()
-        .to_string();
-    assert!(err.contains("outside the SoC grid"), "{err}");
-}
-
-/// The shipped vehicle file with the `value:` of the scalar at `path` (keys from the top, e.g.
-/// `battery.soc_min`) replaced by `value`.
-fn vehicle_yaml_with(path: &str, value: f64) -> String {
-    let text = crate::vehicle::PACIFICA_HYBRID_YAML;
-    let target: Vec<&str> = path.split('.').collect();
-    let mut stack: Vec<(usize, String)> = Vec::new();
-    let mut out = String::new();
-    let mut hits = 0;
-    for line in text.lines() {
-        let indent = line.len() - line.trim_start().len();
-        let trimmed = line.trim_start();
-        let key = trimmed.split(':').next().unwrap_or("");
-        let is_key = !trimmed.starts_with('#')
-            && !trimmed.starts_with('-')
-            && trimmed.contains(':')
-            && key.chars().all(|c| c.is_ascii_alphanumeric() || c == '_')
-            && !key.is_empty();
-        if is_key {
-            while stack.last().is_some_and(|(i, _)| *i >= indent) {
-                stack.pop();
-            }
-            stack.push((indent, key.to_owned()));
-            let here: Vec<&str> = stack.iter().map(|(_, k)| k.as_str()).collect();
-            if here == target {
-                let start = line.find("value: ").expect("a scalar line") + "value: ".len();
-                let end = start + line[start..].find(',').expect("value, unit");
-                out.push_str(&format!("{}{value}{}\n", &line[..start], &line[end..]));
-                hits += 1;
-                continue;
-            }
-        }
-        out.push_str(line);
-        out.push('\n');
-    }
-    assert_eq!(hits, 1, "{path} occurs {hits} times in the vehicle file");
-    out
-}
-
-#[test]
 fn every_scalar_of_the_vehicle_file_that_the_stage_model_uses_moves_the_optimum() {
     // Three short problems on a coarse grid: the fastest drive (γ = 0, engine and motors at their
     // limits), a charge-sustaining drive at the floor of the SoC window, and a drive from the top
@@ -624,8 +563,13 @@ fn every_scalar_of_the_vehicle_file_that_the_stage_model_uses_moves_the_optimum(
             .iter()
             .map(|&(gamma, soc0)| {
                 let course = Course::from_route(&route, 10.0).unwrap();
-                let cost = CostSettings::for_vehicle(gamma, &vehicle);
-                let p = Problem::new(vehicle.clone(), course, grid.clone(), cost).unwrap();
+                let spec = problem::GridSpec {
+                    grid: grid.clone(),
+                    ds_m: 10.0,
+                };
+                let p = Scenario::new(vehicle.clone(), spec, &CostOptions::new(gamma))
+                    .unwrap()
+                    .problem(course);
                 solve(&p, soc0, Storage::All).map_or(f64::INFINITY, |(_, t)| t.cost)
             })
             .collect()

@@ -248,12 +248,12 @@ fn engine_cover(
 const SPEED_GAIN_PER_S: f64 = 2.0;
 
 /// Drives `plan` over `course` (the course it was solved on: its grades and stops) from rest at
-/// the plan's initial SoC, with auxiliary power `aux_w` and steps of `dt_s`.
+/// the plan's initial SoC, with auxiliary power `aux_power_w` and steps of `dt_s`.
 pub fn replay_plan(
     vehicle: &Vehicle,
     course: &Course,
     plan: &Plan,
-    aux_w: f64,
+    aux_power_w: f64,
     dt_s: f64,
 ) -> Result<SimResult, PlanError> {
     let n = course.n_stages();
@@ -269,8 +269,8 @@ pub fn replay_plan(
     if !(dt_s > 0.0 && dt_s <= 2.0) {
         return Err(SimError::TimeStep { value: dt_s }.into());
     }
-    if !(0.0..=20_000.0).contains(&aux_w) {
-        return Err(SimError::AuxPower { value: aux_w }.into());
+    if !crate::limits::AUX_POWER_W.contains(aux_power_w) {
+        return Err(SimError::AuxPower { value: aux_power_w }.into());
     }
     let ds = course.ds_m;
     let soc0 = plan.nodes[0].soc;
@@ -317,7 +317,7 @@ pub fn replay_plan(
         let v = state.speed_mps;
         // The DP's stage model over this step's distance, with the plan's engine power.
         let step_m = (v * dt_s + 0.5 * a_cmd.max(0.0) * dt_s * dt_s).max(1e-3);
-        let model = StageModel::new(vehicle, step_m, aux_w, vehicle.battery.soc_min, &[]);
+        let model = StageModel::new(vehicle, step_m, aux_power_w, vehicle.battery.soc_min, &[]);
         let stop_a = -v * v / (2.0 * step_m);
         // What the battery may deliver this step (the plant's exact Eqs. 2.25-2.26).
         let bat = &vehicle.battery;
@@ -352,13 +352,13 @@ pub fn replay_plan(
                 engine_radps: tr.engine_speed_radps,
                 mga_torque_nm: tr.mga_torque_nm,
                 mgb_torque_nm: tr.mgb_torque_nm,
-                aux_w,
+                aux_w: aux_power_w,
                 grade_rad: grade,
                 brake_n: tr.brake_force_n,
             },
             // Standing (or a command the stage model refuses): hold with the brake.
             None => StepInput {
-                aux_w,
+                aux_w: aux_power_w,
                 grade_rad: grade,
                 brake_n: (m_eq * (-a_cmd).max(0.0)).max(if v <= 1e-9 { 1e4 } else { 0.0 }),
                 ..StepInput::default()

@@ -10,6 +10,7 @@ use super::metrics::SimMetrics;
 use super::series::SimSeries;
 use super::step::{Plant, PlantState, StepInput};
 use crate::cycle::Cycle;
+use crate::limits::AUX_POWER_W;
 use crate::route::Route;
 use crate::vehicle::Vehicle;
 
@@ -19,7 +20,7 @@ pub struct SimConfig {
     /// Δt, s (1 s by default, as the thesis's model).
     pub dt_s: f64,
     /// P_AUX, W.
-    pub aux_w: f64,
+    pub aux_power_w: f64,
     pub strategy: Strategy,
     /// Used by route runs.
     pub driver: DriverStyle,
@@ -30,7 +31,7 @@ impl SimConfig {
     pub fn for_vehicle(vehicle: &Vehicle) -> SimConfig {
         SimConfig {
             dt_s: 1.0,
-            aux_w: vehicle.aux_power_w,
+            aux_power_w: vehicle.aux_power_w,
             strategy: Strategy::CdCs,
             driver: DriverStyle::Normal,
         }
@@ -44,7 +45,7 @@ pub enum SimError {
     InitialSoc { value: f64 },
     #[error("time step {value} s is out of range; allowed (0, 10] s")]
     TimeStep { value: f64 },
-    #[error("auxiliary power {value} W is out of range; allowed [0, 20000] W")]
+    #[error("aux_power_w: {value} is out of range; allowed {AUX_POWER_W}")]
     AuxPower { value: f64 },
     #[error("route `{route}`: the driver did not reach the end within {limit_s} s (stopped at {position_m:.0} m of {length_m:.0} m)")]
     RouteNotFinished {
@@ -71,9 +72,9 @@ fn validate(soc0: f64, config: &SimConfig) -> Result<(), SimError> {
     if !(config.dt_s > 0.0 && config.dt_s <= 10.0) {
         return Err(SimError::TimeStep { value: config.dt_s });
     }
-    if !(0.0..=20_000.0).contains(&config.aux_w) {
+    if !AUX_POWER_W.contains(config.aux_power_w) {
         return Err(SimError::AuxPower {
-            value: config.aux_w,
+            value: config.aux_power_w,
         });
     }
     Ok(())
@@ -178,7 +179,7 @@ impl Simulator<'_> {
                 &mut series,
                 (t, dt),
                 wheel_torque_nm,
-                config.aux_w,
+                config.aux_power_w,
                 (grade, v_ref_now),
             );
             v_ref_now = v_ref_next;
@@ -237,7 +238,7 @@ impl Simulator<'_> {
                 &mut series,
                 (t, dt),
                 wheel_torque_nm,
-                config.aux_w,
+                config.aux_power_w,
                 (grade, v_ref_next),
             );
         }
@@ -271,7 +272,7 @@ pub fn simulate_open_loop(
         soc0,
         &SimConfig {
             dt_s,
-            aux_w: 0.0,
+            aux_power_w: 0.0,
             strategy: Strategy::CdCs,
             driver: DriverStyle::Normal,
         },

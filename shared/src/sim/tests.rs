@@ -124,7 +124,7 @@ fn power_limits_keep_soc_at_or_above_the_minimum_when_driving_electric_only() {
     }
     // No auxiliary load: at standstill no machine could cover it (see `step`'s guarantee).
     let cfg = SimConfig {
-        aux_w: 0.0,
+        aux_power_w: 0.0,
         ..config(&v, Strategy::ElectricOnly)
     };
     let r = simulate_cycle(&v, &trace, 0.30, &cfg).unwrap();

@@ -2,8 +2,9 @@
 //! solve about 0.2 s): the γ trade-off, optimality against the simulated baseline, the γ bisection.
 
 use super::*;
-use crate::dp::problem::{CostSettings, DpGrid};
+use crate::dp::problem::GridSpec;
 use crate::dp::Course;
+use crate::dp::{CostOptions, Scenario};
 use crate::vehicle::Vehicle;
 
 fn short_urban() -> Route {
@@ -16,15 +17,14 @@ fn short_urban() -> Route {
 /// SoC, 0.6 m/s², 8 engine powers — is not optimal enough to beat the baseline in CS: its
 /// discretisation loses more than the baseline's driving does.)
 fn problem(route: &Route) -> Problem {
-    let grid = DpGrid::thesis();
     let course = Course::from_route(route, 10.0).expect("course");
-    Problem::new(
+    Scenario::new(
         Vehicle::pacifica_hybrid(),
-        course,
-        grid,
-        CostSettings::new(0.5),
+        GridSpec::thesis(),
+        &CostOptions::new(0.5),
     )
-    .expect("problem")
+    .expect("scenario")
+    .problem(course)
 }
 
 #[test]

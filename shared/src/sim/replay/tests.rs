@@ -1,8 +1,9 @@
 //! A DP plan driven in the time-domain plant agrees with the plan.
 
 use super::*;
-use crate::dp::problem::{CostSettings, DpGrid, Problem};
+use crate::dp::problem::GridSpec;
 use crate::dp::{solve, Storage};
+use crate::dp::{CostOptions, Scenario};
 use crate::route::Route;
 
 #[test]
@@ -13,8 +14,9 @@ fn replayed_plans_agree_with_the_plan_on_route_19_and_the_mixed_highway_route() 
         for soc0 in [0.26, 0.70] {
             let vehicle = Vehicle::pacifica_hybrid();
             let course = Course::from_route(&route, 10.0).unwrap();
-            let cost = CostSettings::for_vehicle(0.4, &vehicle);
-            let p = Problem::new(vehicle, course, DpGrid::thesis(), cost).unwrap();
+            let p = Scenario::new(vehicle, GridSpec::thesis(), &CostOptions::new(0.4))
+                .unwrap()
+                .problem(course);
             let (_, traj) = solve(&p, soc0, Storage::All).unwrap();
             let plan = Plan::from_points(&traj.points);
             let want = plan.totals();
