@@ -619,3 +619,103 @@ fn the_first_days_of_a_week_share_result_keys_with_the_whole_week() {
         whole.region_key(Mode::Grouped, 0, 1, false)
     );
 }
+
+/// What a one-day campaign gives on the vehicle file `vehicle_yaml` (written beside the spec and
+/// read as a campaign reads it): the plan's shape (mode and routes of every region), its region
+/// keys, and every region's numbers (the result without its key), in the order of the shape
+/// (jobs of equal size are ordered by key, so the plan's own order may change with the keys).
+struct OneDay {
+    shape: Vec<(&'static str, usize, usize)>,
+    keys: Vec<String>,
+    numbers: Vec<String>,
+}
+
+fn one_day_on(vehicle_yaml: &str) -> OneDay {
+    let dir = tempfile::tempdir().unwrap();
+    std::fs::write(dir.path().join("vehicle.yaml"), vehicle_yaml).unwrap();
+    // Monday of the test week (four 1.5 km routes), two charges, a coarse grid and a low full
+    // SoC, so that the battery reaches its floor and the engine runs.
+    let text = "name: scalars\nvehicle: vehicle.yaml\n\
+         grid:\n  ds_m: 25\n  soc: {min_percent: 20, max_percent: 40, step_percent: 1}\n  speed: {min_mps: 0, max_mps: 16, step_mps: 2}\n  accel: {min_mps2: -2, max_mps2: 2, step_mps2: 0.5}\n  engine_power: {max_kw: 60, points: 5}\n\
+         gamma: 0.3\nsoc_full_percent: 31\nsoc_terminal_percent: 26\n\
+         week: {routes: test, days: 1}\n\
+         charging: {seed: 3, realistic: {frequencies: [2, 2], variations_per_frequency: 1}}\n\
+         modes: [route_by_route, grouped]\n";
+    let f: CampaignFile = serde_saphyr::from_str(text).unwrap();
+    let spec = dir.path().join("scalars.yaml");
+    let c = Campaign::with_week(
+        f,
+        test_week(1500.0).first_days(1),
+        &spec.display().to_string(),
+        dir.path(),
+    )
+    .unwrap();
+    let mut rows = Vec::new();
+    for (job, result) in run_all(&c) {
+        for (spec, region) in job.regions.iter().zip(result.regions) {
+            assert_eq!(
+                spec.key,
+                c.region_key(job.mode, spec.start, spec.end, spec.trace)
+            );
+            let numbers = serde_json::to_string(&RegionResult {
+                key: String::new(),
+                ..region
+            })
+            .unwrap();
+            rows.push((
+                (job.mode.as_str(), spec.start, spec.end),
+                spec.key.clone(),
+                numbers,
+            ));
+        }
+    }
+    rows.sort();
+    OneDay {
+        shape: rows.iter().map(|r| r.0).collect(),
+        keys: rows.iter().map(|r| r.1.clone()).collect(),
+        numbers: rows.into_iter().map(|r| r.2).collect(),
+    }
+}
+
+#[test]
+fn a_vehicle_scalar_moves_a_campaigns_numbers_exactly_when_it_moves_its_keys() {
+    use crate::test_support::{vehicle_yaml_with, STAGE_MODEL_SCALARS};
+    let base = one_day_on(crate::vehicle::PACIFICA_HYBRID_YAML);
+    assert!(!base.keys.is_empty());
+    // Every scalar the optimiser uses (the auxiliary power among them: campaigns had used a fixed
+    // 600 W while keying on the file's value) moves both; the CD-CS controller's calibration,
+    // which only the simulator uses, moves neither.
+    let controller = [
+        ("controller.cs_soc_target", 30.0),
+        ("controller.cs_engine_on_power", 20.0),
+    ];
+    // Values the DP test uses that this small campaign does not reach (its SoC grid ends at
+    // 40 %, its speeds at 16 m/s, its engine at 60 kW), moved to where it does.
+    let reach = |path: &str, value: f64| match path {
+        "battery.soc_max" => 33.0,
+        "battery.v_max" => 336.0,
+        "transmission.mesh_loss.model.max_wheel_speed" => 20.0,
+        _ => value,
+    };
+    let mut wrong = Vec::new();
+    for &(path, value) in STAGE_MODEL_SCALARS.iter().chain(&controller) {
+        let value = reach(path, value);
+        let edited = one_day_on(&vehicle_yaml_with(path, value));
+        assert_eq!(edited.shape, base.shape, "{path}: the plan's shape moved");
+        let keys_moved = edited.keys.iter().zip(&base.keys).all(|(e, b)| e != b);
+        let keys_kept = edited.keys == base.keys;
+        let numbers_moved = edited.numbers != base.numbers;
+        let expected = !path.starts_with("controller.");
+        // The optimum of this small campaign never runs the engine into enrichment (the DP
+        // avoids it at these loads), so that loss cannot move its numbers; its keys must still
+        // move (a cache miss, never a wrong hit).
+        let numbers_expected = expected && path != "engine.fuel_map.willans.enrichment_loss";
+        if !(keys_moved == expected && keys_kept == !expected && numbers_moved == numbers_expected)
+        {
+            wrong.push(format!(
+                "{path} = {value}: keys moved {keys_moved} (all) / kept {keys_kept}, numbers moved {numbers_moved}"
+            ));
+        }
+    }
+    assert!(wrong.is_empty(), "{}", wrong.join("\n"));
+}

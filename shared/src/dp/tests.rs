@@ -3,7 +3,7 @@
 use super::problem::{DpGrid, SocAxis};
 use super::*;
 use crate::route::Route;
-use crate::test_support::vehicle_yaml_with;
+use crate::test_support::{vehicle_yaml_with, STAGE_MODEL_SCALARS};
 use crate::vehicle::Vehicle;
 
 /// A short urban course: 600 m, a stop sign at 250 m, 25 then 35 mph.
@@ -576,73 +576,7 @@ fn every_scalar_of_the_vehicle_file_that_the_stage_model_uses_moves_the_optimum(
     };
     let base = costs(crate::vehicle::PACIFICA_HYBRID_YAML);
     assert!(base.iter().all(|c| c.is_finite()), "{base:?}");
-    // (path, new value). Not here, because the stage model does not use them: the battery's
-    // nominal energy and cell count (checks of the file only), the CD-CS controller's
-    // calibration (the baseline EMS), and tables (maps and curves, not scalars).
-    let edits: &[(&str, f64)] = &[
-        ("body.mass", 2900.0),
-        ("body.road_load_a", 60.0),
-        ("body.road_load_b", 1.0),
-        ("body.road_load_c", 0.04),
-        ("body.wheel_radius", 0.37),
-        ("body.wheel_inertia", 4.0),
-        ("engine.displacement", 3.0),
-        ("engine.idle_speed", 1600.0),
-        ("engine.max_speed", 3000.0),
-        ("engine.inertia", 1.0),
-        ("engine.fuel_lhv", 40000.0),
-        ("engine.fuel_gain", 1.3),
-        ("engine.fuel_map.willans.peak_indicated_efficiency", 0.42),
-        ("engine.fuel_map.willans.best_efficiency_speed", 3000.0),
-        ("engine.fuel_map.willans.efficiency_speed_curvature", 0.12),
-        ("engine.fuel_map.willans.fmep_0", 1.5),
-        ("engine.fuel_map.willans.fmep_1", 0.3),
-        ("engine.fuel_map.willans.fmep_2", 0.08),
-        ("engine.fuel_map.willans.enrichment_onset", 0.7),
-        ("engine.fuel_map.willans.enrichment_loss", 0.2),
-        ("engine.fuel_map.willans.torque_step", 25.0),
-        ("battery.capacity", 40.0),
-        ("battery.v_min", 315.0),
-        ("battery.v_max", 352.0),
-        ("battery.soc_min", 22.0),
-        ("battery.soc_max", 60.0),
-        ("battery.max_charge_current", 60.0),
-        ("battery.max_discharge_current", 120.0),
-        ("mga.peak_power", 30.0),
-        ("mga.peak_torque", 90.0),
-        ("mga.max_speed", 9000.0),
-        ("mga.inertia", 0.3),
-        ("mga.loss_map.physical.copper", 0.3),
-        ("mga.loss_map.physical.iron", 0.2),
-        ("mga.loss_map.physical.mechanical", 0.002),
-        ("mga.loss_map.physical.constant", 600.0),
-        ("mgb.peak_power", 50.0),
-        ("mgb.peak_torque", 200.0),
-        ("mgb.max_speed", 7000.0),
-        ("mgb.inertia", 0.3),
-        ("mgb.loss_map.physical.copper", 0.3),
-        ("mgb.loss_map.physical.iron", 0.07),
-        ("mgb.loss_map.physical.mechanical", 0.001),
-        ("mgb.loss_map.physical.constant", 900.0),
-        ("transmission.sun_teeth", 33.0),
-        ("transmission.ring_teeth", 60.0),
-        ("transmission.ring_outer_teeth", 66.0),
-        ("transmission.transfer_teeth", 55.0),
-        ("transmission.mgb_gear_teeth", 27.0),
-        ("transmission.final_drive", 3.2),
-        ("transmission.mesh_loss.model.efficiency", 0.94),
-        ("transmission.mesh_loss.model.load_drag_torque", 5.0),
-        ("transmission.mesh_loss.model.reference_power", 30.0),
-        ("transmission.mesh_loss.model.max_power", 60.0),
-        ("transmission.mesh_loss.model.max_wheel_speed", 40.0),
-        ("transmission.spin_loss.model.wheel_drag_torque", 3.0),
-        ("transmission.spin_loss.model.wheel_viscous", 0.02),
-        ("transmission.spin_loss.model.carrier_drag_torque", 2.0),
-        ("transmission.spin_loss.model.carrier_viscous", 0.006),
-        ("transmission.spin_loss.model.max_wheel_speed", 60.0),
-        ("transmission.spin_loss.model.max_engine_speed", 300.0),
-        ("auxiliary_power", 35.0),
-    ];
+    let edits = STAGE_MODEL_SCALARS;
     let mut still = Vec::new();
     for &(path, value) in edits {
         let edited = costs(&vehicle_yaml_with(path, value));
