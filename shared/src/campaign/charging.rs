@@ -303,6 +303,25 @@ pub fn variations(
             "one charge per route end",
             &invalid,
         )?;
+        // Results and the summary are keyed by (frequency, variation index): a frequency drawn
+        // by both placements would pool two different distributions under one key.
+        if let Some(r) = &spec.realistic {
+            let lo = r.frequencies[0].max(x.frequencies[0]);
+            let hi = r.frequencies[1].min(x.frequencies[1]);
+            if lo <= hi {
+                return Err(invalid(
+                    "charging.extended.frequencies",
+                    format!(
+                        "[{}, {}] overlaps charging.realistic.frequencies [{}, {}] at {lo}-{hi} charges a week; the two placements must cover disjoint frequencies (their results are keyed by frequency and variation), e.g. extended from {}",
+                        x.frequencies[0],
+                        x.frequencies[1],
+                        r.frequencies[0],
+                        r.frequencies[1],
+                        r.frequencies[1] + 1
+                    ),
+                ));
+            }
+        }
         let n_freq = x.frequencies[1] - x.frequencies[0] + 1;
         if !(n_freq..=1_000_000).contains(&x.variations) {
             return Err(invalid(

@@ -574,6 +574,16 @@ fn bad_specs_are_refused_with_the_field_path_and_the_allowed_range() {
         "charging.extended.frequencies[1]",
         "[1, 36]",
     );
+    check_invalid(
+        "charging: {seed: 1, realistic: {frequencies: [1, 6], variations_per_frequency: 2}, extended: {frequencies: [5, 12], variations: 8}}\n",
+        "charging.extended.frequencies: [5, 12] overlaps charging.realistic.frequencies [1, 6] at 5-6 charges",
+        "disjoint",
+    );
+    check_invalid(
+        "charging: {seed: 1, realistic: {frequencies: [3, 4], variations_per_frequency: 2}, extended: {frequencies: [4, 4], variations: 1}}\n",
+        "at 4-4 charges",
+        "charging.realistic.frequencies [3, 4]",
+    );
     check_invalid("soc_full_percent: 95\ncharging: {seed: 1, extended: {frequencies: [1, 2], variations: 2}}\n", "soc_full_percent", "90.00]");
     let text = "name: bad\nweek: {routes: representative, days: 8}\ncharging: {seed: 1}\n";
     let err = Campaign::from_yaml_str(text, "bad.yaml")
