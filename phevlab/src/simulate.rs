@@ -252,7 +252,7 @@ fn replay(
     vehicle: &shared::vehicle::Vehicle,
     plan_path: &std::path::Path,
     route_path: &std::path::Path,
-    aux_w: f64,
+    aux_power_w: f64,
     out: Option<OutputFile>,
 ) -> anyhow::Result<()> {
     use shared::sim::replay::{replay_plan, Plan};
@@ -277,7 +277,7 @@ fn replay(
     let course = shared::dp::Course::from_route(&route, ds)?;
     // A 10 m stage lasts 0.4-3 s: the replay steps at most 0.1 s so that it meets every stop node.
     let dt_s = args.dt_s.min(0.1);
-    let run = replay_plan(vehicle, &course, &plan, aux_w, dt_s)?;
+    let run = replay_plan(vehicle, &course, &plan, aux_power_w, dt_s)?;
     let got = &run.metrics;
     let summary_to_stderr = out.as_ref().is_some_and(OutputFile::is_stdout);
     if let Some(out) = out {
@@ -291,7 +291,7 @@ fn replay(
         let out = serde_json::json!({
             "route": route.name,
             "dt_s": dt_s,
-            "aux_w": aux_w,
+            "aux_w": aux_power_w,
             "replay": {
                 "fuel_g": got.fuel_g,
                 "battery_kwh": got.battery_kwh,
@@ -312,9 +312,9 @@ fn replay(
         writeln!(
             text,
             "plan `{}` on `{}` replayed in the plant (Δt {} s, aux {:.0} W)",
-            name, route.name, dt_s, aux_w
+            name, route.name, dt_s, aux_power_w
         )?;
-        println!("  {:<22} {:>12} {:>12}", "", "replay", "plan");
+        writeln!(text, "  {:<22} {:>12} {:>12}", "", "replay", "plan")?;
         writeln!(
             text,
             "  {:<22} {:>12.1} {:>12.1}",

@@ -355,6 +355,32 @@ fn simulate_replays_a_solved_plan_beside_the_plans_own_totals() {
         (f(got, "soc_final") - f(want, "soc_final")).abs() <= 0.002,
         "{d}"
     );
+    // `--out -`: the replayed series alone on standard output, the whole summary (its column
+    // header included) on standard error.
+    let out = success(&[
+        "simulate",
+        "--plan",
+        plan.to_str().unwrap(),
+        "--route",
+        route,
+        "--soc0",
+        "0.5",
+        "--out",
+        "-",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let header = stdout.lines().next().unwrap_or("");
+    assert!(header.starts_with("time_s,"), "{header}");
+    let columns = header.split(',').count();
+    assert!(
+        stdout.lines().all(|l| l.split(',').count() == columns),
+        "a line that is not a CSV row on standard output"
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("replay") && stderr.contains("plan"),
+        "{stderr}"
+    );
     let out = phevlab(&[
         "simulate",
         "--plan",
