@@ -3,13 +3,13 @@
 //! order statistics of `summary.json`.
 //!
 //! Utility factor (share of distance driven on electricity): the thesis computes it route by route
-//! only, by separating the charge-depleting distance from the charge-sustaining rest. Here, for
-//! both modes, UF = Σ over regions of the charge-depleting distance / the distance, where a
-//! region's charge-depleting distance is the distance driven from its charge until SoC first falls
-//! to SoC_T + 0.5 percentage points (all of it if it never does). Route by route that is the
-//! thesis's all-electric-then-sustaining split. Grouped, a blended plan reaches SoC_T only near the
-//! region's end, so its UF is the share of distance driven before the battery is spent, which
-//! is near 1 and is not the electric share of the energy: compare modes by MPGe, not by UF.
+//! only, by separating the charge-depleting distance from the charge-sustaining rest. Route by
+//! route, UF = Σ over regions of the charge-depleting distance / the distance, where a region's
+//! charge-depleting distance is the distance driven from its charge until SoC first falls to
+//! SoC_T + 0.5 percentage points (all of it if it never does): the thesis's all-electric-then-
+//! sustaining split. Grouped, a blended plan reaches SoC_T only near the region's end, so the same
+//! ratio would be near 1 by construction and not the electric share; the grouped UF is left blank
+//! (NaN) in every output. Compare modes by MPGe.
 
 use crate::protocol::campaign::Stats;
 use crate::units::{G_PER_GALLON_GASOLINE, M_PER_MILE};

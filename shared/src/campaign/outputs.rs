@@ -56,10 +56,22 @@ impl Week<'_> {
             cost: sum(|r| r.cost),
             mpg: mpg(distance_m, fuel_g),
             mpge: mpge(distance_m, fuel_g, battery_kwh),
-            utility_factor: sum(|r| r.cd_distance_m) / distance_m,
+            utility_factor: utility_factor(self.mode, sum(|r| r.cd_distance_m), distance_m),
             mean_region_km,
             std_region_km,
         }
+    }
+}
+
+/// The utility factor (charge-depleting distance over distance) route by route; blank (NaN:
+/// `NaN` in the CSV files, null in JSON, no summary statistics) grouped. A grouped plan blends
+/// and reaches SoC_T only near a region's end, so its charge-depleting distance is most of the
+/// region by construction and says nothing about the electric share; the thesis defines the UF
+/// route by route only (see `campaigns/README.md`). Compare modes by MPGe.
+fn utility_factor(mode: Mode, cd_distance_m: f64, distance_m: f64) -> f64 {
+    match mode {
+        Mode::RouteByRoute => cd_distance_m / distance_m,
+        Mode::Grouped => f64::NAN,
     }
 }
 
@@ -255,7 +267,7 @@ impl Campaign {
                     distance_km: r.distance_m / 1e3,
                     soc_end_percent: r.soc_end * 100.0,
                     mpge: mpge(r.distance_m, r.fuel_g, r.battery_kwh).unwrap_or(f64::NAN),
-                    utility_factor: r.cd_distance_m / r.distance_m,
+                    utility_factor: utility_factor(r.mode, r.cd_distance_m, r.distance_m),
                     cost: r.cost,
                 });
             }

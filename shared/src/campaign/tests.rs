@@ -506,6 +506,20 @@ fn assembled_outputs_cover_every_variation_and_mode_and_write_their_files() {
     assert_eq!(out.variations.len(), 2 * c.variations.len());
     assert!(!out.sample.is_empty());
     assert_eq!(out.sample.len(), 15, "14 routes and the total");
+    // The utility factor is route by route's; grouped rows leave it blank.
+    for row in &out.variations {
+        match row.mode {
+            Mode::RouteByRoute => assert!((0.0..=1.0).contains(&row.utility_factor), "{row:?}"),
+            Mode::Grouped => assert!(row.utility_factor.is_nan(), "{row:?}"),
+        }
+    }
+    for row in &out.regions {
+        assert_eq!(
+            row.utility_factor.is_nan(),
+            row.mode == Mode::Grouped,
+            "{row:?}"
+        );
+    }
     let w = &out.summary.work;
     assert!(w.backward_stages_solved < w.backward_stages_plain, "{w:?}");
     let dir = std::env::temp_dir().join(format!("phevlab-campaign-test-{}", std::process::id()));
