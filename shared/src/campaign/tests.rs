@@ -734,8 +734,7 @@ fn a_vehicle_scalar_moves_a_campaigns_numbers_exactly_when_it_moves_its_keys() {
         // avoids it at these loads), so that loss cannot move its numbers; its keys must still
         // move (a cache miss, never a wrong hit).
         let numbers_expected = expected && path != "engine.fuel_map.willans.enrichment_loss";
-        if !(keys_moved == expected && keys_kept == !expected && numbers_moved == numbers_expected)
-        {
+        if keys_moved != expected || keys_kept == expected || numbers_moved != numbers_expected {
             wrong.push(format!(
                 "{path} = {value}: keys moved {keys_moved} (all) / kept {keys_kept}, numbers moved {numbers_moved}"
             ));
