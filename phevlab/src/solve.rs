@@ -4,7 +4,7 @@ use std::path::PathBuf;
 use std::time::Instant;
 
 use anyhow::Context;
-use shared::dp::{self, Problem, Storage};
+use shared::dp::{self, refine, Storage};
 
 use crate::args::{self, load_problem, CommonArgs};
 use crate::output::{check_folder, Format, OutputFile};
@@ -34,7 +34,8 @@ pub struct SolveArgs {
     #[arg(long)]
     pub out: Option<PathBuf>,
     /// Write the discretised problem (grids and per-condition transition tables) to this folder
-    /// (created if missing).
+    /// (created if missing): the problem the reported plan was solved on, so the band-refined
+    /// grid when --refine kept its plan (--refine 1 exports the grid as given).
     #[arg(long)]
     pub export_problem: Option<PathBuf>,
     /// Draw the trajectory (speed against the limit, SoC, engine and battery power) as SVG (.svg,
@@ -49,7 +50,7 @@ pub struct SolveArgs {
     /// Re-solve on a SoC grid this many times finer over the band the plan lives in (from the
     /// window's floor to the plan's highest SoC plus 2.5 %) and keep that plan when it is cheaper
     /// and stays clear of the band's top: the same problem on a finer grid where it matters, at
-    /// the cost of about one more solve; 1 = off (and off with --export-problem).
+    /// the cost of about one more solve; 1 = off. (`shared::dp::refine`.)
     #[arg(long, default_value_t = 10, allow_negative_numbers = true,
           value_parser = |s: &str| args::REFINEMENT.parse(s))]
     pub refine: usize,
@@ -86,32 +87,36 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         problem.grid.n_controls()
     ));
     let started = Instant::now();
-    let solved = dp::solve(&problem, args.soc0, storage);
+    let solved = refine::solve_refined(&problem, args.soc0, args.refine, storage);
     let solve_s = started.elapsed().as_secs_f64();
     spinner.finish_and_clear();
     if let Some(dir) = &export_dir {
-        // With the solution's boundary knots when there is one (the problem alone otherwise).
-        let ctg = solved.as_ref().ok().map(|(ctg, _)| ctg);
-        let files = dp::export::export(&problem, ctg, dir)
+        // The problem the reported plan was solved on, with its boundary knots (the problem
+        // alone when there is no solution).
+        let (exported, ctg, refined) = match &solved {
+            Ok(s) => (&s.problem, Some(&s.cost_to_go), s.refined),
+            Err(_) => (&problem, None, false),
+        };
+        let files = dp::export::export(exported, ctg, dir)
             .with_context(|| format!("--export-problem {}: writing", dir.display()))?;
         eprintln!(
-            "exported the discretised problem to {} ({} files)",
+            "exported the discretised problem{} to {} ({} files)",
+            if refined {
+                " (the band-refined SoC grid the reported plan was solved on; --refine 1 exports the grid as given)"
+            } else {
+                ""
+            },
             dir.display(),
             files
         );
     }
-    let (ctg, mut trajectory) = solved?;
-    let coarse_cost = trajectory.cost;
-    let mut refined_grid: Option<dp::DpGrid> = None;
-    // The exported problem is the one solved: no refinement with --export-problem.
-    if args.refine > 1 && export_dir.is_none() {
-        if let Some((grid, t)) = refine_in_band(&problem, args.soc0, args.refine, &trajectory)? {
-            if t.cost < trajectory.cost {
-                trajectory = t;
-                refined_grid = Some(grid);
-            }
-        }
-    }
+    let solution = solved?;
+    let (ctg, trajectory, coarse_cost) = (
+        &solution.cost_to_go,
+        &solution.trajectory,
+        solution.coarse_cost,
+    );
+    let refined_grid = solution.refined.then_some(&solution.problem.grid);
     let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
     let summary_to_stderr = out.as_ref().is_some_and(OutputFile::is_stdout)
         || svg.as_ref().is_some_and(OutputFile::is_stdout);
@@ -138,14 +143,17 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     // the backward pass's interpolated value at the start.
     let certified_gap = (trajectory.cost - trajectory.backward_value).abs() / trajectory.cost;
     let check = if args.check_gap > 1 {
-        Some(check_gap(&problem, args.soc0, args.check_gap, storage)?)
+        Some(
+            refine::check_gap(&problem, args.soc0, args.check_gap, storage)
+                .context("--check-gap: the finer solve")?,
+        )
     } else {
         None
     };
     let summary = serde_json::json!({
         "certified_gap": certified_gap,
         "coarse_cost": coarse_cost,
-        "refined_soc_grid": refined_grid.as_ref().map(|g| serde_json::json!({
+        "refined_soc_grid": refined_grid.map(|g| serde_json::json!({
             "min": g.soc.min, "max": g.soc.max(), "step": g.soc.step,
         })),
         "min_soc": trajectory.points.iter().map(|p| p.soc).fold(f64::INFINITY, f64::min),
@@ -205,7 +213,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
                 trajectory.backward_value
             ),
         ];
-        if let Some(g) = &refined_grid {
+        if let Some(g) = refined_grid {
             lines.push(format!(
                 "refined          on SoC {:.2}-{:.2} % every {:.4} % (thesis-grid plan {:.3} s)",
                 100.0 * g.soc.min,
@@ -240,71 +248,4 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
         say!("{text}");
     }
     Ok(())
-}
-
-/// The same problem solved on a SoC grid `refinement` times finer over the same range.
-struct GapCheck {
-    soc_step: f64,
-    fine_cost: f64,
-    fine_backward_value: f64,
-}
-
-fn check_gap(
-    problem: &Problem,
-    soc0: f64,
-    refinement: usize,
-    storage: Storage,
-) -> anyhow::Result<GapCheck> {
-    let g = &problem.grid.soc;
-    let step = g.step / refinement as f64;
-    let soc = dp::problem::SocAxis::new(g.min, g.max(), step)
-        .context("--check-gap: the finer SoC grid")?;
-    let fine = problem.with_soc_axis(soc)?;
-    let storage = match storage {
-        Storage::All => Storage::All,
-        Storage::Checkpoints { .. } => Storage::within(&fine, 1 << 30),
-    };
-    let (_, t) = dp::solve(&fine, soc0, storage).context("--check-gap: the finer solve")?;
-    Ok(GapCheck {
-        soc_step: step,
-        fine_cost: t.cost,
-        fine_backward_value: t.backward_value,
-    })
-}
-
-/// The problem re-solved on a SoC grid `refinement` times finer over the band the plan lives in:
-/// from the window's floor (a node of the finer grid at or below it) to the plan's highest SoC
-/// plus two coarse steps. Returned only when the plan found stays below the band's top by at
-/// least one coarse step (or the band reaches the grid's own top): the band's ceiling is then
-/// inactive and the plan is one of the original problem.
-fn refine_in_band(
-    problem: &Problem,
-    soc0: f64,
-    refinement: usize,
-    plan: &dp::Trajectory,
-) -> anyhow::Result<Option<(dp::DpGrid, dp::Trajectory)>> {
-    let g = &problem.grid.soc;
-    let step = g.step / refinement as f64;
-    let (floor, _) = problem.soc_window();
-    let highest = plan.points.iter().map(|p| p.soc).fold(soc0, f64::max);
-    let lo_i = ((floor - g.min) / step + 1e-9).floor().max(0.0);
-    let hi_i = ((highest + 2.0 * g.step - g.min) / step - 1e-9).ceil();
-    let max_i = ((g.max() - g.min) / step).round();
-    let hi_i = hi_i.min(max_i);
-    if hi_i - lo_i < 2.0 {
-        return Ok(None);
-    }
-    let (lo, hi) = (g.min + lo_i * step, g.min + hi_i * step);
-    let soc = dp::problem::SocAxis::new(lo, hi, step).context("--refine: the band's SoC grid")?;
-    let Ok(fine) = problem.with_soc_axis(soc) else {
-        return Ok(None);
-    };
-    let grid = fine.grid.clone();
-    let storage = Storage::within(&fine, 1 << 30);
-    let Ok((_, t)) = dp::solve(&fine, soc0, storage) else {
-        return Ok(None);
-    };
-    let top = t.points.iter().map(|p| p.soc).fold(soc0, f64::max);
-    let clear = hi_i == max_i || top <= hi - g.step;
-    Ok(clear.then_some((grid, t)))
 }

@@ -60,6 +60,11 @@ pub struct Table31Args {
     /// Route file (.yaml or .csv).
     #[arg(long)]
     pub route: PathBuf,
+    /// The band refinement of `phevlab solve --refine` (same default), so a cell is the plan
+    /// `solve` reports for the same problem; 1 = off.
+    #[arg(long, default_value_t = 10, allow_negative_numbers = true,
+          value_parser = |s: &str| args::REFINEMENT.parse(s))]
+    pub refine: usize,
     /// Grid file (default: the thesis grid).
     #[arg(long)]
     pub grid: Option<PathBuf>,
@@ -244,7 +249,7 @@ fn run_table31(args: Table31Args) -> anyhow::Result<()> {
         TABLE31_GAMMAS.len()
     );
     let spinner = crate::progress::spinner("Table 3.1: 9 solves");
-    let cells: Vec<Table31Cell> = studies::table31(&problem).context("Table 3.1")?;
+    let cells: Vec<Table31Cell> = studies::table31(&problem, args.refine).context("Table 3.1")?;
     spinner.finish_and_clear();
     if args.json {
         let out = serde_json::json!({

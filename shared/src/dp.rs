@@ -15,6 +15,7 @@ pub mod export;
 pub mod model;
 pub mod naive;
 pub mod problem;
+pub mod refine;
 pub mod scenario;
 pub mod solver;
 pub mod studies;

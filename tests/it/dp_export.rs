@@ -292,7 +292,10 @@ impl Exported {
 fn an_evaluator_written_from_the_export_alone_reproduces_the_backward_value() {
     // The short urban route crosses SoC_min (25.83 %, between nodes) from a CS start and the
     // top of the window from 90 %: the knots, the floor and the regeneration cut all act.
-    for (gamma, soc0) in [("0.4", "0.27"), ("0.5", "0.9")] {
+    // From 27 % the band refinement (the default --refine 10) keeps its plan and the export is
+    // the band's finer grid; from 90 % the band is the whole window, so the thesis grid as given
+    // (--refine 1) keeps the test short.
+    for (gamma, soc0, refine) in [("0.4", "0.27", "10"), ("0.5", "0.9", "1")] {
         let tmp = temp_dir(&format!("export-eval-{gamma}-{soc0}"));
         let dir = tmp.path();
         let out = success(&[
@@ -304,11 +307,18 @@ fn an_evaluator_written_from_the_export_alone_reproduces_the_backward_value() {
             "--soc0",
             soc0,
             "--json",
+            "--refine",
+            refine,
             "--export-problem",
             dir.to_str().unwrap(),
         ]);
         let d: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         let solver = d["backward_value"].as_f64().unwrap();
+        if refine == "10" {
+            // The refined plan is the reported one, and its grid is the one exported.
+            let step = d["refined_soc_grid"]["step"].as_f64();
+            assert!(step.is_some(), "the band refinement kept no plan: {d}");
+        }
         let evaluator = Exported::read(dir).backward_value(num(soc0));
         eprintln!("γ {gamma}, SoC0 {soc0}: evaluator {evaluator}, solver {solver}");
         assert!(

@@ -97,6 +97,9 @@ fn the_exported_problem_is_complete_and_its_stage_costs_follow_the_documented_fo
         "0.3",
         "--soc0",
         "0.5",
+        // The thesis grid as given (the band refinement would export the grid it solved on).
+        "--refine",
+        "1",
         "--export-problem",
         dir.path().to_str().unwrap(),
     ]);

@@ -83,7 +83,9 @@ fn pareto_prints_one_point_per_gamma_and_draws_them() {
 
 #[test]
 fn table31_prints_nine_cells_beside_the_thesis_reference() {
-    let v = json_of(&["study", "table31", "--route", ROUTE, "--json"]);
+    let v = json_of(&[
+        "study", "table31", "--route", ROUTE, "--refine", "3", "--json",
+    ]);
     let cells = v["cells"].as_array().unwrap();
     assert_eq!(cells.len(), 9);
     let first = &cells[0];
@@ -100,6 +102,20 @@ fn table31_prints_nine_cells_beside_the_thesis_reference() {
         Some(582.9)
     );
     assert_eq!(cells[8]["thesis_reference"]["fuel_g"].as_f64(), Some(524.4));
+    // A cell is the plan `solve` reports for the same problem and refinement (CS from 26 %,
+    // γ 0.4: a cell where the band refinement keeps a cheaper plan than the thesis grid's).
+    let cell = &cells[7]["ours"];
+    assert_eq!(
+        (cell["soc0"].as_f64(), cell["gamma"].as_f64()),
+        (Some(0.26), Some(0.4))
+    );
+    let solved = json_of(&[
+        "solve", "--route", ROUTE, "--soc0", "0.26", "--gamma", "0.4", "--refine", "3", "--json",
+    ]);
+    assert!(solved["refined_soc_grid"].is_object(), "{solved}");
+    for field in ["cost", "fuel_g", "travel_time_s", "soc_final"] {
+        assert_eq!(cell[field].as_f64(), solved[field].as_f64(), "{field}");
+    }
 }
 
 #[test]

@@ -14,7 +14,7 @@ use crate::protocol::study::{Comparison, Reach, RunTotals, Savings, ThesisCell};
 use crate::route::Route;
 use crate::sim::{simulate_route, DriverStyle, SimConfig, SimError, SimResult, Strategy};
 
-use super::{solve, Problem, SolveError, Storage, Trajectory};
+use super::{Problem, SolveError, Storage, Trajectory};
 
 pub use crate::protocol::study::{Front, ParetoPoint, Table31Cell};
 
@@ -93,14 +93,28 @@ pub fn with_gamma(template: &Problem, gamma: f64) -> Result<Problem, StudyError>
 
 /// Solves the template at γ from `soc0`.
 pub fn solve_at(template: &Problem, soc0: f64, gamma: f64) -> Result<Trajectory, StudyError> {
+    solve_refined_at(template, soc0, gamma, 1)
+}
+
+/// Solves the template at γ from `soc0` as `phevlab solve --refine refinement` does
+/// ([`super::refine::solve_refined`]; 1 = the plain solve).
+pub fn solve_refined_at(
+    template: &Problem,
+    soc0: f64,
+    gamma: f64,
+    refinement: usize,
+) -> Result<Trajectory, StudyError> {
     let problem = with_gamma(template, gamma)?;
     let storage = Storage::within(&problem, STUDY_MEMORY_BYTES);
-    let (_, trajectory) = solve(&problem, soc0, storage).map_err(|source| StudyError::Solve {
-        gamma,
-        soc0,
-        source,
-    })?;
-    Ok(trajectory)
+    let solution =
+        super::refine::solve_refined(&problem, soc0, refinement, storage).map_err(|source| {
+            StudyError::Solve {
+                gamma,
+                soc0,
+                source,
+            }
+        })?;
+    Ok(solution.trajectory)
 }
 
 /// The point of a trajectory solved at γ from `soc0` under `template`'s vehicle.
@@ -161,15 +175,26 @@ pub fn gamma_soc_grid(
         .collect()
 }
 
-/// Table 3.1: [`TABLE31_SOC0`] × [`TABLE31_GAMMAS`], each cell beside the thesis's value.
-pub fn table31(template: &Problem) -> Result<Vec<Table31Cell>, StudyError> {
-    let fronts = gamma_soc_grid(template, &TABLE31_SOC0, &TABLE31_GAMMAS)?;
-    Ok(fronts
+/// Table 3.1: [`TABLE31_SOC0`] × [`TABLE31_GAMMAS`], each cell beside the thesis's value, each
+/// solved as `phevlab solve --refine refinement` solves it (so both report the same plan).
+pub fn table31(template: &Problem, refinement: usize) -> Result<Vec<Table31Cell>, StudyError> {
+    let rows = TABLE31_SOC0
+        .iter()
+        .map(|&soc0| {
+            TABLE31_GAMMAS
+                .iter()
+                .map(|&gamma| {
+                    let t = solve_refined_at(template, soc0, gamma, refinement)?;
+                    Ok(pareto_point(template, soc0, gamma, &t))
+                })
+                .collect::<Result<Vec<_>, StudyError>>()
+        })
+        .collect::<Result<Vec<_>, StudyError>>()?;
+    Ok(rows
         .iter()
         .zip(THESIS_TABLE31.iter())
-        .flat_map(|(front, row)| {
-            front
-                .points
+        .flat_map(|(points, row)| {
+            points
                 .iter()
                 .zip(row.iter())
                 .map(|(ours, thesis)| Table31Cell {
