@@ -157,6 +157,15 @@ mod tests {
         assert!(missing.is_empty(), "flags without help: {missing:?}");
     }
 
+    /// Flags whose ranges the library checks where the value enters a model.
+    const LIBRARY_CHECKED: [&str; 5] = [
+        "gamma",
+        "gammas",
+        "soc_terminal",
+        "fuel_norm_gps",
+        "aux_power_w",
+    ];
+
     #[test]
     fn every_numeric_flag_takes_a_negative_number_and_answers_with_its_range() {
         use std::any::TypeId;
@@ -174,6 +183,12 @@ mod tests {
                 "{flag} refuses a negative number as an unknown argument"
             );
             let long = arg.get_long().expect("numeric flags are long flags");
+            // A scenario's settings are plain numbers here: `shared::dp::Scenario` (and the
+            // simulator, for P_aux) checks their ranges, once, with the same message in every
+            // command (tests/it/cli.rs holds the messages).
+            if LIBRARY_CHECKED.contains(&arg.get_id().as_str()) {
+                continue;
+            }
             for bad in ["-6", "1e300"] {
                 let mut words: Vec<String> = path.split_whitespace().map(str::to_owned).collect();
                 words.push(format!("--{long}"));
