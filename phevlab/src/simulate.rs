@@ -51,9 +51,9 @@ pub struct SimulateArgs {
     /// Test mass, kg (default: the vehicle file's, 2,599 kg = 5,730 lb).
     #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::MASS_KG.parse(s))]
     pub mass_kg: Option<f64>,
-    /// Auxiliary electrical load, W (default: the vehicle file's).
-    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| args::AUX_W.parse(s))]
-    pub aux_w: Option<f64>,
+    /// Auxiliary electrical load, W, in [0, 20000] (default: the vehicle file's).
+    #[arg(long = "aux-w", allow_negative_numbers = true, value_parser = args::number)]
+    pub aux_power_w: Option<f64>,
     /// Time step, s (at most 2 s: the driver and the explicit Euler steps of Eqs. 2.3 and 2.19
     /// stop tracking the trace beyond that).
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true,
@@ -94,7 +94,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     }
     let config = SimConfig {
         dt_s: args.dt_s,
-        aux_w: args.aux_w.unwrap_or(vehicle.aux_power_w),
+        aux_power_w: args.aux_power_w.unwrap_or(vehicle.aux_power_w),
         strategy: match args.strategy {
             StrategyArg::CdCs => Strategy::CdCs,
             StrategyArg::ElectricOnly => Strategy::ElectricOnly,
@@ -102,7 +102,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         driver: args.driver.style(),
     };
     if let (Some(plan), Some(route)) = (&args.plan, &args.route) {
-        return replay(&args, &vehicle, plan, route, config.aux_w, out);
+        return replay(&args, &vehicle, plan, route, config.aux_power_w, out);
     }
     let (result, trace, trace_kind, driver, key_off_s) = match (&args.cycle, &args.route) {
         (Some(spec), _) => {
@@ -148,7 +148,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
             strategy: config.strategy.name().to_owned(),
             driver,
             mass_kg: vehicle.body.mass_kg,
-            aux_w: config.aux_w,
+            aux_w: config.aux_power_w,
             dt_s: config.dt_s,
             key_off_s,
         },
@@ -252,7 +252,7 @@ fn replay(
     vehicle: &shared::vehicle::Vehicle,
     plan_path: &std::path::Path,
     route_path: &std::path::Path,
-    aux_w: f64,
+    aux_power_w: f64,
     out: Option<OutputFile>,
 ) -> anyhow::Result<()> {
     use shared::sim::replay::{replay_plan, Plan};
@@ -277,7 +277,7 @@ fn replay(
     let course = shared::dp::Course::from_route(&route, ds)?;
     // A 10 m stage lasts 0.4-3 s: the replay steps at most 0.1 s so that it meets every stop node.
     let dt_s = args.dt_s.min(0.1);
-    let run = replay_plan(vehicle, &course, &plan, aux_w, dt_s)?;
+    let run = replay_plan(vehicle, &course, &plan, aux_power_w, dt_s)?;
     let got = &run.metrics;
     let summary_to_stderr = out.as_ref().is_some_and(OutputFile::is_stdout);
     if let Some(out) = out {
@@ -291,7 +291,7 @@ fn replay(
         let out = serde_json::json!({
             "route": route.name,
             "dt_s": dt_s,
-            "aux_w": aux_w,
+            "aux_w": aux_power_w,
             "replay": {
                 "fuel_g": got.fuel_g,
                 "battery_kwh": got.battery_kwh,
@@ -312,9 +312,9 @@ fn replay(
         writeln!(
             text,
             "plan `{}` on `{}` replayed in the plant (Δt {} s, aux {:.0} W)",
-            name, route.name, dt_s, aux_w
+            name, route.name, dt_s, aux_power_w
         )?;
-        println!("  {:<22} {:>12} {:>12}", "", "replay", "plan");
+        writeln!(text, "  {:<22} {:>12} {:>12}", "", "replay", "plan")?;
         writeln!(
             text,
             "  {:<22} {:>12.1} {:>12.1}",

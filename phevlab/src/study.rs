@@ -32,7 +32,7 @@ pub struct ParetoArgs {
         value_delimiter = ',',
         default_value = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9",
         allow_negative_numbers = true,
-        value_parser = |s: &str| args::GAMMA.parse(s)
+        value_parser = args::number
     )]
     pub gammas: Vec<f64>,
     /// Grid file (default: the thesis grid).
@@ -60,6 +60,11 @@ pub struct Table31Args {
     /// Route file (.yaml or .csv).
     #[arg(long)]
     pub route: PathBuf,
+    /// The band refinement of `phevlab solve --refine` (same default), so a cell is the plan
+    /// `solve` reports for the same problem; 1 = off.
+    #[arg(long, default_value_t = 10, allow_negative_numbers = true,
+          value_parser = |s: &str| args::REFINEMENT.parse(s))]
+    pub refine: usize,
     /// Grid file (default: the thesis grid).
     #[arg(long)]
     pub grid: Option<PathBuf>,
@@ -134,6 +139,10 @@ pub fn run_pareto(args: ParetoArgs) -> anyhow::Result<()> {
         .as_deref()
         .map(|p| OutputFile::check("--svg", p, &[Format::Svg]))
         .transpose()?;
+    // Every γ is checked before the first solve (the check `Problem::with_gamma` makes).
+    for &gamma in &args.gammas {
+        args.common.options(gamma).check()?;
+    }
     let problem = template(&args.route, args.grid.as_deref(), &args.common)?;
     let mut fronts = Vec::with_capacity(args.soc0.len());
     let bar = crate::progress::bar(
@@ -240,7 +249,7 @@ fn run_table31(args: Table31Args) -> anyhow::Result<()> {
         TABLE31_GAMMAS.len()
     );
     let spinner = crate::progress::spinner("Table 3.1: 9 solves");
-    let cells: Vec<Table31Cell> = studies::table31(&problem).context("Table 3.1")?;
+    let cells: Vec<Table31Cell> = studies::table31(&problem, args.refine).context("Table 3.1")?;
     spinner.finish_and_clear();
     if args.json {
         let out = serde_json::json!({

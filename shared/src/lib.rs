@@ -11,10 +11,13 @@ pub mod diagnose;
 pub mod dp;
 pub mod files;
 pub mod grid;
+pub mod limits;
 pub mod protocol;
 pub mod route;
 pub mod search;
 pub mod sim;
 pub mod svg;
+#[cfg(test)]
+mod test_support;
 pub mod units;
 pub mod vehicle;

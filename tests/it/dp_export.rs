@@ -292,7 +292,10 @@ impl Exported {
 fn an_evaluator_written_from_the_export_alone_reproduces_the_backward_value() {
     // The short urban route crosses SoC_min (25.83 %, between nodes) from a CS start and the
     // top of the window from 90 %: the knots, the floor and the regeneration cut all act.
-    for (gamma, soc0) in [("0.4", "0.27"), ("0.5", "0.9")] {
+    // From 27 % the band refinement (the default --refine 10) keeps its plan and the export is
+    // the band's finer grid; from 90 % the band is the whole window, so the thesis grid as given
+    // (--refine 1) keeps the test short.
+    for (gamma, soc0, refine) in [("0.4", "0.27", "10"), ("0.5", "0.9", "1")] {
         let tmp = temp_dir(&format!("export-eval-{gamma}-{soc0}"));
         let dir = tmp.path();
         let out = success(&[
@@ -304,11 +307,18 @@ fn an_evaluator_written_from_the_export_alone_reproduces_the_backward_value() {
             "--soc0",
             soc0,
             "--json",
+            "--refine",
+            refine,
             "--export-problem",
             dir.to_str().unwrap(),
         ]);
         let d: serde_json::Value = serde_json::from_slice(&out.stdout).unwrap();
         let solver = d["backward_value"].as_f64().unwrap();
+        if refine == "10" {
+            // The refined plan is the reported one, and its grid is the one exported.
+            let step = d["refined_soc_grid"]["step"].as_f64();
+            assert!(step.is_some(), "the band refinement kept no plan: {d}");
+        }
         let evaluator = Exported::read(dir).backward_value(num(soc0));
         eprintln!("γ {gamma}, SoC0 {soc0}: evaluator {evaluator}, solver {solver}");
         assert!(
@@ -354,6 +364,32 @@ fn simulate_replays_a_solved_plan_beside_the_plans_own_totals() {
     assert!(
         (f(got, "soc_final") - f(want, "soc_final")).abs() <= 0.002,
         "{d}"
+    );
+    // `--out -`: the replayed series alone on standard output, the whole summary (its column
+    // header included) on standard error.
+    let out = success(&[
+        "simulate",
+        "--plan",
+        plan.to_str().unwrap(),
+        "--route",
+        route,
+        "--soc0",
+        "0.5",
+        "--out",
+        "-",
+    ]);
+    let stdout = String::from_utf8_lossy(&out.stdout);
+    let header = stdout.lines().next().unwrap_or("");
+    assert!(header.starts_with("time_s,"), "{header}");
+    let columns = header.split(',').count();
+    assert!(
+        stdout.lines().all(|l| l.split(',').count() == columns),
+        "a line that is not a CSV row on standard output"
+    );
+    let stderr = String::from_utf8_lossy(&out.stderr);
+    assert!(
+        stderr.contains("replay") && stderr.contains("plan"),
+        "{stderr}"
     );
     let out = phevlab(&[
         "simulate",
