@@ -53,7 +53,7 @@ pub fn plan(spec: &StoredSpec, limits: &PlanLimits) -> Result<Planned, AppError>
             ),
         ));
     }
-    let grid = &campaign.grid.grid;
+    let grid = &campaign.scenario.grid().grid;
     let states = (grid.soc.n as u64).saturating_mul(grid.speed_mps.len() as u64);
     let work = planned.iter().fold(0u64, |sum, job| {
         sum.saturating_add(
