@@ -636,3 +636,50 @@ fn a_worker_in_an_empty_folder_runs_a_campaign_whose_files_were_deleted_after_su
         assert!(&served == bytes, "{name} differs from the embedded run");
     }
 }
+
+/// Schemathesis (`ST`, or `st` on the PATH; `.ci/run` installs it in a venv) with every check,
+/// 30 examples per operation, against a real `phevlab serve`, with the submit token and with the
+/// worker token: zero failures, and the coordinator still up (`scripts/schemathesis.sh`).
+#[test]
+fn schemathesis_with_every_check_finds_nothing_with_either_token() {
+    let st = std::env::var("ST").unwrap_or_else(|_| "st".to_owned());
+    let found = std::process::Command::new(&st)
+        .arg("--version")
+        .output()
+        .is_ok_and(|o| o.status.success());
+    if !found {
+        assert!(
+            std::env::var("CI").map_or(true, |v| v != "true"),
+            "CI=true but schemathesis is not installed: .ci/run installs it"
+        );
+        crate::support::skip(
+            "schemathesis_with_every_check_finds_nothing_with_either_token",
+            "schemathesis is not installed (pip install schemathesis, or set ST)",
+        );
+        return;
+    }
+    let out = std::process::Command::new("bash")
+        .arg(repo_root().join("scripts/schemathesis.sh"))
+        .arg(env!("CARGO_BIN_EXE_phevlab"))
+        .arg("30")
+        .env("ST", &st)
+        .output()
+        .unwrap();
+    let text = String::from_utf8_lossy(&out.stdout);
+    let summary: Vec<&str> = text
+        .lines()
+        .filter(|l| {
+            l.starts_with("==") || l.contains("generated") || l.starts_with("schemathesis:")
+        })
+        .collect();
+    println!("{}", summary.join("\n"));
+    assert!(
+        out.status.success(),
+        "{text}\n{}",
+        String::from_utf8_lossy(&out.stderr)
+    );
+    assert!(
+        text.contains("schemathesis: no failures; coordinator up"),
+        "{text}"
+    );
+}
