@@ -27,7 +27,7 @@ use crate::auth::{Role, Tokens};
 use crate::error::AppError;
 use crate::metrics::Metrics;
 use crate::plan::{self, PlanLimits, SpecFormat};
-use crate::store::{Store, StoreError, StoredSpec};
+use crate::store::{JobInfo, Store, StoreError, StoredSpec};
 
 /// Longest long-poll a claim may ask for.
 pub const MAX_CLAIM_WAIT_MS: u64 = 30_000;
@@ -47,7 +47,13 @@ pub struct App<S> {
     pub wakeup: Notify,
     /// Assembled outputs by campaign, with the number of done jobs they were built from.
     pub assembled: Mutex<HashMap<i64, (u64, Arc<plan::Assembled>)>>,
+    /// What completions are checked against, kept from the claim that leased each job (a
+    /// completion's check then needs no database read); a job not here is read from the store.
+    leased: Mutex<HashMap<i64, Arc<JobInfo>>>,
 }
+
+/// Most leased jobs whose check data is kept in memory.
+const LEASED_KEPT: usize = 100_000;
 
 type Shared<S> = State<Arc<App<S>>>;
 
@@ -331,7 +337,14 @@ impl<S> App<S> {
             metrics: Metrics::default(),
             wakeup: Notify::new(),
             assembled: Mutex::new(HashMap::new()),
+            leased: Mutex::new(HashMap::new()),
         }
+    }
+
+    fn leased_jobs(&self) -> std::sync::MutexGuard<'_, HashMap<i64, Arc<JobInfo>>> {
+        self.leased
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
 
     fn assembled_cache(
@@ -434,6 +447,18 @@ async fn claim<S: Store>(State(app): Shared<S>, body: Bytes) -> Result<Response,
         woken.as_mut().enable();
         if let Some(job) = app.store.claim(&request.worker).await? {
             Metrics::inc(&app.metrics.claims, 1);
+            let info = JobInfo {
+                campaign_id: job.campaign_id,
+                kind: job.kind.clone(),
+                key: job.key.clone(),
+                payload: job.payload.to_string(),
+            };
+            let mut leased = app.leased_jobs();
+            if leased.len() >= LEASED_KEPT {
+                leased.clear();
+            }
+            leased.insert(job.job_id, Arc::new(info));
+            drop(leased);
             return Ok(Json(job).into_response());
         }
         let now = Instant::now();
@@ -484,7 +509,11 @@ async fn complete<S: Store>(
         ));
     }
     // The result must be what this job's kind returns, for this job: nothing else is stored.
-    let job = app.store.job(id).await?;
+    let kept = app.leased_jobs().get(&id).cloned();
+    let job = match kept {
+        Some(job) => job,
+        None => Arc::new(app.store.job(id).await?),
+    };
     plan::check_result(&job.kind, &job.key, &job.payload, &request.result)?;
     let outcome = app
         .store
@@ -497,6 +526,7 @@ async fn complete<S: Store>(
         .await;
     match outcome {
         Ok(LeaseOutcome::Accepted) => {
+            app.leased_jobs().remove(&id);
             Metrics::inc(&app.metrics.completions, 1);
             app.metrics.observe_job_duration(request.duration_s);
         }
@@ -522,6 +552,7 @@ async fn fail<S: Store>(
         )
         .await;
     if outcome.is_ok() {
+        app.leased_jobs().remove(&id);
         Metrics::inc(&app.metrics.failures_reported, 1);
         if request.disposition != FailDisposition::Permanent {
             app.wakeup.notify_waiters();
