@@ -147,18 +147,8 @@ pub fn assemble(spec: &StoredSpec, done: &[DoneJob]) -> Result<Assembled, AppErr
         })
         .collect::<Result<Vec<_>, AppError>>()?;
     let outputs = campaign.assemble(&pairs).map_err(to_app_error)?;
-    // The files exactly as the in-process run writes them, read back from a scratch folder.
-    let scratch = std::env::temp_dir().join(format!(
-        "phevlab-assemble-{}-{}",
-        std::process::id(),
-        crate::store::fresh_token()
-    ));
-    let written = outputs.write(&scratch).map_err(to_app_error);
-    let files = written.and_then(|()| {
-        read_tree(&scratch, &scratch)
-            .map_err(|e| AppError::Internal(format!("reading outputs: {e}")))
-    });
-    let _ = std::fs::remove_dir_all(&scratch);
+    // The files exactly as the in-process run writes them, assembled in memory.
+    let files = outputs.files().map_err(to_app_error);
     let mut files = files?;
     files.sort_by(|a, b| a.0.cmp(&b.0));
     let summary = serde_json::to_value(&outputs.summary)
@@ -210,28 +200,4 @@ pub fn assemble(spec: &StoredSpec, done: &[DoneJob]) -> Result<Assembled, AppErr
         figures,
         files,
     })
-}
-
-/// Every file under `dir`, as (path relative to `root` with `/`, bytes).
-fn read_tree(
-    root: &std::path::Path,
-    dir: &std::path::Path,
-) -> std::io::Result<Vec<(String, Vec<u8>)>> {
-    let mut out = Vec::new();
-    for entry in std::fs::read_dir(dir)? {
-        let path = entry?.path();
-        if path.is_dir() {
-            out.extend(read_tree(root, &path)?);
-        } else {
-            let relative = path
-                .strip_prefix(root)
-                .map_err(std::io::Error::other)?
-                .components()
-                .map(|c| c.as_os_str().to_string_lossy().into_owned())
-                .collect::<Vec<_>>()
-                .join("/");
-            out.push((relative, std::fs::read(&path)?));
-        }
-    }
-    Ok(out)
 }

@@ -347,9 +347,39 @@ impl Campaign {
 
 impl Outputs {
     /// Writes every output into `dir` (created if missing); figures go to `dir/figures/`.
+    /// Every output file, as (relative path with `/`, bytes), in memory: what `write` writes and
+    /// what the coordinator serves, byte for byte.
+    pub fn files(&self) -> Result<Vec<(String, Vec<u8>)>, CampaignError> {
+        let json = serde_json::to_string_pretty(&self.summary).expect("summary serialises");
+        let mut out = vec![
+            ("summary.json".to_owned(), json.into_bytes()),
+            (
+                "variations.csv".to_owned(),
+                csv_text(&self.variations).into_bytes(),
+            ),
+            (
+                "regions.csv".to_owned(),
+                csv_text(&self.regions).into_bytes(),
+            ),
+            ("sample.csv".to_owned(), csv_text(&self.sample).into_bytes()),
+        ];
+        for f in &self.figures {
+            let png = figures::png(&f.svg).map_err(|e| CampaignError::Write {
+                path: format!("figures/{}.png", f.name),
+                source: std::io::Error::other(e),
+            })?;
+            out.push((
+                format!("figures/{}.svg", f.name),
+                f.svg.clone().into_bytes(),
+            ));
+            out.push((format!("figures/{}.png", f.name), png));
+        }
+        Ok(out)
+    }
+
     pub fn write(&self, dir: &Path) -> Result<(), CampaignError> {
-        let write = |name: &str, bytes: &[u8]| {
-            let path = dir.join(name);
+        for (name, bytes) in self.files()? {
+            let path = dir.join(&name);
             if let Some(parent) = path.parent() {
                 std::fs::create_dir_all(parent).map_err(|source| CampaignError::Write {
                     path: parent.display().to_string(),
@@ -359,20 +389,7 @@ impl Outputs {
             std::fs::write(&path, bytes).map_err(|source| CampaignError::Write {
                 path: path.display().to_string(),
                 source,
-            })
-        };
-        let json = serde_json::to_string_pretty(&self.summary).expect("summary serialises");
-        write("summary.json", json.as_bytes())?;
-        write("variations.csv", csv_text(&self.variations).as_bytes())?;
-        write("regions.csv", csv_text(&self.regions).as_bytes())?;
-        write("sample.csv", csv_text(&self.sample).as_bytes())?;
-        for f in &self.figures {
-            write(&format!("figures/{}.svg", f.name), f.svg.as_bytes())?;
-            let png = figures::png(&f.svg).map_err(|e| CampaignError::Write {
-                path: format!("figures/{}.png", f.name),
-                source: std::io::Error::other(e),
             })?;
-            write(&format!("figures/{}.png", f.name), &png)?;
         }
         Ok(())
     }
