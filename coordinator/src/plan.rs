@@ -35,7 +35,8 @@ pub struct PlanLimits {
     pub max_work: u64,
 }
 
-/// The default total-work budget: about 40 times the thesis's whole study on its own grid.
+/// The default total-work budget: about 160 times the thesis's whole study on its own grid
+/// (`campaigns/thesis.yaml`: 3,548,543 backward and forward stages × 57 × 31 nodes = 6.3·10⁹).
 pub const DEFAULT_MAX_WORK: u64 = 1_000_000_000_000;
 
 impl Default for PlanLimits {
