@@ -190,6 +190,7 @@ fn plan_trivial(stored: &StoredSpec) -> Result<Planned, AppError> {
                 fail: spec.fail.contains(&index),
             })
             .unwrap_or_default(),
+            work: 1,
         })
         .collect();
     Ok(Planned {

@@ -19,6 +19,8 @@ pub struct NewJob {
     pub key: String,
     /// JSON text.
     pub payload: String,
+    /// Its size in DP stages (backward + forward; 1 for a trivial job): progress counts it.
+    pub work: u64,
 }
 
 /// A finished job: its payload and result as JSON text, in plan order.

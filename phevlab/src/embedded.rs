@@ -126,9 +126,10 @@ async fn watch_progress(client: &Client, id: i64) -> anyhow::Result<CampaignStat
         let eta = status
             .eta_s
             .map_or_else(|| "ETA …".to_owned(), |s| format!("ETA {s:.0} s"));
-        let percent = 100.0 * j.done as f64 / j.total().max(1) as f64;
+        // By work (DP stages), not jobs: the first jobs are the largest.
+        let percent = status.work.percent();
         let line = format!(
-            "{percent:5.1} % done, {eta} — {}/{} jobs done, {} running, {} failed, {:.0} s elapsed",
+            "{percent:5.1} % of the work done, {eta} — {}/{} jobs done, {} running, {} failed, {:.0} s elapsed",
             j.done,
             j.total(),
             j.running,

@@ -249,6 +249,8 @@ fn a_coordinator_killed_mid_campaign_and_restarted_on_its_database_loses_nothing
     assert_eq!(s.state, CampaignState::Done, "{s:?}");
     assert!(s.jobs.done >= before.jobs.done);
     assert_eq!(s.jobs.done, n);
+    // A trivial job's work is 1: progress by work equals progress by jobs here.
+    assert_eq!((s.work.done, s.work.total), (n, n), "{s:?}");
     check_trivial_results(&rt, &client, created.id, n);
     // Posting the same spec again resumes it: nothing is queued twice.
     let again = rt
@@ -639,6 +641,14 @@ fn three_workers_give_the_embedded_runs_outputs_and_a_second_embedded_run_resume
         |s| s.state != CampaignState::Running && s.state != CampaignState::Queued,
     );
     assert_eq!(st.state, CampaignState::Done, "{st:?}");
+    // Progress counts DP stages: the plan's backward and forward stages, all done.
+    let planned: u64 = shared::campaign::Campaign::from_file(&campaign)
+        .unwrap()
+        .plan()
+        .iter()
+        .map(|j| j.backward_stages + j.forward_stages)
+        .sum();
+    assert_eq!((st.work.done, st.work.total), (planned, planned), "{st:?}");
     drop(workers);
     let names: Vec<String> = serde_json::from_str(
         &rt.block_on(client.get_text(&format!("/v1/campaigns/{}/files", created.id)))

@@ -17,7 +17,7 @@ use tokio::sync::{mpsc, oneshot};
 
 use shared::protocol::queue::{
     CampaignCreated, CampaignState, CampaignStatus, FailDisposition, JobCounts, JobFailure,
-    LeaseOutcome, LeasedJob,
+    LeaseOutcome, LeasedJob, WorkCounts,
 };
 
 use super::{
@@ -376,7 +376,7 @@ async fn insert_jobs(
     for (i, job) in jobs.iter().enumerate() {
         sqlx::query(
             "INSERT INTO jobs (campaign_id, seq, kind, key, payload, state, max_attempts, \
-             available_ms) VALUES (?1, ?2, ?3, ?4, ?5, 'queued', ?6, ?7)",
+             available_ms, work) VALUES (?1, ?2, ?3, ?4, ?5, 'queued', ?6, ?7, ?8)",
         )
         .bind(campaign_id)
         .bind(i64::try_from(first_seq + i).unwrap_or(i64::MAX))
@@ -385,6 +385,7 @@ async fn insert_jobs(
         .bind(&job.payload)
         .bind(i64::from(policy.max_attempts))
         .bind(now)
+        .bind(to_i64(job.work))
         .execute(&mut *conn)
         .await?;
     }
@@ -778,7 +779,8 @@ impl Store for SqliteStore {
         let created_ms: i64 = row.try_get("created_ms")?;
         let jobs = counts(&self.readers, campaign_id).await?;
         let timing = sqlx::query(
-            "SELECT COALESCE(SUM(duration_s), 0.0) AS job_time_s, MAX(done_ms) AS last_done_ms \
+            "SELECT COALESCE(SUM(duration_s), 0.0) AS job_time_s, MAX(done_ms) AS last_done_ms, \
+             COALESCE(SUM(work), 0) AS work_done \
              FROM jobs WHERE campaign_id = ?1 AND state = 'done'",
         )
         .bind(campaign_id)
@@ -786,6 +788,20 @@ impl Store for SqliteStore {
         .await?;
         let job_time_s: f64 = timing.try_get("job_time_s")?;
         let last_done_ms: Option<i64> = timing.try_get("last_done_ms")?;
+        let sizes = sqlx::query(
+            "SELECT COALESCE(SUM(work), 0) AS total, \
+             COALESCE(SUM(CASE WHEN state IN ('queued', 'running') THEN work ELSE 0 END), 0) AS left \
+             FROM jobs WHERE campaign_id = ?1 AND state != 'cancelled'",
+        )
+        .bind(campaign_id)
+        .fetch_one(&self.readers)
+        .await?;
+        let work_total: i64 = sizes.try_get("total")?;
+        let work_left = u64::try_from(sizes.try_get::<i64, _>("left")?).unwrap_or(0);
+        let work = WorkCounts {
+            done: u64::try_from(timing.try_get::<i64, _>("work_done")?).unwrap_or(0),
+            total: u64::try_from(work_total).unwrap_or(0),
+        };
         let failures = sqlx::query(
             "SELECT id, key, attempt, COALESCE(error, '') AS error FROM jobs \
              WHERE campaign_id = ?1 AND state = 'failed' ORDER BY id LIMIT 100",
@@ -810,16 +826,21 @@ impl Store for SqliteStore {
         } else {
             now_ms()
         };
-        let eta_s = (unfinished > 0 && jobs.done > 0 && !cancelled).then(|| {
-            let mean_s = job_time_s / jobs.done as f64;
-            unfinished as f64 * mean_s / jobs.running.max(1) as f64
-        });
+        // Work left at the rate the finished jobs were solved, over the running workers (a job's
+        // work is its stage count, so a campaign whose first jobs are its largest is not
+        // predicted to end early as a count of jobs would).
+        let eta_s =
+            (unfinished > 0 && work.done > 0 && job_time_s > 0.0 && !cancelled).then(|| {
+                let s_per_stage = job_time_s / work.done as f64;
+                work_left as f64 * s_per_stage / jobs.running.max(1) as f64
+            });
         Ok(CampaignStatus {
             id: campaign_id,
             name,
             state,
             jobs,
             eta_s,
+            work,
             elapsed_s: (end_ms - created_ms).max(0) as f64 / 1000.0,
             job_time_s,
             failures,

@@ -48,15 +48,33 @@ pub struct CampaignStatus {
     pub name: String,
     pub state: CampaignState,
     pub jobs: JobCounts,
-    /// Seconds until the last job is done, from the mean job time and the running workers;
-    /// absent until a job has finished.
+    /// Seconds until the last job is done: the work left at the rate the finished jobs were
+    /// solved (work per second of job time), over the running workers; absent until a job has
+    /// finished.
     pub eta_s: Option<f64>,
+    /// Work done and planned, in DP stages (1 per trivial job); cancelled jobs not counted.
+    #[serde(default)]
+    pub work: WorkCounts,
     /// Wall seconds since the campaign was first submitted.
     pub elapsed_s: f64,
     /// Sum of the finished jobs' solve times as the workers measured them.
     pub job_time_s: f64,
     /// The failed jobs with their last error.
     pub failures: Vec<JobFailure>,
+}
+
+/// A campaign's work in DP stages (backward + forward), done and in all.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
+pub struct WorkCounts {
+    pub done: u64,
+    pub total: u64,
+}
+
+impl WorkCounts {
+    /// Percent done (0 for an empty campaign).
+    pub fn percent(&self) -> f64 {
+        100.0 * self.done as f64 / self.total.max(1) as f64
+    }
 }
 
 /// A failed job and the error its last attempt reported (or the lease expiry).
