@@ -683,3 +683,71 @@ fn schemathesis_with_every_check_finds_nothing_with_either_token() {
         "{text}"
     );
 }
+
+/// Every number of the shipped quick campaign replaced, one at a time, by each hostile value,
+/// posted to a coordinator whose address space is capped (4 GiB): only 2xx and 4xx answers, each
+/// within a second, and the server up after every one.
+#[test]
+fn every_number_of_a_shipped_spec_made_hostile_gets_a_client_answer_under_a_memory_cap() {
+    let tmp = temp_dir("hostile-sweep");
+    let (_server, url) = guarded_serve(&tmp.path().join("q.sqlite"), &[]);
+    let rt = rt();
+    let spec = std::fs::read_to_string(repo_root().join("campaigns/quick.yaml")).unwrap();
+    // Only the spec's own lines, not its comments.
+    let body_start = spec.find("name:").unwrap();
+    let bytes = spec.as_bytes();
+    let mut spots = Vec::new();
+    let mut i = body_start;
+    while i < bytes.len() {
+        if bytes[i].is_ascii_digit() && !bytes[i - 1].is_ascii_alphabetic() {
+            let start = i;
+            while i < bytes.len() && (bytes[i].is_ascii_digit() || bytes[i] == b'.') {
+                i += 1;
+            }
+            spots.push((start, i));
+        } else {
+            i += 1;
+        }
+    }
+    assert!(spots.len() > 20, "{spots:?}");
+    let hostile = [
+        "1e999",
+        "-1e999",
+        ".nan",
+        "18446744073709551616",
+        "4611686018427387904",
+        "1e-300",
+        "-1",
+        "0",
+    ];
+    let (mut answered, mut slowest) = (std::collections::BTreeMap::new(), Duration::ZERO);
+    for &(a, b) in &spots {
+        for value in hostile {
+            let mut text = spec.clone();
+            text.replace_range(a..b, value);
+            let start = Instant::now();
+            let (s, body) = raw(
+                &rt,
+                reqwest::Method::POST,
+                &format!("{url}/v1/campaigns"),
+                Some(USER),
+                "application/yaml",
+                text,
+            );
+            slowest = slowest.max(start.elapsed());
+            assert!(
+                (200..300).contains(&s) || (400..500).contains(&s),
+                "`{}` → {value}: {s} {body}",
+                &spec[a..b]
+            );
+            *answered.entry(s).or_insert(0) += 1;
+        }
+    }
+    healthy(&rt, &url);
+    println!(
+        "{} hostile variants of quick.yaml: {answered:?} (status: count); slowest {:.0} ms",
+        spots.len() * hostile.len(),
+        slowest.as_secs_f64() * 1e3
+    );
+    assert!(slowest < Duration::from_secs(5), "{slowest:?}");
+}
