@@ -36,15 +36,30 @@ fn guarded_serve(db: &Path, extra: &[&str]) -> (Proc, String) {
     )
 }
 
-fn healthy(rt: &tokio::runtime::Runtime, url: &str) {
-    let (s, b) = raw(
+/// POST a YAML spec to `/v1/campaigns` with the submit token.
+fn post_spec(rt: &tokio::runtime::Runtime, url: &str, spec: &str) -> (u16, serde_json::Value) {
+    raw(
         rt,
-        reqwest::Method::GET,
-        &format!("{url}/healthz"),
-        None,
-        "text/plain",
-        String::new(),
-    );
+        reqwest::Method::POST,
+        &format!("{url}/v1/campaigns"),
+        Some(USER),
+        "application/yaml",
+        spec.to_owned(),
+    )
+}
+
+/// A request without a body.
+fn call(
+    rt: &tokio::runtime::Runtime,
+    method: reqwest::Method,
+    url: &str,
+    token: Option<&str>,
+) -> (u16, serde_json::Value) {
+    raw(rt, method, url, token, "text/plain", String::new())
+}
+
+fn healthy(rt: &tokio::runtime::Runtime, url: &str) {
+    let (s, b) = call(rt, reqwest::Method::GET, &format!("{url}/healthz"), None);
     assert_eq!((s, b), (200, serde_json::Value::String("ok\n".into())));
 }
 
@@ -222,14 +237,7 @@ fn no_spec_reads_a_server_file_allocates_what_it_asks_or_stops_the_coordinator()
     ];
     for (what, body, field) in huge {
         let start = Instant::now();
-        let (s, b) = raw(
-            &rt,
-            reqwest::Method::POST,
-            &campaigns,
-            Some(USER),
-            "application/yaml",
-            body,
-        );
+        let (s, b) = post_spec(&rt, &url, &body);
         let took = start.elapsed();
         println!("{what}: {s} in {:.1} ms", took.as_secs_f64() * 1e3);
         assert_eq!(s, 422, "{what}: {b}");
@@ -254,14 +262,7 @@ fn no_spec_reads_a_server_file_allocates_what_it_asks_or_stops_the_coordinator()
     let deep = format!("name: {}x{}\n", "[".repeat(10_000), "]".repeat(10_000));
     for (what, body) in [("billion laughs", bomb), ("10,000 nested lists", deep)] {
         let start = Instant::now();
-        let (s, b) = raw(
-            &rt,
-            reqwest::Method::POST,
-            &campaigns,
-            Some(USER),
-            "application/yaml",
-            body,
-        );
+        let (s, b) = post_spec(&rt, &url, &body);
         let took = start.elapsed();
         println!("{what}: {s} in {:.1} ms", took.as_secs_f64() * 1e3);
         assert!(s == 400 || s == 422, "{what}: {s} {b}");
@@ -287,36 +288,37 @@ fn no_spec_reads_a_server_file_allocates_what_it_asks_or_stops_the_coordinator()
         assert_eq!(b["status"], 401, "{path}: problem+json: {b}");
     }
     // The framework's own refusals are problem+json too.
-    let (s, b) = raw(
+    let (s, b) = call(
         &rt,
         reqwest::Method::GET,
         &format!("{url}/v1/campaigns/abc"),
         Some(USER),
-        "text/plain",
-        String::new(),
     );
     assert_eq!((s, &b["status"]), (400, &serde_json::json!(400)), "{b}");
-    let (s, b) = raw(
-        &rt,
-        reqwest::Method::GET,
-        &format!("{url}/nowhere"),
-        None,
-        "text/plain",
-        String::new(),
-    );
+    let (s, b) = call(&rt, reqwest::Method::GET, &format!("{url}/nowhere"), None);
     assert_eq!((s, &b["status"]), (404, &serde_json::json!(404)), "{b}");
     // Trivial test jobs are off unless the operator asked for them.
-    let (s, b) = raw(
-        &rt,
-        reqwest::Method::POST,
-        &campaigns,
-        Some(USER),
-        "application/yaml",
-        "trivial: {name: x, jobs: 1}\n".into(),
-    );
+    let (s, b) = post_spec(&rt, &url, "trivial: {name: x, jobs: 1}\n");
     assert_eq!(s, 422, "{b}");
     assert_eq!(b["field"], "trivial", "{b}");
     healthy(&rt, &url);
+}
+
+/// POST a completion with the worker token.
+fn complete(
+    rt: &tokio::runtime::Runtime,
+    url: &str,
+    job_id: i64,
+    body: &CompleteRequest,
+) -> (u16, serde_json::Value) {
+    raw(
+        rt,
+        reqwest::Method::POST,
+        &format!("{url}/v1/jobs/{job_id}/complete"),
+        Some(WORKER),
+        "application/json",
+        serde_json::to_string(body).unwrap(),
+    )
 }
 
 fn claim(rt: &tokio::runtime::Runtime, url: &str) -> LeasedJob {
@@ -355,13 +357,11 @@ fn a_non_ascii_source_garbage_completions_and_retrying_a_cancelled_campaign() {
     );
     assert_eq!(s, 201, "{b}");
     let id = b["id"].as_i64().unwrap();
-    let (s, spec) = raw(
+    let (s, spec) = call(
         &rt,
         reqwest::Method::GET,
         &format!("{url}/v1/campaigns/{id}/spec"),
         Some(WORKER),
-        "text/plain",
-        String::new(),
     );
     assert_eq!(s, 200, "{spec}");
     assert_eq!(spec["source"], "données/\u{1}quick.yaml");
@@ -378,14 +378,7 @@ fn a_non_ascii_source_garbage_completions_and_retrying_a_cancelled_campaign() {
             result: garbage.clone(),
             duration_s: 0.1,
         };
-        let (s, b) = raw(
-            &rt,
-            reqwest::Method::POST,
-            &format!("{url}/v1/jobs/{}/complete", job.job_id),
-            Some(WORKER),
-            "application/json",
-            serde_json::to_string(&body).unwrap(),
-        );
+        let (s, b) = complete(&rt, &url, job.job_id, &body);
         assert_eq!(s, 400, "{garbage}: {b}");
     }
     let index = job.payload["index"].as_u64().unwrap();
@@ -394,14 +387,7 @@ fn a_non_ascii_source_garbage_completions_and_retrying_a_cancelled_campaign() {
         result: serde_json::json!({"index": index, "value": index * index}),
         duration_s: 0.1,
     };
-    let (s, b) = raw(
-        &rt,
-        reqwest::Method::POST,
-        &format!("{url}/v1/jobs/{}/complete", job.job_id),
-        Some(WORKER),
-        "application/json",
-        serde_json::to_string(&good).unwrap(),
-    );
+    let (s, b) = complete(&rt, &url, job.job_id, &good);
     assert_eq!(s, 200, "{b}");
     let _w = work(&url, &["--token", WORKER]);
     let st = wait_for(
@@ -416,14 +402,7 @@ fn a_non_ascii_source_garbage_completions_and_retrying_a_cancelled_campaign() {
     let summary = rt.block_on(client.summary(id)).unwrap();
     assert_eq!(summary["jobs_done"], 3, "{summary}");
     // A flow-style YAML spec is YAML: its results are read as YAML, never guessed from `{`.
-    let (s, b) = raw(
-        &rt,
-        reqwest::Method::POST,
-        &format!("{url}/v1/campaigns"),
-        Some(USER),
-        "application/yaml",
-        "{trivial: {name: flow, jobs: 2}}".into(),
-    );
+    let (s, b) = post_spec(&rt, &url, "{trivial: {name: flow, jobs: 2}}");
     assert_eq!(s, 201, "{b}");
     let flow = b["id"].as_i64().unwrap();
     wait_for(
@@ -437,32 +416,25 @@ fn a_non_ascii_source_garbage_completions_and_retrying_a_cancelled_campaign() {
     let summary = rt.block_on(client.summary(flow)).unwrap();
     assert_eq!(summary["jobs_done"], 2, "{summary}");
     // Retrying a cancelled campaign is a conflict, not a re-run.
-    let (s, b) = raw(
+    let (s, b) = post_spec(
         &rt,
-        reqwest::Method::POST,
-        &format!("{url}/v1/campaigns"),
-        Some(USER),
-        "application/yaml",
-        "trivial: {name: doomed, jobs: 2, work_ms: 60000}\n".into(),
+        &url,
+        "trivial: {name: doomed, jobs: 2, work_ms: 60000}\n",
     );
     assert_eq!(s, 201, "{b}");
     let doomed = b["id"].as_i64().unwrap();
-    let (s, _) = raw(
+    let (s, _) = call(
         &rt,
         reqwest::Method::DELETE,
         &format!("{url}/v1/campaigns/{doomed}"),
         Some(USER),
-        "text/plain",
-        String::new(),
     );
     assert_eq!(s, 200);
-    let (s, b) = raw(
+    let (s, b) = call(
         &rt,
         reqwest::Method::POST,
         &format!("{url}/v1/campaigns/{doomed}/retry"),
         Some(USER),
-        "text/plain",
-        String::new(),
     );
     assert_eq!(s, 409, "{b}");
     healthy(&rt, &url);
@@ -473,12 +445,7 @@ fn a_restart_after_an_outage_longer_than_the_lease_costs_no_attempt_and_no_resul
     let tmp = temp_dir("hostile-outage");
     let dir = tmp.path();
     let db = dir.join("q.sqlite");
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let listen = format!("127.0.0.1:{port}");
+    let listen = crate::service::free_listen();
     let flags = ["--lease-s", "1", "--backoff-s", "0"];
     let (server, url) = serve(&db, &listen, &flags, &[]);
     let rt = rt();
@@ -726,14 +693,7 @@ fn every_number_of_a_shipped_spec_made_hostile_gets_a_client_answer_under_a_memo
             let mut text = spec.clone();
             text.replace_range(a..b, value);
             let start = Instant::now();
-            let (s, body) = raw(
-                &rt,
-                reqwest::Method::POST,
-                &format!("{url}/v1/campaigns"),
-                Some(USER),
-                "application/yaml",
-                text,
-            );
+            let (s, body) = post_spec(&rt, &url, &text);
             slowest = slowest.max(start.elapsed());
             assert!(
                 (200..300).contains(&s) || (400..500).contains(&s),

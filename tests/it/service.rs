@@ -105,6 +105,16 @@ pub(crate) fn work(url: &str, extra: &[&str]) -> Proc {
     Proc(child)
 }
 
+/// A loopback address with a port free now, for a coordinator restarted at the same URL.
+pub(crate) fn free_listen() -> String {
+    let port = std::net::TcpListener::bind("127.0.0.1:0")
+        .unwrap()
+        .local_addr()
+        .unwrap()
+        .port();
+    format!("127.0.0.1:{port}")
+}
+
 pub(crate) fn rt() -> tokio::runtime::Runtime {
     tokio::runtime::Builder::new_current_thread()
         .enable_all()
@@ -211,12 +221,7 @@ fn a_coordinator_killed_mid_campaign_and_restarted_on_its_database_loses_nothing
     let dir = tmp.path();
     let db = dir.join("q.sqlite");
     // A fixed free port, so the workers find the restarted coordinator at the same URL.
-    let port = std::net::TcpListener::bind("127.0.0.1:0")
-        .unwrap()
-        .local_addr()
-        .unwrap()
-        .port();
-    let listen = format!("127.0.0.1:{port}");
+    let listen = free_listen();
     let (server, url) = serve(&db, &listen, &["--lease-s", "2", "--backoff-s", "0"], &[]);
     let rt = rt();
     let client = Client::new(&url, None).unwrap();
