@@ -77,7 +77,7 @@ pub fn plan(spec: &StoredSpec, limits: &PlanLimits) -> Result<Planned, AppError>
             Ok(NewJob {
                 kind: CAMPAIGN_KIND.to_owned(),
                 key: job.key.clone(),
-                work: job.backward_stages + job.forward_stages,
+                work: job.work(),
                 payload: serde_json::to_string(&job)
                     .map_err(|e| AppError::Internal(format!("job spec: {e}")))?,
             })

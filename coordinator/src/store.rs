@@ -19,7 +19,8 @@ pub struct NewJob {
     pub key: String,
     /// JSON text.
     pub payload: String,
-    /// Its size in DP stages (backward + forward; 1 for a trivial job): progress counts it.
+    /// Its size (`JobSpec::work`, backward-stage equivalents; 1 for a trivial job): progress
+    /// and ETA count it.
     pub work: u64,
 }
 

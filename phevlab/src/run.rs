@@ -51,10 +51,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         eprintln!("{} region results from the cache", cached.len());
     }
     let jobs = campaign.plan_excluding(&known);
-    let total: u64 = jobs
-        .iter()
-        .map(|j| j.backward_stages + j.forward_stages / 10)
-        .sum();
+    let total: u64 = jobs.iter().map(JobSpec::work).sum();
     eprintln!(
         "{}: {} variations × {} modes over {} routes ({:.1} km); {} jobs, {} backward stages (a plain solve: {}), {} forward stages (plain: {})",
         campaign.file.name,
@@ -77,6 +74,19 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
                 job.regions.len(),
                 job.backward_stages,
                 job.forward_stages
+            );
+        }
+        let works: Vec<u64> = jobs.iter().map(JobSpec::work).collect();
+        let largest = works.iter().copied().max().unwrap_or(0);
+        eprintln!(
+            "largest job: {:.1} % of the work ({largest} of {total} backward-stage equivalents)",
+            100.0 * largest as f64 / total.max(1) as f64
+        );
+        for n in [1usize, 2, 8, 32, 128] {
+            let makespan = makespan(&works, n);
+            eprintln!(
+                "  {n:>3} workers: makespan {makespan} stage-equivalents, {:.1}× one worker (largest first, in plan order)",
+                total as f64 / makespan.max(1) as f64
             );
         }
         return Ok(());
@@ -139,6 +149,18 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         out_dir.display()
     );
     Ok(())
+}
+
+/// The finish time of `works` (in plan order, largest first) on `n` workers that each take the
+/// next job when free, as the coordinator hands them out.
+fn makespan(works: &[u64], n: usize) -> u64 {
+    let mut free_at = vec![0u64; n.max(1)];
+    for &w in works {
+        if let Some(slot) = free_at.iter_mut().min() {
+            *slot += w;
+        }
+    }
+    free_at.into_iter().max().unwrap_or(0)
 }
 
 /// A bar with ETA on a terminal, else one line per finished job.
@@ -243,4 +265,18 @@ fn write_cache(dir: &Path, result: &JobResult) -> anyhow::Result<()> {
         std::fs::rename(&tmp, &path).with_context(|| format!("writing {}", path.display()))?;
     }
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use super::makespan;
+
+    #[test]
+    fn the_makespan_is_the_last_worker_to_finish_taking_jobs_in_order() {
+        assert_eq!(makespan(&[5, 3, 3, 1], 1), 12);
+        assert_eq!(makespan(&[5, 3, 3, 1], 2), 6);
+        // The largest job bounds it however many workers there are.
+        assert_eq!(makespan(&[9, 1, 1], 8), 9);
+        assert_eq!(makespan(&[], 4), 0);
+    }
 }

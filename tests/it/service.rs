@@ -646,12 +646,12 @@ fn three_workers_give_the_embedded_runs_outputs_and_a_second_embedded_run_resume
         |s| s.state != CampaignState::Running && s.state != CampaignState::Queued,
     );
     assert_eq!(st.state, CampaignState::Done, "{st:?}");
-    // Progress counts DP stages: the plan's backward and forward stages, all done.
+    // Progress counts work (backward-stage equivalents) as the in-process run does, all done.
     let planned: u64 = shared::campaign::Campaign::from_file(&campaign)
         .unwrap()
         .plan()
         .iter()
-        .map(|j| j.backward_stages + j.forward_stages)
+        .map(shared::campaign::JobSpec::work)
         .sum();
     assert_eq!((st.work.done, st.work.total), (planned, planned), "{st:?}");
     drop(workers);

@@ -214,6 +214,15 @@ pub struct JobSpec {
     pub forward_stages: u64,
 }
 
+impl JobSpec {
+    /// The job's size for progress and ETA, in backward-stage equivalents: a forward stage (one
+    /// continuous-state step through one stage table) is counted as a tenth of a backward stage
+    /// (every node of the stage), the weighting `phevlab run --in-process` has always used.
+    pub fn work(&self) -> u64 {
+        self.backward_stages + self.forward_stages / 10
+    }
+}
+
 /// One route of a region as driven.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LegResult {

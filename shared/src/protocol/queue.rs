@@ -52,7 +52,8 @@ pub struct CampaignStatus {
     /// solved (work per second of job time), over the running workers; absent until a job has
     /// finished.
     pub eta_s: Option<f64>,
-    /// Work done and planned, in DP stages (1 per trivial job); cancelled jobs not counted.
+    /// Work done and planned, in backward-stage equivalents (`JobSpec::work`; 1 per trivial
+    /// job); cancelled jobs not counted.
     #[serde(default)]
     pub work: WorkCounts,
     /// Wall seconds since the campaign was first submitted.
@@ -63,7 +64,7 @@ pub struct CampaignStatus {
     pub failures: Vec<JobFailure>,
 }
 
-/// A campaign's work in DP stages (backward + forward), done and in all.
+/// A campaign's work in backward-stage equivalents, done and in all.
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 pub struct WorkCounts {
     pub done: u64,
