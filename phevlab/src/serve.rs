@@ -143,9 +143,10 @@ pub struct WorkArgs {
     /// Worker token (default: PHEVLAB_WORKER_TOKEN from the environment).
     #[arg(long)]
     pub token: Option<String>,
-    /// Threads of this worker's solver pool.
-    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = |s: &str| crate::args::THREADS.parse(s))]
-    pub threads: usize,
+    /// Threads of this worker's solver pool (default: every core of this machine, for one worker
+    /// per machine; give fewer when several workers share one).
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| crate::args::THREADS.parse(s))]
+    pub threads: Option<usize>,
     /// Exit after this many seconds without a job (pilot jobs under a scheduler).
     #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| crate::args::IDLE_EXIT_S.parse(s))]
     pub idle_exit_s: Option<f64>,
@@ -156,11 +157,11 @@ pub struct WorkArgs {
 
 pub fn run_work(args: WorkArgs) -> anyhow::Result<()> {
     init_logging("info");
-    if args.threads == 0 || args.threads > 1024 {
-        anyhow::bail!(
-            "--threads {} is outside the allowed range 1..=1024",
-            args.threads
-        );
+    let threads = args
+        .threads
+        .unwrap_or_else(|| std::thread::available_parallelism().map_or(1, std::num::NonZero::get));
+    if threads == 0 || threads > 1024 {
+        anyhow::bail!("--threads {threads} is outside the allowed range 1..=1024");
     }
     let mut config = worker::WorkerConfig::new(&args.coordinator);
     config.token = args.token.or_else(|| {
@@ -168,7 +169,7 @@ pub fn run_work(args: WorkArgs) -> anyhow::Result<()> {
             .ok()
             .filter(|t| !t.is_empty())
     });
-    config.threads = args.threads;
+    config.threads = threads;
     config.idle_exit = args
         .idle_exit_s
         .map(|s| seconds_to_ms("idle-exit-s", s, 0.0..=86_400.0).map(Duration::from_millis))
