@@ -12,7 +12,10 @@
 //! the plan: the plant's explicit Euler in time instead of the plan's constant acceleration in
 //! space, machine powers at each step's mean speed instead of the stage's mean speed, and at each
 //! stop (and the end) the van is brought to rest on the stop's node once it is within one step of
-//! it, or crawls within 2 m of it below 0.2 m/s (the plan stops there exactly).
+//! it, or crawls within 2 m of it below 0.2 m/s (the plan stops there exactly); where the plan's
+//! (a_k, P_ICE,k) is at a machine limit and infeasible at the step's speed, the plan's engine
+//! power is kept and the acceleration cut to the highest feasible one (`highest_feasible`); and
+//! where the replay reaches SoC_min before the plan, the engine covers (`engine_cover`).
 //!
 //! Guarantees: no allocation in the loop beyond the preallocated series; an error, never a
 //! panic, on a plan that does not fit the course.
@@ -213,8 +216,11 @@ const A_MAX_MPS2: f64 = 2.4;
 /// Where the plan's battery power exceeds what the battery may deliver this step (the van
 /// reached SoC_min a little earlier than the plan did), the engine covers the difference: the
 /// least engine power on the optimal operating line, above the plan's, that brings the battery
-/// within its limit (bisection), so that the plan's speed is kept. A named modelling step of the
-/// replay; where even the engine's maximum cannot, the plant's limits cut the torque.
+/// within its limit, so that the plan's speed is kept. A named modelling step of the replay.
+/// The engine's maximum need not be feasible at this speed (ω_MGA, Eq. 3.25, or T_MGB^max,
+/// Eq. 3.29, can refuse it), so the powers above the plan's are scanned upwards for the first
+/// that the stage model accepts within the limit, and the step before it is refined by
+/// bisection. Where no engine power can, the plant's limits cut the torque.
 fn engine_cover(
     model: &StageModel<'_>,
     v: f64,
@@ -227,21 +233,78 @@ fn engine_cover(
         return Some(tr);
     }
     let max_w = model.vehicle.engine.ool().max_power_w;
-    let at = |p: f64| model.transition(v, a, p, grade).ok();
-    let top = at(max_w).filter(|t| t.p_batt_w <= limit_w)?;
-    let planned_w = tr.engine_torque_nm * tr.engine_speed_radps;
-    let (mut lo, mut hi, mut best) = (planned_w.max(0.0), max_w, top);
-    for _ in 0..30 {
+    let within = |p: f64| {
+        model
+            .transition(v, a, p, grade)
+            .ok()
+            .filter(|t| t.p_batt_w <= limit_w)
+    };
+    let planned_w = (tr.engine_torque_nm * tr.engine_speed_radps).max(0.0);
+    let step_w = (max_w - planned_w) / ENGINE_COVER_SCAN as f64;
+    let (mut lo, mut hi, mut best) = (1..=ENGINE_COVER_SCAN).find_map(|i| {
+        let p = planned_w + step_w * i as f64;
+        within(p).map(|t| (p - step_w, p, t))
+    })?;
+    for _ in 0..BISECTION_STEPS {
         let mid = 0.5 * (lo + hi);
-        match at(mid) {
-            Some(t) if t.p_batt_w <= limit_w => {
+        match within(mid) {
+            Some(t) => {
                 hi = mid;
                 best = t;
             }
-            _ => lo = mid,
+            None => lo = mid,
         }
     }
     Some(best)
+}
+
+/// Engine powers scanned between the plan's and the engine's maximum by [`engine_cover`].
+const ENGINE_COVER_SCAN: usize = 32;
+/// Bisection steps of [`engine_cover`] and [`highest_feasible`] (a bracket of 2.6 kW or
+/// 0.3 m/s² narrowed 2³⁰-fold).
+const BISECTION_STEPS: usize = 30;
+/// Accelerations scanned downwards by [`highest_feasible`].
+const ACCEL_SCAN: usize = 16;
+
+/// The stage at the highest acceleration in [`a_floor`, `a`] that the stage model accepts with
+/// engine power `engine_power_w` at speed `v`: `a` itself where it is feasible, else the first
+/// feasible one of a downward scan, refined by bisection towards `a`. A named modelling step of
+/// the replay: where the plan's (a_k, P_ICE,k) is at a machine limit (T_MGB^max of Eq. 3.29 at
+/// full engine power, say) and the replay's speed differs a little from the plan's, the plan's
+/// engine power is kept and the acceleration is cut to what the machines deliver, as the plant's
+/// torque limits (Eq. 2.30) would cut it. (Switching the engine off instead would draw the
+/// engine's whole power from the battery: 85 kW more in a full-power launch on Route 19.)
+fn highest_feasible(
+    model: &StageModel<'_>,
+    v: f64,
+    a: f64,
+    a_floor: f64,
+    engine_power_w: f64,
+    grade: f64,
+) -> Option<(f64, crate::dp::model::Transition)> {
+    let at = |a: f64| model.transition(v, a, engine_power_w, grade).ok();
+    if let Some(t) = at(a) {
+        return Some((a, t));
+    }
+    if a <= a_floor {
+        return None;
+    }
+    let step = (a - a_floor) / ACCEL_SCAN as f64;
+    let (mut lo, mut hi, mut best) = (1..=ACCEL_SCAN).find_map(|i| {
+        let lower = a - step * i as f64;
+        at(lower).map(|t| (lower, lower + step, t))
+    })?;
+    for _ in 0..BISECTION_STEPS {
+        let mid = 0.5 * (lo + hi);
+        match at(mid) {
+            Some(t) => {
+                lo = mid;
+                best = t;
+            }
+            None => hi = mid,
+        }
+    }
+    Some((lo, best))
 }
 
 /// Gain of the speed correction, 1/s (a 0.5 s time constant on top of the plan's acceleration).
@@ -328,23 +391,30 @@ pub fn replay_plan(
             bat.soc_headroom_current_a(state.soc, dt_s)
                 .min((voc - bat.v_min) / r0),
         );
-        // The commanded acceleration, else the plan's, else coasting at most: the first that
-        // the stage model accepts and the battery (with the engine's help) can deliver.
+        // The commanded acceleration, else the plan's, else coasting at most, each cut to what
+        // the machines deliver (`highest_feasible`): the first that the battery (with the
+        // engine's help) can deliver, with the plan's engine power before the engine off.
+        let a_floor = stop_a.max(A_MIN_MPS2);
         let mut fallback = None;
         let mut transition = None;
-        for a in [a_cmd, node.a_mps2, node.a_mps2.min(0.0)] {
-            let a = a.max(stop_a);
-            let Ok(tr) = model
-                .transition(v, a, node.p_ice_w, grade)
-                .or_else(|_| model.transition(v, a, 0.0, grade))
-            else {
-                continue;
-            };
-            if let Some(tr) = engine_cover(&model, v, a, grade, tr, limit_w) {
-                transition = Some(tr);
-                break;
+        let engine_powers_w = [node.p_ice_w, 0.0];
+        let engine_choices = if node.p_ice_w > 0.0 {
+            &engine_powers_w[..]
+        } else {
+            &engine_powers_w[1..]
+        };
+        'choice: for &p_ice_w in engine_choices {
+            for a in [a_cmd, node.a_mps2, node.a_mps2.min(0.0)] {
+                let a = a.max(stop_a);
+                let Some((a, tr)) = highest_feasible(&model, v, a, a_floor, p_ice_w, grade) else {
+                    continue;
+                };
+                if let Some(tr) = engine_cover(&model, v, a, grade, tr, limit_w) {
+                    transition = Some(tr);
+                    break 'choice;
+                }
+                fallback.get_or_insert(tr);
             }
-            fallback.get_or_insert(tr);
         }
         let transition = transition.or(fallback);
         let input = match transition {
