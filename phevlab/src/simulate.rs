@@ -255,7 +255,7 @@ fn replay(
     aux_power_w: f64,
     out: Option<OutputFile>,
 ) -> anyhow::Result<()> {
-    use shared::sim::replay::{replay_plan, Plan};
+    use shared::replay::{replay_plan, Plan};
     let text = std::fs::read_to_string(plan_path)
         .with_context(|| format!("reading plan {}", plan_path.display()))?;
     let name = plan_path.display().to_string();

@@ -13,6 +13,7 @@ pub mod files;
 pub mod grid;
 pub mod limits;
 pub mod protocol;
+pub mod replay;
 pub mod route;
 pub mod search;
 pub mod sim;

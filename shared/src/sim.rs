@@ -10,12 +10,10 @@
 //! - [`series`]: the per-step signals (struct of arrays) and their CSV.
 //! - [`metrics`]: fuel, battery and total energy, mpg/MPGe, tracking error.
 //! - [`run`]: the loops over a cycle, a route, or recorded inputs.
-//! - [`replay`]: a DP plan driven in the plant (`phevlab simulate --plan`).
 
 pub mod driver;
 pub mod ems;
 pub mod metrics;
-pub mod replay;
 pub mod run;
 pub mod series;
 pub mod step;

@@ -19,13 +19,17 @@
 //!
 //! Guarantees: no allocation in the loop beyond the preallocated series; an error, never a
 //! panic, on a plan that does not fit the course.
+//!
+//! Boundary: the floor above both [`crate::sim`] (the plant) and [`crate::dp`] (the stage model,
+//! the course), so that neither of those depends on the other through it (`dp::studies` uses
+//! `sim` for its baseline drive; `sim` uses nothing of `dp`).
 
-use super::metrics::SimMetrics;
-use super::run::{SimError, SimResult};
-use super::series::SimSeries;
-use super::step::{Plant, PlantState, StepInput};
 use crate::dp::model::StageModel;
 use crate::dp::Course;
+use crate::sim::metrics::SimMetrics;
+use crate::sim::run::{SimError, SimResult};
+use crate::sim::series::SimSeries;
+use crate::sim::step::{Plant, PlantState, StepInput, ENGINE_STOPPED_RADPS};
 use crate::vehicle::battery::terminal_power_at_current_w;
 use crate::vehicle::Vehicle;
 
@@ -434,7 +438,7 @@ pub fn replay_plan(
                 ..StepInput::default()
             },
         };
-        let on = input.engine_radps > super::step::ENGINE_STOPPED_RADPS;
+        let on = input.engine_radps > ENGINE_STOPPED_RADPS;
         if on && !engine_was_on {
             engine_starts += 1;
         }
