@@ -424,3 +424,29 @@ fn energy_use_converges_with_the_time_step() {
     let (c, f) = (coarse.metrics.battery_kwh, fine.metrics.battery_kwh);
     assert!((c / f - 1.0).abs() < 0.005, "1 s: {c} kWh, 0.1 s: {f} kWh");
 }
+
+/// The simulator sits below the optimiser: `dp::studies` drives its baseline through `sim`, so
+/// nothing in `sim` may use `dp` (the replay of a DP plan lives a floor above both, in
+/// `crate::replay`). Every file of the module is read as compiled.
+#[test]
+fn the_simulator_uses_nothing_of_the_optimiser() {
+    let files = [
+        ("sim.rs", include_str!("../sim.rs")),
+        ("driver.rs", include_str!("driver.rs")),
+        ("ems.rs", include_str!("ems.rs")),
+        ("metrics.rs", include_str!("metrics.rs")),
+        ("run.rs", include_str!("run.rs")),
+        ("series.rs", include_str!("series.rs")),
+        ("step.rs", include_str!("step.rs")),
+    ];
+    // Spelled in two pieces so that this file does not match itself.
+    let needles = [["crate", "::dp"].concat(), ["shared", "::dp"].concat()];
+    for (name, text) in files {
+        for needle in &needles {
+            assert!(
+                !text.contains(needle.as_str()),
+                "sim/{name} uses `{needle}`"
+            );
+        }
+    }
+}
