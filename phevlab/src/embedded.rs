@@ -129,7 +129,9 @@ async fn watch_progress(client: &Client, id: i64) -> anyhow::Result<CampaignStat
         // By work (DP stages), not jobs: the first jobs are the largest.
         let percent = status.work.percent();
         let line = format!(
-            "{percent:5.1} % of the work done, {eta} — {}/{} jobs done, {} running, {} failed, {:.0} s elapsed",
+            "{percent:5.1} % done, {eta} — work {}/{} stage-equivalents, {}/{} jobs done, {} running, {} failed, {:.0} s elapsed",
+            status.work.done,
+            status.work.total,
             j.done,
             j.total(),
             j.running,
