@@ -17,6 +17,8 @@ PID=$!
 for _ in $(seq 1 100); do grep -q 'http://' "$DIR/serve.out" 2>/dev/null && break; sleep 0.1; done
 URL="$(grep -o 'http://[0-9.:]*' "$DIR/serve.out" | head -1)"
 [ -n "$URL" ] || { echo "phevlab serve did not start:"; cat "$DIR/serve.out"; exit 1; }
+# Schemathesis keeps a cache in its working folder: keep it in the scratch folder.
+cd "$DIR"
 status=0
 for token in "$PHEVLAB_SUBMIT_TOKEN" "$PHEVLAB_WORKER_TOKEN"; do
     role=$([ "$token" = "$PHEVLAB_SUBMIT_TOKEN" ] && echo submit || echo worker)
