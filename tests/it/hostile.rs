@@ -711,3 +711,26 @@ fn every_number_of_a_shipped_spec_made_hostile_gets_a_client_answer_under_a_memo
     );
     assert!(slowest < Duration::from_secs(5), "{slowest:?}");
 }
+
+/// With `PHEVLAB_METRICS_TOKEN` set, `/metrics` answers only that token.
+#[test]
+fn a_metrics_token_guards_the_metrics() {
+    let tmp = temp_dir("hostile-metrics");
+    let (_server, url) = crate::service::serve_as(
+        &tmp.path().join("q.sqlite"),
+        "127.0.0.1:0",
+        &[],
+        &[
+            ("PHEVLAB_SUBMIT_TOKEN", USER),
+            ("PHEVLAB_WORKER_TOKEN", WORKER),
+            ("PHEVLAB_METRICS_TOKEN", "metrics-secret"),
+        ],
+    );
+    let rt = rt();
+    let metrics = format!("{url}/metrics");
+    assert_eq!(call(&rt, reqwest::Method::GET, &metrics, None).0, 401);
+    assert_eq!(call(&rt, reqwest::Method::GET, &metrics, Some(USER)).0, 403);
+    let (s, body) = call(&rt, reqwest::Method::GET, &metrics, Some("metrics-secret"));
+    assert_eq!(s, 200);
+    assert!(body.as_str().unwrap_or("").contains("phevlab_"), "{body}");
+}
