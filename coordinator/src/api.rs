@@ -32,9 +32,10 @@ use crate::store::{JobInfo, Store, StoreError, StoredSpec};
 /// Longest long-poll a claim may ask for.
 pub const MAX_CLAIM_WAIT_MS: u64 = 30_000;
 
-/// Most files a submission may carry, and the longest logical path or source name.
+/// Most files a submission may carry, and the longest logical path or source name (characters,
+/// as JSON Schema's `maxLength` counts them).
 pub const MAX_BUNDLE_FILES: usize = 512;
-pub const MAX_NAME_BYTES: usize = 1024;
+pub const MAX_NAME_CHARS: usize = 1024;
 
 /// Shared state of the handlers.
 #[derive(Debug)]
@@ -216,12 +217,13 @@ fn submission(
         },
         other => return Err(AppError::UnsupportedMediaType(other.to_owned())),
     };
-    if bundle.source.is_empty() || bundle.source.len() > MAX_NAME_BYTES {
+    let chars = |name: &str| name.chars().count();
+    if bundle.source.is_empty() || chars(&bundle.source) > MAX_NAME_CHARS {
         return Err(AppError::invalid(
             "source",
             format!(
-                "the spec's name is {} bytes; allowed 1..={MAX_NAME_BYTES}",
-                bundle.source.len()
+                "the spec's name is {} characters; allowed 1..={MAX_NAME_CHARS}",
+                chars(&bundle.source)
             ),
         ));
     }
@@ -237,13 +239,13 @@ fn submission(
     if let Some(name) = bundle
         .files
         .keys()
-        .find(|n| n.is_empty() || n.len() > MAX_NAME_BYTES)
+        .find(|n| n.is_empty() || chars(n) > MAX_NAME_CHARS)
     {
         return Err(AppError::invalid(
             "files",
             format!(
-                "a file name of {} bytes; allowed 1..={MAX_NAME_BYTES}",
-                name.len()
+                "a file name of {} characters; allowed 1..={MAX_NAME_CHARS}",
+                chars(name)
             ),
         ));
     }

@@ -46,7 +46,7 @@ fn op(
 fn path_param(name: &str) -> Value {
     let schema = match name {
         "id" => json!({ "type": "integer", "format": "int64" }),
-        "n" => json!({ "type": "integer", "minimum": 0 }),
+        "n" => json!({ "type": "integer", "format": "int64", "minimum": 0, "maximum": i64::MAX }),
         _ => json!({ "type": "string" }),
     };
     json!({ "name": name, "in": "path", "required": true, "schema": schema })
@@ -367,6 +367,7 @@ pub fn document() -> Value {
                         "files": {
                             "type": "object",
                             "maxProperties": 512,
+                            "propertyNames": { "minLength": 1, "maxLength": 1024 },
                             "description": "logical path (relative to the spec's folder) -> file text",
                             "additionalProperties": { "type": "string" }
                         }
