@@ -245,21 +245,7 @@ fn engine_cover(
     };
     let planned_w = (tr.engine_torque_nm * tr.engine_speed_radps).max(0.0);
     let step_w = (max_w - planned_w) / ENGINE_COVER_SCAN as f64;
-    let (mut lo, mut hi, mut best) = (1..=ENGINE_COVER_SCAN).find_map(|i| {
-        let p = planned_w + step_w * i as f64;
-        within(p).map(|t| (p - step_w, p, t))
-    })?;
-    for _ in 0..BISECTION_STEPS {
-        let mid = 0.5 * (lo + hi);
-        match within(mid) {
-            Some(t) => {
-                hi = mid;
-                best = t;
-            }
-            None => lo = mid,
-        }
-    }
-    Some(best)
+    scan_then_bisect(planned_w, step_w, ENGINE_COVER_SCAN, within).map(|(_, t)| t)
 }
 
 /// Engine powers scanned between the plan's and the engine's maximum by [`engine_cover`].
@@ -294,21 +280,34 @@ fn highest_feasible(
         return None;
     }
     let step = (a - a_floor) / ACCEL_SCAN as f64;
-    let (mut lo, mut hi, mut best) = (1..=ACCEL_SCAN).find_map(|i| {
-        let lower = a - step * i as f64;
-        at(lower).map(|t| (lower, lower + step, t))
+    scan_then_bisect(a, -step, ACCEL_SCAN, at)
+}
+
+/// The first of `from + step·i` (i = 1..=n) that `feasible` accepts, then the boundary between
+/// it and the point one step before (refused) narrowed by bisection, keeping the feasible side:
+/// the feasible end and its value. [`engine_cover`] scans engine powers upwards with it,
+/// [`highest_feasible`] accelerations downwards.
+fn scan_then_bisect<T>(
+    from: f64,
+    step: f64,
+    n: usize,
+    feasible: impl Fn(f64) -> Option<T>,
+) -> Option<(f64, T)> {
+    let (mut ok, mut refused, mut best) = (1..=n).find_map(|i| {
+        let x = from + step * i as f64;
+        feasible(x).map(|t| (x, x - step, t))
     })?;
     for _ in 0..BISECTION_STEPS {
-        let mid = 0.5 * (lo + hi);
-        match at(mid) {
+        let mid = 0.5 * (ok + refused);
+        match feasible(mid) {
             Some(t) => {
-                lo = mid;
+                ok = mid;
                 best = t;
             }
-            None => hi = mid,
+            None => refused = mid,
         }
     }
-    Some((lo, best))
+    Some((ok, best))
 }
 
 /// Gain of the speed correction, 1/s (a 0.5 s time constant on top of the plan's acceleration).
