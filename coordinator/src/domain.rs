@@ -8,6 +8,7 @@
 //! folder: nothing here opens a path a client wrote, and a file edited after submission changes
 //! nothing. A spec naming only built-in inputs needs no files.
 
+use serde::Deserialize as _;
 use shared::campaign::{Campaign, CampaignError, JobResult, JobSpec};
 use shared::files::Bundle;
 
@@ -96,7 +97,7 @@ pub fn check_result(key: &str, payload: &str, result: &serde_json::Value) -> Res
     let bad = AppError::BadRequest;
     let job: JobSpec = serde_json::from_str(payload)
         .map_err(|e| AppError::Internal(format!("stored payload of {key}: {e}")))?;
-    let r: JobResult = serde_json::from_value(result.clone()).map_err(|e| bad(e.to_string()))?;
+    let r = JobResult::deserialize(result).map_err(|e| bad(e.to_string()))?;
     if r.key != job.key {
         return Err(bad(format!(
             "key `{}` is not this job's `{}`",

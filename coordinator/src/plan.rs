@@ -235,8 +235,7 @@ pub fn check_result(
         TRIVIAL_KIND => {
             let job: TrivialJob = serde_json::from_str(payload)
                 .map_err(|e| AppError::Internal(format!("stored payload of {key}: {e}")))?;
-            let r: TrivialResult =
-                serde_json::from_value(result.clone()).map_err(|e| bad(e.to_string()))?;
+            let r = TrivialResult::deserialize(result).map_err(|e| bad(e.to_string()))?;
             if r.index != job.index || r.value != job.index.wrapping_mul(job.index) {
                 return Err(bad(format!(
                     "index {} value {} do not answer job {} (index², {})",
