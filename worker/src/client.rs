@@ -235,28 +235,12 @@ impl Client {
 
     // ---- user calls ----
 
-    /// Posts a spec (YAML unless it starts with `{`).
+    /// Posts a bare spec that names no files, as YAML (which reads JSON too): the format is
+    /// never guessed from the text, so a flow-style YAML spec (`{...}`) stays YAML.
     pub async fn submit(&self, spec: &str) -> Result<CampaignCreated, ClientError> {
-        self.submit_from(spec, None).await
-    }
-
-    /// Posts a spec read from `source`, against whose folder its relative paths resolve.
-    pub async fn submit_from(
-        &self,
-        spec: &str,
-        source: Option<&str>,
-    ) -> Result<CampaignCreated, ClientError> {
-        let content_type = if spec.trim_start().starts_with('{') {
-            "application/json"
-        } else {
-            "application/yaml"
-        };
-        let mut r = self.request(reqwest::Method::POST, "/v1/campaigns", CALL_TIMEOUT);
-        if let Some(source) = source {
-            r = r.query(&[("source", source)]);
-        }
-        let r = r
-            .header(reqwest::header::CONTENT_TYPE, content_type)
+        let r = self
+            .request(reqwest::Method::POST, "/v1/campaigns", CALL_TIMEOUT)
+            .header(reqwest::header::CONTENT_TYPE, "application/yaml")
             .body(spec.to_owned());
         Self::json(self.send(r).await?).await
     }
