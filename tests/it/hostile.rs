@@ -477,13 +477,11 @@ fn a_restart_after_an_outage_longer_than_the_lease_costs_no_attempt_and_no_resul
     );
     assert_eq!(st.state, CampaignState::Done, "{st:?}");
     // Each job was delivered once: the outage cost no attempt and the work done was kept.
-    let conn = rusqlite_free_attempts(&db);
-    assert_eq!(conn, vec![1, 1], "attempts per job");
+    assert_eq!(attempts_per_job(&db), vec![1, 1], "attempts per job");
 }
 
-/// The attempts of every job, read with the sqlite3 command line where it is installed, else
-/// through the coordinator's own store (no extra dependency).
-fn rusqlite_free_attempts(db: &Path) -> Vec<i64> {
+/// The attempts of every job, in job order, read from the coordinator's database with sqlx.
+fn attempts_per_job(db: &Path) -> Vec<i64> {
     let rt = tokio::runtime::Runtime::new().unwrap();
     rt.block_on(async {
         use sqlx::Connection as _;
