@@ -28,6 +28,10 @@ use crate::metrics::Metrics;
 use crate::store::sqlite::SqliteStore;
 use crate::store::{LeasePolicy, Store};
 
+/// Request bodies over this are refused with 413 unless the operator says otherwise: a bundle of
+/// a week of SUMO routes and measured maps fits with room to spare.
+pub const DEFAULT_MAX_BODY_BYTES: usize = 16 << 20;
+
 /// Everything the coordinator is started with.
 #[derive(Debug, Clone)]
 pub struct Config {
@@ -48,7 +52,7 @@ impl Config {
             listen,
             tokens: Tokens::default(),
             policy: LeasePolicy::default(),
-            max_body_bytes: 16 << 20,
+            max_body_bytes: DEFAULT_MAX_BODY_BYTES,
             limits: PlanLimits::default(),
         }
     }

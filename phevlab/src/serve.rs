@@ -34,7 +34,7 @@ pub struct ServeArgs {
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true, value_parser = |s: &str| crate::args::BACKOFF_S.parse(s))]
     pub backoff_s: f64,
     /// Request bodies over this many bytes are refused with 413.
-    #[arg(long, default_value_t = 16 << 20, allow_negative_numbers = true, value_parser = |s: &str| crate::args::MAX_BODY_BYTES.parse(s))]
+    #[arg(long, default_value_t = coordinator::DEFAULT_MAX_BODY_BYTES, allow_negative_numbers = true, value_parser = |s: &str| crate::args::MAX_BODY_BYTES.parse(s))]
     pub max_body_bytes: usize,
     /// Most work one campaign may plan, in DP stage-states (stages × SoC × speed nodes); larger
     /// submissions are refused with 422.
