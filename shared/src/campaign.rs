@@ -113,6 +113,9 @@ pub enum CampaignError {
     },
 }
 
+/// The finest band refinement a campaign may ask for (`refine`): 20 × the SoC grid's nodes.
+pub const MAX_REFINE: usize = 20;
+
 /// A validated campaign, resolved into SI and into the week's course.
 #[derive(Debug, Clone)]
 pub struct Campaign {
@@ -282,6 +285,15 @@ impl Campaign {
                 ),
             ));
         }
+        if !(1..=MAX_REFINE).contains(&f.refine) {
+            return Err(invalid(
+                "refine",
+                format!(
+                    "{} is outside the allowed range [1, {MAX_REFINE}] (1 = the plain solve)",
+                    f.refine
+                ),
+            ));
+        }
         if f.modes.is_empty() {
             return Err(invalid(
                 "modes",
@@ -306,7 +318,7 @@ impl Campaign {
                 "no variations: give charging.realistic or charging.extended".into(),
             ));
         }
-        let settings_key = plan::settings_key(&scenario, f.soc_full_percent / 100.0);
+        let settings_key = plan::settings_key(&scenario, f.soc_full_percent / 100.0, f.refine);
         let route_keys = (0..week.routes.len())
             .map(|r| plan::course_key(&course.slice(joins[r], joins[r + 1])))
             .collect();

@@ -11,7 +11,10 @@ use std::time::Instant;
 use rayon::prelude::*;
 
 use super::{Campaign, CampaignError, JobResult, JobSpec, LegResult, Mode, RegionResult};
-use crate::dp::{backward, forward_from, Problem, SolveError, Storage, Terminal, TrajectoryPoint};
+use crate::dp::refine::refine_in_band;
+use crate::dp::{
+    backward, forward_from, Problem, SolveError, Storage, Terminal, Trajectory, TrajectoryPoint,
+};
 use crate::protocol::campaign::{JobStats, RegionSpec, TracePoint};
 use crate::units::J_PER_KWH;
 
@@ -187,6 +190,37 @@ fn region_result(
 }
 
 type Solved = (Vec<RegionResult>, u64, u64);
+/// A chain's leg over one route: its points, backward value and refined backward work.
+type LegSolved = Result<(Vec<TrajectoryPoint>, f64, u64), CampaignError>;
+
+/// With the campaign's `refine` N > 1, the plan over routes `start..end` from `soc0` re-solved
+/// on a SoC grid N times finer over its band (`dp::refine::refine_in_band`, as `phevlab solve
+/// --refine N`), kept when cheaper; and the refined backward pass's work in coarse-stage
+/// equivalents (stages × its SoC nodes / the coarse grid's). N = 1 returns `plan` unchanged.
+fn refined(
+    campaign: &Campaign,
+    start: usize,
+    end: usize,
+    soc0: f64,
+    plan: Trajectory,
+) -> Result<(Trajectory, u64), CampaignError> {
+    let n = campaign.file.refine;
+    if n <= 1 {
+        return Ok((plan, 0));
+    }
+    let p = problem(campaign, start, end);
+    let band =
+        refine_in_band(&p, soc0, n, &plan).map_err(|e| solve_error(campaign, start, end, e))?;
+    let Some((fine, ctg, t)) = band else {
+        return Ok((plan, 0));
+    };
+    let work = ctg.stats.stages as u64 * fine.grid.soc.n as u64 / p.grid.soc.n.max(1) as u64;
+    Ok(if t.cost < plan.cost {
+        (t, work)
+    } else {
+        (plan, work)
+    })
+}
 
 /// One backward pass over `min(start)..end`, one forward pass from the full SoC at every start.
 fn grouped(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved, CampaignError> {
@@ -207,20 +241,22 @@ fn grouped(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved, Campai
             let t = forward_from(&p, &ctg, k0, (campaign.soc_full, 0.0), &[])
                 .map_err(|e| solve_error(campaign, spec.start, end, e))?;
             let stages = (t.points.len() - 1 + t.recomputed_stages) as u64;
+            let (t, refined_stages) = refined(campaign, spec.start, end, campaign.soc_full, t)?;
             Ok((
                 region_result(campaign, Mode::Grouped, spec, &t.points, t.backward_value),
-                stages,
+                stages + refined_stages,
             ))
         })
         .collect();
     let mut out = Vec::with_capacity(regions.len());
-    let mut forward_stages = 0;
+    let mut stages = 0;
     for r in results {
-        let (region, stages) = r?;
+        let (region, s) = r?;
         out.push(region);
-        forward_stages += stages;
+        stages += s;
     }
-    Ok((out, ctg.stats.stages as u64, forward_stages))
+    // Refined legs' backward stages count with the forward ones (in coarse-stage equivalents).
+    Ok((out, ctg.stats.stages as u64, stages))
 }
 
 /// One chain per start, advanced together route by route: each route's backward pass is solved
@@ -258,19 +294,20 @@ fn route_by_route(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved,
         )
         .map_err(|e| solve_error(campaign, route, route + 1, e))?;
         backward_stages += ctg.stats.stages as u64;
-        let legs: Vec<Result<(Vec<TrajectoryPoint>, f64), CampaignError>> = active
+        let legs: Vec<LegSolved> = active
             .par_iter()
             .map(|&c| {
                 let soc = driven[c].last().map_or(campaign.soc_full, |p| p.soc);
                 let t = forward_from(&p, &ctg, 0, (soc, 0.0), &[])
                     .map_err(|e| solve_error(campaign, route, route + 1, e))?;
-                Ok((t.points, t.backward_value))
+                let (t, refined_stages) = refined(campaign, route, route + 1, soc, t)?;
+                Ok((t.points, t.backward_value, refined_stages))
             })
             .collect();
         for (&c, leg) in active.iter().zip(legs) {
-            let (leg, value) = leg?;
+            let (leg, value, refined_stages) = leg?;
             values[c].push(value);
-            forward_stages += (leg.len() - 1) as u64;
+            forward_stages += (leg.len() - 1) as u64 + refined_stages;
             let chain = &mut driven[c];
             chain.pop(); // the previous route's terminal node is this route's first node
             chain.extend(leg);

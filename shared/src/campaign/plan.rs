@@ -26,7 +26,7 @@ fn hex(hasher: Sha256) -> String {
 /// grids, ds, the cost settings with the P_aux the problems use) and the full SoC. `Debug` of
 /// the resolved values prints every f64 in its shortest round-trip form, so equal text means
 /// equal values.
-pub(super) fn settings_key(scenario: &Scenario, soc_full: f64) -> String {
+pub(super) fn settings_key(scenario: &Scenario, soc_full: f64, refine: usize) -> String {
     let (vehicle, grid, cost) = (scenario.vehicle(), scenario.grid(), scenario.cost());
     let mut h = Sha256::new();
     h.update(KEY_SCHEMA);
@@ -41,6 +41,10 @@ pub(super) fn settings_key(scenario: &Scenario, soc_full: f64) -> String {
         (&v.transmission, v.aux_power_w, &v.ev_split)
     ));
     h.update(format!("{:?}|{:?}|{soc_full:?}", grid, cost));
+    // Refinement 1 hashes as before it existed, so plain results already cached stay valid.
+    if refine > 1 {
+        h.update(format!("|refine {refine}"));
+    }
     hex(h)
 }
 
@@ -148,6 +152,14 @@ impl Campaign {
         backward_stages: u64,
         forward_stages: u64,
     ) -> JobSpec {
+        // Band refinement re-solves every leg on a grid `refine` times finer over at most the
+        // whole SoC range: an upper bound of `refine` backward stages per forward stage.
+        let refine = self.file.refine as u64;
+        let backward_stages = if refine > 1 {
+            backward_stages + refine * forward_stages
+        } else {
+            backward_stages
+        };
         let mut h = Sha256::new();
         h.update(&self.settings_key);
         h.update(mode.as_str());

@@ -742,3 +742,66 @@ fn a_vehicle_scalar_moves_a_campaigns_numbers_exactly_when_it_moves_its_keys() {
     }
     assert!(wrong.is_empty(), "{}", wrong.join("\n"));
 }
+
+/// `refine: N` gives each region the plan `phevlab solve --refine N` would: the band-refined
+/// plan where it is cheaper. Grouped regions are single solves from the full SoC, so each must
+/// equal `dp::refine::solve_refined` on its own problem; no region may cost more than the plain
+/// campaign's, and the keys differ (a cache never mixes them).
+#[test]
+fn a_refined_campaign_reports_solves_refined_plans_and_keys_them_apart() {
+    use crate::dp::{refine::solve_refined, Storage};
+    let plain_c = small_campaign(1200.0, "[route_by_route, grouped]", "");
+    let fine_c = small_campaign(1200.0, "[route_by_route, grouped]", "refine: 4\n");
+    let plain_results = run_all(&plain_c);
+    let fine_results = run_all(&fine_c);
+    let plain_cost: std::collections::HashMap<(Mode, usize, usize), f64> = plain_results
+        .iter()
+        .flat_map(|(_, r)| &r.regions)
+        .map(|r| ((r.mode, r.start, r.end), r.cost))
+        .collect();
+    let (mut cheaper, mut grouped_checked) = (0, 0);
+    for (job, result) in &fine_results {
+        assert!(job.backward_stages > 0);
+        for r in &result.regions {
+            let plain = plain_cost[&(r.mode, r.start, r.end)];
+            assert_ne!(r.key, plain_c.region_key(r.mode, r.start, r.end, false));
+            if r.mode == Mode::Grouped {
+                let p = fine_c.scenario.problem(
+                    fine_c
+                        .course
+                        .slice(fine_c.joins[r.start], fine_c.joins[r.end]),
+                );
+                let s = solve_refined(&p, fine_c.soc_full, 4, Storage::All).unwrap();
+                assert!(
+                    (s.trajectory.cost - r.cost).abs() <= 1e-9 * r.cost.abs().max(1.0),
+                    "grouped {}..{}: campaign {} vs solve --refine 4 {}",
+                    r.start,
+                    r.end,
+                    r.cost,
+                    s.trajectory.cost
+                );
+                grouped_checked += 1;
+                assert!(r.cost <= plain + 1e-9 * plain.abs().max(1.0));
+            }
+            if r.cost < plain - 1e-9 * plain.abs().max(1.0) {
+                cheaper += 1;
+            }
+        }
+    }
+    assert!(grouped_checked >= 5, "{grouped_checked} grouped regions");
+    assert!(cheaper > 0, "refinement 4 found no cheaper plan anywhere");
+}
+
+#[test]
+fn refine_outside_its_range_is_refused_with_the_range() {
+    check_invalid(
+        "refine: 0\ncharging: {seed: 1, extended: {frequencies: [1, 2], variations: 2}}\n",
+        "refine",
+        "[1, 20]",
+    );
+    check_invalid(
+        "refine: 21\ncharging: {seed: 1, extended: {frequencies: [1, 2], variations: 2}}\n",
+        "refine",
+        "[1, 20]",
+    );
+}

@@ -51,6 +51,12 @@ pub struct CampaignFile {
     /// Which runs (§4.3); default both.
     #[serde(default = "both_modes")]
     pub modes: Vec<Mode>,
+    /// Band refinement of every region's plan, as `phevlab solve --refine N` does
+    /// (`dp::refine::refine_in_band`): each plan re-solved on a SoC grid N times finer over the
+    /// band it lives in, kept when cheaper. 1 (the default) is the plain solve, the thesis's own
+    /// method; N > 1 costs up to N more backward stages per forward stage.
+    #[serde(default = "one")]
+    pub refine: usize,
     #[serde(default)]
     pub outputs: OutputsFile,
 }
@@ -69,6 +75,9 @@ fn default_soc_terminal() -> f64 {
 }
 fn both_modes() -> Vec<Mode> {
     vec![Mode::RouteByRoute, Mode::Grouped]
+}
+fn one() -> usize {
+    1
 }
 fn yes() -> bool {
     true

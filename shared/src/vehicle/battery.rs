@@ -3,7 +3,11 @@
 //!
 //! Sign convention: positive power and current discharge the pack.
 
+use super::read::{FieldReader, Range};
+use super::VehicleError;
 use crate::grid::Table1;
+use crate::protocol::vehicle_file::BatteryFile;
+use crate::units::Dimension as D;
 
 #[derive(Debug, Clone)]
 pub struct Battery {
@@ -123,4 +127,96 @@ pub fn terminal_power_at_current_w(voc_v: f64, r0_ohm: f64, max_current_a: f64) 
     let peak_current_a = voc_v / (2.0 * r0_ohm);
     let i = max_current_a.min(peak_current_a);
     voc_v * i - r0_ohm * i * i
+}
+
+impl Battery {
+    /// The `battery` section of a vehicle file, in SI: SoC and voltage windows ordered, V_oc
+    /// non-decreasing in SoC, both curves covering SoC 0..1.
+    pub(crate) fn read(r: &FieldReader<'_>, b: &BatteryFile) -> Result<Battery, VehicleError> {
+        let soc = |name: &str, q| r.scalar(name, q, D::Fraction, Range::closed(0.0, 1.0));
+        let (soc_min, soc_max) = (soc("soc_min", &b.soc_min)?, soc("soc_max", &b.soc_max)?);
+        if soc_max <= soc_min {
+            return Err(r.error(
+                "soc_max",
+                format!(
+                    "must exceed {} ({soc_min}), got {soc_max}",
+                    r.field("soc_min")
+                ),
+            ));
+        }
+        let volts = |name: &str, q| r.scalar(name, q, D::Voltage, Range::positive(2_000.0));
+        let (v_min, v_max) = (volts("v_min", &b.v_min)?, volts("v_max", &b.v_max)?);
+        if v_max <= v_min {
+            return Err(r.error(
+                "v_max",
+                format!(
+                    "must exceed {} ({v_min} V), got {v_max} V",
+                    r.field("v_min")
+                ),
+            ));
+        }
+        let ocv = r.curve(
+            "open_circuit_voltage",
+            &b.open_circuit_voltage,
+            (D::Fraction, "soc"),
+            (D::Voltage, "voltage_v", Range::positive(2_000.0)),
+        )?;
+        if let Some(i) = (1..ocv.values().len()).find(|&i| ocv.values()[i] < ocv.values()[i - 1]) {
+            let (soc, v) = (ocv.axis().values(), ocv.values());
+            return Err(r.error(
+                "open_circuit_voltage",
+                format!(
+                    "V_oc must not decrease as SoC rises, but falls from {} V at SoC {} % (point {}) to {} V at SoC {} % (point {i})",
+                    v[i - 1],
+                    soc[i - 1] * 100.0,
+                    i - 1,
+                    v[i],
+                    soc[i] * 100.0
+                ),
+            ));
+        }
+        covers_unit_interval(r, "open_circuit_voltage", &ocv)?;
+        let r0 = r.curve(
+            "internal_resistance",
+            &b.internal_resistance,
+            (D::Fraction, "soc"),
+            (D::Resistance, "resistance_ohm", Range::positive(10.0)),
+        )?;
+        covers_unit_interval(r, "internal_resistance", &r0)?;
+        let current = |name: &str, q| r.scalar(name, q, D::Current, Range::positive(5_000.0));
+        let battery = Battery {
+            open_circuit_voltage: ocv,
+            internal_resistance: r0,
+            capacity_c: r.scalar("capacity", &b.capacity, D::Charge, Range::positive(1e7))?,
+            nominal_energy_j: r.scalar(
+                "nominal_energy",
+                &b.nominal_energy,
+                D::Energy,
+                Range::positive(1e10),
+            )?,
+            v_min,
+            v_max,
+            soc_min,
+            soc_max,
+            max_charge_current_a: current("max_charge_current", &b.max_charge_current)?,
+            max_discharge_current_a: current("max_discharge_current", &b.max_discharge_current)?,
+        };
+        r.count("cells_in_series", &b.cells_in_series, 1_000.0)?;
+        Ok(battery)
+    }
+}
+
+fn covers_unit_interval(r: &FieldReader<'_>, name: &str, t: &Table1) -> Result<(), VehicleError> {
+    let a = t.axis();
+    if a.first() > 0.0 || a.last() < 1.0 {
+        return Err(r.error(
+            name,
+            format!(
+                "SoC axis must cover [0, 1], covers [{}, {}]",
+                a.first(),
+                a.last()
+            ),
+        ));
+    }
+    Ok(())
 }

@@ -1,6 +1,9 @@
 //! The body: road load (Eqs. 2.21-2.23) and the longitudinal dynamics' equivalent mass (Eq. 2.20).
 
-use crate::units::G_MPS2;
+use super::read::{FieldReader, Range};
+use super::VehicleError;
+use crate::protocol::vehicle_file::BodyFile;
+use crate::units::{Dimension as D, G_MPS2};
 
 #[derive(Debug, Clone)]
 pub struct Body {
@@ -24,5 +27,44 @@ impl Body {
     #[inline]
     pub fn road_load_n(&self, speed_mps: f64, grade_rad: f64, equivalent_mass_kg: f64) -> f64 {
         self.aero_roll_n(speed_mps) + equivalent_mass_kg * G_MPS2 * grade_rad.sin()
+    }
+}
+
+impl Body {
+    /// The `body` section of a vehicle file, in SI.
+    pub(crate) fn read(r: &FieldReader<'_>, b: &BodyFile) -> Result<Body, VehicleError> {
+        Ok(Body {
+            mass_kg: r.scalar("mass", &b.mass, D::Mass, Range::closed(300.0, 20_000.0))?,
+            road_load_a_n: r.scalar(
+                "road_load_a",
+                &b.road_load_a,
+                D::Force,
+                Range::non_negative(5_000.0),
+            )?,
+            road_load_b_nspm: r.scalar(
+                "road_load_b",
+                &b.road_load_b,
+                D::ForcePerSpeed,
+                Range::closed(-50.0, 200.0),
+            )?,
+            road_load_c_ns2pm2: r.scalar(
+                "road_load_c",
+                &b.road_load_c,
+                D::ForcePerSpeedSquared,
+                Range::non_negative(10.0),
+            )?,
+            wheel_radius_m: r.scalar(
+                "wheel_radius",
+                &b.wheel_radius,
+                D::Length,
+                Range::closed(0.15, 1.0),
+            )?,
+            wheel_inertia_kgm2: r.scalar(
+                "wheel_inertia",
+                &b.wheel_inertia,
+                D::Inertia,
+                Range::non_negative(50.0),
+            )?,
+        })
     }
 }

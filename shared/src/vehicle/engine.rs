@@ -6,7 +6,11 @@
 //! classic physical description of a spark-ignition engine's fuel use, with an Atkinson-cycle
 //! efficiency peak. A measured map can be loaded from CSV instead.
 
+use super::read::{FieldReader, Range};
+use super::VehicleError;
 use crate::grid::{Axis, GridError, Table1, Table2};
+use crate::protocol::vehicle_file::{EngineFile, FuelMapFile, WillansFile};
+use crate::units::Dimension as D;
 
 /// CSV corner of the fuel map.
 pub const FUEL_MAP_CORNER: &str = "speed_radps\\torque_nm:fuel_gps";
@@ -241,4 +245,186 @@ pub fn willans_fuel_map(
     Table2::from_fn("engine fuel map", speeds, torques, |w, t| {
         model.fuel_rate_gps(w, t, max_torque.eval(w))
     })
+}
+
+impl Engine {
+    /// The `engine` section of a vehicle file, in SI: its fuel map generated from the Willans
+    /// model or read from CSV, checked non-negative and non-decreasing in torque.
+    pub(crate) fn read(r: &FieldReader<'_>, e: &EngineFile) -> Result<Engine, VehicleError> {
+        let idle = r.scalar(
+            "idle_speed",
+            &e.idle_speed,
+            D::AngularSpeed,
+            Range::positive(2_000.0),
+        )?;
+        let max = r.scalar(
+            "max_speed",
+            &e.max_speed,
+            D::AngularSpeed,
+            Range::positive(2_000.0),
+        )?;
+        if max <= idle {
+            return Err(r.error(
+                "max_speed",
+                format!(
+                    "must exceed {} ({} {} = {idle:.2} rad/s), got {} {} = {max:.2} rad/s",
+                    r.field("idle_speed"),
+                    e.idle_speed.value,
+                    e.idle_speed.unit,
+                    e.max_speed.value,
+                    e.max_speed.unit
+                ),
+            ));
+        }
+        let displacement = r.scalar(
+            "displacement",
+            &e.displacement,
+            D::Volume,
+            Range::positive(0.02),
+        )?;
+        let lhv = r.scalar(
+            "fuel_lhv",
+            &e.fuel_lhv,
+            D::SpecificEnergy,
+            Range::closed(10_000.0, 150_000.0),
+        )?;
+        let max_torque = r.curve(
+            "max_torque",
+            &e.max_torque,
+            (D::AngularSpeed, "speed_radps"),
+            (D::Torque, "max_torque_nm", Range::positive(5_000.0)),
+        )?;
+        let (fuel_map, csv) = match &e.fuel_map {
+            FuelMapFile::Willans(w) => {
+                let wr = r.section("fuel_map").section("willans");
+                let model = WillansModel::read(&wr, w, displacement, lhv, (idle, max))?;
+                let points = wr.points("speed_points", w.speed_points, 2..=1000)?;
+                let step = wr.scalar(
+                    "torque_step",
+                    &w.torque_step,
+                    D::Torque,
+                    Range::closed(0.1, 100.0),
+                )?;
+                let map = willans_fuel_map(&model, &max_torque, idle, max, points, step)
+                    .map_err(|e| wr.error("", e.to_string()))?;
+                (map, None)
+            }
+            FuelMapFile::Csv(rel) => (
+                r.section("fuel_map").csv_map("", rel, FUEL_MAP_CORNER)?,
+                Some(r.path(rel)),
+            ),
+        };
+        check_fuel_map(&r.section("fuel_map"), &fuel_map, csv.as_deref())?;
+        Engine::new(
+            fuel_map,
+            max_torque,
+            idle,
+            max,
+            r.scalar("inertia", &e.inertia, D::Inertia, Range::non_negative(10.0))?,
+            lhv,
+            r.scalar(
+                "fuel_gain",
+                &e.fuel_gain,
+                D::Dimensionless,
+                Range::closed(0.5, 2.0),
+            )?,
+            displacement,
+        )
+        .map_err(|err| r.error("", err.to_string()))
+    }
+}
+
+impl WillansModel {
+    /// The `engine.fuel_map.willans` section; the best-efficiency speed must lie in the
+    /// engine's speed range `speed_range_radps` (idle, max).
+    fn read(
+        r: &FieldReader<'_>,
+        w: &WillansFile,
+        displacement_m3: f64,
+        fuel_lhv_jpg: f64,
+        (idle, max): (f64, f64),
+    ) -> Result<WillansModel, VehicleError> {
+        let fmep = |name: &str, q| r.scalar(name, q, D::Pressure, Range::non_negative(5e5));
+        Ok(WillansModel {
+            displacement_m3,
+            fuel_lhv_jpg,
+            peak_indicated_efficiency: r.scalar(
+                "peak_indicated_efficiency",
+                &w.peak_indicated_efficiency,
+                D::Fraction,
+                Range::positive(0.6),
+            )?,
+            best_efficiency_speed_radps: r.scalar(
+                "best_efficiency_speed",
+                &w.best_efficiency_speed,
+                D::AngularSpeed,
+                Range::closed(idle, max),
+            )?,
+            efficiency_speed_curvature: r.scalar(
+                "efficiency_speed_curvature",
+                &w.efficiency_speed_curvature,
+                D::Dimensionless,
+                Range::non_negative(0.9),
+            )?,
+            fmep_pa: [
+                fmep("fmep_0", &w.fmep_0)?,
+                fmep("fmep_1", &w.fmep_1)?,
+                fmep("fmep_2", &w.fmep_2)?,
+            ],
+            enrichment_onset: r.scalar(
+                "enrichment_onset",
+                &w.enrichment_onset,
+                D::Fraction,
+                Range::closed(0.0, 0.99),
+            )?,
+            enrichment_loss: r.scalar(
+                "enrichment_loss",
+                &w.enrichment_loss,
+                D::Fraction,
+                Range::closed(0.0, 0.5),
+            )?,
+        })
+    }
+}
+
+/// Fuel must not fall as torque rises at a fixed speed; a map that does is mis-built or mis-read.
+/// When the map came from `csv`, the error gives its line and column (row ix is line ix + 2).
+fn check_fuel_map(
+    r: &FieldReader<'_>,
+    map: &Table2,
+    csv: Option<&str>,
+) -> Result<(), VehicleError> {
+    let ny = map.y_axis().len();
+    let place = |ix: usize, iy: usize| match csv {
+        Some(path) => format!(" ({path}, line {}, column {})", ix + 2, iy + 2),
+        None => String::new(),
+    };
+    if let Some(i) = map.values().iter().position(|v| *v < 0.0) {
+        let (ix, iy) = (i / ny, i % ny);
+        return Err(r.error(
+            "",
+            format!(
+                "fuel rates must be ≥ 0 g/s, found {} g/s{}",
+                map.values()[i],
+                place(ix, iy)
+            ),
+        ));
+    }
+    for (ix, w) in map.x_axis().values().iter().enumerate() {
+        for iy in 1..ny {
+            let (a, b) = (map.at(ix, iy - 1), map.at(ix, iy));
+            if b < a {
+                return Err(r.error(
+                    "",
+                    format!(
+                        "fuel rate must not decrease with torque, but at {w} rad/s it falls from {a} g/s at {} N·m to {b} g/s at {} N·m{}",
+                        map.y_axis().values()[iy - 1],
+                        map.y_axis().values()[iy],
+                        place(ix, iy)
+                    ),
+                ));
+            }
+        }
+    }
+    Ok(())
 }

@@ -6,7 +6,11 @@
 //! k_fe·|ω|^1.5, mechanical k_mech·ω² and a constant inverter term. Sign convention: positive
 //! torque and speed in the same direction motor; electrical power positive draws from the battery.
 
+use super::read::{FieldReader, Range};
+use super::VehicleError;
 use crate::grid::{Axis, GridError, Table1, Table2};
+use crate::protocol::vehicle_file::{MotorFile, MotorLossFile, MotorLossModelFile};
+use crate::units::Dimension as D;
 
 /// CSV corner of a loss map.
 pub const LOSS_MAP_CORNER: &str = "speed_radps\\torque_nm:loss_w";
@@ -131,4 +135,77 @@ pub fn physical_loss_map(
         torque_points,
     )?;
     Table2::from_fn("motor loss map", speeds, torques, |w, t| model.loss_w(w, t))
+}
+
+impl Motor {
+    /// A machine's section (`mga` or `mgb`) of a vehicle file, in SI: its torque limit from the
+    /// file or from peak torque and power, its loss map generated or read from CSV, losses ≥ 0.
+    pub(crate) fn read(r: &FieldReader<'_>, m: &MotorFile) -> Result<Motor, VehicleError> {
+        let peak_power_w = r.scalar("peak_power", &m.peak_power, D::Power, Range::positive(1e6))?;
+        let peak_torque_nm = r.scalar(
+            "peak_torque",
+            &m.peak_torque,
+            D::Torque,
+            Range::positive(5_000.0),
+        )?;
+        let max_speed_radps = r.scalar(
+            "max_speed",
+            &m.max_speed,
+            D::AngularSpeed,
+            Range::positive(5_000.0),
+        )?;
+        let torque_limit = match &m.torque_limit {
+            Some(curve) => r.curve(
+                "torque_limit",
+                curve,
+                (D::AngularSpeed, "speed_radps"),
+                (D::Torque, "max_torque_nm", Range::non_negative(5_000.0)),
+            )?,
+            None => default_torque_limit(peak_torque_nm, peak_power_w, max_speed_radps, 41)
+                .map_err(|e| r.error("", e.to_string()))?,
+        };
+        let loss_map = match &m.loss_map {
+            MotorLossFile::Physical(p) => {
+                let pr = r.section("loss_map").section("physical");
+                let model = MotorLossModel::read(&pr, p)?;
+                physical_loss_map(
+                    &model,
+                    peak_torque_nm,
+                    max_speed_radps,
+                    pr.points("speed_points", p.speed_points, 3..=1000)?,
+                    pr.points("torque_points", p.torque_points, 3..=1000)?,
+                )
+                .map_err(|e| pr.error("", e.to_string()))?
+            }
+            MotorLossFile::Csv(rel) => r.section("loss_map").csv_map("", rel, LOSS_MAP_CORNER)?,
+        };
+        r.non_negative_losses("loss_map", &loss_map)?;
+        Ok(Motor {
+            loss_map,
+            torque_limit,
+            max_speed_radps,
+            peak_power_w,
+            peak_torque_nm,
+            inertia_kgm2: r.scalar("inertia", &m.inertia, D::Inertia, Range::non_negative(10.0))?,
+        })
+    }
+}
+
+impl MotorLossModel {
+    /// The `<machine>.loss_map.physical` section's coefficients.
+    fn read(r: &FieldReader<'_>, p: &MotorLossModelFile) -> Result<MotorLossModel, VehicleError> {
+        let coefficient =
+            |name: &str, q, max| r.scalar(name, q, D::Dimensionless, Range::non_negative(max));
+        Ok(MotorLossModel {
+            copper_w_per_nm2: coefficient("copper", &p.copper, 10.0)?,
+            iron_w_per_radps15: coefficient("iron", &p.iron, 10.0)?,
+            mechanical_w_per_radps2: coefficient("mechanical", &p.mechanical, 1.0)?,
+            constant_w: r.scalar(
+                "constant",
+                &p.constant,
+                D::Power,
+                Range::non_negative(10_000.0),
+            )?,
+        })
+    }
 }

@@ -34,6 +34,17 @@ pub(crate) struct Range {
     pub min_exclusive: bool,
 }
 
+/// A range of `crate::limits` (one definition for a quantity a vehicle file and a flag both set).
+impl From<crate::limits::Range> for Range {
+    fn from(r: crate::limits::Range) -> Range {
+        Range {
+            min: r.min,
+            max: r.max,
+            min_exclusive: r.min_open,
+        }
+    }
+}
+
 impl Range {
     /// (0, max]
     pub fn positive(max: f64) -> Range {
@@ -79,24 +90,99 @@ impl Range {
     }
 }
 
-/// Reads the fields of one vehicle file.
+/// Reads the fields of one section of a vehicle file (`body`, `engine.fuel_map.willans`, …).
+///
+/// Each component reads its own section (`Body::read`, `Engine::read`, …); field names are
+/// relative to the section, and errors carry the full path (`engine.fuel_map.willans.fmep_0`).
 pub(crate) struct FieldReader<'a> {
-    pub file: &'a str,
+    file: &'a str,
     /// Where the CSV maps it names are read from, and the logical folder they are relative to.
-    pub files: &'a dyn FileSource,
-    pub base: &'a str,
+    files: &'a dyn FileSource,
+    base: &'a str,
+    /// The section's path, empty at the top level.
+    prefix: String,
 }
 
-impl FieldReader<'_> {
-    pub fn error(&self, field: &str, message: impl Into<String>) -> VehicleError {
+impl<'a> FieldReader<'a> {
+    pub fn new(file: &'a str, files: &'a dyn FileSource, base: &'a str) -> FieldReader<'a> {
+        FieldReader {
+            file,
+            files,
+            base,
+            prefix: String::new(),
+        }
+    }
+
+    /// The reader of sub-section `name`.
+    pub fn section(&self, name: &str) -> FieldReader<'a> {
+        FieldReader {
+            file: self.file,
+            files: self.files,
+            base: self.base,
+            prefix: self.field(name),
+        }
+    }
+
+    /// The full path of field `name` of this section (`name` may be empty: the section itself).
+    pub fn field(&self, name: &str) -> String {
+        match (self.prefix.is_empty(), name.is_empty()) {
+            (true, _) => name.to_owned(),
+            (false, true) => self.prefix.clone(),
+            (false, false) => format!("{}.{name}", self.prefix),
+        }
+    }
+
+    /// An error at field `name` of this section.
+    pub fn error(&self, name: &str, message: impl Into<String>) -> VehicleError {
         VehicleError::Field {
             file: self.file.to_owned(),
-            field: field.to_owned(),
+            field: self.field(name),
             message: message.into(),
         }
     }
 
-    /// The value of `q` in SI, checked finite and within `range`.
+    /// A whole number in `range` (grid sizes such as `speed_points`).
+    pub fn points(
+        &self,
+        name: &str,
+        n: usize,
+        range: std::ops::RangeInclusive<usize>,
+    ) -> Result<usize, VehicleError> {
+        if !range.contains(&n) {
+            return Err(self.error(
+                name,
+                format!("must be in [{}, {}], got {n}", range.start(), range.end()),
+            ));
+        }
+        Ok(n)
+    }
+
+    /// The 2-D map of field `name` when the file gives it as `csv: <path>`: the CSV's corner must
+    /// be `corner`, and every value at least 0 (a loss or a fuel rate).
+    pub fn csv_map(
+        &self,
+        name: &str,
+        relative: &str,
+        corner: &str,
+    ) -> Result<Table2, VehicleError> {
+        let field = if name.is_empty() {
+            "csv".to_owned()
+        } else {
+            format!("{name}.csv")
+        };
+        self.table2(relative, corner)
+            .map_err(|e| self.error(&field, e.to_string()))
+    }
+
+    /// Refuses a loss map with a negative entry.
+    pub fn non_negative_losses(&self, name: &str, map: &Table2) -> Result<(), VehicleError> {
+        match map.values().iter().find(|v| **v < 0.0) {
+            Some(v) => Err(self.error(name, format!("losses must be ≥ 0 W, found {v} W"))),
+            None => Ok(()),
+        }
+    }
+
+    /// The value of field `name` (`q`) in SI, checked finite and within `range`.
     pub fn scalar(
         &self,
         field: &str,
@@ -207,9 +293,9 @@ impl FieldReader<'_> {
                 };
                 let xv = convert("x", x.0, xs)?;
                 let yv = convert("y", y.0, ys)?;
-                let axis = Axis::new(&format!("{field}.x"), xv)
+                let axis = Axis::new(&format!("{}.x", self.field(field)), xv)
                     .map_err(|e| self.error(field, e.to_string()))?;
-                Table1::new(&format!("{field}.y"), axis, yv)
+                Table1::new(&format!("{}.y", self.field(field)), axis, yv)
                     .map_err(|e| self.error(field, e.to_string()))?
             }
             CurveFile::Csv(rel) => self

@@ -4,7 +4,11 @@
 //! Carrier = engine, sun = MGA, ring (outer teeth n_R̄) meshes with the transfer gear n_T, which
 //! also meshes with MGB's gear n_B; the final drive τ_FD follows the transfer gear.
 
+use super::read::{FieldReader, Range};
+use super::VehicleError;
 use crate::grid::{Axis, GridError, Table2};
+use crate::protocol::vehicle_file::{MeshLossFile, SpinLossFile, TransmissionFile};
+use crate::units::Dimension as D;
 
 pub const MESH_LOSS_CORNER: &str = "p_out_ideal_w\\wheel_speed_radps:mesh_loss_w";
 pub const SPIN_LOSS_CORNER: &str = "wheel_speed_radps\\engine_speed_radps:spin_loss_w";
@@ -173,4 +177,111 @@ pub fn spin_loss_map(
     let x = Axis::linspace("spin loss wheel speed", 0.0, max_wheel_radps, 16)?;
     let y = Axis::linspace("spin loss engine speed", 0.0, max_engine_radps, 13)?;
     Table2::from_fn("spin loss map", x, y, |w, e| model.loss_w(w, e))
+}
+
+impl Transmission {
+    /// The `transmission` section of a vehicle file, in SI: tooth counts whole, both loss maps
+    /// generated from their models or read from CSV, losses ≥ 0.
+    pub(crate) fn read(
+        r: &FieldReader<'_>,
+        t: &TransmissionFile,
+    ) -> Result<Transmission, VehicleError> {
+        let teeth = |name: &str, q| r.count(name, q, 500.0);
+        let sun_teeth = teeth("sun_teeth", &t.sun_teeth)?;
+        let ring_teeth = teeth("ring_teeth", &t.ring_teeth)?;
+        let ring_outer_teeth = teeth("ring_outer_teeth", &t.ring_outer_teeth)?;
+        let transfer_teeth = teeth("transfer_teeth", &t.transfer_teeth)?;
+        let mgb_gear_teeth = teeth("mgb_gear_teeth", &t.mgb_gear_teeth)?;
+        let final_drive = r.scalar(
+            "final_drive",
+            &t.final_drive,
+            D::Dimensionless,
+            Range::positive(20.0),
+        )?;
+        let mesh_loss = match &t.mesh_loss {
+            MeshLossFile::Model {
+                efficiency,
+                load_drag_torque,
+                reference_power,
+                max_power,
+                max_wheel_speed,
+            } => {
+                let m = r.section("mesh_loss").section("model");
+                let model = MeshLossModel {
+                    efficiency: m.scalar(
+                        "efficiency",
+                        efficiency,
+                        D::Fraction,
+                        Range::closed(0.5, 1.0),
+                    )?,
+                    load_drag_torque_nm: m.scalar(
+                        "load_drag_torque",
+                        load_drag_torque,
+                        D::Torque,
+                        Range::non_negative(100.0),
+                    )?,
+                    reference_power_w: m.scalar(
+                        "reference_power",
+                        reference_power,
+                        D::Power,
+                        Range::positive(1e6),
+                    )?,
+                };
+                mesh_loss_map(
+                    &model,
+                    m.scalar("max_power", max_power, D::Power, Range::positive(2e6))?,
+                    m.scalar(
+                        "max_wheel_speed",
+                        max_wheel_speed,
+                        D::AngularSpeed,
+                        Range::positive(1e4),
+                    )?,
+                )
+                .map_err(|e| m.error("", e.to_string()))?
+            }
+            MeshLossFile::Csv(rel) => r.section("mesh_loss").csv_map("", rel, MESH_LOSS_CORNER)?,
+        };
+        let spin_loss = match &t.spin_loss {
+            SpinLossFile::Model {
+                wheel_drag_torque,
+                wheel_viscous,
+                carrier_drag_torque,
+                carrier_viscous,
+                max_wheel_speed,
+                max_engine_speed,
+            } => {
+                let m = r.section("spin_loss").section("model");
+                let drag = |name: &str, q| m.scalar(name, q, D::Torque, Range::non_negative(100.0));
+                let viscous =
+                    |name: &str, q| m.scalar(name, q, D::Dimensionless, Range::non_negative(10.0));
+                let speed =
+                    |name: &str, q| m.scalar(name, q, D::AngularSpeed, Range::positive(1e4));
+                let model = SpinLossModel {
+                    wheel_drag_torque_nm: drag("wheel_drag_torque", wheel_drag_torque)?,
+                    wheel_viscous_nms: viscous("wheel_viscous", wheel_viscous)?,
+                    carrier_drag_torque_nm: drag("carrier_drag_torque", carrier_drag_torque)?,
+                    carrier_viscous_nms: viscous("carrier_viscous", carrier_viscous)?,
+                };
+                spin_loss_map(
+                    &model,
+                    speed("max_wheel_speed", max_wheel_speed)?,
+                    speed("max_engine_speed", max_engine_speed)?,
+                )
+                .map_err(|e| m.error("", e.to_string()))?
+            }
+            SpinLossFile::Csv(rel) => r.section("spin_loss").csv_map("", rel, SPIN_LOSS_CORNER)?,
+        };
+        r.non_negative_losses("mesh_loss", &mesh_loss)?;
+        r.non_negative_losses("spin_loss", &spin_loss)?;
+        Ok(Transmission {
+            sun_teeth,
+            ring_teeth,
+            ring_outer_teeth,
+            transfer_teeth,
+            mgb_gear_teeth,
+            final_drive,
+            mesh_loss,
+            spin_loss,
+        })
+    }
 }
