@@ -24,7 +24,9 @@ mod table;
 pub use crate::protocol::trajectory::{Totals, Trajectory, TrajectoryPoint};
 pub use problem::{CostSettings, Course, DpGrid, Problem};
 pub use scenario::{CostOptions, Scenario};
-pub use solver::{backward, forward, forward_from, Control, CostToGo, Storage, Terminal};
+pub use solver::{
+    backward, backward_with, forward, forward_from, Control, CostToGo, Kernel, Storage, Terminal,
+};
 
 /// What can go wrong setting up or solving a problem.
 #[derive(Debug, thiserror::Error)]

@@ -296,9 +296,28 @@ pub(crate) fn interp_table_x(problem: &Problem, table: &[f64], x: f64, lo: usize
     if !(x >= -SNAP && x <= top + SNAP) {
         return f64::INFINITY;
     }
-    let x = x.clamp(0.0, top);
     let (rows, bounds, knots) = split_table(problem, table);
     let knot = slice_knot(problem, rows, bounds, knots, lo, w);
+    interp_rows_x(problem, rows, x, lo, w, knot)
+}
+
+/// [`interp_table_x`] on a table's rows with the slice's knot already known (the backward
+/// pass's floor value computes each knot once per control, not once per arc).
+#[inline]
+pub(crate) fn interp_rows_x(
+    problem: &Problem,
+    rows: &[f64],
+    x: f64,
+    lo: usize,
+    w: f64,
+    knot: Knot,
+) -> f64 {
+    let n = problem.grid.soc.n;
+    let top = (n - 1) as f64;
+    if !(x >= -SNAP && x <= top + SNAP) {
+        return f64::INFINITY;
+    }
+    let x = x.clamp(0.0, top);
     let row = |j: usize| &rows[j * n..(j + 1) * n];
     if w == 0.0 {
         return interp_slice(row(lo), x, knot);

@@ -25,11 +25,12 @@ use std::time::Instant;
 
 use rayon::prelude::*;
 
+pub(crate) use super::costfn::interp_table;
 use super::costfn::{
-    arcs_boundary, combine_rows, finish_boundary, fold_boundary, interp_slice, slice_knot,
-    split_table, table_len, terminal_table, BoundaryArc, Knot, BOUNDARY_TOLERANCE_INDEX,
+    arcs_boundary, combine_rows, finish_boundary, fold_boundary, interp_rows_x, interp_slice,
+    slice_knot, split_table, table_len, terminal_table, BoundaryArc, Knot,
+    BOUNDARY_TOLERANCE_INDEX,
 };
-pub(crate) use super::costfn::{interp_table, interp_table_x};
 use super::model::StageModel;
 use super::problem::Problem;
 use super::table::{accel_of_slot, Condition, Entry, StageTable, SNAP};
@@ -266,14 +267,29 @@ impl SocNodes {
 ///
 /// SoC is handled in grid-index units: the next state's fractional index is
 /// x = i − I·dt/(C_nom·ΔSoC). Only the window's nodes (`first..=top`) are relaxed; the rest stay
-/// infinite.
+/// infinite. `infs` is a buffer for the slice's infinite nodes, listed once here for every arc.
 #[inline(always)]
-fn relax(row: &mut [f64], nodes: &SocNodes, entries: &[Entry], slice: &[f64], knot: Knot) {
-    if slice.iter().all(|v| *v == f64::INFINITY) && knot.value == f64::INFINITY {
+fn relax(
+    row: &mut [f64],
+    nodes: &SocNodes,
+    entries: &[Entry],
+    slice: &[f64],
+    knot: Knot,
+    infs: &mut Vec<usize>,
+) {
+    infs.clear();
+    infs.extend(
+        slice
+            .iter()
+            .enumerate()
+            .filter(|(_, v)| **v == f64::INFINITY)
+            .map(|(i, _)| i),
+    );
+    if infs.len() == slice.len() && knot.value == f64::INFINITY {
         return;
     }
     for e in entries {
-        relax_nodes(row, nodes.first..nodes.top + 1, nodes, e, slice, knot);
+        relax_nodes(row, nodes.first..nodes.top + 1, nodes, e, slice, knot, infs);
     }
 }
 
@@ -299,13 +315,76 @@ fn current_bounds(nodes: &SocNodes, p_batt_w: f64) -> Option<(f64, f64)> {
 pub(crate) struct Scratch {
     /// The combined slice of two speed rows.
     pub slice: Vec<f64>,
+    /// The slice's infinite nodes.
+    pub infs: Vec<usize>,
+    /// Each control's slice knot in the row being computed.
+    pub knots: Vec<Knot>,
 }
 
 impl Scratch {
     pub fn new(n_soc: usize) -> Scratch {
         Scratch {
             slice: vec![0.0; n_soc],
+            infs: Vec::with_capacity(n_soc),
+            knots: Vec::new(),
         }
+    }
+}
+
+/// SoC nodes the vectorised loop of [`relax_nodes`] processes at a time (eight f64 lanes: one
+/// AVX-512 register, two AVX2, four SSE2).
+const LANES: usize = 8;
+
+/// What one arc's vectorised relaxation needs besides the nodes (see [`relax_nodes`]).
+struct ArcConsts {
+    p: f64,
+    di: f64,
+    x_low: f64,
+    x_high: f64,
+    cell_offset: f64,
+    cost: f64,
+}
+
+/// The per-node inputs of [`relax_nodes`]'s vector loop, each cut to the same nodes.
+struct NodeInputs<'a> {
+    voc: &'a [f64],
+    voc2: &'a [f64],
+    r0x4: &'a [f64],
+    inv_2r0: &'a [f64],
+    i_max: &'a [f64],
+    i_min: &'a [f64],
+    index: &'a [f64],
+    lows: &'a [f64],
+    highs: &'a [f64],
+}
+
+/// Nodes k0..k0+N of one arc's vectorised relaxation: node k's arc lands in cell
+/// [i − m − 1, i − m]; the update is kept only where the arc is feasible and cheaper. Infinite or
+/// NaN totals (an infinite neighbour, which the scalar pass handles) never compare below `best`,
+/// which is never NaN. Fixed-size arrays, so the loop has no bounds checks and vectorises.
+#[inline(always)]
+fn relax_chunk<const N: usize>(a: &ArcConsts, n: &NodeInputs<'_>, k0: usize, best: &mut [f64]) {
+    let cut = |v: &[f64]| -> [f64; N] {
+        v[k0..k0 + N]
+            .try_into()
+            .expect("the inputs cover the chunk")
+    };
+    let (voc, voc2, r0x4, inv_2r0) = (cut(n.voc), cut(n.voc2), cut(n.r0x4), cut(n.inv_2r0));
+    let (i_max, i_min, index) = (cut(n.i_max), cut(n.i_min), cut(n.index));
+    let (lows, highs) = (cut(n.lows), cut(n.highs));
+    let best: &mut [f64; N] = best.try_into().expect("the chunk has N nodes");
+    for k in 0..N {
+        let disc = voc2[k] - r0x4[k] * a.p;
+        let current = (voc[k] - disc.sqrt()) * inv_2r0[k]; // NaN when disc < 0
+        let x = index[k] - current * a.di;
+        let ok = (current <= i_max[k]) & (current >= i_min[k]) & (x >= a.x_low) & (x <= a.x_high);
+        let w = x - (index[k] - a.cell_offset);
+        let total = a.cost + (lows[k] + w * (highs[k] - lows[k]));
+        best[k] = if ok & (total < best[k]) {
+            total
+        } else {
+            best[k]
+        };
     }
 }
 
@@ -326,6 +405,7 @@ fn relax_nodes(
     e: &Entry,
     slice: &[f64],
     knot: Knot,
+    infs: &[usize],
 ) {
     let n = nodes.top + 1;
     let p = e.p_batt_w;
@@ -369,21 +449,52 @@ fn relax_nodes(
         );
         let index = &nodes.index[range_v.clone()];
         let best = &mut row[range_v.clone()];
-        for k in 0..len {
-            let disc = voc2[k] - r0x4[k] * p;
-            let current = (voc[k] - disc.sqrt()) * inv_2r0[k]; // NaN when disc < 0
-            let x = index[k] - current * di;
-            let ok = (current <= i_max[k]) & (current >= i_min[k]) & (x >= x_low) & (x <= x_high);
-            let w = x - (index[k] - cell_offset);
-            // Infinite or NaN when a node is infeasible: never an update here (min ignores NaN).
-            let total = cost + (lows[k] + w * (highs[k] - lows[k]));
-            let candidate = if ok { total } else { f64::INFINITY };
-            best[k] = best[k].min(candidate);
+        let arc = ArcConsts {
+            p,
+            di,
+            x_low,
+            x_high,
+            cell_offset,
+            cost,
+        };
+        let inputs = NodeInputs {
+            voc,
+            voc2,
+            r0x4,
+            inv_2r0,
+            i_max,
+            i_min,
+            index,
+            lows,
+            highs,
+        };
+        // Whole chunks of LANES nodes (straight-line vector code, no remainder loop): the last
+        // chunk is moved back to end at `len`, so a few nodes are relaxed twice — harmless, the
+        // update is a minimum — and none takes a scalar remainder path.
+        if len >= LANES {
+            let mut k0 = 0;
+            loop {
+                relax_chunk::<LANES>(&arc, &inputs, k0, &mut best[k0..k0 + LANES]);
+                if k0 + LANES == len {
+                    break;
+                }
+                k0 = (k0 + LANES).min(len - LANES);
+            }
+        } else {
+            for k in 0..len {
+                relax_chunk::<1>(&arc, &inputs, k, &mut best[k..k + 1]);
+            }
         }
-        // The cells that touch an infeasible node get the full boundary rule.
-        for k in 0..len {
-            if lows[k] == f64::INFINITY || highs[k] == f64::INFINITY {
-                relax_node_scalar(row, first + k, nodes, e, slice, knot);
+        // The cells that touch an infeasible node (slice node f is cell k's low end at
+        // k = f − lo_start, its high end at k = f − lo_start − 1) get the full boundary rule,
+        // each once, in increasing order.
+        let mut done = usize::MAX;
+        for &f in infs {
+            for k in [f.wrapping_sub(lo_start + 1), f.wrapping_sub(lo_start)] {
+                if k < len && (done == usize::MAX || k > done) {
+                    relax_node_scalar(row, first + k, nodes, e, slice, knot);
+                    done = k;
+                }
             }
         }
         // Nodes where the arc charges harder than the battery may take: regeneration is cut.
@@ -543,10 +654,235 @@ fn slice_of<'a>(buf: &'a mut [f64], rows: &'a [f64], n_soc: usize, lo: usize, w:
     }
 }
 
+/// What every speed row of one stage reads: the problem, the stage's transition table and the
+/// next stage's cost-to-go (split into rows, boundaries and knots).
+struct RowContext<'a> {
+    problem: &'a Problem,
+    t: &'a StageTable,
+    next_rows: &'a [f64],
+    next_bounds: &'a [f64],
+    next_knots: &'a [f64],
+    nodes: &'a SocNodes,
+    floor_soc: f64,
+    top_soc: f64,
+}
+
+/// What one speed row of a stage writes: its SoC row, its feasibility boundary and the value
+/// at the boundary.
+struct RowOut<'a> {
+    row: &'a mut [f64],
+    bound: &'a mut f64,
+    knot_value: &'a mut f64,
+}
+
+/// The instruction set the stage rows are compiled for, chosen once per process from what the
+/// CPU has. Every variant runs the same Rust code (`stage_row`) with the same IEEE operations in
+/// the same order — no fused multiply-add is enabled, so no rounding changes — and therefore
+/// gives the same cost-to-go bit for bit (tested); the wider ones only process more SoC nodes
+/// per instruction in the vectorised loop of `relax_nodes`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernel {
+    /// The build's baseline (SSE2 on x86-64: two f64 lanes).
+    Baseline,
+    /// AVX2: four f64 lanes.
+    Avx2,
+    /// AVX-512F: eight f64 lanes.
+    Avx512,
+}
+
+impl Kernel {
+    /// The widest kernel this CPU runs, unless `PHEVLAB_DP_KERNEL` (`baseline`, `avx2`,
+    /// `avx512`) asks for another it can run (benchmarks and tests compare them).
+    pub fn get() -> Kernel {
+        static CHOSEN: std::sync::OnceLock<Kernel> = std::sync::OnceLock::new();
+        *CHOSEN.get_or_init(|| {
+            let asked = std::env::var("PHEVLAB_DP_KERNEL").ok();
+            let available = Kernel::available();
+            asked
+                .and_then(|name| available.iter().copied().find(|k| k.name() == name.trim()))
+                .unwrap_or(*available.last().expect("the baseline is always available"))
+        })
+    }
+
+    /// The kernels this CPU can run, narrowest first.
+    pub fn available() -> Vec<Kernel> {
+        let mut out = vec![Kernel::Baseline];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                out.push(Kernel::Avx2);
+            }
+            if std::arch::is_x86_feature_detected!("avx512f") {
+                out.push(Kernel::Avx512);
+            }
+        }
+        out
+    }
+
+    pub fn name(self) -> &'static str {
+        match self {
+            Kernel::Baseline => "baseline",
+            Kernel::Avx2 => "avx2",
+            Kernel::Avx512 => "avx512",
+        }
+    }
+
+    // The project's only unsafe code: calling a function compiled for AVX2 or AVX-512F, which
+    // is sound exactly when the CPU has those features (checked at run time in `available`).
+    #[allow(unsafe_code)]
+    #[inline]
+    fn stage_row(self, ctx: &RowContext<'_>, j: usize, out: RowOut<'_>, s: &mut Scratch) -> u64 {
+        match self {
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernel::get` offers Avx2 only where the CPU reports AVX2.
+            Kernel::Avx2 => unsafe { stage_row_avx2(ctx, j, out, s) },
+            #[cfg(target_arch = "x86_64")]
+            // SAFETY: `Kernel::get` offers Avx512 only where the CPU reports AVX-512F.
+            Kernel::Avx512 => unsafe { stage_row_avx512(ctx, j, out, s) },
+            _ => stage_row(ctx, j, out, s),
+        }
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx2")]
+fn stage_row_avx2(ctx: &RowContext<'_>, j: usize, out: RowOut<'_>, s: &mut Scratch) -> u64 {
+    stage_row(ctx, j, out, s)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[target_feature(enable = "avx512f")]
+fn stage_row_avx512(ctx: &RowContext<'_>, j: usize, out: RowOut<'_>, s: &mut Scratch) -> u64 {
+    stage_row(ctx, j, out, s)
+}
+
+/// One speed row j of one stage: its feasibility boundary and knot, then every arc relaxed into
+/// its SoC row. Returns the inner evaluations (arcs × SoC nodes).
+#[inline(always)]
+fn stage_row(ctx: &RowContext<'_>, j: usize, out: RowOut<'_>, scratch: &mut Scratch) -> u64 {
+    let RowContext {
+        problem,
+        t,
+        next_rows,
+        next_bounds,
+        next_knots,
+        nodes,
+        floor_soc,
+        top_soc,
+    } = *ctx;
+    let RowOut {
+        row,
+        bound,
+        knot_value,
+    } = out;
+    let battery = &problem.vehicle.battery;
+    let n_soc = problem.grid.soc.n;
+    let Scratch {
+        slice: slice_buf,
+        infs,
+        knots,
+    } = scratch;
+    knots.clear();
+    knots.resize(t.n_q, Knot::INFEASIBLE);
+    row.fill(f64::INFINITY);
+    *bound = f64::INFINITY;
+    *knot_value = f64::INFINITY;
+    if j >= t.n_speed_ok {
+        return 0;
+    }
+    // First the row's feasibility boundary and its value (the boundary-line knot),
+    // so that the pruning bound ignores the nodes below it.
+    let mut least: Option<(f64, f64)> = None;
+    for q in 0..t.n_q {
+        let jq = j * t.n_q + q;
+        if !t.next_ok[jq] {
+            continue;
+        }
+        let knot = slice_knot(
+            problem,
+            next_rows,
+            next_bounds,
+            next_knots,
+            t.next_lo[jq] as usize,
+            t.next_w[jq],
+        );
+        knots[q] = knot;
+        if knot.x == f64::INFINITY {
+            continue;
+        }
+        let soc_b = problem.grid.soc.min + knot.x * problem.grid.soc.step;
+        let arc = arcs_boundary(
+            battery,
+            soc_b,
+            top_soc,
+            t.entries(jq).iter().map(|e| BoundaryArc {
+                cost: e.cost,
+                p_batt_w: e.p_batt_w,
+                p_floor_w: e.p_floor_w,
+                dt_over_c: e.dt_over_c,
+                cost_per_w: e.cost_per_w,
+            }),
+        );
+        fold_boundary(&mut least, arc.map(|(s, cost)| (s, cost + knot.value)));
+    }
+    if least.is_none() {
+        return 0;
+    }
+    // Then the arcs, mildest acceleration first (they tend to be optimal, which
+    // tightens the pruning bound early).
+    let mut count = 0u64;
+    for &q in &t.q_order {
+        let jq = j * t.n_q + q;
+        if !t.next_ok[jq] {
+            continue;
+        }
+        let lo = t.next_lo[jq] as usize;
+        let w = t.next_w[jq];
+        let knot = knots[q];
+        if knot.x == f64::INFINITY {
+            continue;
+        }
+        let entries = t.entries(jq);
+        count += entries.len() as u64;
+        let slice = slice_of(slice_buf, next_rows, n_soc, lo, w);
+        relax(row, nodes, entries, slice, knot, infs);
+    }
+    let floor_value = || {
+        // The row's value at the floor of the window, every arc, the full rule.
+        let c = NodeCircuit::at(battery, floor_soc, nodes.floor_x);
+        let top = nodes.top as f64;
+        let mut best = f64::INFINITY;
+        for q in 0..t.n_q {
+            let jq = j * t.n_q + q;
+            if !t.next_ok[jq] {
+                continue;
+            }
+            let (lo, w, knot) = (t.next_lo[jq] as usize, t.next_w[jq], knots[q]);
+            for e in t.entries(jq) {
+                let scale = e.dt_over_c * nodes.inv_step;
+                let Some((x, p_eff)) =
+                    arc_battery(&c, nodes.floor_x, top, scale, e.p_batt_w, e.p_floor_w)
+                else {
+                    continue;
+                };
+                let value = interp_rows_x(problem, next_rows, x, lo, w, knot);
+                best = best.min(e.cost + e.cost_per_w * (p_eff - e.p_batt_w) + value);
+            }
+        }
+        best
+    };
+    let (b, value) = finish_boundary(problem, least, row, floor_value);
+    *bound = b;
+    *knot_value = value;
+    count * n_soc as u64
+}
+
 /// Runs the recursion for stages `k_end−1` down to `k_start` from `j_end` (the table at
 /// k_end); calls `keep(k, table_k)` for each stage computed.
+#[allow(clippy::too_many_arguments)]
 fn backward_range(
     problem: &Problem,
+    kernel: Kernel,
     cache: &mut TableCache<'_, '_>,
     k_start: usize,
     k_end: usize,
@@ -557,7 +893,6 @@ fn backward_range(
     let n_soc = problem.grid.soc.n;
     let n_v = problem.grid.speed_mps.len();
     let n_states = n_v * n_soc;
-    let battery = &problem.vehicle.battery;
     let nodes = SocNodes::new(problem);
     let (floor_soc, top_soc) = problem.soc_window();
     let mut next = j_end.to_vec();
@@ -572,6 +907,16 @@ fn backward_range(
         let table = cache.get(k);
         let t = &*table;
         let (next_rows, next_bounds, next_knots) = split_table(problem, &next);
+        let ctx = RowContext {
+            problem,
+            t,
+            next_rows,
+            next_bounds,
+            next_knots,
+            nodes: &nodes,
+            floor_soc,
+            top_soc,
+        };
         let (rows, rest) = current.split_at_mut(n_states);
         let (bounds, knots) = rest.split_at_mut(n_v);
         let inner: u64 = rows
@@ -580,97 +925,12 @@ fn backward_range(
             .zip(scratch.par_iter_mut())
             .enumerate()
             .map(|(j, ((row, (bound, knot_value)), scratch))| {
-                let Scratch { slice: slice_buf } = scratch;
-                row.fill(f64::INFINITY);
-                *bound = f64::INFINITY;
-                *knot_value = f64::INFINITY;
-                if j >= t.n_speed_ok {
-                    return 0;
-                }
-                // First the row's feasibility boundary and its value (the boundary-line knot),
-                // so that the pruning bound ignores the nodes below it.
-                let mut least: Option<(f64, f64)> = None;
-                for q in 0..t.n_q {
-                    let jq = j * t.n_q + q;
-                    if !t.next_ok[jq] {
-                        continue;
-                    }
-                    let knot = slice_knot(
-                        problem,
-                        next_rows,
-                        next_bounds,
-                        next_knots,
-                        t.next_lo[jq] as usize,
-                        t.next_w[jq],
-                    );
-                    if knot.x == f64::INFINITY {
-                        continue;
-                    }
-                    let soc_b = problem.grid.soc.min + knot.x * problem.grid.soc.step;
-                    let arc = arcs_boundary(
-                        battery,
-                        soc_b,
-                        top_soc,
-                        t.entries(jq).iter().map(|e| BoundaryArc {
-                            cost: e.cost,
-                            p_batt_w: e.p_batt_w,
-                            p_floor_w: e.p_floor_w,
-                            dt_over_c: e.dt_over_c,
-                            cost_per_w: e.cost_per_w,
-                        }),
-                    );
-                    fold_boundary(&mut least, arc.map(|(s, cost)| (s, cost + knot.value)));
-                }
-                if least.is_none() {
-                    return 0;
-                }
-                // Then the arcs, mildest acceleration first (they tend to be optimal, which
-                // tightens the pruning bound early).
-                let mut count = 0u64;
-                for &q in &t.q_order {
-                    let jq = j * t.n_q + q;
-                    if !t.next_ok[jq] {
-                        continue;
-                    }
-                    let lo = t.next_lo[jq] as usize;
-                    let w = t.next_w[jq];
-                    let knot = slice_knot(problem, next_rows, next_bounds, next_knots, lo, w);
-                    if knot.x == f64::INFINITY {
-                        continue;
-                    }
-                    let entries = t.entries(jq);
-                    count += entries.len() as u64;
-                    let slice = slice_of(slice_buf, next_rows, n_soc, lo, w);
-                    relax(row, &nodes, entries, slice, knot);
-                }
-                let floor_value = || {
-                    // The row's value at the floor of the window, every arc, the full rule.
-                    let c = NodeCircuit::at(battery, floor_soc, nodes.floor_x);
-                    let top = nodes.top as f64;
-                    let mut best = f64::INFINITY;
-                    for q in 0..t.n_q {
-                        let jq = j * t.n_q + q;
-                        if !t.next_ok[jq] {
-                            continue;
-                        }
-                        let (lo, w) = (t.next_lo[jq] as usize, t.next_w[jq]);
-                        for e in t.entries(jq) {
-                            let scale = e.dt_over_c * nodes.inv_step;
-                            let Some((x, p_eff)) =
-                                arc_battery(&c, nodes.floor_x, top, scale, e.p_batt_w, e.p_floor_w)
-                            else {
-                                continue;
-                            };
-                            let value = interp_table_x(problem, &next, x, lo, w);
-                            best = best.min(e.cost + e.cost_per_w * (p_eff - e.p_batt_w) + value);
-                        }
-                    }
-                    best
+                let out = RowOut {
+                    row,
+                    bound,
+                    knot_value,
                 };
-                let (b, value) = finish_boundary(problem, least, row, floor_value);
-                *bound = b;
-                *knot_value = value;
-                count * n_soc as u64
+                kernel.stage_row(&ctx, j, out, scratch)
             })
             .sum();
         stats.inner_evaluations += inner;
@@ -706,6 +966,16 @@ pub fn backward(
     terminal: Terminal,
     storage: Storage,
 ) -> Result<CostToGo, SolveError> {
+    backward_with(problem, terminal, storage, Kernel::get())
+}
+
+/// [`backward`] on a given kernel (one of [`Kernel::available`]): all give the same tables.
+pub fn backward_with(
+    problem: &Problem,
+    terminal: Terminal,
+    storage: Storage,
+    kernel: Kernel,
+) -> Result<CostToGo, SolveError> {
     let started = Instant::now();
     let n = problem.course.n_stages();
     let model = stage_model(problem);
@@ -722,18 +992,27 @@ pub fn backward(
     // The backward pass runs from the end, so the first all-infinite table it meets is the
     // furthest stage from which nothing can reach the end: that is where the route is impossible.
     let mut dead_stage: Option<usize> = None;
-    backward_range(problem, &mut cache, 0, n, &start, &mut stats, |k, jk| {
-        if dead_stage.is_none() && jk[..n_states].iter().all(|v| *v == f64::INFINITY) {
-            dead_stage = Some(k);
-        }
-        let keep = match storage {
-            Storage::All => true,
-            Storage::Checkpoints { every } => k % every.max(1) == 0,
-        };
-        if keep {
-            tables.insert(k, jk.to_vec());
-        }
-    });
+    backward_range(
+        problem,
+        kernel,
+        &mut cache,
+        0,
+        n,
+        &start,
+        &mut stats,
+        |k, jk| {
+            if dead_stage.is_none() && jk[..n_states].iter().all(|v| *v == f64::INFINITY) {
+                dead_stage = Some(k);
+            }
+            let keep = match storage {
+                Storage::All => true,
+                Storage::Checkpoints { every } => k % every.max(1) == 0,
+            };
+            if keep {
+                tables.insert(k, jk.to_vec());
+            }
+        },
+    );
     stats.wall_s = started.elapsed().as_secs_f64();
     if let Some(k) = dead_stage {
         return Err(SolveError::Infeasible(format!(
@@ -1000,6 +1279,7 @@ pub fn forward_from(
                 .to_vec();
             backward_range(
                 problem,
+                Kernel::get(),
                 &mut cache,
                 k + 1,
                 end,

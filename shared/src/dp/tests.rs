@@ -76,6 +76,55 @@ fn the_fast_solver_reproduces_the_naive_reference_cost_to_go() {
     }
 }
 
+/// Every instruction-set kernel this CPU runs (baseline, AVX2, AVX-512F) gives the same
+/// cost-to-go bit for bit, on the thesis's grid (SoC rows of 57 nodes: whole vector chunks and
+/// the moved-back last chunk alike) and on a coarse one (rows shorter than a chunk), and the
+/// fast solver still meets the naive reference on every kernel.
+#[test]
+fn every_kernel_gives_the_same_cost_to_go_bit_for_bit() {
+    let kernels = Kernel::available();
+    eprintln!(
+        "kernels on this CPU: {:?}",
+        kernels.iter().map(|k| k.name()).collect::<Vec<_>>()
+    );
+    let route = short_route();
+    for grid in [DpGrid::thesis(), coarse_grid()] {
+        let p = problem(&route, grid, 0.5);
+        let terminal = Terminal::SocAtLeast(p.cost.soc_terminal);
+        let tables: Vec<CostToGo> = kernels
+            .iter()
+            .map(|&k| backward_with(&p, terminal.clone(), Storage::All, k).unwrap())
+            .collect();
+        for (k, t) in kernels.iter().zip(&tables).skip(1) {
+            for stage in 0..=p.course.n_stages() {
+                let (a, b) = (tables[0].table(stage).unwrap(), t.table(stage).unwrap());
+                let differ = a
+                    .iter()
+                    .zip(b)
+                    .position(|(x, y)| x.to_bits() != y.to_bits());
+                assert_eq!(
+                    differ,
+                    None,
+                    "{} differs from baseline at stage {stage}",
+                    k.name()
+                );
+            }
+        }
+    }
+    let p = problem(&route, coarse_grid(), 0.3);
+    let slow = naive::backward(&p, 0).unwrap();
+    for &k in &kernels {
+        let fast = backward_with(
+            &p,
+            Terminal::SocAtLeast(p.cost.soc_terminal),
+            Storage::All,
+            k,
+        )
+        .unwrap();
+        assert_tables_agree(&p, &fast, &slow);
+    }
+}
+
 /// A grid whose speed nodes are √(4m): from a node, every acceleration that is a multiple of
 /// 0.2 m/s² lands exactly on a node over ds = 10 m (v'² = v² + 2·a·ds), so speed is never
 /// interpolated and only SoC is.
