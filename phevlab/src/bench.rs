@@ -29,6 +29,9 @@ pub enum BenchCommand {
     Dp(DpBenchArgs),
     /// Claim+complete round trips per second of the coordinator (trivial jobs over loopback).
     Queue(crate::bench_queue::QueueBenchArgs),
+    /// A campaign in this process and through the embedded service, one after the other in one
+    /// run: wall, CPU, work per second and load for each, and their ratio.
+    Campaign(crate::bench_campaign::CampaignBenchArgs),
 }
 
 #[derive(Debug, clap::Args)]
@@ -57,6 +60,7 @@ pub fn run(cmd: BenchCommand) -> anyhow::Result<()> {
         BenchCommand::Sim(args) => bench_sim(args),
         BenchCommand::Dp(args) => crate::bench_dp::run(args),
         BenchCommand::Queue(args) => crate::bench_queue::run(args),
+        BenchCommand::Campaign(args) => crate::bench_campaign::run(args),
     }
 }
 
@@ -96,6 +100,11 @@ fn bench_sim(args: SimBenchArgs) -> anyhow::Result<()> {
         })
         .collect();
     let steps = s.len();
+    let (load_before, cpu_before, started) = (
+        crate::measure::load_average(),
+        crate::measure::own_cpu_s(),
+        Instant::now(),
+    );
     let (closed_med, closed_min) = time_us(args.runs, || {
         let r = simulator.cycle(black_box(&cycle), black_box(args.soc0), &config);
         black_box(r.map(|r| r.metrics.fuel_g).unwrap_or(0.0));
@@ -109,8 +118,17 @@ fn bench_sim(args: SimBenchArgs) -> anyhow::Result<()> {
         );
         black_box(r.map(|r| r.metrics.fuel_g).unwrap_or(0.0));
     });
+    let (wall_s, cpu_s) = (
+        started.elapsed().as_secs_f64(),
+        crate::measure::own_cpu_s() - cpu_before,
+    );
+    let load_after = crate::measure::load_average();
     if args.json {
         let out = serde_json::json!({
+            "wall_s": wall_s,
+            "cpu_s": cpu_s,
+            "load_average_before": load_before,
+            "load_average_after": load_after,
             "cycle": cycle.name,
             "steps": steps,
             "runs": args.runs,
@@ -130,6 +148,7 @@ fn bench_sim(args: SimBenchArgs) -> anyhow::Result<()> {
         );
         say!("  closed loop (driver + CD-CS + plant)  {closed_med:8.1} µs/run  {closed_min:8.1} µs  ({:.0} ns/step)", closed_med * 1e3 / steps as f64);
         say!("  plant only (open-loop replay)         {open_med:8.1} µs/run  {open_min:8.1} µs  (baseline; ratio {:.2})", closed_med / open_med);
+        say!("  both: {wall_s:.2} s wall, {cpu_s:.2} s CPU; load average {load_before} before, {load_after} after");
     }
     Ok(())
 }

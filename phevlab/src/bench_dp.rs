@@ -139,6 +139,8 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
         "backward and forward pass over {} stages (about {estimate_s:.0} s in all)",
         problem.course.n_stages()
     ));
+    let load_before = crate::measure::load_average();
+    let cpu_before = crate::measure::own_cpu_s();
     let started = Instant::now();
     let ctg = dp::backward(
         &problem,
@@ -148,6 +150,8 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
     let backward_s = started.elapsed().as_secs_f64();
     let trajectory = dp::forward(&problem, &ctg, args.soc0)?;
     let wall_s = started.elapsed().as_secs_f64();
+    let cpu_s = crate::measure::own_cpu_s() - cpu_before;
+    let load_after = crate::measure::load_average();
     spinner.set_message(format!("naive reference over {} stages", args.naive_stages));
     let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
 
@@ -200,7 +204,11 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
         "gamma": problem.cost.gamma,
         "threads": threads,
         "grid": "thesis (§3.2): 57 SoC × 31 speed states, 28 accelerations (+ exact stop) × 20 engine powers",
+        "kernel": dp::Kernel::get().name(),
         "wall_s": wall_s,
+        "cpu_s": cpu_s,
+        "load_average_before": load_before,
+        "load_average_after": load_after,
         "backward_s": backward_s,
         "forward_s": trajectory.forward_wall_s,
         "forward_backtracks": trajectory.backtracks,
@@ -233,10 +241,17 @@ pub fn run(args: DpBenchArgs) -> anyhow::Result<()> {
             problem.cost.gamma,
             100.0 * args.soc0
         );
-        say!("  threads                {threads}");
+        say!(
+            "  threads                {threads} (kernel {})",
+            dp::Kernel::get().name()
+        );
         say!(
             "  wall                   {wall_s:.2} s (backward {backward_s:.2} s, forward {:.2} s)",
             trajectory.forward_wall_s
+        );
+        say!(
+            "  CPU                    {cpu_s:.2} s user + system ({:.2} cores busy); load average {load_before} before, {load_after} after",
+            cpu_s / wall_s
         );
         say!("  per stage, whole week  {:.3} ms", fast_per_stage * 1e3);
         say!(

@@ -28,17 +28,6 @@ pub struct QueueBenchArgs {
     pub json: bool,
 }
 
-/// User + system CPU seconds of a process so far, from `/proc/<pid>/stat` (Linux; clock ticks of
-/// 100 Hz, the `USER_HZ` of every Linux architecture); `None` elsewhere.
-fn cpu_s(pid: u32) -> Option<f64> {
-    let stat = std::fs::read_to_string(format!("/proc/{pid}/stat")).ok()?;
-    // Fields after the command name (which may hold spaces) start at the state, field 3.
-    let rest = &stat[stat.rfind(')')? + 2..];
-    let fields: Vec<&str> = rest.split_whitespace().collect();
-    let ticks: f64 = fields.get(11)?.parse::<f64>().ok()? + fields.get(12)?.parse::<f64>().ok()?;
-    Some(ticks / 100.0)
-}
-
 /// Child process killed when dropped.
 struct Child(std::process::Child);
 
@@ -81,18 +70,22 @@ pub fn run(args: QueueBenchArgs) -> anyhow::Result<()> {
         .find(|w| w.starts_with("http://"))
         .with_context(|| format!("no URL in serve's first line {line:?}"))?
         .to_owned();
-    let load = std::fs::read_to_string("/proc/loadavg").unwrap_or_default();
-    let load: Vec<&str> = load.split_whitespace().take(3).collect();
-    let (server_cpu0, client_cpu0) = (cpu_s(server.0.id()), cpu_s(std::process::id()));
+    let load = crate::measure::load_average();
+    let (server_cpu0, client_cpu0) = (
+        crate::measure::cpu_s(server.0.id()),
+        crate::measure::cpu_s(std::process::id()),
+    );
     let mut report = crate::serve::runtime()?.block_on(drive(&url, &args))?;
     // CPU time of the drain and submit: the coordinator process and this one (the workers).
-    let server_cpu = cpu_s(server.0.id()).zip(server_cpu0).map(|(b, a)| b - a);
-    let client_cpu = cpu_s(std::process::id())
+    let server_cpu = crate::measure::cpu_s(server.0.id())
+        .zip(server_cpu0)
+        .map(|(b, a)| b - a);
+    let client_cpu = crate::measure::cpu_s(std::process::id())
         .zip(client_cpu0)
         .map(|(b, a)| b - a);
     report["coordinator_cpu_s"] = serde_json::json!(server_cpu);
     report["client_cpu_s"] = serde_json::json!(client_cpu);
-    report["load_average"] = serde_json::json!(load.join(" "));
+    report["load_average"] = serde_json::json!(load);
     drop(server);
     let _ = std::fs::remove_dir_all(&dir);
     if args.json {

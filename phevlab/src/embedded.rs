@@ -66,10 +66,19 @@ async fn run_async(bundle: &CampaignBundle, setup: &Embedded) -> anyhow::Result<
     let client = Client::new(&url, tokens.submit.clone())?;
     let (stop_tx, stop_rx) = watch::channel(false);
     let mut workers = Vec::new();
+    // One solver pool for every local worker, as the in-process runner has: two jobs share the
+    // cores while two run, and the last one left gets them all.
+    let pool = std::sync::Arc::new(
+        rayon::ThreadPoolBuilder::new()
+            .num_threads(setup.threads.max(1))
+            .build()
+            .context("building the local workers' thread pool")?,
+    );
     for i in 0..setup.workers.max(1) {
         let mut w = worker::WorkerConfig::new(&url);
         w.token = tokens.worker.clone();
         w.threads = setup.threads.max(1);
+        w.pool = Some(std::sync::Arc::clone(&pool));
         w.name = format!("{}-local{i}", worker::default_name());
         w.claim_wait = Duration::from_secs(1);
         workers.push(tokio::spawn(worker::run(w, stop_rx.clone())));
@@ -89,7 +98,7 @@ async fn run_async(bundle: &CampaignBundle, setup: &Embedded) -> anyhow::Result<
         );
     } else {
         eprintln!(
-            "campaign {} ({}): {} jobs on {} local workers × {} threads, database {}",
+            "campaign {} ({}): {} jobs on {} local workers sharing {} solver threads, database {}",
             created.id,
             created.name,
             created.jobs.total(),
@@ -220,9 +229,9 @@ pub struct RunArgs {
     /// Local workers (default: one per core).
     #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| crate::args::WORKERS.parse(s))]
     pub workers: Option<usize>,
-    /// Solver threads per worker.
-    #[arg(long, default_value_t = 1, allow_negative_numbers = true, value_parser = |s: &str| crate::args::THREADS.parse(s))]
-    pub threads: usize,
+    /// Solver threads, shared by the local workers (default: one per core).
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| crate::args::THREADS.parse(s))]
+    pub threads: Option<usize>,
     /// The queue's SQLite file (default: `<out>/queue.sqlite`); the same file resumes.
     #[arg(long)]
     pub db: Option<PathBuf>,
@@ -259,13 +268,14 @@ pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
     let (_, bundle) = shared::campaign::Campaign::bundle_file(&args.campaign)?;
     let cores = std::thread::available_parallelism().map_or(1, std::num::NonZero::get);
     let workers = args.workers.unwrap_or(cores);
-    if !(1..=256).contains(&workers) || !(1..=1024).contains(&args.threads) {
+    let threads = args.threads.unwrap_or(cores);
+    if !(1..=256).contains(&workers) || !(1..=1024).contains(&threads) {
         anyhow::bail!("--workers must be within 1..=256 and --threads within 1..=1024");
     }
     let setup = Embedded {
         db: args.db.unwrap_or_else(|| args.out.join("queue.sqlite")),
         workers,
-        threads: args.threads,
+        threads,
         lease_s: 30.0,
     };
     let finished = run(&bundle, &setup)?;

@@ -5,10 +5,12 @@ use clap::{Parser, Subcommand};
 
 mod args;
 mod bench;
+mod bench_campaign;
 mod bench_dp;
 mod bench_queue;
 mod diagnose_cmd;
 mod embedded;
+mod measure;
 mod output;
 mod plot;
 mod progress;

@@ -28,6 +28,10 @@ pub struct WorkerConfig {
     pub token: Option<String>,
     /// Threads of the worker's rayon pool (one job at a time uses them all).
     pub threads: usize,
+    /// A pool shared with other workers of this process instead of one of `threads` threads:
+    /// the embedded run's local workers share one pool of every core, so that the last job
+    /// left gets them all rather than one worker's share.
+    pub pool: Option<Arc<rayon::ThreadPool>>,
     /// Shown in the coordinator's logs.
     pub name: String,
     /// How long one claim waits for a job.
@@ -47,6 +51,7 @@ impl WorkerConfig {
             coordinator: coordinator.to_owned(),
             token: None,
             threads: 1,
+            pool: None,
             name: default_name(),
             claim_wait: Duration::from_secs(10),
             idle_exit: None,
@@ -162,12 +167,15 @@ pub async fn run(
     mut stop: watch::Receiver<bool>,
 ) -> anyhow::Result<WorkerStats> {
     let client = Client::new(&config.coordinator, config.token.clone())?;
-    let pool = Arc::new(
-        rayon::ThreadPoolBuilder::new()
-            .num_threads(config.threads.max(1))
-            .build()
-            .context("building the worker's thread pool")?,
-    );
+    let pool = match &config.pool {
+        Some(shared) => Arc::clone(shared),
+        None => Arc::new(
+            rayon::ThreadPoolBuilder::new()
+                .num_threads(config.threads.max(1))
+                .build()
+                .context("building the worker's thread pool")?,
+        ),
+    };
     let mut specs: HashMap<i64, SpecText> = HashMap::new();
     let mut stats = WorkerStats::default();
     let mut idle_since = Instant::now();
