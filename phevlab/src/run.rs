@@ -82,10 +82,17 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             "largest job: {:.1} % of the work ({largest} of {total} backward-stage equivalents)",
             100.0 * largest as f64 / total.max(1) as f64
         );
+        let (s_per_work, threads, sampled) = calibrate(&campaign)?;
+        eprintln!(
+            "calibrated on {sampled} stages of this campaign's course: {:.2} ms a backward stage on {threads} threads (load average {})",
+            s_per_work * 1e3,
+            crate::measure::load_average()
+        );
         for n in [1usize, 2, 8, 32, 128] {
             let makespan = makespan(&works, n);
             eprintln!(
-                "  {n:>3} workers: makespan {makespan} stage-equivalents, {:.1}× one worker (largest first, in plan order)",
+                "  {n:>3} workers: makespan {makespan} stage-equivalents ≈ {:.0} s with {threads} threads each, {:.1}× one worker (largest first, in plan order)",
+                makespan as f64 * s_per_work,
                 total as f64 / makespan.max(1) as f64
             );
         }
@@ -149,6 +156,27 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         out_dir.display()
     );
     Ok(())
+}
+
+/// Seconds per backward stage of this campaign's problems on this machine's threads, from one
+/// backward pass over the first stages of its course (at most 300, ending at rest): the stage
+/// counts' unit, measured. Returns (seconds per stage, threads, stages sampled).
+fn calibrate(campaign: &Campaign) -> anyhow::Result<(f64, usize, usize)> {
+    let n = campaign.course.n_stages().min(300);
+    let mut course = campaign.course.slice(0, n);
+    if let Some(end) = course.limit_mps.last_mut() {
+        *end = 0.0;
+    }
+    let problem = campaign.scenario.problem(course);
+    let started = Instant::now();
+    shared::dp::backward(
+        &problem,
+        shared::dp::Terminal::SocAtLeast(problem.cost.soc_terminal),
+        shared::dp::Storage::All,
+    )
+    .context("calibrating the cost of a stage")?;
+    let s = started.elapsed().as_secs_f64() / n.max(1) as f64;
+    Ok((s, rayon::current_num_threads(), n))
 }
 
 /// The finish time of `works` (in plan order, largest first) on `n` workers that each take the
