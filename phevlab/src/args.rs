@@ -62,7 +62,7 @@ impl Count {
 /// it further once the vehicle or grid is known.
 pub const SOC: Range = shared::limits::SOC;
 /// Test mass, kg (the vehicle's own check, `Vehicle::with_mass_kg`, uses the same bounds).
-pub const MASS_KG: Range = Range::closed(300.0, 20_000.0, "kg");
+pub const MASS_KG: Range = shared::limits::BODY_MASS_KG;
 /// Simulator time step, s: beyond 2 s the driver and the explicit Euler steps of Eqs. 2.3 and
 /// 2.19 stop tracking the trace.
 pub const DT_S: Range = Range::open_below(0.0, 2.0, "s");

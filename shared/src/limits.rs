@@ -118,6 +118,8 @@ pub const SOC: Range = Range::closed(0.0, 1.0, "(a fraction: 0.35 for 35 %)");
 pub const GAMMA: Range = Range::closed(0.0, 1.0, "");
 /// ṁ_norm of Eq. (3.4), g/s.
 pub const FUEL_NORM_GPS: Range = Range::open_below(0.0, 100.0, "g/s");
+/// The vehicle's test mass M of Eq. (2.20), kg (the vehicle file's `body.mass` and `--mass-kg`).
+pub const BODY_MASS_KG: Range = Range::closed(300.0, 20_000.0, "kg");
 /// Auxiliary electrical load P_aux of Eq. (2.5), W (simulator and optimiser alike).
 pub const AUX_POWER_W: Range = Range::closed(0.0, 20_000.0, "W");
 

@@ -171,11 +171,12 @@ impl Vehicle {
 
     /// The same vehicle at another test mass (e.g. EPA's 5,250 lb equivalent test weight).
     pub fn with_mass_kg(&self, mass_kg: f64) -> Result<Vehicle, VehicleError> {
-        if !(300.0..=20_000.0).contains(&mass_kg) {
+        let allowed = crate::limits::BODY_MASS_KG;
+        if !allowed.contains(mass_kg) {
             return Err(VehicleError::Field {
                 file: "--mass-kg".into(),
                 field: "body.mass".into(),
-                message: format!("value {mass_kg} kg is out of range; allowed [300, 20000] kg"),
+                message: format!("value {mass_kg} kg is out of range; allowed {allowed}"),
             });
         }
         let mut v = self.clone();

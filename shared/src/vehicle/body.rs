@@ -34,7 +34,7 @@ impl Body {
     /// The `body` section of a vehicle file, in SI.
     pub(crate) fn read(r: &FieldReader<'_>, b: &BodyFile) -> Result<Body, VehicleError> {
         Ok(Body {
-            mass_kg: r.scalar("mass", &b.mass, D::Mass, Range::closed(300.0, 20_000.0))?,
+            mass_kg: r.scalar("mass", &b.mass, D::Mass, crate::limits::BODY_MASS_KG.into())?,
             road_load_a_n: r.scalar(
                 "road_load_a",
                 &b.road_load_a,
