@@ -66,8 +66,8 @@ use std::path::Path;
 use crate::files::FileSource;
 
 pub use crate::protocol::campaign::{
-    CampaignFile, JobResult, JobSpec, LegResult, Mode, RegionResult, RegionRow, RegionSpec,
-    SampleRow, Stats, Summary, SummaryCell, VariationRow, WorkSummary,
+    CampaignFile, JobResult, JobSpec, LegResult, Mode, PendingCell, RegionResult, RegionRow,
+    RegionSpec, SampleRow, Stats, Summary, SummaryCell, SummarySoFar, VariationRow, WorkSummary,
 };
 pub use charging::{ChargeVariation, VariationKind};
 pub use exec::execute;

@@ -10,8 +10,9 @@ use std::path::Path;
 use super::figures::{self, Figure};
 use super::metrics::{mean_std, mpg, mpge, mpge_gain_percent, quantiles};
 use super::{
-    Campaign, CampaignError, ChargeVariation, JobResult, JobSpec, Mode, RegionResult, RegionRow,
-    SampleRow, Summary, SummaryCell, VariationKind, VariationRow, WorkSummary,
+    Campaign, CampaignError, ChargeVariation, JobResult, JobSpec, Mode, PendingCell, RegionResult,
+    RegionRow, SampleRow, Summary, SummaryCell, SummarySoFar, VariationKind, VariationRow,
+    WorkSummary,
 };
 use crate::protocol::campaign::Stats;
 
@@ -83,6 +84,15 @@ pub struct Outputs {
     pub regions: Vec<RegionRow>,
     pub sample: Vec<SampleRow>,
     pub figures: Vec<Figure>,
+}
+
+/// What the summary's statistics are computed from: per week (by slot: variation × mode),
+/// route by route's energy less grouped's and the MPGe gain (NaN where unknown), and the cells.
+struct Tally {
+    cells: Vec<SummaryCell>,
+    pending: Vec<PendingCell>,
+    savings: Vec<f64>,
+    gain: Vec<f64>,
 }
 
 fn csv_text<T: serde::Serialize>(rows: &[T]) -> String {
@@ -160,68 +170,15 @@ impl Campaign {
         let study: Vec<usize> = (0..weeks.len())
             .filter(|&i| weeks[i].variation.kind != VariationKind::Sample)
             .collect();
-        let other_mode = |i: usize| -> Option<usize> {
-            let w = &weeks[i];
-            study.iter().copied().find(|&j| {
-                j != i && std::ptr::eq(weeks[j].variation, w.variation) && weeks[j].mode != w.mode
-            })
-        };
-        // Savings and gain per week, route by route against grouped (same value in both cells).
-        let mut savings = vec![f64::NAN; weeks.len()];
-        let mut gain = vec![f64::NAN; weeks.len()];
-        for &i in &study {
-            if let Some(j) = other_mode(i) {
-                let (r, g) = if weeks[i].mode == Mode::RouteByRoute {
-                    (i, j)
-                } else {
-                    (j, i)
-                };
-                savings[i] = metrics[r].energy_mj - metrics[g].energy_mj;
-                if let (Some(mg), Some(mr)) = (metrics[g].mpge, metrics[r].mpge) {
-                    gain[i] = mpge_gain_percent(mg, mr);
-                }
-            }
-        }
-        let mut frequencies: Vec<usize> = study
-            .iter()
-            .map(|&i| weeks[i].variation.frequency)
-            .collect();
-        frequencies.sort_unstable();
-        frequencies.dedup();
-        let stats = |values: Vec<f64>| {
-            quantiles(&values).unwrap_or(Stats {
-                count: 0,
-                min: f64::NAN,
-                q1: f64::NAN,
-                median: f64::NAN,
-                q3: f64::NAN,
-                max: f64::NAN,
-                mean: f64::NAN,
-            })
-        };
-        let mut cells = Vec::new();
-        for &f in &frequencies {
-            for &mode in self.modes() {
-                let idx: Vec<usize> = study
-                    .iter()
-                    .copied()
-                    .filter(|&i| weeks[i].variation.frequency == f && weeks[i].mode == mode)
-                    .collect();
-                let pick = |g: &dyn Fn(usize) -> f64| stats(idx.iter().map(|&i| g(i)).collect());
-                cells.push(SummaryCell {
-                    frequency: f,
-                    mode,
-                    energy_mj: pick(&|i| metrics[i].energy_mj),
-                    energy_savings_mj: pick(&|i| savings[i]),
-                    fuel_g: pick(&|i| metrics[i].fuel_g),
-                    battery_kwh: pick(&|i| metrics[i].battery_kwh),
-                    mpg: pick(&|i| metrics[i].mpg.unwrap_or(f64::INFINITY)),
-                    mpge: pick(&|i| metrics[i].mpge.unwrap_or(f64::INFINITY)),
-                    mpge_gain_percent: pick(&|i| gain[i]),
-                    utility_factor: pick(&|i| metrics[i].utility_factor),
-                });
-            }
-        }
+        let slots: Vec<(&ChargeVariation, Mode)> =
+            weeks.iter().map(|w| (w.variation, w.mode)).collect();
+        let known: Vec<Option<&WeekMetrics>> = metrics.iter().map(Some).collect();
+        let Tally {
+            cells,
+            savings,
+            gain,
+            ..
+        } = self.tally(&slots, &known);
         let names = |r: usize| self.week.routes[r].label.clone();
         let mut variations = Vec::new();
         let mut regions = Vec::new();
@@ -293,6 +250,146 @@ impl Campaign {
             sample,
             figures,
         })
+    }
+
+    /// The summary's cells known so far, from the results of the jobs finished until now (in
+    /// any order): a (frequency, mode) cell is given once every week it summarises is solved,
+    /// with each one's week in the other mode (savings and gain compare the two); it is then the
+    /// cell `assemble` will give. The other cells are pending, with how many weeks they have.
+    pub fn summary_so_far(&self, results: &[(JobSpec, JobResult)]) -> SummarySoFar {
+        let by_key: HashMap<&str, &RegionResult> = results
+            .iter()
+            .flat_map(|(_, r)| r.regions.iter())
+            .map(|r| (r.key.as_str(), r))
+            .collect();
+        let need = self.regions_needed();
+        let mut slots: Vec<(&ChargeVariation, Mode)> = Vec::new();
+        let mut weeks: Vec<Option<Week>> = Vec::new();
+        for v in self.all_variations() {
+            for &mode in self.modes() {
+                let regions = v
+                    .regions()
+                    .into_iter()
+                    .map(|(s, e)| {
+                        let trace = need.get(&(s, e)).copied().unwrap_or(false);
+                        by_key
+                            .get(self.region_key(mode, s, e, trace).as_str())
+                            .copied()
+                    })
+                    .collect::<Option<Vec<_>>>();
+                slots.push((v, mode));
+                weeks.push(regions.map(|regions| Week {
+                    variation: v,
+                    mode,
+                    regions,
+                }));
+            }
+        }
+        let metrics: Vec<Option<WeekMetrics>> = weeks
+            .iter()
+            .map(|w| w.as_ref().map(Week::metrics))
+            .collect();
+        let known: Vec<Option<&WeekMetrics>> = metrics.iter().map(Option::as_ref).collect();
+        let tally = self.tally(&slots, &known);
+        SummarySoFar {
+            complete: tally.pending.is_empty() && weeks.iter().all(Option::is_some),
+            cells: tally.cells,
+            pending: tally.pending,
+        }
+    }
+
+    /// Savings, gain and the summary's cells from the weeks' metrics (`None`: a week not solved
+    /// yet). A cell is computed only when all of its weeks and their other-mode weeks are known.
+    fn tally(&self, slots: &[(&ChargeVariation, Mode)], metrics: &[Option<&WeekMetrics>]) -> Tally {
+        let study: Vec<usize> = (0..slots.len())
+            .filter(|&i| slots[i].0.kind != VariationKind::Sample)
+            .collect();
+        let other_mode = |i: usize| -> Option<usize> {
+            let (variation, mode) = slots[i];
+            study
+                .iter()
+                .copied()
+                .find(|&j| j != i && std::ptr::eq(slots[j].0, variation) && slots[j].1 != mode)
+        };
+        // Savings and gain per week, route by route against grouped (same value in both cells).
+        let mut savings = vec![f64::NAN; slots.len()];
+        let mut gain = vec![f64::NAN; slots.len()];
+        for &i in &study {
+            if let Some(j) = other_mode(i) {
+                let (r, g) = if slots[i].1 == Mode::RouteByRoute {
+                    (i, j)
+                } else {
+                    (j, i)
+                };
+                if let (Some(mr), Some(mg)) = (metrics[r], metrics[g]) {
+                    savings[i] = mr.energy_mj - mg.energy_mj;
+                    if let (Some(g_mpge), Some(r_mpge)) = (mg.mpge, mr.mpge) {
+                        gain[i] = mpge_gain_percent(g_mpge, r_mpge);
+                    }
+                }
+            }
+        }
+        let mut frequencies: Vec<usize> = study.iter().map(|&i| slots[i].0.frequency).collect();
+        frequencies.sort_unstable();
+        frequencies.dedup();
+        let stats = |values: Vec<f64>| {
+            quantiles(&values).unwrap_or(Stats {
+                count: 0,
+                min: f64::NAN,
+                q1: f64::NAN,
+                median: f64::NAN,
+                q3: f64::NAN,
+                max: f64::NAN,
+                mean: f64::NAN,
+            })
+        };
+        let mut cells = Vec::new();
+        let mut pending = Vec::new();
+        for &f in &frequencies {
+            for &mode in self.modes() {
+                let idx: Vec<usize> = study
+                    .iter()
+                    .copied()
+                    .filter(|&i| slots[i].0.frequency == f && slots[i].1 == mode)
+                    .collect();
+                let known = |i: usize| {
+                    metrics[i].is_some() && other_mode(i).is_none_or(|j| metrics[j].is_some())
+                };
+                let weeks_known = idx.iter().filter(|&&i| known(i)).count();
+                if weeks_known < idx.len() {
+                    pending.push(PendingCell {
+                        frequency: f,
+                        mode,
+                        weeks_known,
+                        weeks: idx.len(),
+                    });
+                    continue;
+                }
+                let week = |i: usize| metrics[i];
+                let pick = |g: &dyn Fn(&WeekMetrics) -> f64| {
+                    stats(idx.iter().filter_map(|&i| week(i)).map(g).collect())
+                };
+                let pick_at = |per_week: &[f64]| stats(idx.iter().map(|&i| per_week[i]).collect());
+                cells.push(SummaryCell {
+                    frequency: f,
+                    mode,
+                    energy_mj: pick(&|m| m.energy_mj),
+                    energy_savings_mj: pick_at(&savings),
+                    fuel_g: pick(&|m| m.fuel_g),
+                    battery_kwh: pick(&|m| m.battery_kwh),
+                    mpg: pick(&|m| m.mpg.unwrap_or(f64::INFINITY)),
+                    mpge: pick(&|m| m.mpge.unwrap_or(f64::INFINITY)),
+                    mpge_gain_percent: pick_at(&gain),
+                    utility_factor: pick(&|m| m.utility_factor),
+                });
+            }
+        }
+        Tally {
+            cells,
+            pending,
+            savings,
+            gain,
+        }
     }
 
     fn sample_rows(&self, weeks: &[Week]) -> Vec<SampleRow> {

@@ -543,6 +543,55 @@ fn assembled_outputs_cover_every_variation_and_mode_and_write_their_files() {
     assert!(err.contains("no result for the"), "{err}");
 }
 
+/// Every cell of `summary` serialised, so NaN statistics (grouped utility factor) compare equal.
+fn cells_json(cells: &[SummaryCell]) -> Vec<String> {
+    cells
+        .iter()
+        .map(|c| serde_json::to_string(c).expect("cells serialise"))
+        .collect()
+}
+
+#[test]
+fn the_summary_so_far_gives_a_cell_once_its_weeks_are_solved_and_then_the_final_cell() {
+    let c = small_campaign(
+        1200.0,
+        "[route_by_route, grouped]",
+        "outputs: {figures: false, sample: true}\n",
+    );
+    let results = run_all(&c);
+    let done = c.assemble(&results).unwrap();
+    let final_cells = cells_json(&done.summary.cells);
+    let all = c.summary_so_far(&results);
+    assert!(all.complete && all.pending.is_empty(), "{:?}", all.pending);
+    assert_eq!(cells_json(&all.cells), final_cells);
+    let nothing = c.summary_so_far(&[]);
+    assert!(!nothing.complete && nothing.cells.is_empty());
+    assert_eq!(nothing.pending.len(), final_cells.len());
+    assert!(nothing
+        .pending
+        .iter()
+        .all(|p| p.weeks_known == 0 && p.weeks > 0));
+    // With results arriving in plan order, every prefix gives only final cells, and cells only
+    // ever fill in.
+    let mut given = 0;
+    for n in 0..=results.len() {
+        let so_far = c.summary_so_far(&results[..n]);
+        let cells = cells_json(&so_far.cells);
+        assert!(
+            cells.iter().all(|cell| final_cells.contains(cell)),
+            "prefix {n}"
+        );
+        assert_eq!(
+            cells.len() + so_far.pending.len(),
+            final_cells.len(),
+            "prefix {n}"
+        );
+        assert!(cells.len() >= given, "prefix {n}: a cell went away");
+        given = cells.len();
+        assert_eq!(so_far.complete, n == results.len(), "prefix {n}");
+    }
+}
+
 #[test]
 fn an_infeasible_route_is_named_with_the_reason() {
     // EV only (one engine-power point), and a terminal SoC the battery cannot keep.

@@ -324,6 +324,27 @@ pub struct Summary {
     pub work: WorkSummary,
 }
 
+/// The summary while a campaign runs (`GET /v1/campaigns/{id}/summary-so-far`): the cells
+/// whose weeks are all solved, each equal to its cell in `summary.json` once the campaign is
+/// done, and the cells still waiting for results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SummarySoFar {
+    /// Every week of every variation (the sample's too) is solved.
+    pub complete: bool,
+    pub cells: Vec<SummaryCell>,
+    pub pending: Vec<PendingCell>,
+}
+
+/// A (frequency, mode) cell of the summary still waiting for results.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct PendingCell {
+    pub frequency: usize,
+    pub mode: Mode,
+    /// Weeks of this cell solved (with their week in the other mode), and in all.
+    pub weeks_known: usize,
+    pub weeks: usize,
+}
+
 #[derive(Debug, Clone, Default, PartialEq, Serialize, Deserialize)]
 pub struct WorkSummary {
     pub jobs: usize,
