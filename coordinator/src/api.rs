@@ -1,7 +1,9 @@
 //! The REST API (paths exactly as users and workers script against them) over any `Store`.
-//! Users: `/v1/campaigns...` (submit role). Workers: `/v1/jobs/...` (worker role). Open:
-//! `/healthz`, `/metrics`, `/v1/openapi.json`. Bad input is answered with its status and never
-//! stops the server.
+//! Users: `/v1/campaigns...` (reading: the read or the submit role; submitting, cancelling and
+//! retrying: the submit role), `/v1/changes` and `/v1/role` (the dashboard's). Workers:
+//! `/v1/jobs/...` (worker role). Open: `/healthz`, `/metrics`, `/v1/openapi.json` and the
+//! dashboard's pages under `/ui/` (shells without data: `dashboard`). Bad input is answered
+//! with its status and never stops the server.
 
 use std::collections::HashMap;
 use std::pin::pin;
@@ -18,9 +20,10 @@ use axum::{Json, Router};
 use serde::de::DeserializeOwned;
 use tokio::sync::Notify;
 
+use shared::protocol::campaign::SummarySoFar;
 use shared::protocol::queue::{
-    ClaimRequest, CompleteRequest, FailDisposition, FailRequest, HeartbeatRequest, LeaseAnswer,
-    LeaseOutcome, RetryAnswer, BUNDLE_MEDIA_TYPE,
+    Changes, ClaimRequest, CompleteRequest, FailDisposition, FailRequest, HeartbeatRequest,
+    JobState, LeaseAnswer, LeaseOutcome, RetryAnswer, RoleAnswer, BUNDLE_MEDIA_TYPE,
 };
 
 use crate::auth::{Role, Tokens};
@@ -31,6 +34,13 @@ use crate::store::{JobInfo, Store, StoreError, StoredSpec};
 
 /// Longest long-poll a claim may ask for.
 pub const MAX_CLAIM_WAIT_MS: u64 = 30_000;
+
+/// Longest wait `GET /v1/changes` may ask for.
+pub const MAX_CHANGES_WAIT_MS: u64 = 30_000;
+
+/// Most jobs one page of `GET /v1/campaigns/{id}/jobs` lists, and how many without `limit`.
+pub const MAX_JOBS_PAGE: u64 = 1_000;
+pub const DEFAULT_JOBS_PAGE: u64 = 100;
 
 /// Most files a submission may carry, and the longest logical path or source name (characters,
 /// as JSON Schema's `maxLength` counts them).
@@ -48,6 +58,11 @@ pub struct App<S> {
     pub wakeup: Notify,
     /// Assembled outputs by campaign, with the number of done jobs they were built from.
     pub assembled: Mutex<HashMap<i64, (u64, Arc<plan::Assembled>)>>,
+    /// The summary so far by campaign, with the number of done jobs it was built from.
+    so_far: Mutex<HashMap<i64, (u64, Arc<SummarySoFar>)>>,
+    /// Bumped by every change a watcher may want to see (submit, claim, complete, fail, cancel,
+    /// retry, lease expiry): `GET /v1/changes` waits on it.
+    changes: tokio::sync::watch::Sender<u64>,
     /// What completions are checked against, kept from the claim that leased each job (a
     /// completion's check then needs no database read); a job not here is read from the store.
     leased: Mutex<HashMap<i64, Arc<JobInfo>>>,
@@ -62,18 +77,32 @@ pub fn router<S: Store>(app: Arc<App<S>>, max_body_bytes: usize) -> Router {
     // Authorisation runs as a route layer, before any extractor: a request without the role's
     // token is 401/403 whatever its path parameters or body.
     let submit = Router::new()
-        .route("/v1/campaigns", post(submit::<S>).get(list::<S>))
-        .route("/v1/campaigns/{id}", get(status::<S>).delete(cancel::<S>))
+        .route("/v1/campaigns", post(submit::<S>))
+        .route("/v1/campaigns/{id}", axum::routing::delete(cancel::<S>))
         .route("/v1/campaigns/{id}/retry", post(retry::<S>))
+        .route_layer(middleware::from_fn_with_state(
+            Arc::clone(&app),
+            require::<S, SUBMIT>,
+        ));
+    let read = Router::new()
+        .route("/v1/campaigns", get(list::<S>))
+        .route("/v1/campaigns/{id}", get(status::<S>))
+        .route("/v1/campaigns/{id}/jobs", get(jobs::<S>))
         .route("/v1/campaigns/{id}/summary", get(summary::<S>))
+        .route(
+            "/v1/campaigns/{id}/summary-so-far",
+            get(summary_so_far::<S>),
+        )
         .route("/v1/campaigns/{id}/variations/{n}", get(variation::<S>))
         .route("/v1/campaigns/{id}/results.csv", get(results_csv::<S>))
         .route("/v1/campaigns/{id}/figures/{name}", get(figure::<S>))
         .route("/v1/campaigns/{id}/files", get(file_list::<S>))
         .route("/v1/campaigns/{id}/files/{*path}", get(file::<S>))
+        .route("/v1/changes", get(changes::<S>))
+        .route("/v1/role", get(role::<S>))
         .route_layer(middleware::from_fn_with_state(
             Arc::clone(&app),
-            require::<S, SUBMIT>,
+            require::<S, READ>,
         ));
     let worker = Router::new()
         .route("/v1/jobs/claim", post(claim::<S>))
@@ -98,8 +127,10 @@ pub fn router<S: Store>(app: Arc<App<S>>, max_body_bytes: usize) -> Router {
             get(|| async { Json(crate::openapi::document()) }),
         )
         .merge(submit)
+        .merge(read)
         .merge(worker)
         .merge(either)
+        .merge(crate::dashboard::router())
         .fallback(|| async {
             AppError::NotFound("no such path (the API is described at /v1/openapi.json)".into())
         })
@@ -111,8 +142,10 @@ pub fn router<S: Store>(app: Arc<App<S>>, max_body_bytes: usize) -> Router {
 const SUBMIT: u8 = 0;
 const WORKER: u8 = 1;
 const EITHER: u8 = 2;
+const READ: u8 = 3;
 
-/// The route layer of a role (`EITHER`: the worker's or the submitter's token).
+/// The route layer of a role (`READ`: the read or the submit token; `EITHER`: the worker's
+/// token or a reading one).
 async fn require<S: Store, const ROLE: u8>(
     State(app): Shared<S>,
     request: axum::extract::Request,
@@ -122,8 +155,9 @@ async fn require<S: Store, const ROLE: u8>(
     match ROLE {
         SUBMIT => authorize(&app.tokens, Role::Submit, headers)?,
         WORKER => authorize(&app.tokens, Role::Worker, headers)?,
+        READ => authorize(&app.tokens, Role::Read, headers)?,
         _ => authorize(&app.tokens, Role::Worker, headers)
-            .or_else(|_| authorize(&app.tokens, Role::Submit, headers))?,
+            .or_else(|_| authorize(&app.tokens, Role::Read, headers))?,
     }
     Ok(next.run(request).await)
 }
@@ -271,6 +305,7 @@ async fn submit<S: Store>(
         .submit(&planned.name, &stored, planned.jobs)
         .await?;
     app.wakeup.notify_waiters();
+    app.changed();
     let status = if created.resumed {
         StatusCode::OK
     } else {
@@ -295,12 +330,14 @@ async fn cancel<S: Store>(
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
     app.store.cancel(id).await?;
+    app.changed();
     Ok(Json(app.store.status(id).await?).into_response())
 }
 
 async fn retry<S: Store>(State(app): Shared<S>, Path(id): Path<i64>) -> Result<Response, AppError> {
     let requeued = app.store.retry_failed(id).await?;
     app.wakeup.notify_waiters();
+    app.changed();
     Ok(Json(RetryAnswer { requeued }).into_response())
 }
 
@@ -339,12 +376,25 @@ impl<S> App<S> {
             metrics: Metrics::default(),
             wakeup: Notify::new(),
             assembled: Mutex::new(HashMap::new()),
+            so_far: Mutex::new(HashMap::new()),
+            changes: tokio::sync::watch::Sender::new(0),
             leased: Mutex::new(HashMap::new()),
         }
     }
 
+    /// Tells the watchers (`GET /v1/changes`) that something changed.
+    pub fn changed(&self) {
+        self.changes.send_modify(|version| *version += 1);
+    }
+
     fn leased_jobs(&self) -> std::sync::MutexGuard<'_, HashMap<i64, Arc<JobInfo>>> {
         self.leased
+            .lock()
+            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    }
+
+    fn so_far_cache(&self) -> std::sync::MutexGuard<'_, HashMap<i64, (u64, Arc<SummarySoFar>)>> {
+        self.so_far
             .lock()
             .unwrap_or_else(std::sync::PoisonError::into_inner)
     }
@@ -431,6 +481,137 @@ async fn file<S: Store>(
     Ok(([(header::CONTENT_TYPE, content_type)], bytes).into_response())
 }
 
+/// `?state=&offset=&limit=` of the jobs listing.
+#[derive(Debug, serde::Deserialize)]
+struct JobsQuery {
+    state: Option<String>,
+    #[serde(default)]
+    offset: u64,
+    limit: Option<u64>,
+}
+
+/// One page of a campaign's jobs (plan order), optionally of one state: which worker holds
+/// each lease and its last heartbeat, each job's error.
+async fn jobs<S: Store>(
+    State(app): Shared<S>,
+    Path(id): Path<i64>,
+    query: Result<Query<JobsQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, AppError> {
+    let Query(query) = query.map_err(|e| AppError::BadRequest(format!("query string: {e}")))?;
+    let state = query
+        .state
+        .as_deref()
+        .map(|name| {
+            JobState::parse(name).ok_or_else(|| {
+                AppError::invalid(
+                    "state",
+                    format!(
+                        "state `{name}` is not one of {}",
+                        JobState::ALL.map(JobState::as_str).join(", ")
+                    ),
+                )
+            })
+        })
+        .transpose()?;
+    let limit = query.limit.unwrap_or(DEFAULT_JOBS_PAGE);
+    if !(1..=MAX_JOBS_PAGE).contains(&limit) {
+        return Err(AppError::invalid(
+            "limit",
+            format!("limit = {limit} is outside the allowed range 1..={MAX_JOBS_PAGE}"),
+        ));
+    }
+    if query.offset > i64::MAX as u64 {
+        return Err(AppError::invalid(
+            "offset",
+            format!(
+                "offset = {} is outside the allowed range 0..={}",
+                query.offset,
+                i64::MAX
+            ),
+        ));
+    }
+    Ok(Json(app.store.jobs(id, state, query.offset, limit).await?).into_response())
+}
+
+/// The summary's cells known so far (`Campaign::summary_so_far`), built again only when more
+/// jobs are done than last time.
+async fn summary_so_far<S: Store>(
+    State(app): Shared<S>,
+    Path(id): Path<i64>,
+) -> Result<Response, AppError> {
+    let done_count = app.store.status(id).await?.jobs.done;
+    let cached = app
+        .so_far_cache()
+        .get(&id)
+        .filter(|(n, _)| *n == done_count)
+        .map(|(_, s)| Arc::clone(s));
+    let so_far = match cached {
+        Some(s) => s,
+        None => {
+            let spec = app.store.spec(id).await?;
+            let done = app.store.done_jobs(id).await?;
+            let n = done.len() as u64;
+            let s = Arc::new(
+                tokio::task::spawn_blocking(move || plan::summary_so_far(&spec, &done))
+                    .await
+                    .map_err(|e| AppError::Internal(format!("summary task: {e}")))??,
+            );
+            app.so_far_cache().insert(id, (n, Arc::clone(&s)));
+            s
+        }
+    };
+    Ok(Json(&*so_far).into_response())
+}
+
+/// `?after=&wait_ms=` of `GET /v1/changes`.
+#[derive(Debug, serde::Deserialize)]
+struct ChangesQuery {
+    after: Option<u64>,
+    #[serde(default)]
+    wait_ms: u64,
+}
+
+/// The change counter, once it passes `after` (at once without `after`), or when `wait_ms`
+/// runs out: a watcher long-polls this and refreshes what it shows when the number moves.
+async fn changes<S: Store>(
+    State(app): Shared<S>,
+    query: Result<Query<ChangesQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, AppError> {
+    let Query(query) = query.map_err(|e| AppError::BadRequest(format!("query string: {e}")))?;
+    if query.wait_ms > MAX_CHANGES_WAIT_MS {
+        return Err(AppError::invalid(
+            "wait_ms",
+            format!(
+                "wait_ms = {} is outside the allowed range 0..={MAX_CHANGES_WAIT_MS}",
+                query.wait_ms
+            ),
+        ));
+    }
+    if query.after.is_some_and(|after| after > i64::MAX as u64) {
+        return Err(AppError::invalid(
+            "after",
+            format!("after is outside the allowed range 0..={}", i64::MAX),
+        ));
+    }
+    let mut seen = app.changes.subscribe();
+    if let Some(after) = query.after {
+        let wait = Duration::from_millis(query.wait_ms);
+        // Timing out is an answer too: the same number, and the watcher asks again.
+        let _ = tokio::time::timeout(wait, seen.wait_for(|version| *version > after)).await;
+    }
+    let version = *seen.borrow();
+    Ok(Json(Changes { version }).into_response())
+}
+
+/// The role of the token sent (the route layer has let a reading token through).
+async fn role<S: Store>(State(app): Shared<S>, headers: HeaderMap) -> Result<Response, AppError> {
+    let value = headers
+        .get(header::AUTHORIZATION)
+        .and_then(|v| v.to_str().ok());
+    let role = app.tokens.access(value)?;
+    Ok(Json(RoleAnswer { role }).into_response())
+}
+
 async fn claim<S: Store>(State(app): Shared<S>, body: Bytes) -> Result<Response, AppError> {
     let request: ClaimRequest = json_body(&body)?;
     if request.wait_ms > MAX_CLAIM_WAIT_MS {
@@ -461,6 +642,7 @@ async fn claim<S: Store>(State(app): Shared<S>, body: Bytes) -> Result<Response,
             }
             leased.insert(job.job_id, Arc::new(info));
             drop(leased);
+            app.changed();
             return Ok(Json(job).into_response());
         }
         let now = Instant::now();
@@ -531,6 +713,7 @@ async fn complete<S: Store>(
             app.leased_jobs().remove(&id);
             Metrics::inc(&app.metrics.completions, 1);
             app.metrics.observe_job_duration(request.duration_s);
+            app.changed();
         }
         Ok(LeaseOutcome::Duplicate) => Metrics::inc(&app.metrics.duplicate_completions, 1),
         Err(_) => {}
@@ -559,6 +742,7 @@ async fn fail<S: Store>(
         if request.disposition != FailDisposition::Permanent {
             app.wakeup.notify_waiters();
         }
+        app.changed();
     }
     lease_answer(&app, outcome)
 }

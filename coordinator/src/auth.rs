@@ -1,7 +1,11 @@
-//! Bearer tokens with two roles: `submit` (submit and query campaigns) and `worker` (claim and
-//! report jobs). Tokens come from configuration or the environment and are compared in constant
-//! time. A role without a token is open, which `Config::check_exposure` allows on loopback only.
+//! Bearer tokens with three roles: `submit` (submit, cancel, retry and query campaigns), `read`
+//! (query campaigns, their jobs and results: the dashboard's watchers; the submit token reads
+//! too) and `worker` (claim and report jobs). Tokens come from configuration or the environment
+//! and are compared in constant time. A role without a token is open, which
+//! `Config::check_exposure` allows on loopback only; reading is open only when submitting is (a
+//! read token alone adds a second way in, never an open one).
 
+use shared::protocol::queue::AccessRole;
 use subtle::ConstantTimeEq;
 
 use crate::error::AppError;
@@ -9,6 +13,8 @@ use crate::error::AppError;
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum Role {
     Submit,
+    /// Reading campaigns: the read token or the submit token.
+    Read,
     Worker,
     /// `/metrics`, when the operator set a token for it.
     Metrics,
@@ -17,7 +23,8 @@ pub enum Role {
 impl Role {
     fn action(self) -> &'static str {
         match self {
-            Self::Submit => "submit or query campaigns",
+            Self::Submit => "submit, cancel or retry campaigns",
+            Self::Read => "read campaigns",
             Self::Worker => "claim or report jobs",
             Self::Metrics => "read the metrics",
         }
@@ -29,6 +36,8 @@ impl Role {
 pub struct Tokens {
     pub submit: Option<String>,
     pub worker: Option<String>,
+    /// A token that reads campaigns but changes nothing; `None`: only the submit token reads.
+    pub read: Option<String>,
     /// `None`: `/metrics` is open.
     pub metrics: Option<String>,
 }
@@ -38,19 +47,21 @@ impl std::fmt::Debug for Tokens {
         f.debug_struct("Tokens")
             .field("submit", &self.submit.as_ref().map(|_| "<set>"))
             .field("worker", &self.worker.as_ref().map(|_| "<set>"))
+            .field("read", &self.read.as_ref().map(|_| "<set>"))
             .field("metrics", &self.metrics.as_ref().map(|_| "<set>"))
             .finish()
     }
 }
 
 impl Tokens {
-    /// `PHEVLAB_SUBMIT_TOKEN`, `PHEVLAB_WORKER_TOKEN` and `PHEVLAB_METRICS_TOKEN`, where set
-    /// and non-empty.
+    /// `PHEVLAB_SUBMIT_TOKEN`, `PHEVLAB_WORKER_TOKEN`, `PHEVLAB_READ_TOKEN` and
+    /// `PHEVLAB_METRICS_TOKEN`, where set and non-empty.
     pub fn from_env() -> Self {
         let read = |name: &str| std::env::var(name).ok().filter(|t| !t.is_empty());
         Self {
             submit: read("PHEVLAB_SUBMIT_TOKEN"),
             worker: read("PHEVLAB_WORKER_TOKEN"),
+            read: read("PHEVLAB_READ_TOKEN"),
             metrics: read("PHEVLAB_METRICS_TOKEN"),
         }
     }
@@ -66,6 +77,16 @@ impl Tokens {
             Role::Submit => &self.submit,
             Role::Worker => &self.worker,
             Role::Metrics => &self.metrics,
+            Role::Read => {
+                return match self.check(Role::Submit, authorization) {
+                    Ok(()) => Ok(()),
+                    Err(AppError::Unauthorized) => Err(AppError::Unauthorized),
+                    Err(_) => match &self.read {
+                        Some(read) if sent_is(authorization, read) => Ok(()),
+                        _ => Err(AppError::Forbidden(role.action())),
+                    },
+                };
+            }
         };
         let Some(expected) = expected else {
             return Ok(());
@@ -80,6 +101,26 @@ impl Tokens {
             Err(AppError::Forbidden(role.action()))
         }
     }
+
+    /// What a user's token may do: submit (the submit token, or none where submitting is
+    /// open), read (the read token); 401 without a token where one is needed, 403 for any other.
+    pub fn access(&self, authorization: Option<&str>) -> Result<AccessRole, AppError> {
+        match self.check(Role::Submit, authorization) {
+            Ok(()) => Ok(AccessRole::Submit),
+            Err(AppError::Unauthorized) => Err(AppError::Unauthorized),
+            Err(_) => self
+                .check(Role::Read, authorization)
+                .map(|()| AccessRole::Read),
+        }
+    }
+}
+
+/// Whether the header carries exactly `expected` as its bearer token (constant time).
+fn sent_is(authorization: Option<&str>, expected: &str) -> bool {
+    authorization
+        .and_then(|h| h.strip_prefix("Bearer "))
+        .map(str::trim)
+        .is_some_and(|sent| bool::from(sent.as_bytes().ct_eq(expected.as_bytes())))
 }
 
 #[cfg(test)]
@@ -90,6 +131,7 @@ mod tests {
         Tokens {
             submit: Some("s3cret".into()),
             worker: Some("w0rker".into()),
+            read: Some("r3ad".into()),
             metrics: None,
         }
     }
@@ -111,6 +153,56 @@ mod tests {
         ));
         assert!(t.check(Role::Submit, Some("Bearer s3cret")).is_ok());
         assert!(t.check(Role::Worker, Some("Bearer w0rker")).is_ok());
+    }
+
+    #[test]
+    fn the_read_token_reads_but_does_not_submit_and_the_submit_token_does_both() {
+        let t = tokens();
+        assert!(t.check(Role::Read, Some("Bearer r3ad")).is_ok());
+        assert!(t.check(Role::Read, Some("Bearer s3cret")).is_ok());
+        assert!(matches!(
+            t.check(Role::Submit, Some("Bearer r3ad")),
+            Err(AppError::Forbidden(_))
+        ));
+        assert!(matches!(
+            t.check(Role::Read, Some("Bearer w0rker")),
+            Err(AppError::Forbidden(_))
+        ));
+        assert!(matches!(
+            t.check(Role::Read, None),
+            Err(AppError::Unauthorized)
+        ));
+        assert_eq!(t.access(Some("Bearer r3ad")).ok(), Some(AccessRole::Read));
+        assert_eq!(
+            t.access(Some("Bearer s3cret")).ok(),
+            Some(AccessRole::Submit)
+        );
+        assert!(matches!(
+            t.access(Some("Bearer w0rker")),
+            Err(AppError::Forbidden(_))
+        ));
+    }
+
+    #[test]
+    fn reading_is_open_only_where_submitting_is() {
+        let read_only = Tokens {
+            read: Some("r3ad".into()),
+            ..Tokens::default()
+        };
+        // Submitting is open (loopback without tokens): so is reading, with any token or none.
+        assert!(read_only.check(Role::Read, None).is_ok());
+        let guarded = Tokens {
+            submit: Some("s3cret".into()),
+            ..Tokens::default()
+        };
+        assert!(matches!(
+            guarded.check(Role::Read, None),
+            Err(AppError::Unauthorized)
+        ));
+        assert!(matches!(
+            guarded.check(Role::Read, Some("Bearer anything")),
+            Err(AppError::Forbidden(_))
+        ));
     }
 
     #[test]

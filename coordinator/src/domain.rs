@@ -9,7 +9,7 @@
 //! nothing. A spec naming only built-in inputs needs no files.
 
 use serde::Deserialize as _;
-use shared::campaign::{Campaign, CampaignError, JobResult, JobSpec};
+use shared::campaign::{Campaign, CampaignError, JobResult, JobSpec, SummarySoFar};
 use shared::files::Bundle;
 
 use crate::error::AppError;
@@ -136,10 +136,9 @@ pub fn check_result(key: &str, payload: &str, result: &serde_json::Value) -> Res
     Ok(())
 }
 
-pub fn assemble(spec: &StoredSpec, done: &[DoneJob]) -> Result<Assembled, AppError> {
-    let campaign = campaign(spec)?;
-    let pairs = done
-        .iter()
+/// The finished jobs' specs and results, decoded from their stored JSON.
+fn job_results(done: &[DoneJob]) -> Result<Vec<(JobSpec, JobResult)>, AppError> {
+    done.iter()
         .map(|d| {
             let job: JobSpec = serde_json::from_str(&d.payload)
                 .map_err(|e| AppError::Internal(format!("stored job {}: {e}", d.key)))?;
@@ -147,7 +146,18 @@ pub fn assemble(spec: &StoredSpec, done: &[DoneJob]) -> Result<Assembled, AppErr
                 .map_err(|e| AppError::Internal(format!("stored result {}: {e}", d.key)))?;
             Ok((job, result))
         })
-        .collect::<Result<Vec<_>, AppError>>()?;
+        .collect()
+}
+
+/// The summary's cells whose weeks the finished jobs cover (the dashboard's table while a
+/// campaign runs; each cell equals its cell in `summary.json`).
+pub fn summary_so_far(spec: &StoredSpec, done: &[DoneJob]) -> Result<SummarySoFar, AppError> {
+    Ok(campaign(spec)?.summary_so_far(&job_results(done)?))
+}
+
+pub fn assemble(spec: &StoredSpec, done: &[DoneJob]) -> Result<Assembled, AppError> {
+    let campaign = campaign(spec)?;
+    let pairs = job_results(done)?;
     let outputs = campaign.assemble(&pairs).map_err(to_app_error)?;
     // The files exactly as the in-process run writes them, assembled in memory.
     let files = outputs.files().map_err(to_app_error);

@@ -5,6 +5,7 @@
 
 pub mod api;
 pub mod auth;
+mod dashboard;
 mod domain;
 pub mod error;
 pub mod metrics;
@@ -123,6 +124,7 @@ async fn reap_forever<S: Store>(app: Arc<App<S>>, every: Duration) {
                 Metrics::inc(&app.metrics.lease_expiries, n);
                 tracing::info!(expired = n, "leases ran out");
                 app.wakeup.notify_waiters();
+                app.changed();
             }
             Err(e) => tracing::error!(error = %e, "expiring leases"),
         }

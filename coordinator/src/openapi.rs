@@ -1,5 +1,7 @@
-//! `/v1/openapi.json`: the OpenAPI 3.1 description of every path the coordinator serves, written
-//! out by hand beside `api.rs` (a test checks that every routed path is described).
+//! `/v1/openapi.json`: the OpenAPI 3.1 description of every path the coordinator serves (the
+//! API, and the dashboard's pages and assets), written out by hand beside `api.rs` (a test
+//! checks that every routed path is described). `x-role` names the role an operation needs:
+//! `read` is the read token or the submit token.
 
 use serde_json::{json, Value};
 
@@ -52,9 +54,15 @@ fn path_param(name: &str) -> Value {
     json!({ "name": name, "in": "path", "required": true, "schema": schema })
 }
 
+/// A query parameter.
+fn query_param(name: &str, description: &str, schema: Value) -> Value {
+    json!({ "name": name, "in": "query", "required": false, "description": description, "schema": schema })
+}
+
 pub fn document() -> Value {
     let s = Some("submit");
     let w = Some("worker");
+    let r = Some("read");
     let mut paths = serde_json::Map::new();
     let mut add = |path: &str, method: &str, mut o: Value, params: &[&str]| {
         if !params.is_empty() {
@@ -127,7 +135,7 @@ pub fn document() -> Value {
         "get",
         op(
             "list campaigns with their states",
-            s,
+            r,
             None,
             &[("200", "[CampaignStatus]")],
         ),
@@ -137,8 +145,9 @@ pub fn document() -> Value {
         "/v1/campaigns/{id}",
         "get",
         op(
-            "state (queued|running|done|failed|cancelled), job counts, ETA, failures",
-            s,
+            "state (queued|running|done|failed|cancelled), job counts, work done, ETA, \
+             submitted and finished times, failures",
+            r,
             None,
             &[("200", "CampaignStatus"), ("404", "unknown campaign")],
         ),
@@ -175,7 +184,7 @@ pub fn document() -> Value {
         "get",
         op(
             "the submission as posted, JSON CampaignBundle {spec, format, source, files} \
-             (submit or worker role)",
+             (worker role, or a reading token: read or submit)",
             w,
             None,
             &[("200", "CampaignBundle"), ("404", "unknown campaign")],
@@ -187,7 +196,7 @@ pub fn document() -> Value {
         "get",
         op(
             "summary.json: per frequency and mode min, quartiles, median, max, mean",
-            s,
+            r,
             None,
             &[("200", "summary.json"), ("404", "unknown campaign")],
         ),
@@ -198,7 +207,7 @@ pub fn document() -> Value {
         "get",
         op(
             "one variation with its per-region table",
-            s,
+            r,
             None,
             &[
                 ("200", "variation"),
@@ -208,11 +217,155 @@ pub fn document() -> Value {
         &["id", "n"],
     );
     add(
+        "/v1/campaigns/{id}/summary-so-far",
+        "get",
+        op(
+            "the summary's cells whose weeks are all solved (each equal to its cell in \
+             summary.json once done), and the cells still waiting: {complete, cells, pending}",
+            r,
+            None,
+            &[("200", "SummarySoFar"), ("404", "unknown campaign")],
+        ),
+        &["id"],
+    );
+    let mut jobs = op(
+        "one page of the campaign's jobs in plan order, of one state or all: worker holding \
+         the lease, claim and last heartbeat times, attempts, error",
+        r,
+        None,
+        &[
+            ("200", "JobsPage {total, offset, jobs}"),
+            ("404", "unknown campaign"),
+            (
+                "422",
+                "a state, offset or limit out of range: {detail, field}",
+            ),
+        ],
+    );
+    jobs["parameters"] = json!([
+        path_param("id"),
+        query_param(
+            "state",
+            "only jobs in this state",
+            json!({ "enum": ["queued", "running", "done", "failed", "cancelled"] })
+        ),
+        query_param(
+            "offset",
+            "jobs to skip",
+            json!({ "type": "integer", "minimum": 0, "maximum": i64::MAX })
+        ),
+        query_param(
+            "limit",
+            "jobs to list (default 100)",
+            json!({ "type": "integer", "minimum": 1, "maximum": 1000 })
+        ),
+    ]);
+    jobs["responses"]["400"] = problem("a path or query parameter that is not a whole number");
+    add("/v1/campaigns/{id}/jobs", "get", jobs, &[]);
+    let mut changes = op(
+        "the change counter (bumped by every submission, claim, completion, failure, cancel, \
+         retry and lease expiry): at once without `after`, else once it passes `after` or \
+         `wait_ms` runs out (a long poll; the dashboard refreshes when it moves)",
+        r,
+        None,
+        &[
+            ("200", "Changes {version}"),
+            ("400", "a query parameter that is not a whole number"),
+            (
+                "422",
+                "after over 2^63 - 1 or wait_ms over 30000: {detail, field}",
+            ),
+        ],
+    );
+    changes["parameters"] = json!([
+        query_param(
+            "after",
+            "wait until the counter is above this",
+            json!({ "type": "integer", "minimum": 0, "maximum": i64::MAX })
+        ),
+        query_param(
+            "wait_ms",
+            "longest wait, ms (default 0)",
+            json!({ "type": "integer", "minimum": 0, "maximum": 30000 })
+        ),
+    ]);
+    add("/v1/changes", "get", changes, &[]);
+    add(
+        "/v1/role",
+        "get",
+        op(
+            "what the token sent may do: {role: submit|read}",
+            r,
+            None,
+            &[("200", "RoleAnswer")],
+        ),
+        &[],
+    );
+    add(
+        "/",
+        "get",
+        op(
+            "redirects to the dashboard",
+            None,
+            None,
+            &[
+                ("303", "to /ui/"),
+                ("200", "the dashboard, where redirects are followed"),
+            ],
+        ),
+        &[],
+    );
+    add(
+        "/ui",
+        "get",
+        op(
+            "redirects to the dashboard",
+            None,
+            None,
+            &[
+                ("303", "to /ui/"),
+                ("200", "the dashboard, where redirects are followed"),
+            ],
+        ),
+        &[],
+    );
+    for (path, params) in [
+        ("/ui/", &[][..]),
+        ("/ui/submit", &[][..]),
+        ("/ui/campaigns/{id}", &["id"][..]),
+        ("/ui/campaigns/{id}/sample", &["id"][..]),
+        ("/ui/campaigns/{id}/variations/{n}", &["id", "n"][..]),
+    ] {
+        add(
+            path,
+            "get",
+            op(
+                "a dashboard page: the page shell (text/html, no data; the page's script asks \
+                 the API with the user's token)",
+                None,
+                None,
+                &[("200", "text/html")],
+            ),
+            params,
+        );
+    }
+    add(
+        "/ui/assets/{name}",
+        "get",
+        op(
+            "a dashboard asset compiled into the binary (script, stylesheet, icon)",
+            None,
+            None,
+            &[("200", "the asset"), ("404", "no such asset")],
+        ),
+        &["name"],
+    );
+    add(
         "/v1/campaigns/{id}/results.csv",
         "get",
         op(
             "every result row as CSV",
-            s,
+            r,
             None,
             &[("200", "text/csv"), ("404", "unknown campaign")],
         ),
@@ -223,7 +376,7 @@ pub fn document() -> Value {
         "get",
         op(
             "a figure as SVG",
-            s,
+            r,
             None,
             &[
                 ("200", "image/svg+xml"),
@@ -237,7 +390,7 @@ pub fn document() -> Value {
         "get",
         op(
             "names of every output file (as `phevlab run --out` writes them)",
-            s,
+            r,
             None,
             &[("200", "[name]"), ("404", "unknown campaign")],
         ),
@@ -248,7 +401,7 @@ pub fn document() -> Value {
         "get",
         op(
             "one output file",
-            s,
+            r,
             None,
             &[("200", "the file"), ("404", "unknown campaign or file")],
         ),

@@ -222,6 +222,21 @@ pub fn assemble(spec: &StoredSpec, done: &[DoneJob]) -> Result<Assembled, AppErr
     crate::domain::assemble(spec, done)
 }
 
+/// The summary's cells known so far from the finished jobs (a trivial spec has none).
+pub fn summary_so_far(
+    spec: &StoredSpec,
+    done: &[DoneJob],
+) -> Result<shared::protocol::campaign::SummarySoFar, AppError> {
+    if check_syntax(&spec.spec, spec.format)? {
+        return Ok(shared::protocol::campaign::SummarySoFar {
+            complete: true,
+            cells: Vec::new(),
+            pending: Vec::new(),
+        });
+    }
+    crate::domain::summary_so_far(spec, done)
+}
+
 /// Checks a completion's result against its job before anything is stored: the result must
 /// be what the job's kind returns, for this very job (400 otherwise).
 pub fn check_result(

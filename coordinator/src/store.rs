@@ -9,7 +9,7 @@ pub mod sqlite;
 use std::future::Future;
 
 use shared::protocol::queue::{
-    CampaignCreated, CampaignStatus, FailDisposition, LeaseOutcome, LeasedJob,
+    CampaignCreated, CampaignStatus, FailDisposition, JobState, JobsPage, LeaseOutcome, LeasedJob,
 };
 
 /// One job of a planned campaign, as it enters the queue.
@@ -147,6 +147,15 @@ pub trait Store: Send + Sync + 'static {
         &self,
         campaign_id: i64,
     ) -> impl Future<Output = Result<CampaignStatus, StoreError>> + Send;
+
+    /// A page of a campaign's jobs in plan order, all of them or those in `state`.
+    fn jobs(
+        &self,
+        campaign_id: i64,
+        state: Option<JobState>,
+        offset: u64,
+        limit: u64,
+    ) -> impl Future<Output = Result<JobsPage, StoreError>> + Send;
 
     /// The spec as posted, with its files.
     fn spec(&self, campaign_id: i64)

@@ -51,9 +51,19 @@ async fn run_async(bundle: &CampaignBundle, setup: &Embedded) -> anyhow::Result<
     config.policy = crate::serve::policy(setup.lease_s, 3, 1.0)?;
     // Fresh random tokens for this run alone: another local user cannot list, read or claim
     // anything of it although it listens on loopback.
+    // The dashboard's read token: PHEVLAB_READ_TOKEN where set, else a fresh one printed with
+    // the dashboard's address (on this user's terminal only; it reads, never changes anything).
+    let read_from_env = std::env::var("PHEVLAB_READ_TOKEN")
+        .ok()
+        .filter(|t| !t.is_empty());
     let tokens = Tokens {
         submit: Some(coordinator::store::fresh_token()),
         worker: Some(coordinator::store::fresh_token()),
+        read: Some(
+            read_from_env
+                .clone()
+                .unwrap_or_else(coordinator::store::fresh_token),
+        ),
         metrics: Some(coordinator::store::fresh_token()),
     };
     config.tokens = tokens.clone();
@@ -98,6 +108,15 @@ async fn run_async(bundle: &CampaignBundle, setup: &Embedded) -> anyhow::Result<
             setup.db.display()
         );
     }
+    eprintln!(
+        "dashboard: {url}/ui/campaigns/{} (while this run lasts; read token: {})",
+        created.id,
+        if read_from_env.is_some() {
+            "PHEVLAB_READ_TOKEN".to_owned()
+        } else {
+            tokens.read.clone().unwrap_or_default()
+        }
+    );
     let status = watch_progress(&client, created.id).await?;
     let _ = stop_tx.send(true);
     for w in workers {

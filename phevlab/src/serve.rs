@@ -121,16 +121,24 @@ pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
     };
     runtime()?.block_on(async move {
         let running = coordinator::start(config.clone(), termination()).await?;
-        if config.tokens.all_set() {
-            println!("phevlab coordinator listening on http://{}", running.addr);
+        let open = if config.tokens.all_set() {
+            ""
         } else {
-            println!(
-                "phevlab coordinator listening on http://{} (loopback only: no tokens configured)",
-                running.addr
-            );
-        }
+            " (loopback only: no tokens configured)"
+        };
+        // One write, errors ignored: whoever started us may stop reading after the first line
+        // (the URL), and a closed pipe must not stop the coordinator.
+        let banner = format!(
+            "phevlab coordinator listening on http://{addr}{open}\n\
+             dashboard: http://{addr}/ui/ (sign in with the submit token, or PHEVLAB_READ_TOKEN \
+             to watch only)\n",
+            addr = running.addr
+        );
         use std::io::Write as _;
-        let _ = std::io::stdout().flush();
+        let mut stdout = std::io::stdout().lock();
+        let _ = stdout.write_all(banner.as_bytes());
+        let _ = stdout.flush();
+        drop(stdout);
         running.task.await.context("coordinator task")?
     })
 }

@@ -5,6 +5,7 @@
 mod advisor_maps;
 mod campaign;
 mod cli;
+mod dashboard;
 mod diagnose;
 mod dp_export;
 mod hostile;

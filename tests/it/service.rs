@@ -9,7 +9,7 @@ use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
 
 use shared::protocol::queue::{
-    CampaignState, CampaignStatus, CompleteRequest, LeaseOutcome, TrivialResult,
+    CampaignState, CampaignStatus, CompleteRequest, FailDisposition, LeaseOutcome, TrivialResult,
 };
 use worker::client::Client;
 
@@ -530,6 +530,13 @@ fn the_openapi_document_names_every_path() {
         "/v1/jobs/{id}/heartbeat",
         "/v1/jobs/{id}/complete",
         "/v1/jobs/{id}/fail",
+        "/v1/campaigns/{id}/jobs",
+        "/v1/campaigns/{id}/summary-so-far",
+        "/v1/changes",
+        "/v1/role",
+        "/ui/",
+        "/ui/campaigns/{id}",
+        "/ui/assets/{name}",
         "/healthz",
         "/metrics",
     ] {
@@ -609,10 +616,14 @@ fn three_workers_give_the_embedded_runs_outputs_and_a_second_embedded_run_resume
             .expect("phevlab run")
     };
     let first = run(&embedded);
+    let first_err = String::from_utf8_lossy(&first.stderr);
+    assert!(first.status.success(), "{first_err}");
+    // The embedded run says where its dashboard is, and with which (read-only) token.
     assert!(
-        first.status.success(),
-        "{}",
-        String::from_utf8_lossy(&first.stderr)
+        first_err.contains("dashboard: http://127.0.0.1:")
+            && first_err.contains("/ui/campaigns/1")
+            && first_err.contains("read token: "),
+        "{first_err}"
     );
     assert!(String::from_utf8_lossy(&first.stdout).contains("MPGe"));
     let expected = files_under(&embedded);
@@ -678,6 +689,15 @@ fn three_workers_give_the_embedded_runs_outputs_and_a_second_embedded_run_resume
     }
     let summary = rt.block_on(client.summary(created.id)).unwrap();
     assert_eq!(summary["campaign"], "tiny");
+    // The dashboard's summary so far is the whole summary once the campaign is done.
+    let so_far: serde_json::Value = serde_json::from_str(
+        &rt.block_on(client.get_text(&format!("/v1/campaigns/{}/summary-so-far", created.id)))
+            .unwrap(),
+    )
+    .unwrap();
+    assert_eq!(so_far["complete"], true, "{so_far}");
+    assert_eq!(so_far["pending"], serde_json::json!([]), "{so_far}");
+    assert_eq!(so_far["cells"], summary["cells"]);
     let v = rt
         .block_on(client.get_text(&format!("/v1/campaigns/{}/variations/1", created.id)))
         .unwrap();
@@ -843,4 +863,261 @@ fn heartbeats_keep_a_job_longer_than_its_lease() {
     assert!(s.job_time_s >= 2.0, "{s:?}");
     assert_eq!(metric(&rt, &client, "phevlab_lease_expiries_total"), 0.0);
     assert_eq!(metric(&rt, &client, "phevlab_claims_total"), 1.0);
+}
+
+/// The dashboard's side of the API: the read token reads (campaigns, jobs, the change counter,
+/// its role) and changes nothing; jobs say which worker holds each lease and when it last beat,
+/// and keep their error; the change counter moves with the queue; the page shells need no
+/// token and carry the content security policy.
+#[test]
+fn the_read_token_watches_and_the_jobs_say_who_holds_what_and_why_it_failed() {
+    let tmp = temp_dir("svc-dashboard-api");
+    let (submit, worker_token, read) = ("s-t0ken", "w-t0ken", "r-t0ken");
+    let (_server, url) = serve(
+        &tmp.path().join("q.sqlite"),
+        "127.0.0.1:0",
+        &["--backoff-s", "0"],
+        &[
+            ("PHEVLAB_SUBMIT_TOKEN", submit),
+            ("PHEVLAB_WORKER_TOKEN", worker_token),
+            ("PHEVLAB_READ_TOKEN", read),
+        ],
+    );
+    let rt = rt();
+    let get = |path: &str, token: Option<&str>| {
+        raw(
+            &rt,
+            reqwest::Method::GET,
+            &format!("{url}{path}"),
+            token,
+            "text/plain",
+            String::new(),
+        )
+    };
+    let yaml = "application/yaml";
+    let post = |path: &str, token: Option<&str>, body: &str| {
+        raw(
+            &rt,
+            reqwest::Method::POST,
+            &format!("{url}{path}"),
+            token,
+            yaml,
+            body.to_owned(),
+        )
+    };
+    // Roles.
+    assert_eq!(get("/v1/role", Some(read)).1["role"], "read");
+    assert_eq!(get("/v1/role", Some(submit)).1["role"], "submit");
+    assert_eq!(get("/v1/role", Some(worker_token)).0, 403);
+    assert_eq!(get("/v1/role", None).0, 401);
+    let (status, body) = post("/v1/campaigns", Some(read), "trivial: {name: r, jobs: 1}\n");
+    assert_eq!(status, 403, "{body}");
+    assert_eq!(get("/v1/campaigns", Some(read)).1, serde_json::json!([]));
+    // The change counter: at once without `after`; moved by a submission while a poll waits.
+    let (status, changes) = get("/v1/changes", Some(read));
+    assert_eq!(status, 200, "{changes}");
+    let before = changes["version"].as_u64().unwrap();
+    let idle = get(
+        &format!("/v1/changes?after={before}&wait_ms=100"),
+        Some(read),
+    )
+    .1;
+    assert_eq!(
+        idle["version"].as_u64(),
+        Some(before),
+        "nothing changed: the same number"
+    );
+    let waiter = {
+        let url = url.clone();
+        std::thread::spawn(move || {
+            let rt = self::rt();
+            raw(
+                &rt,
+                reqwest::Method::GET,
+                &format!("{url}/v1/changes?after={before}&wait_ms=30000"),
+                Some("r-t0ken"),
+                "text/plain",
+                String::new(),
+            )
+        })
+    };
+    std::thread::sleep(Duration::from_millis(200));
+    let (status, created) = post(
+        "/v1/campaigns",
+        Some(submit),
+        "trivial: {name: p, jobs: 3, fail: [1]}\n",
+    );
+    assert_eq!(status, 201, "{created}");
+    let id = created["id"].as_i64().unwrap();
+    let woken = waiter.join().unwrap().1;
+    assert!(woken["version"].as_u64().unwrap() > before, "{woken}");
+    let (status, problem) = get("/v1/changes?wait_ms=30001", Some(read));
+    assert_eq!(
+        (status, problem["field"].as_str()),
+        (422, Some("wait_ms")),
+        "{problem}"
+    );
+    // A lease taken by hand: its worker, claim and heartbeat times.
+    let client = Client::new(&url, Some(worker_token.to_owned())).unwrap();
+    let leased = rt
+        .block_on(client.claim("by-hand", Duration::from_secs(5)))
+        .unwrap()
+        .unwrap();
+    let running = get(
+        &format!("/v1/campaigns/{id}/jobs?state=running"),
+        Some(read),
+    )
+    .1;
+    let job = &running["jobs"][0];
+    assert_eq!(
+        (running["total"].as_u64(), job["worker"].as_str()),
+        (Some(1), Some("by-hand")),
+        "{running}"
+    );
+    assert_eq!(job["claimed_ms"], job["heartbeat_ms"], "{job}");
+    assert!(
+        job["lease_expires_ms"].as_i64() > job["claimed_ms"].as_i64(),
+        "{job}"
+    );
+    std::thread::sleep(Duration::from_millis(20));
+    rt.block_on(client.heartbeat(leased.job_id, &leased.lease_token))
+        .unwrap();
+    let beat = get(
+        &format!("/v1/campaigns/{id}/jobs?state=running"),
+        Some(read),
+    )
+    .1;
+    assert!(
+        beat["jobs"][0]["heartbeat_ms"].as_i64() > job["claimed_ms"].as_i64(),
+        "{beat}"
+    );
+    rt.block_on(client.fail(
+        leased.job_id,
+        &leased.lease_token,
+        "released by the test",
+        FailDisposition::Release,
+    ))
+    .unwrap();
+    // A real worker runs them: one fails through the fail endpoint and keeps its error.
+    let _worker = work(&url, &["--token", worker_token]);
+    let reader = Client::new(&url, Some(read.to_owned())).unwrap();
+    let st = wait_for(
+        &rt,
+        &reader,
+        id,
+        "the campaign to fail",
+        Duration::from_secs(30),
+        |s| s.state == CampaignState::Failed,
+    );
+    assert!(
+        st.finished_ms.is_some_and(|f| f >= st.submitted_ms) && st.submitted_ms > 0,
+        "{st:?}"
+    );
+    let failed = get(&format!("/v1/campaigns/{id}/jobs?state=failed"), Some(read)).1;
+    let job = &failed["jobs"][0];
+    assert_eq!(failed["total"], 1, "{failed}");
+    assert!(
+        job["error"]
+            .as_str()
+            .unwrap()
+            .contains("configured to fail"),
+        "{job}"
+    );
+    assert!(
+        job["failed_ms"].as_i64().is_some() && job["worker"].is_string(),
+        "{job}"
+    );
+    let done = get(
+        &format!("/v1/campaigns/{id}/jobs?state=done&limit=1&offset=1"),
+        Some(read),
+    )
+    .1;
+    assert_eq!(
+        (done["total"].as_u64(), done["offset"].as_u64()),
+        (Some(2), Some(1)),
+        "{done}"
+    );
+    assert_eq!(done["jobs"].as_array().map(Vec::len), Some(1), "{done}");
+    assert!(
+        done["jobs"][0]["done_ms"].is_i64() && done["jobs"][0]["duration_s"].is_f64(),
+        "{done}"
+    );
+    let all = get(&format!("/v1/campaigns/{id}/jobs"), Some(read)).1;
+    assert_eq!(all["total"], 3, "{all}");
+    for (query, field) in [
+        ("state=bogus", "state"),
+        ("limit=0", "limit"),
+        ("limit=1001", "limit"),
+    ] {
+        let (status, problem) = get(&format!("/v1/campaigns/{id}/jobs?{query}"), Some(read));
+        assert_eq!(
+            (status, problem["field"].as_str()),
+            (422, Some(field)),
+            "{query}: {problem}"
+        );
+    }
+    assert_eq!(
+        get(&format!("/v1/campaigns/{id}/jobs?limit=x"), Some(read)).0,
+        400
+    );
+    assert_eq!(get("/v1/campaigns/999/jobs", Some(read)).0, 404);
+    // Reading is all the read token does.
+    assert_eq!(
+        post(&format!("/v1/campaigns/{id}/retry"), Some(read), "").0,
+        403
+    );
+    let del = raw(
+        &rt,
+        reqwest::Method::DELETE,
+        &format!("{url}/v1/campaigns/{id}"),
+        Some(read),
+        "text/plain",
+        String::new(),
+    );
+    assert_eq!(del.0, 403);
+    assert_eq!(
+        get(&format!("/v1/campaigns/{id}/summary-so-far"), Some(read)).1["cells"],
+        serde_json::json!([])
+    );
+    assert_eq!(get(&format!("/v1/campaigns/{id}/spec"), Some(read)).0, 200);
+    // The page shells: no token needed, no data in them, the policy on every one.
+    let page = rt
+        .block_on(reqwest::get(format!("{url}/ui/campaigns/{id}")))
+        .unwrap();
+    assert_eq!(page.status(), 200);
+    let csp = page.headers()["content-security-policy"]
+        .to_str()
+        .unwrap()
+        .to_owned();
+    assert!(
+        csp.contains("script-src 'self'") && !csp.contains("unsafe-inline"),
+        "{csp}"
+    );
+    let html = rt.block_on(page.text()).unwrap();
+    assert!(!html.contains("configured to fail") && html.contains("/ui/assets/app.js"));
+    let js = rt
+        .block_on(reqwest::get(format!("{url}/ui/assets/app.js")))
+        .unwrap();
+    assert!(js.headers()["content-type"]
+        .to_str()
+        .unwrap()
+        .starts_with("text/javascript"));
+    assert_eq!(get("/ui/assets/nope.js", None).0, 404);
+    let root = rt
+        .block_on(
+            reqwest::Client::builder()
+                .redirect(reqwest::redirect::Policy::none())
+                .build()
+                .unwrap()
+                .get(format!("{url}/"))
+                .send(),
+        )
+        .unwrap();
+    assert_eq!(
+        (
+            root.status().as_u16(),
+            root.headers()["location"].to_str().unwrap()
+        ),
+        (303, "/ui/")
+    );
 }

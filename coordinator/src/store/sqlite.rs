@@ -16,8 +16,8 @@ use sqlx::{Connection, Row};
 use tokio::sync::{mpsc, oneshot};
 
 use shared::protocol::queue::{
-    CampaignCreated, CampaignState, CampaignStatus, FailDisposition, JobCounts, JobFailure,
-    LeaseOutcome, LeasedJob, WorkCounts,
+    CampaignCreated, CampaignState, CampaignStatus, FailDisposition, JobCounts, JobFailure, JobRow,
+    JobState, JobsPage, LeaseOutcome, LeasedJob, WorkCounts,
 };
 
 use super::{
@@ -424,9 +424,12 @@ async fn campaign_exists(conn: &mut SqliteConnection, id: i64) -> Result<(), Sto
 
 async fn cancel(conn: &mut SqliteConnection, id: i64) -> Result<(), StoreError> {
     campaign_exists(conn, id).await?;
-    sqlx::query("UPDATE campaigns SET cancelled = 1 WHERE id = ?1")
-        .bind(id)
-        .execute(&mut *conn)
+    sqlx::query(
+        "UPDATE campaigns SET cancelled = 1, cancelled_ms = COALESCE(cancelled_ms, ?2) WHERE id = ?1",
+    )
+    .bind(id)
+    .bind(now_ms())
+    .execute(&mut *conn)
         .await?;
     sqlx::query(
         "UPDATE jobs SET state = 'cancelled', lease_token = NULL, lease_expires_ms = NULL \
@@ -458,7 +461,7 @@ async fn retry_failed(
     }
     let done = sqlx::query(
         "UPDATE jobs SET state = 'queued', max_attempts = attempt + ?2, available_ms = ?3, \
-         lease_token = NULL, lease_expires_ms = NULL \
+         lease_token = NULL, lease_expires_ms = NULL, failed_ms = NULL \
          WHERE campaign_id = ?1 AND state = 'failed'",
     )
     .bind(id)
@@ -478,7 +481,7 @@ async fn claim(
     let token = fresh_token();
     let row = sqlx::query(
         "UPDATE jobs SET state = 'running', attempt = attempt + 1, lease_token = ?1, \
-         lease_expires_ms = ?2, worker = ?3 \
+         lease_expires_ms = ?2, worker = ?3, claimed_ms = ?4, heartbeat_ms = ?4 \
          WHERE id = (SELECT id FROM jobs WHERE state = 'queued' AND available_ms <= ?4 \
                      AND campaign_id NOT IN (SELECT id FROM campaigns WHERE ready = 0) \
                      ORDER BY id LIMIT 1) \
@@ -544,7 +547,7 @@ async fn heartbeat(
     policy: &LeasePolicy,
 ) -> Result<LeaseOutcome, StoreError> {
     let done = sqlx::query(
-        "UPDATE jobs SET lease_expires_ms = ?3 \
+        "UPDATE jobs SET lease_expires_ms = ?3, heartbeat_ms = ?4 \
          WHERE id = ?1 AND state = 'running' AND lease_token = ?2 AND lease_expires_ms >= ?4",
     )
     .bind(job_id)
@@ -624,10 +627,12 @@ async fn fail(
         .bind(error)
         .bind(now + to_i64(policy.backoff_ms(u32::try_from(attempt).unwrap_or(u32::MAX)))),
         FailDisposition::Retry | FailDisposition::Permanent => sqlx::query(
-            "UPDATE jobs SET state = 'failed', error = ?2, lease_expires_ms = NULL WHERE id = ?1",
+            "UPDATE jobs SET state = 'failed', error = ?2, lease_expires_ms = NULL, failed_ms = ?3 \
+             WHERE id = ?1",
         )
         .bind(job_id)
-        .bind(error),
+        .bind(error)
+        .bind(now),
     };
     query.execute(&mut *conn).await?;
     Ok(LeaseOutcome::Accepted)
@@ -641,6 +646,7 @@ async fn reap(conn: &mut SqliteConnection, policy: &LeasePolicy) -> Result<u64, 
                    THEN 'lease expired on attempt ' || attempt || ' of ' || max_attempts \
                         || COALESCE(' (earlier error: ' || error || ')', '') \
                    ELSE error END, \
+           failed_ms = CASE WHEN attempt >= max_attempts THEN ?1 ELSE failed_ms END, \
            available_ms = ?1 + min(?2 * (1 << min(attempt - 1, 20)), ?3), \
            lease_token = NULL, lease_expires_ms = NULL, worker = NULL \
          WHERE state = 'running' AND lease_expires_ms < ?1",
@@ -692,6 +698,18 @@ fn campaign_state(cancelled: bool, jobs: &JobCounts) -> CampaignState {
         CampaignState::Failed
     } else {
         CampaignState::Done
+    }
+}
+
+impl SqliteStore {
+    /// `NoCampaign` unless the campaign exists and is ready (read through the reader pool).
+    async fn status_row_exists(&self, campaign_id: i64) -> Result<(), StoreError> {
+        let found: Option<i64> =
+            sqlx::query_scalar("SELECT id FROM campaigns WHERE id = ?1 AND ready = 1")
+                .bind(campaign_id)
+                .fetch_optional(&self.readers)
+                .await?;
+        found.map(|_| ()).ok_or(StoreError::NoCampaign(campaign_id))
     }
 }
 
@@ -768,7 +786,8 @@ impl Store for SqliteStore {
 
     async fn status(&self, campaign_id: i64) -> Result<CampaignStatus, StoreError> {
         let row = sqlx::query(
-            "SELECT name, cancelled, created_ms FROM campaigns WHERE id = ?1 AND ready = 1",
+            "SELECT name, cancelled, created_ms, cancelled_ms FROM campaigns \
+             WHERE id = ?1 AND ready = 1",
         )
         .bind(campaign_id)
         .fetch_optional(&self.readers)
@@ -777,6 +796,7 @@ impl Store for SqliteStore {
         let name: String = row.try_get("name")?;
         let cancelled: bool = row.try_get::<i64, _>("cancelled")? != 0;
         let created_ms: i64 = row.try_get("created_ms")?;
+        let cancelled_ms: Option<i64> = row.try_get("cancelled_ms")?;
         let jobs = counts(&self.readers, campaign_id).await?;
         let timing = sqlx::query(
             "SELECT COALESCE(SUM(duration_s), 0.0) AS job_time_s, MAX(done_ms) AS last_done_ms, \
@@ -790,13 +810,15 @@ impl Store for SqliteStore {
         let last_done_ms: Option<i64> = timing.try_get("last_done_ms")?;
         let sizes = sqlx::query(
             "SELECT COALESCE(SUM(work), 0) AS total, \
-             COALESCE(SUM(CASE WHEN state IN ('queued', 'running') THEN work ELSE 0 END), 0) AS left \
+             COALESCE(SUM(CASE WHEN state IN ('queued', 'running') THEN work ELSE 0 END), 0) AS left, \
+             MAX(failed_ms) AS last_failed_ms \
              FROM jobs WHERE campaign_id = ?1 AND state != 'cancelled'",
         )
         .bind(campaign_id)
         .fetch_one(&self.readers)
         .await?;
         let work_total: i64 = sizes.try_get("total")?;
+        let last_failed_ms: Option<i64> = sizes.try_get("last_failed_ms")?;
         let work_left = u64::try_from(sizes.try_get::<i64, _>("left")?).unwrap_or(0);
         let work = WorkCounts {
             done: u64::try_from(timing.try_get::<i64, _>("work_done")?).unwrap_or(0),
@@ -821,11 +843,20 @@ impl Store for SqliteStore {
         .collect::<Result<Vec<_>, sqlx::Error>>()?;
         let state = campaign_state(cancelled, &jobs);
         let unfinished = jobs.queued + jobs.running;
-        let end_ms = if unfinished == 0 {
-            last_done_ms.unwrap_or(created_ms)
+        // It ended when it was cancelled, or when its last job was done or failed.
+        let finished_ms = if cancelled {
+            Some(cancelled_ms.unwrap_or(created_ms).max(created_ms))
+        } else if unfinished == 0 {
+            Some(
+                last_done_ms
+                    .max(last_failed_ms)
+                    .unwrap_or(created_ms)
+                    .max(created_ms),
+            )
         } else {
-            now_ms()
+            None
         };
+        let end_ms = finished_ms.unwrap_or_else(now_ms);
         // Work left at the rate the finished jobs were solved, over the running workers (a job's
         // work is its stage count, so a campaign whose first jobs are its largest is not
         // predicted to end early as a count of jobs would).
@@ -842,8 +873,70 @@ impl Store for SqliteStore {
             eta_s,
             work,
             elapsed_s: (end_ms - created_ms).max(0) as f64 / 1000.0,
+            submitted_ms: created_ms,
+            finished_ms,
             job_time_s,
             failures,
+        })
+    }
+
+    async fn jobs(
+        &self,
+        campaign_id: i64,
+        state: Option<JobState>,
+        offset: u64,
+        limit: u64,
+    ) -> Result<JobsPage, StoreError> {
+        self.status_row_exists(campaign_id).await?;
+        let state = state.map(JobState::as_str);
+        let total: i64 = sqlx::query_scalar(
+            "SELECT COUNT(*) FROM jobs WHERE campaign_id = ?1 AND (?2 IS NULL OR state = ?2)",
+        )
+        .bind(campaign_id)
+        .bind(state)
+        .fetch_one(&self.readers)
+        .await?;
+        let rows = sqlx::query(
+            "SELECT id, seq, key, state, attempt, max_attempts, work, worker, claimed_ms, \
+             heartbeat_ms, lease_expires_ms, done_ms, failed_ms, duration_s, error FROM jobs \
+             WHERE campaign_id = ?1 AND (?2 IS NULL OR state = ?2) ORDER BY seq LIMIT ?3 OFFSET ?4",
+        )
+        .bind(campaign_id)
+        .bind(state)
+        .bind(to_i64(limit))
+        .bind(to_i64(offset))
+        .fetch_all(&self.readers)
+        .await?;
+        let count = |v: i64| u32::try_from(v).unwrap_or(0);
+        let jobs = rows
+            .into_iter()
+            .map(|r| {
+                let state: String = r.try_get("state")?;
+                Ok(JobRow {
+                    job_id: r.try_get("id")?,
+                    seq: r.try_get("seq")?,
+                    key: r.try_get("key")?,
+                    state: JobState::parse(&state).ok_or_else(|| {
+                        sqlx::Error::Decode(format!("job state `{state}`").into())
+                    })?,
+                    attempts: count(r.try_get("attempt")?),
+                    max_attempts: count(r.try_get("max_attempts")?),
+                    work: u64::try_from(r.try_get::<i64, _>("work")?).unwrap_or(0),
+                    worker: r.try_get("worker")?,
+                    claimed_ms: r.try_get("claimed_ms")?,
+                    heartbeat_ms: r.try_get("heartbeat_ms")?,
+                    lease_expires_ms: r.try_get("lease_expires_ms")?,
+                    done_ms: r.try_get("done_ms")?,
+                    failed_ms: r.try_get("failed_ms")?,
+                    duration_s: r.try_get("duration_s")?,
+                    error: r.try_get("error")?,
+                })
+            })
+            .collect::<Result<Vec<_>, sqlx::Error>>()?;
+        Ok(JobsPage {
+            total: u64::try_from(total).unwrap_or(0),
+            offset,
+            jobs,
         })
     }
 

@@ -58,6 +58,13 @@ pub struct CampaignStatus {
     pub work: WorkCounts,
     /// Wall seconds since the campaign was first submitted.
     pub elapsed_s: f64,
+    /// When its jobs were all in the queue (ms since the Unix epoch).
+    #[serde(default)]
+    pub submitted_ms: i64,
+    /// When it ended (done, failed or cancelled; ms since the Unix epoch); absent while jobs
+    /// are queued or running.
+    #[serde(default)]
+    pub finished_ms: Option<i64>,
     /// Sum of the finished jobs' solve times as the workers measured them.
     pub job_time_s: f64,
     /// The failed jobs with their last error.
@@ -85,6 +92,103 @@ pub struct JobFailure {
     pub key: String,
     pub attempts: u32,
     pub error: String,
+}
+
+/// A job's state in the queue.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JobState {
+    Queued,
+    Running,
+    Done,
+    Failed,
+    Cancelled,
+}
+
+impl JobState {
+    pub const ALL: [JobState; 5] = [
+        JobState::Queued,
+        JobState::Running,
+        JobState::Done,
+        JobState::Failed,
+        JobState::Cancelled,
+    ];
+
+    /// The name used on the wire and in the database.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobState::Queued => "queued",
+            JobState::Running => "running",
+            JobState::Done => "done",
+            JobState::Failed => "failed",
+            JobState::Cancelled => "cancelled",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<Self> {
+        Self::ALL.into_iter().find(|s| s.as_str() == name)
+    }
+}
+
+/// One job as `GET /v1/campaigns/{id}/jobs` lists it. Times are ms since the Unix epoch.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobRow {
+    pub job_id: i64,
+    /// Position in the campaign's plan.
+    pub seq: i64,
+    /// Content key: equal keys mean equal work.
+    pub key: String,
+    pub state: JobState,
+    /// Deliveries so far, and how many it may have.
+    pub attempts: u32,
+    pub max_attempts: u32,
+    /// Its size in backward-stage equivalents (`JobSpec::work`).
+    pub work: u64,
+    /// The worker that holds (running) or held (done, failed) its lease.
+    pub worker: Option<String>,
+    /// When the current or last lease was taken, and last renewed by a heartbeat.
+    pub claimed_ms: Option<i64>,
+    pub heartbeat_ms: Option<i64>,
+    /// When a running job's lease runs out unless renewed.
+    pub lease_expires_ms: Option<i64>,
+    pub done_ms: Option<i64>,
+    pub failed_ms: Option<i64>,
+    /// The worker's own measurement of its compute time (done jobs).
+    pub duration_s: Option<f64>,
+    /// The last error reported (failed jobs, and queued ones that failed before).
+    pub error: Option<String>,
+}
+
+/// `GET /v1/campaigns/{id}/jobs`: one page of a campaign's jobs in plan order.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct JobsPage {
+    /// Jobs matching the filter, in all.
+    pub total: u64,
+    pub offset: u64,
+    pub jobs: Vec<JobRow>,
+}
+
+/// `GET /v1/changes`: the coordinator's change counter, bumped by every submission, claim,
+/// completion, failure, cancellation, retry and lease expiry.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct Changes {
+    pub version: u64,
+}
+
+/// What a user's token may do.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum AccessRole {
+    /// Submit, cancel and retry campaigns, and read everything about them.
+    Submit,
+    /// Read campaigns, their jobs and results; nothing that changes them.
+    Read,
+}
+
+/// `GET /v1/role`: the role of the token sent.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
+pub struct RoleAnswer {
+    pub role: AccessRole,
 }
 
 /// `POST /v1/jobs/claim`: long-poll for a job.
