@@ -30,8 +30,8 @@ export const modeLabel = (mode) => MODE_LABEL[mode] || mode;
 const SUMMARY_COLUMNS = [
   { label: "Charges a week", key: "frequency" },
   { label: "Mode", key: "mode" },
-  { label: "MPGe median (mi/gal-e)", stat: "mpge", pick: "median", digits: 1 },
-  { label: "MPGe range (mi/gal-e)", stat: "mpge", pick: "range", digits: 1 },
+  { label: "MPGe median (mi/gal‑e)", stat: "mpge", pick: "median", digits: 1 },
+  { label: "MPGe range (mi/gal‑e)", stat: "mpge", pick: "range", digits: 1 },
   { label: "MPG median (mi/gal)", stat: "mpg", pick: "median", digits: 1 },
   { label: "Utility factor median", stat: "utility_factor", pick: "median", digits: 3 },
   { label: "Energy median (MJ)", stat: "energy_mj", pick: "median", digits: 1 },
@@ -454,8 +454,8 @@ function variationsTable(id, csv) {
     { label: "Charges a week", cls: "num", value: (v) => v.frequency },
     { label: "Variation", cls: "num", value: (v) => v.variation },
     { label: "Charges after routes", cls: "charges", value: (v) => v.charges.replaceAll(";", ", ") || "—" },
-    { label: "MPGe route by route (mi/gal-e)", cls: "num", value: (v) => num(v.mpge.route_by_route, 1) },
-    { label: "MPGe grouped (mi/gal-e)", cls: "num", value: (v) => num(v.mpge.grouped, 1) },
+    { label: "MPGe route by route (mi/gal‑e)", cls: "num", value: (v) => num(v.mpge.route_by_route, 1) },
+    { label: "MPGe grouped (mi/gal‑e)", cls: "num", value: (v) => num(v.mpge.grouped, 1) },
     {
       label: "Regions",
       cls: "link",

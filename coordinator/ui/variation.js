@@ -26,7 +26,7 @@ const REGION_COLUMNS = [
   { label: "Battery energy (kWh)", cls: "num", value: (r) => num(r.battery_kwh, 2) },
   { label: "SoC at end (%)", cls: "num", value: (r) => num(r.soc_end_percent, 1) },
   { label: "Travel time", cls: "num", value: (r) => duration(r.travel_time_s) },
-  { label: "MPGe (mi/gal-e)", cls: "num", value: (r) => num(r.mpge, 1) },
+  { label: "MPGe (mi/gal‑e)", cls: "num", value: (r) => num(r.mpge, 1) },
   { label: "Utility factor", cls: "num", value: (r) => num(r.utility_factor, 3) },
 ];
 

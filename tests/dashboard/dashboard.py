@@ -45,19 +45,29 @@ SUMMARY_COLUMNS = [
 MODE_LABEL = {"route_by_route": "Route by route", "grouped": "Grouped"}
 
 # Records, after the frame that paints it, every new text of #jobs-done (the campaign page's
-# count of done jobs): [text, ms since the epoch].
+# count of done jobs) with the summary rows known then: [text, ms since the epoch, known rows].
 OBSERVE_DONE = """
 window.__doneSeen = [];
 new MutationObserver(() => {
   const el = document.getElementById("jobs-done");
   if (!el) return;
-  const text = el.textContent;
   requestAnimationFrame(() => {
+    const text = el.textContent;
+    const known = document.querySelectorAll("#summary-table tbody tr[data-pending='0']").length;
     const seen = window.__doneSeen;
-    if (!seen.length || seen[seen.length - 1][0] !== text) seen.push([text, Date.now()]);
+    const last = seen[seen.length - 1];
+    if (!last || last[0] !== text || last[2] !== known) seen.push([text, Date.now(), known]);
   });
-}).observe(document, { subtree: true, childList: true, characterData: true });
+}).observe(document, { subtree: true, childList: true, characterData: true, attributes: true });
 """
+
+# True once the summary table has some rows known and some waiting, or the campaign is done.
+PARTLY_FILLED = """() => {
+  const rows = document.querySelectorAll("#summary-table tbody tr");
+  const waiting = document.querySelectorAll("#summary-table tbody tr[data-pending='1']").length;
+  return document.querySelector("main").dataset.state === "done"
+    || (rows.length > 0 && waiting > 0 && waiting < rows.length);
+}"""
 
 
 class Failed(Exception):
@@ -192,6 +202,9 @@ class Run:
         mid_rows = page.locator("#summary-table tbody tr").count()
         page.wait_for_selector("main[data-state='running']", timeout=60_000)
         self.shot(page, "campaign-running-desktop")
+        page.wait_for_function(PARTLY_FILLED, timeout=300_000, polling="raf")
+        if page.locator("main").get_attribute("data-state") != "done":
+            self.shot(page, "campaign-filling-desktop")
         page.wait_for_selector("main[data-state='done']", timeout=300_000)
         page.wait_for_selector("#summary-table tbody tr[data-pending='0']")
         page.wait_for_function(
@@ -364,7 +377,16 @@ class Run:
         seen = page.evaluate("window.__doneSeen")
         jobs = self.api(f"/v1/campaigns/{campaign_id}/jobs?state=done&limit=1000")["jobs"]
         done_ms = sorted(j["done_ms"] for j in jobs)
-        shown = [(int(text), ms) for text, ms in seen if text.isdigit()]
+        shown = [(int(text), ms) for text, ms, _ in seen if text.isdigit()]
+        filling = []
+        for text, _, known in seen:
+            if text.isdigit() and (not filling or filling[-1][1] != known):
+                filling.append((int(text), known))
+        print(
+            "MEASURED summary rows known by jobs done: "
+            + ", ".join(f"{done} jobs: {known} rows" for done, known in filling),
+            flush=True,
+        )
         if not shown:
             raise Failed("the page never showed a done count")
         first_drawn = shown[0][1]
