@@ -108,9 +108,9 @@ function summarySection() {
 function progressSection() {
   const bar = h("progress", { id: "work-progress", max: "1", value: "0", "aria-labelledby": "progress-h" });
   const fields = {};
-  const item = (key, label) => {
+  const item = (key, label, wide) => {
     fields[key] = h("dd", { id: key });
-    return h("div", {}, h("dt", {}, label), fields[key]);
+    return h("div", { class: wide ? "wide" : undefined }, h("dt", {}, label), fields[key]);
   };
   const section = h(
     "section",
@@ -128,8 +128,8 @@ function progressSection() {
       item("jobs-failed", "Failed"),
       item("elapsed", "Elapsed"),
       item("job-time", "Job time (summed)"),
-      item("submitted", "Submitted"),
-      item("finished", "Finished"),
+      item("submitted", "Submitted", true),
+      item("finished", "Finished", true),
     ),
   );
   const update = (s) => {
@@ -406,7 +406,7 @@ export function figureGrid(id, names, height, wide) {
   for (const name of sorted) {
     const caption = figureCaption(name);
     const img = h("img", { alt: caption, width: "900", height: String(height(name)), dataset: { name } });
-    const link = h("a", { class: "frame", target: "_blank", title: `${caption}: open at full size` }, img);
+    const link = h("a", { class: "frame", target: "_blank", rel: "noopener", title: `${caption}: open at full size` }, img);
     grid.append(h("figure", {}, link, h("figcaption", {}, caption)));
     observer.observe(img);
   }
@@ -569,8 +569,13 @@ export async function render(main, { role, params }) {
   const workers = workersSection(id);
   const jobs = jobsSection(id);
   const results = resultsSection(id);
+  // Drawn whole once the first answers are in (the summary's rows, the jobs), so nothing
+  // already on screen moves when they arrive.
+  const loading = h("p", { class: "loading" }, "Loading…");
+  const content = h("div", { hidden: true });
+  put(main, loading, content);
   put(
-    main,
+    content,
     h("nav", { class: "crumbs", "aria-label": "Breadcrumb" }, h("a", { href: "/ui/" }, "Campaigns"), ` › campaign ${id}`),
     h("div", { class: "page-head" }, h("div", { class: "title" }, title, stateBadge), h("div", { class: "actions" }, cancel)),
     role === "read" ? h("p", { class: "help readonly-note" }, "Read-only: you can watch this campaign but not cancel or retry it.") : null,
@@ -579,34 +584,45 @@ export async function render(main, { role, params }) {
     progress.section,
     summary.section,
     failed.section,
-    h("div", { class: "two" }, workers.section, jobs.section),
+    workers.section,
+    jobs.section,
     results.section,
     specSection(id),
   );
   let soFarDone = -1;
-  refreshAll = async () => {
-    status = await getJson(`/v1/campaigns/${id}`);
-    if (title.textContent !== status.name) title.textContent = status.name;
-    if (stateBadge.textContent !== status.state) put(stateBadge, badge(status.state));
-    cancel.hidden = role !== "submit" || !(status.state === "queued" || status.state === "running");
-    progress.update(status);
-    const tasks = [failed.update(status), workers.update(status), jobs.update(status)];
-    if (status.jobs.done !== soFarDone) {
-      tasks.push(
-        getJson(`/v1/campaigns/${id}/summary-so-far`)
-          .then((s) => {
-            summary.update(s);
-            soFarDone = status.jobs.done;
-          })
-          .catch((e) => {
-            if (!(e instanceof ApiError)) throw e;
-          }),
-      );
+  const reveal = () => {
+    if (content.hidden) {
+      loading.remove();
+      content.hidden = false;
     }
-    await Promise.all(tasks);
-    await results.update(status);
-    main.dataset.state = status.state;
-    main.dataset.ready = "1";
+  };
+  refreshAll = async () => {
+    try {
+      status = await getJson(`/v1/campaigns/${id}`);
+      if (title.textContent !== status.name) title.textContent = status.name;
+      if (stateBadge.textContent !== status.state) put(stateBadge, badge(status.state));
+      cancel.hidden = role !== "submit" || !(status.state === "queued" || status.state === "running");
+      progress.update(status);
+      const tasks = [failed.update(status), workers.update(status), jobs.update(status)];
+      if (status.jobs.done !== soFarDone) {
+        tasks.push(
+          getJson(`/v1/campaigns/${id}/summary-so-far`)
+            .then((s) => {
+              summary.update(s);
+              soFarDone = status.jobs.done;
+            })
+            .catch((e) => {
+              if (!(e instanceof ApiError)) throw e;
+            }),
+        );
+      }
+      await Promise.all(tasks);
+      await results.update(status);
+      main.dataset.state = status.state;
+      main.dataset.ready = "1";
+    } finally {
+      reveal();
+    }
   };
   await live(refreshAll);
 }

@@ -59,6 +59,23 @@ new MutationObserver(() => {
     if (!last || last[0] !== text || last[2] !== known) seen.push([text, Date.now(), known]);
   });
 }).observe(document, { subtree: true, childList: true, characterData: true, attributes: true });
+// Cumulative layout shift (Chromium's layout-shift entries), not counting shifts right after
+// the user's own input.
+window.__cls = 0;
+window.__shifts = [];
+new PerformanceObserver((list) => {
+  for (const entry of list.getEntries()) {
+    if (entry.hadRecentInput) continue;
+    window.__cls += entry.value;
+    const what = (entry.sources || []).map((s) => {
+      const n = s.node;
+      const name = n ? (n.id ? `#${n.id}` : `${n.nodeName}.${n.className || ""}`) : "?";
+      return `${name} y ${Math.round(s.previousRect.y)}->${Math.round(s.currentRect.y)}`
+        + ` h ${Math.round(s.previousRect.height)}->${Math.round(s.currentRect.height)}`;
+    });
+    window.__shifts.push(`${entry.value.toFixed(4)} ${what.join("; ")}`);
+  }
+}).observe({ type: "layout-shift", buffered: true });
 """
 
 # True once the summary table has some rows known and some waiting, or the campaign is done.
@@ -213,6 +230,11 @@ class Run:
         print(f"quick.yaml: done {time.time() - started:.1f} s after the form was submitted", flush=True)
         self.check(True, f"quick.yaml submitted through the form ran to done (campaign {quick_id})")
         self.completion_latency(page, quick_id)
+        cls = page.evaluate("window.__cls")
+        print(f"MEASURED cumulative layout shift while quick.yaml ran: {cls:.4f}", flush=True)
+        for shift in page.evaluate("window.__shifts"):
+            print(f"layout shift: {shift}", flush=True)
+        self.check(cls < 0.1, f"nothing moved while the page updated (layout shift {cls:.4f} < 0.1)")
 
         # The summary table, number by number, against /summary.
         summary = self.api(f"/v1/campaigns/{quick_id}/summary")
