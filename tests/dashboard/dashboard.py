@@ -136,18 +136,29 @@ class Run:
         page.screenshot(path=str(path), full_page=True)
         print(f"screenshot: {path}", flush=True)
 
-    def ready(self, page, timeout=30_000):
+    def ready(self, page, timeout=60_000):
         page.wait_for_selector("main[data-ready='1']", timeout=timeout)
 
     def load_figures(self, page):
         """Scrolls every lazily loaded figure into view and waits until each has loaded."""
         for img in page.locator(".figures img").all():
             img.scroll_into_view_if_needed()
-        page.wait_for_function(
+        self.wait_until(
+            page,
             "[...document.querySelectorAll('.figures img')].every(i => i.complete && i.naturalWidth > 0)",
-            timeout=30_000,
+            30_000,
+            "every figure to load",
         )
         page.evaluate("window.scrollTo(0, 0)")
+
+    def wait_until(self, page, script, timeout_ms, what):
+        """Polls `script` in the page until it is true. (Not `wait_for_function`: Playwright
+        polls that with an eval inside the page, which the dashboard's CSP rightly refuses.)"""
+        deadline = time.monotonic() + timeout_ms / 1000
+        while not page.evaluate(script):
+            if time.monotonic() > deadline:
+                raise Failed(f"waited {timeout_ms / 1000:.0f} s for {what}")
+            page.wait_for_timeout(50)
 
     # ---- the steps -------------------------------------------------------------------------
 
@@ -168,6 +179,8 @@ class Run:
         return int(page.url.rsplit("/", 1)[1])
 
     def run(self):
+        # CI runs this beside the other tests on two cores: wait on the page's state generously.
+        expect.set_options(timeout=30_000)
         with sync_playwright() as p:
             browser = p.chromium.launch(executable_path=self.args.chromium, headless=True)
             try:
@@ -219,13 +232,16 @@ class Run:
         mid_rows = page.locator("#summary-table tbody tr").count()
         page.wait_for_selector("main[data-state='running']", timeout=60_000)
         self.shot(page, "campaign-running-desktop")
-        page.wait_for_function(PARTLY_FILLED, timeout=300_000, polling="raf")
+        self.wait_until(page, PARTLY_FILLED, 300_000, "the summary table to fill in")
         if page.locator("main").get_attribute("data-state") != "done":
             self.shot(page, "campaign-filling-desktop")
         page.wait_for_selector("main[data-state='done']", timeout=300_000)
         page.wait_for_selector("#summary-table tbody tr[data-pending='0']")
-        page.wait_for_function(
-            "document.querySelectorAll(\"#summary-table tbody tr[data-pending='1']\").length === 0"
+        self.wait_until(
+            page,
+            "document.querySelectorAll(\"#summary-table tbody tr[data-pending='1']\").length === 0",
+            30_000,
+            "every summary row to be known",
         )
         print(f"quick.yaml: done {time.time() - started:.1f} s after the form was submitted", flush=True)
         self.check(True, f"quick.yaml submitted through the form ran to done (campaign {quick_id})")
@@ -304,12 +320,14 @@ class Run:
         self.shot(page, "campaign-failed-desktop")
         page.click("#retry")
         expect(page.locator(".failed .ok")).to_contain_text("1 failed job(s) queued again")
-        page.wait_for_function(
-            f"fetch('/v1/campaigns/{failing}/jobs?state=failed', {{headers: {{Authorization: 'Bearer ' + sessionStorage.getItem('phevlab.token')}}}})"
-            ".then(r => r.json()).then(p => p.jobs.length === 1 && p.jobs[0].attempts === 2)",
-            polling=200,
-            timeout=30_000,
-        )
+        deadline = time.monotonic() + 30
+        while True:
+            again = self.api(f"/v1/campaigns/{failing}/jobs?state=failed")["jobs"]
+            if len(again) == 1 and again[0]["attempts"] == 2:
+                break
+            if time.monotonic() > deadline:
+                raise Failed(f"the retried job did not fail again on attempt 2: {again}")
+            page.wait_for_timeout(100)
         self.check(True, "retry re-ran the failed job (attempt 2)")
 
         # Cancel a running campaign through the dialog; the workers table shows its lease.
