@@ -33,30 +33,9 @@ pub fn number(text: &str) -> Result<f64, String> {
     }
 }
 
-/// An allowed interval of a count flag.
-#[derive(Debug, Clone, Copy)]
-pub struct Count {
-    pub min: usize,
-    pub max: usize,
-    pub unit: &'static str,
-}
-
-impl Count {
-    pub fn parse(&self, text: &str) -> Result<usize, String> {
-        let allowed = format!("allowed [{}, {}] {}", self.min, self.max, self.unit);
-        // A negative or fractional count gets the same answer as one out of range.
-        let value: f64 = text
-            .trim()
-            .parse()
-            .map_err(|_| format!("`{text}` is not a number; {allowed}"))?;
-        if value.fract() != 0.0 || !(self.min as f64..=self.max as f64).contains(&value) {
-            return Err(format!(
-                "{value} is out of range; {allowed} (a whole number)"
-            ));
-        }
-        Ok(value as usize)
-    }
-}
+/// An allowed interval of a count flag (the library's type, so the Python binding checks the
+/// same intervals).
+pub use shared::limits::Count;
 
 /// A state of charge, as a fraction (0.35 for 35 %); the battery window or the SoC grid narrows
 /// it further once the vehicle or grid is known.
@@ -64,16 +43,12 @@ pub const SOC: Range = shared::limits::SOC;
 /// Test mass, kg (the vehicle's own check, `Vehicle::with_mass_kg`, uses the same bounds).
 pub const MASS_KG: Range = Range::closed(300.0, 20_000.0, "kg");
 /// Simulator time step, s: beyond 2 s the driver and the explicit Euler steps of Eqs. 2.3 and
-/// 2.19 stop tracking the trace.
-pub const DT_S: Range = Range::open_below(0.0, 2.0, "s");
+/// 2.19 stop tracking the trace (the library's range, which the Python binding checks too).
+pub const DT_S: Range = shared::limits::SIM_TIME_STEP_S;
 /// Travel-time tolerance of a bisection, s.
 pub const TOLERANCE_S: Range = Range::open_below(0.0, 600.0, "s");
 /// Memory for stored cost-to-go tables, MiB (1 TiB at most).
-pub const MEMORY_MIB: Count = Count {
-    min: 1,
-    max: 1 << 20,
-    unit: "MiB",
-};
+pub const MEMORY_MIB: Count = shared::limits::MEMORY_MIB;
 /// Timed runs of a benchmark.
 pub const RUNS: Count = Count {
     min: 1,
@@ -94,18 +69,10 @@ pub const NAIVE_STAGES: Count = Count {
 };
 
 /// SoC-grid refinement factor of `solve --check-gap` (0 = off) and `solve --refine` (1 = off).
-pub const REFINEMENT: Count = Count {
-    min: 0,
-    max: 100,
-    unit: "(times finer)",
-};
+pub const REFINEMENT: Count = shared::limits::REFINEMENT;
 
 /// Local or remote worker processes of a campaign, and worker loops of `bench queue`.
-pub const WORKERS: Count = Count {
-    min: 1,
-    max: 1024,
-    unit: "workers",
-};
+pub const WORKERS: Count = shared::limits::WORKERS;
 /// Solver threads of one worker.
 pub const THREADS: Count = Count {
     min: 1,
@@ -196,7 +163,7 @@ pub struct CommonArgs {
     pub aux_power_w: Option<f64>,
     /// Memory for stored cost-to-go tables, MiB; beyond it the forward pass recomputes from
     /// checkpoints.
-    #[arg(long, default_value_t = 1024,
+    #[arg(long, default_value_t = dp::refine::DEFAULT_MEMORY_MIB,
           allow_negative_numbers = true, value_parser = |s: &str| MEMORY_MIB.parse(s))]
     pub memory_mib: usize,
 }

@@ -6,7 +6,6 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use rayon::prelude::*;
-use shared::diagnose::recording::Recording;
 use shared::diagnose::scenarios::{self, CaseOut, Drives};
 use shared::diagnose::{report, suite};
 use shared::vehicle::Vehicle;
@@ -36,42 +35,23 @@ pub struct DiagnoseArgs {
     pub resample: bool,
 }
 
-fn read_all(paths: &[PathBuf], resample: bool) -> anyhow::Result<Vec<Recording>> {
-    paths
-        .iter()
-        .map(|p| {
-            // The error names the file and line already.
-            let r = Recording::from_file(p, resample)?;
+pub fn run_diagnose(args: DiagnoseArgs) -> anyhow::Result<()> {
+    let vehicle = load_vehicle(args.vehicle.as_deref())?;
+    let (cal, val) = shared::diagnose::read_recordings(
+        &args.calibrate,
+        &args.validate,
+        args.resample,
+        |path, r| {
             if !r.ignored_columns.is_empty() {
                 // stderr, so that `--json` output stays parseable.
                 eprintln!(
                     "warning: {}: ignoring columns the recording format does not know: {}",
-                    p.display(),
+                    path.display(),
                     r.ignored_columns.join(", ")
                 );
             }
-            Ok(r)
-        })
-        .collect()
-}
-
-pub fn run_diagnose(args: DiagnoseArgs) -> anyhow::Result<()> {
-    // A held-out test on the data it was fitted on proves nothing.
-    for v in &args.validate {
-        let same = |c: &PathBuf| match (c.canonicalize(), v.canonicalize()) {
-            (Ok(a), Ok(b)) => a == b,
-            _ => c == v,
-        };
-        if let Some(c) = args.calibrate.iter().find(|c| same(c)) {
-            anyhow::bail!(
-                "{} is given both to --calibrate and to --validate; held-out recordings must be other drives (or leave --validate out to hold out the last calibration recording, or a single one's second half)",
-                c.display()
-            );
-        }
-    }
-    let vehicle = load_vehicle(args.vehicle.as_deref())?;
-    let cal = read_all(&args.calibrate, args.resample)?;
-    let val = read_all(&args.validate, args.resample)?;
+        },
+    )?;
     let d = shared::diagnose::run(&vehicle, cal, val).context("diagnosing")?;
     let text = report::text(&d);
     let json = serde_json::to_string_pretty(&d.report)?;
@@ -190,50 +170,9 @@ fn score(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()>
 }
 
 /// The component residuals of the model without terms, with physical features, for comparison
-/// tools (scripts/pysindy_compare.py): one row per sample of every calibration and held-out
-/// recording.
+/// tools (scripts/pysindy_compare.py): `report::residuals_csv`.
 fn write_residuals(d: &shared::diagnose::Diagnosis, path: &Path) -> anyhow::Result<()> {
-    use std::fmt::Write as _;
-    let mut s = String::from(
-        "role,t_s,v_mps,a_mps2,soc,i_a,v_batt_v,p_batt_w,temp_c,engine_on,fuel_model_gps,r_current,r_voltage,r_soc,r_fuel,r_speed\n",
-    );
-    let recs: Vec<(&str, &Recording)> = d
-        .cal
-        .iter()
-        .map(|r| ("cal", r))
-        .chain(d.val.iter().map(|r| ("val", r)))
-        .collect();
-    for (i, (role, r)) in recs.iter().enumerate() {
-        let ch = &d.comp_before[i];
-        for k in 0..r.len() {
-            let a = if k + 1 < r.len() {
-                (r.speed_mps[k + 1] - r.speed_mps[k]) / r.dt_s
-            } else {
-                0.0
-            };
-            let res: Vec<f64> = (0..5)
-                .map(|c| shared::diagnose::model::recorded(r, c)[k] - ch.get(c)[k])
-                .collect();
-            writeln!(
-                s,
-                "{role},{},{},{a},{},{},{},{},{},{},{},{},{},{},{},{}",
-                r.time_s[k],
-                r.speed_mps[k],
-                r.soc[k],
-                r.current_a[k],
-                r.voltage_v[k],
-                r.current_a[k] * r.voltage_v[k],
-                r.temp_c.as_ref().map_or(25.0, |t| t[k]),
-                u8::from(r.engine_radps[k] > 0.0),
-                ch.fuel_gps[k],
-                res[0],
-                res[1],
-                res[2],
-                res[3],
-                res[4]
-            )?;
-        }
-    }
-    std::fs::write(path, s).with_context(|| format!("writing {}", path.display()))?;
+    std::fs::write(path, report::residuals_csv(d))
+        .with_context(|| format!("writing {}", path.display()))?;
     Ok(())
 }

@@ -257,7 +257,9 @@ pub fn run_command(args: RunArgs) -> anyhow::Result<()> {
         return crate::run::run(crate::run::RunArgs {
             campaign: args.campaign,
             out: Some(args.out),
-            jobs: args.workers.unwrap_or(2),
+            jobs: args
+                .workers
+                .unwrap_or(shared::campaign::DEFAULT_JOBS_AT_ONCE),
             dry_run: args.dry_run,
             cache: args.cache,
         });

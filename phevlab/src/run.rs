@@ -7,13 +7,11 @@ use std::io::IsTerminal;
 use std::path::Path;
 use std::path::PathBuf;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
 use std::time::Instant;
 
 use anyhow::Context;
 use clap::Args;
-use rayon::prelude::*;
-use shared::campaign::{self, Campaign, JobResult, JobSpec, RegionResult, WorkSummary};
+use shared::campaign::{Campaign, JobResult, JobSpec, RegionResult};
 
 #[derive(Debug, Args)]
 pub struct RunArgs {
@@ -24,7 +22,7 @@ pub struct RunArgs {
     #[arg(long)]
     pub(crate) out: Option<PathBuf>,
     /// Jobs run at once (each also uses rayon inside); default 2.
-    #[arg(long, default_value_t = 2)]
+    #[arg(long, default_value_t = shared::campaign::DEFAULT_JOBS_AT_ONCE)]
     pub(crate) jobs: usize,
     /// Print the plan (jobs, stages against a plain solve) and stop.
     #[arg(long)]
@@ -99,43 +97,19 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         return Ok(());
     }
     let progress = Progress::new(total);
-    let pool = rayon::ThreadPoolBuilder::new()
-        .num_threads(args.jobs.max(1))
-        .build()
-        .context("starting the job pool")?;
-    let results: Mutex<Vec<(JobSpec, JobResult)>> = Mutex::new(Vec::new());
-    pool.install(|| {
-        jobs.par_iter()
-            .with_max_len(1)
-            .try_for_each(|job| -> anyhow::Result<()> {
-                let result = campaign::execute(&campaign, job)?;
-                if let Some(dir) = &args.cache {
-                    write_cache(dir, &result)?;
-                }
-                progress.done(job, &result);
-                results
-                    .lock()
-                    .expect("no job panics")
-                    .push((job.clone(), result));
-                Ok(())
-            })
-    })?;
+    let outputs = campaign.run_in_process(
+        &jobs,
+        &cached,
+        args.jobs,
+        |job, result| -> anyhow::Result<()> {
+            if let Some(dir) = &args.cache {
+                write_cache(dir, result)?;
+            }
+            progress.done(job, result);
+            Ok(())
+        },
+    )?;
     progress.finish();
-    let results = results.into_inner().expect("no job panics");
-    let (plain_backward, plain_forward) = campaign.plain_stages();
-    let work = WorkSummary {
-        jobs: results.len(),
-        backward_stages_solved: results.iter().map(|(_, r)| r.stats.backward_stages).sum(),
-        forward_stages_solved: results.iter().map(|(_, r)| r.stats.forward_stages).sum(),
-        backward_stages_plain: plain_backward,
-        forward_stages_plain: plain_forward,
-    };
-    let regions: Vec<&RegionResult> = results
-        .iter()
-        .flat_map(|(_, r)| r.regions.iter())
-        .chain(cached.iter())
-        .collect();
-    let outputs = campaign.assemble_regions(&regions, work)?;
     outputs.write(&out_dir)?;
     let w = &outputs.summary.work;
     let fewer = if w.backward_stages_solved == 0 {

@@ -5,8 +5,8 @@ use std::path::PathBuf;
 
 use anyhow::Context;
 use shared::cycle::Cycle;
-use shared::protocol::sim_summary::{RunLabels, SimSummary};
-use shared::sim::{simulate_cycle, simulate_route, SimConfig, Strategy};
+use shared::protocol::sim_summary::SimSummary;
+use shared::sim::{check_initial_soc, simulate_trace, SimConfig, SimRun, Strategy, Trace};
 
 use crate::args::{self, DriverArg};
 use crate::output::{Format, OutputFile};
@@ -80,15 +80,7 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
         .map(|p| OutputFile::check("--out", p, &[Format::Csv]))
         .transpose()?;
     let mut vehicle = load_vehicle(args.vehicle.as_deref())?;
-    let (soc_min, soc_max) = (vehicle.battery.soc_min, vehicle.battery.soc_max);
-    if !(soc_min..=soc_max).contains(&args.soc0) {
-        anyhow::bail!(
-            "--soc0 {} lies outside the battery's window [{:.4}, {:.4}] (SoC_min of Eq. 2.25 and soc_max of the vehicle file)",
-            args.soc0,
-            soc_min,
-            soc_max
-        );
-    }
+    check_initial_soc(&vehicle, "--soc0", args.soc0)?;
     if let Some(mass) = args.mass_kg {
         vehicle = vehicle.with_mass_kg(mass)?;
     }
@@ -104,56 +96,20 @@ pub fn run(args: SimulateArgs) -> anyhow::Result<()> {
     if let (Some(plan), Some(route)) = (&args.plan, &args.route) {
         return replay(&args, &vehicle, plan, route, config.aux_power_w, out);
     }
-    let (result, trace, trace_kind, driver, key_off_s) = match (&args.cycle, &args.route) {
-        (Some(spec), _) => {
-            let cycle =
-                Cycle::resolve(spec, args.cycles_dir.as_deref()).context("reading the cycle")?;
-            let result = simulate_cycle(&vehicle, &cycle, args.soc0, &config)?;
-            let key_off = cycle
-                .key_off_pauses
-                .iter()
-                .fold(0.0, |acc, p| acc + p.duration_s);
-            (
-                result,
-                cycle.name.clone(),
-                "cycle",
-                "trace".to_owned(),
-                key_off,
-            )
-        }
-        (None, Some(path)) => {
-            let route = args::load_route(path)?;
-            let result = simulate_route(&vehicle, &route, args.soc0, &config)?;
-            (
-                result,
-                route.name.clone(),
-                "route",
-                config.driver.name().to_owned(),
-                0.0,
-            )
-        }
+    let trace = match (&args.cycle, &args.route) {
+        (Some(spec), _) => Trace::Cycle(
+            Cycle::resolve(spec, args.cycles_dir.as_deref()).context("reading the cycle")?,
+        ),
+        (None, Some(path)) => Trace::Route(args::load_route(path)?),
         (None, None) => anyhow::bail!("give --cycle <name or CSV> or --route <file>"),
     };
+    let SimRun { result, summary } = simulate_trace(&vehicle, &trace, args.soc0, &config)?;
     let summary_to_stderr = out.as_ref().is_some_and(OutputFile::is_stdout);
     if let Some(out) = out {
         let mut bytes = Vec::new();
         result.series.write_csv(&mut bytes)?;
         out.write(&bytes)?;
     }
-    let summary = SimSummary::new(
-        RunLabels {
-            trace,
-            trace_kind: trace_kind.to_owned(),
-            vehicle: vehicle.name.clone(),
-            strategy: config.strategy.name().to_owned(),
-            driver,
-            mass_kg: vehicle.body.mass_kg,
-            aux_w: config.aux_power_w,
-            dt_s: config.dt_s,
-            key_off_s,
-        },
-        &result.metrics,
-    );
     let text = if args.json {
         serde_json::to_string_pretty(&summary)?
     } else {

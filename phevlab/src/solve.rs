@@ -5,6 +5,7 @@ use std::time::Instant;
 
 use anyhow::Context;
 use shared::dp::{self, refine, Storage};
+use shared::protocol::solve_summary::SolveSummary;
 
 use crate::args::{self, load_problem, CommonArgs};
 use crate::output::{check_folder, Format, OutputFile};
@@ -51,7 +52,7 @@ pub struct SolveArgs {
     /// window's floor to the plan's highest SoC plus 2.5 %) and keep that plan when it is cheaper
     /// and stays clear of the band's top: the same problem on a finer grid where it matters, at
     /// the cost of about one more solve; 1 = off. (`shared::dp::refine`.)
-    #[arg(long, default_value_t = 10, allow_negative_numbers = true,
+    #[arg(long, default_value_t = shared::dp::refine::DEFAULT_REFINEMENT, allow_negative_numbers = true,
           value_parser = |s: &str| args::REFINEMENT.parse(s))]
     pub refine: usize,
 }
@@ -141,7 +142,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     }
     // The gap the solve certifies by itself: the plan's cost (exact dynamics, forward) against
     // the backward pass's interpolated value at the start.
-    let certified_gap = (trajectory.cost - trajectory.backward_value).abs() / trajectory.cost;
+    let certified_gap = refine::certified_gap(trajectory);
     let check = if args.check_gap > 1 {
         Some(
             refine::check_gap(&problem, args.soc0, args.check_gap, storage)
@@ -150,42 +151,15 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let summary = serde_json::json!({
-        "certified_gap": certified_gap,
-        "coarse_cost": coarse_cost,
-        "refined_soc_grid": refined_grid.map(|g| serde_json::json!({
-            "min": g.soc.min, "max": g.soc.max(), "step": g.soc.step,
-        })),
-        "min_soc": trajectory.points.iter().map(|p| p.soc).fold(f64::INFINITY, f64::min),
-        "check_gap": check.as_ref().map(|c| serde_json::json!({
-            "refinement": args.check_gap,
-            "soc_step": c.soc_step,
-            "fine_cost": c.fine_cost,
-            "fine_backward_value": c.fine_backward_value,
-            "plan_excess": (trajectory.cost - c.fine_cost) / c.fine_cost,
-        })),
-        "route": problem.course.name,
-        "gamma": problem.cost.gamma,
-        "fuel_g": totals.fuel_g,
-        "battery_kwh": totals.battery_kwh,
-        "total_mj": totals.total_mj,
-        "travel_time_s": totals.travel_time_s,
-        "distance_m": totals.distance_m,
-        "soc_initial": totals.soc_initial,
-        "soc_final": totals.soc_final,
-        "cost": trajectory.cost,
-        "backward_value": trajectory.backward_value,
-        "stages": problem.course.n_stages(),
-        "engine_on_stages": totals.engine_on_stages,
-        "forward_backtracks": trajectory.backtracks,
-        "distinct_conditions": ctg.stats.distinct_conditions,
-        "backward_s": ctg.stats.wall_s,
-        "forward_s": trajectory.forward_wall_s,
-        "solve_s": solve_s,
-        "cost_to_go_mib": ctg.bytes() as f64 / (1u64 << 20) as f64,
-    });
+    let summary = SolveSummary::new(
+        &problem,
+        &solution,
+        check.as_ref().map(|c| (args.check_gap, c)),
+        solve_s,
+    );
     let text = if args.json {
-        serde_json::to_string_pretty(&summary)?
+        // As a `Value`: sorted keys, the order this command has always printed.
+        serde_json::to_string_pretty(&serde_json::to_value(&summary)?)?
     } else {
         let mut lines = vec![
             format!(

@@ -30,6 +30,7 @@ pub struct ParetoArgs {
     #[arg(
         long,
         value_delimiter = ',',
+        // `studies::PARETO_GAMMAS` (a test holds them equal), written out for the help line.
         default_value = "0.1,0.2,0.3,0.4,0.5,0.6,0.7,0.8,0.9",
         allow_negative_numbers = true,
         value_parser = args::number
@@ -62,7 +63,7 @@ pub struct Table31Args {
     pub route: PathBuf,
     /// The band refinement of `phevlab solve --refine` (same default), so a cell is the plan
     /// `solve` reports for the same problem; 1 = off.
-    #[arg(long, default_value_t = 10, allow_negative_numbers = true,
+    #[arg(long, default_value_t = shared::dp::refine::DEFAULT_REFINEMENT, allow_negative_numbers = true,
           value_parser = |s: &str| args::REFINEMENT.parse(s))]
     pub refine: usize,
     /// Grid file (default: the thesis grid).
@@ -173,20 +174,9 @@ pub fn run_pareto(args: ParetoArgs) -> anyhow::Result<()> {
         eprintln!("wrote {target}");
     }
     if args.json {
-        let points: Vec<_> = fronts
-            .iter()
-            .flat_map(|f| f.points.iter().copied())
-            .collect();
-        let out = serde_json::json!({
-            "route": problem.course.name,
-            "gammas": args.gammas,
-            "fuel_norm_gps": problem.cost.fuel_norm_gps,
-            "soc_terminal": problem.cost.soc_terminal,
-            "aux_w": problem.cost.aux_power_w,
-            "fronts": fronts,
-            "points": points,
-        });
-        say!("{}", serde_json::to_string_pretty(&out)?);
+        // As a `Value`: sorted keys, the order this command has always printed.
+        let report = serde_json::to_value(studies::pareto_report(&problem, &args.gammas, fronts))?;
+        say!("{}", serde_json::to_string_pretty(&report)?);
         return Ok(());
     }
     say!(
@@ -434,4 +424,21 @@ fn print_comparison(c: &Comparison, problem: &Problem) -> anyhow::Result<()> {
         c.solves
     );
     Ok(())
+}
+
+#[cfg(test)]
+mod tests {
+    use clap::Parser as _;
+
+    #[derive(Debug, clap::Parser)]
+    struct Wrapper {
+        #[command(flatten)]
+        pareto: super::ParetoArgs,
+    }
+
+    #[test]
+    fn the_default_gammas_of_pareto_are_the_librarys() {
+        let w = Wrapper::try_parse_from(["x", "--route", "r.yaml", "--soc0", "0.5"]).unwrap();
+        assert_eq!(w.pareto.gammas, shared::dp::studies::PARETO_GAMMAS.to_vec());
+    }
 }

@@ -55,6 +55,7 @@
 mod charging;
 mod exec;
 mod figures;
+mod local;
 mod metrics;
 mod outputs;
 mod plan;
@@ -71,6 +72,7 @@ pub use crate::protocol::campaign::{
 };
 pub use charging::{ChargeVariation, VariationKind};
 pub use exec::execute;
+pub use local::DEFAULT_JOBS_AT_ONCE;
 pub use metrics::quantiles;
 pub use outputs::Outputs;
 pub use week::{Week, WeekRoute};

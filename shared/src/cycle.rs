@@ -90,6 +90,14 @@ pub enum CycleError {
         value: f64,
         previous: f64,
     },
+    /// A sample of a trace given as arrays (`Cycle::from_speeds`): `field` is `speed_mps[i]`.
+    #[error("cycle `{name}`: {field} = {value} is out of range; allowed {allowed}")]
+    Sample {
+        name: String,
+        field: String,
+        value: f64,
+        allowed: String,
+    },
     #[error("{file}: needs at least 2 samples, found {found}")]
     TooShort { file: String, found: usize },
     #[error("unknown cycle `{name}`: give a CSV path or one of {known:?}")]
@@ -248,6 +256,45 @@ impl Cycle {
         Ok(cycle)
     }
 
+    /// A trace given as speeds, m/s, sampled every `step_s` seconds from 0 s on a level road
+    /// (what `phevlab.simulate(cycle=array)` drives), validated as a file's samples are: finite
+    /// speeds in [0, 100] m/s, at least two of them, and a step in (0, 10] s.
+    pub fn from_speeds(name: &str, speed_mps: &[f64], step_s: f64) -> Result<Cycle, CycleError> {
+        let sample = |field: String, value: f64, allowed: String| CycleError::Sample {
+            name: name.to_owned(),
+            field,
+            value,
+            allowed,
+        };
+        if !(step_s > 0.0 && step_s <= 10.0) {
+            return Err(sample("step_s".into(), step_s, "(0, 10] s".into()));
+        }
+        if speed_mps.len() < 2 {
+            return Err(CycleError::TooShort {
+                file: format!("cycle `{name}`"),
+                found: speed_mps.len(),
+            });
+        }
+        if let Some((i, &v)) = speed_mps
+            .iter()
+            .enumerate()
+            .find(|(_, v)| !(0.0..=MAX_SPEED_MPS).contains(*v))
+        {
+            return Err(sample(
+                format!("speed_mps[{i}]"),
+                v,
+                format!("[0, {MAX_SPEED_MPS}] m/s"),
+            ));
+        }
+        Ok(Cycle {
+            name: name.to_owned(),
+            time_s: (0..speed_mps.len()).map(|i| i as f64 * step_s).collect(),
+            speed_mps: speed_mps.to_vec(),
+            grade_rad: vec![0.0; speed_mps.len()],
+            key_off_pauses: Vec::new(),
+        })
+    }
+
     /// One of the built-in EPA schedules (`udds`, `hwfet`, `us06`), or `None` for another name.
     pub fn built_in(name: &str) -> Option<Result<Cycle, CycleError>> {
         BUILT_IN
@@ -401,6 +448,25 @@ mod tests {
         assert_eq!(epa.grade_rad, vec![0.0, 0.01, 0.0]);
         assert_eq!(plain.grade_rad, vec![0.0; 3]);
         assert!((epa.distance_m() - 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn speeds_given_as_an_array_are_the_same_trace_as_the_built_in_schedule() {
+        let udds = Cycle::built_in("udds").unwrap().unwrap();
+        let given = Cycle::from_speeds("udds", &udds.speed_mps, 1.0).unwrap();
+        assert_eq!(given, udds);
+    }
+
+    #[test]
+    fn a_bad_speed_in_an_array_is_refused_naming_its_index_and_range() {
+        let err = Cycle::from_speeds("mine", &[0.0, 3.0, f64::NAN], 1.0).unwrap_err();
+        assert_eq!(
+            err.to_string(),
+            "cycle `mine`: speed_mps[2] = NaN is out of range; allowed [0, 100] m/s"
+        );
+        let err = Cycle::from_speeds("mine", &[0.0, 1.0], 0.0).unwrap_err();
+        assert!(err.to_string().contains("step_s = 0"), "{err}");
+        assert!(Cycle::from_speeds("mine", &[1.0], 1.0).is_err());
     }
 
     #[test]

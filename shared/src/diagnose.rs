@@ -50,6 +50,9 @@ pub enum DiagnoseError {
         dt_s: f64,
         first_s: f64,
     },
+    /// One file given both to calibrate and to validate.
+    #[error("{file} is given both to --calibrate and to --validate; held-out recordings must be other drives (or leave --validate out to hold out the last calibration recording, or a single one's second half)")]
+    HeldOutIsCalibration { file: String },
     #[error("{file}: {samples} samples is too short to hold its second half out (each half needs {min}); give held-out recordings with --validate")]
     TooShortToSplit {
         file: String,
@@ -187,6 +190,42 @@ fn rmse_map(before: &fit::ChannelStats, after: &fit::ChannelStats) -> BTreeMap<S
             )
         })
         .collect()
+}
+
+/// Reads the calibration recordings `calibrate` and the held-out recordings `validate` (a file
+/// given to both is refused: a held-out test on the data it was fitted on proves nothing),
+/// calling `on_read` after each file is read (its `ignored_columns` deserve a warning). With
+/// `resample`, recordings with gaps or uneven steps are interpolated onto a uniform grid.
+pub fn read_recordings(
+    calibrate: &[std::path::PathBuf],
+    validate: &[std::path::PathBuf],
+    resample: bool,
+    mut on_read: impl FnMut(&std::path::Path, &Recording),
+) -> Result<(Vec<Recording>, Vec<Recording>), DiagnoseError> {
+    for v in validate {
+        let same = |c: &&std::path::PathBuf| match (c.canonicalize(), v.canonicalize()) {
+            (Ok(a), Ok(b)) => a == b,
+            _ => *c == v,
+        };
+        if let Some(c) = calibrate.iter().find(same) {
+            return Err(DiagnoseError::HeldOutIsCalibration {
+                file: c.display().to_string(),
+            });
+        }
+    }
+    let mut read_all = |paths: &[std::path::PathBuf]| -> Result<Vec<Recording>, DiagnoseError> {
+        paths
+            .iter()
+            .map(|p| {
+                let r = Recording::from_file(p, resample)?;
+                on_read(p, &r);
+                Ok(r)
+            })
+            .collect()
+    };
+    let cal = read_all(calibrate)?;
+    let val = read_all(validate)?;
+    Ok((cal, val))
 }
 
 /// Diagnoses `cal` (and `val` as held-out recordings; without them, the last calibration

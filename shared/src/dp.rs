@@ -37,6 +37,9 @@ pub enum SolveError {
     Route(String),
     #[error("settings: {0}")]
     Settings(String),
+    /// The initial SoC lies outside the SoC window of Eq. (3.6) within the SoC grid.
+    #[error("settings: initial SoC {value} lies outside the SoC window [{floor:.4}, {top:.4}] (the battery's SoC_min and SoC_max, Eq. 3.6, within the SoC grid)")]
+    InitialSoc { value: f64, floor: f64, top: f64 },
     #[error("infeasible: {0}")]
     Infeasible(String),
 }
@@ -50,9 +53,11 @@ pub fn solve(
 ) -> Result<(CostToGo, Trajectory), SolveError> {
     let (floor, top) = problem.soc_window();
     if !(soc0 >= floor - 1e-12 && soc0 <= top + 1e-12) {
-        return Err(SolveError::Settings(format!(
-            "initial SoC {soc0} lies outside the SoC window [{floor:.4}, {top:.4}] (the battery's SoC_min and SoC_max, Eq. 3.6, within the SoC grid)"
-        )));
+        return Err(SolveError::InitialSoc {
+            value: soc0,
+            floor,
+            top,
+        });
     }
     let ctg = backward(
         problem,

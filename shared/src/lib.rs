@@ -9,6 +9,7 @@ pub mod campaign;
 pub mod cycle;
 pub mod diagnose;
 pub mod dp;
+pub mod fault;
 pub mod files;
 pub mod grid;
 pub mod limits;

@@ -99,6 +99,51 @@ impl fmt::Display for Range {
     }
 }
 
+/// An allowed interval of a whole number (a count, a refinement factor), in the count's unit.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Count {
+    pub min: usize,
+    pub max: usize,
+    pub unit: &'static str,
+}
+
+impl Count {
+    /// The interval as a real one, for messages: `[0, 100] (times finer)`.
+    pub fn as_range(&self) -> Range {
+        Range::closed(self.min as f64, self.max as f64, self.unit)
+    }
+
+    /// `value` if it lies inside, else the error naming `field`.
+    pub fn check(&self, field: &'static str, value: usize) -> Result<usize, OutOfRange> {
+        if (self.min..=self.max).contains(&value) {
+            Ok(value)
+        } else {
+            Err(OutOfRange {
+                field,
+                value: value as f64,
+                allowed: self.as_range(),
+                why: " (a whole number)",
+            })
+        }
+    }
+
+    /// Parses a whole number within the interval (the command line's value parser): a negative
+    /// or fractional count gets the same answer as one out of range.
+    pub fn parse(&self, text: &str) -> Result<usize, String> {
+        let allowed = format!("allowed [{}, {}] {}", self.min, self.max, self.unit);
+        let value: f64 = text
+            .trim()
+            .parse()
+            .map_err(|_| format!("`{text}` is not a number; {allowed}"))?;
+        if value.fract() != 0.0 || !(self.min as f64..=self.max as f64).contains(&value) {
+            return Err(format!(
+                "{value} is out of range; {allowed} (a whole number)"
+            ));
+        }
+        Ok(value as usize)
+    }
+}
+
 /// A value outside its allowed range.
 #[derive(Debug, Clone, PartialEq, thiserror::Error)]
 #[error("{field}: {value} is out of range; allowed {allowed}{why}")]
@@ -118,8 +163,30 @@ pub const SOC: Range = Range::closed(0.0, 1.0, "(a fraction: 0.35 for 35 %)");
 pub const GAMMA: Range = Range::closed(0.0, 1.0, "");
 /// ṁ_norm of Eq. (3.4), g/s.
 pub const FUEL_NORM_GPS: Range = Range::open_below(0.0, 100.0, "g/s");
+/// SoC-grid refinement factor of `solve --check-gap` (0 = off) and `solve --refine` (1 = off).
+pub const REFINEMENT: Count = Count {
+    min: 0,
+    max: 100,
+    unit: "(times finer)",
+};
+/// Memory for stored cost-to-go tables, MiB (1 TiB at most).
+pub const MEMORY_MIB: Count = Count {
+    min: 1,
+    max: 1 << 20,
+    unit: "MiB",
+};
+/// Jobs of a campaign run at once in one process, or its local workers.
+pub const WORKERS: Count = Count {
+    min: 1,
+    max: 1024,
+    unit: "workers",
+};
 /// Auxiliary electrical load P_aux of Eq. (2.5), W (simulator and optimiser alike).
 pub const AUX_POWER_W: Range = Range::closed(0.0, 20_000.0, "W");
+/// The simulator's time step Δt a user may ask for, s: beyond 2 s the driver and the explicit
+/// Euler steps of Eqs. 2.3 and 2.19 stop tracking the trace (`sim::run` itself accepts up to
+/// 10 s, for recordings replayed at their own step).
+pub const SIM_TIME_STEP_S: Range = Range::open_below(0.0, 2.0, "s");
 
 #[cfg(test)]
 mod tests {

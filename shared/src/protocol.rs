@@ -7,6 +7,7 @@ pub mod grid_file;
 pub mod queue;
 pub mod route_file;
 pub mod sim_summary;
+pub mod solve_summary;
 pub mod study;
 pub mod trajectory;
 pub mod vehicle_file;

@@ -10,16 +10,20 @@
 //! - [`series`]: the per-step signals (struct of arrays) and their CSV.
 //! - [`metrics`]: fuel, battery and total energy, mpg/MPGe, tracking error.
 //! - [`run`]: the loops over a cycle, a route, or recorded inputs.
+//! - [`request`]: a run as a user asks for it (a cycle or a route, the SoC window checked) and
+//!   its summary: what `phevlab simulate` and the Python binding both call.
 
 pub mod driver;
 pub mod ems;
 pub mod metrics;
+pub mod request;
 pub mod run;
 pub mod series;
 pub mod step;
 
 pub use driver::DriverStyle;
 pub use ems::Strategy;
+pub use request::{check_initial_soc, simulate_trace, SimRun, Trace};
 pub use run::{
     simulate_cycle, simulate_open_loop, simulate_route, SimConfig, SimError, SimResult, Simulator,
 };

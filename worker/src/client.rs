@@ -266,6 +266,25 @@ impl Client {
         self.get_json(&format!("/v1/campaigns/{campaign_id}/summary"))
             .await
     }
+
+    /// The names of a finished campaign's output files (`summary.json`, `variations.csv`,
+    /// `regions.csv`, `sample.csv`, `figures/*.svg|png`).
+    pub async fn file_names(&self, campaign_id: i64) -> Result<Vec<String>, ClientError> {
+        self.get_json(&format!("/v1/campaigns/{campaign_id}/files"))
+            .await
+    }
+
+    /// One output file of a finished campaign, byte for byte what `phevlab run` writes.
+    pub async fn file(&self, campaign_id: i64, name: &str) -> Result<Vec<u8>, ClientError> {
+        self.get_bytes(&format!("/v1/campaigns/{campaign_id}/files/{name}"))
+            .await
+    }
+
+    /// A figure of a finished campaign as SVG text, by name (`mpge_vs_frequency`, …).
+    pub async fn figure(&self, campaign_id: i64, name: &str) -> Result<String, ClientError> {
+        self.get_text(&format!("/v1/campaigns/{campaign_id}/figures/{name}"))
+            .await
+    }
 }
 
 fn error_chain(e: &dyn std::error::Error) -> String {

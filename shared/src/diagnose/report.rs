@@ -496,3 +496,51 @@ pub fn figures(d: &Diagnosis) -> Vec<(String, String)> {
     }
     out
 }
+
+/// The component residuals of the model without terms, with physical features, as CSV: one row
+/// per sample of every calibration and held-out recording (`role` is `cal` or `val`). Comparison
+/// tools read it (`phevlab scenarios --score` writes it per case, scripts/pysindy_compare.py reads
+/// it; `phevlab.diagnose` returns it as a DataFrame).
+pub fn residuals_csv(d: &Diagnosis) -> String {
+    let mut s = String::from(
+        "role,t_s,v_mps,a_mps2,soc,i_a,v_batt_v,p_batt_w,temp_c,engine_on,fuel_model_gps,r_current,r_voltage,r_soc,r_fuel,r_speed\n",
+    );
+    let recs: Vec<(&str, &Recording)> = d
+        .cal
+        .iter()
+        .map(|r| ("cal", r))
+        .chain(d.val.iter().map(|r| ("val", r)))
+        .collect();
+    for (i, (role, r)) in recs.iter().enumerate() {
+        let ch = &d.comp_before[i];
+        for k in 0..r.len() {
+            let a = if k + 1 < r.len() {
+                (r.speed_mps[k + 1] - r.speed_mps[k]) / r.dt_s
+            } else {
+                0.0
+            };
+            let res: Vec<f64> = (0..5)
+                .map(|c| super::model::recorded(r, c)[k] - ch.get(c)[k])
+                .collect();
+            let _ = writeln!(
+                s,
+                "{role},{},{},{a},{},{},{},{},{},{},{},{},{},{},{},{}",
+                r.time_s[k],
+                r.speed_mps[k],
+                r.soc[k],
+                r.current_a[k],
+                r.voltage_v[k],
+                r.current_a[k] * r.voltage_v[k],
+                r.temp_c.as_ref().map_or(25.0, |t| t[k]),
+                u8::from(r.engine_radps[k] > 0.0),
+                ch.fuel_gps[k],
+                res[0],
+                res[1],
+                res[2],
+                res[3],
+                res[4]
+            );
+        }
+    }
+    s
+}

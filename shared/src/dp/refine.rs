@@ -10,6 +10,13 @@
 
 use super::problem::SocAxis;
 use super::{solve, CostToGo, Problem, SolveError, Storage, Trajectory};
+use crate::protocol::solve_summary::{GapCheckSummary, SocGridSummary, SolveSummary};
+
+/// The band refinement `phevlab solve` (and `phevlab.solve`) applies unless told otherwise.
+pub const DEFAULT_REFINEMENT: usize = 10;
+/// The memory `phevlab solve` (and `phevlab.solve`) lets the stored cost-to-go tables take
+/// unless told otherwise, MiB; beyond it the forward pass recomputes from checkpoints.
+pub const DEFAULT_MEMORY_MIB: usize = 1024;
 
 /// The plan a solve reports, and the problem it was solved on.
 #[derive(Debug)]
@@ -124,6 +131,68 @@ pub fn check_gap(
         fine_cost: t.cost,
         fine_backward_value: t.backward_value,
     })
+}
+
+impl SolveSummary {
+    /// The summary of `solution`, solved from `problem` (the problem as given: its route name,
+    /// γ and stage count are reported) in `solve_s` seconds, with the gap check of
+    /// `check` = (refinement, result) when one was made.
+    pub fn new(
+        problem: &Problem,
+        solution: &Solution,
+        check: Option<(usize, &GapCheck)>,
+        solve_s: f64,
+    ) -> SolveSummary {
+        let (ctg, trajectory) = (&solution.cost_to_go, &solution.trajectory);
+        let totals = trajectory.totals(problem.vehicle.engine.fuel_lhv_jpg);
+        let refined = solution.refined.then_some(&solution.problem.grid.soc);
+        SolveSummary {
+            battery_kwh: totals.battery_kwh,
+            backward_value: trajectory.backward_value,
+            backward_s: ctg.stats.wall_s,
+            certified_gap: certified_gap(trajectory),
+            check_gap: check.map(|(refinement, c)| GapCheckSummary {
+                fine_backward_value: c.fine_backward_value,
+                fine_cost: c.fine_cost,
+                plan_excess: (trajectory.cost - c.fine_cost) / c.fine_cost,
+                refinement,
+                soc_step: c.soc_step,
+            }),
+            coarse_cost: solution.coarse_cost,
+            cost: trajectory.cost,
+            cost_to_go_mib: ctg.bytes() as f64 / (1u64 << 20) as f64,
+            distance_m: totals.distance_m,
+            distinct_conditions: ctg.stats.distinct_conditions,
+            engine_on_stages: totals.engine_on_stages,
+            forward_backtracks: trajectory.backtracks,
+            forward_s: trajectory.forward_wall_s,
+            fuel_g: totals.fuel_g,
+            gamma: problem.cost.gamma,
+            min_soc: trajectory
+                .points
+                .iter()
+                .map(|p| p.soc)
+                .fold(f64::INFINITY, f64::min),
+            refined_soc_grid: refined.map(|g| SocGridSummary {
+                max: g.max(),
+                min: g.min,
+                step: g.step,
+            }),
+            route: problem.course.name.clone(),
+            soc_final: totals.soc_final,
+            soc_initial: totals.soc_initial,
+            solve_s,
+            stages: problem.course.n_stages(),
+            total_mj: totals.total_mj,
+            travel_time_s: totals.travel_time_s,
+        }
+    }
+}
+
+/// The gap a solve certifies by itself: the plan's cost (exact dynamics, forward) against the
+/// backward pass's interpolated value at the start, |J − backward value| / J.
+pub fn certified_gap(trajectory: &Trajectory) -> f64 {
+    (trajectory.cost - trajectory.backward_value).abs() / trajectory.cost
 }
 
 #[cfg(test)]

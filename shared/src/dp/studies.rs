@@ -16,7 +16,7 @@ use crate::sim::{simulate_route, DriverStyle, SimConfig, SimError, SimResult, St
 
 use super::{Problem, SolveError, Storage, Trajectory};
 
-pub use crate::protocol::study::{Front, ParetoPoint, Table31Cell};
+pub use crate::protocol::study::{Front, ParetoPoint, ParetoReport, Table31Cell};
 
 /// Memory the studies give each solve for stored cost-to-go tables (beyond it the forward pass
 /// recomputes from checkpoints; Route 19 on the thesis grid needs about 12 MiB).
@@ -173,6 +173,25 @@ pub fn gamma_soc_grid(
             })
         })
         .collect()
+}
+
+/// The γ's of a Pareto sweep when none are given (`phevlab pareto`, `phevlab.pareto`).
+pub const PARETO_GAMMAS: [f64; 9] = [0.1, 0.2, 0.3, 0.4, 0.5, 0.6, 0.7, 0.8, 0.9];
+
+/// The report of `fronts` swept over `gammas` under `template`'s cost settings.
+pub fn pareto_report(template: &Problem, gammas: &[f64], fronts: Vec<Front>) -> ParetoReport {
+    ParetoReport {
+        aux_w: template.cost.aux_power_w,
+        points: fronts
+            .iter()
+            .flat_map(|f| f.points.iter().copied())
+            .collect(),
+        fronts,
+        fuel_norm_gps: template.cost.fuel_norm_gps,
+        gammas: gammas.to_vec(),
+        route: template.course.name.clone(),
+        soc_terminal: template.cost.soc_terminal,
+    }
 }
 
 /// Table 3.1: [`TABLE31_SOC0`] × [`TABLE31_GAMMAS`], each cell beside the thesis's value, each

@@ -33,6 +33,24 @@ pub struct Front {
     pub points: Vec<ParetoPoint>,
 }
 
+/// What `phevlab pareto --json` prints (and `phevlab.pareto(...)` returns): the fronts, every
+/// point in one list, and the cost settings they were solved under. The command prints it as a
+/// `serde_json::Value` (keys sorted), as it printed before this type existed.
+#[derive(Debug, Clone, PartialEq, Serialize)]
+pub struct ParetoReport {
+    /// P_aux, W.
+    pub aux_w: f64,
+    pub fronts: Vec<Front>,
+    /// ṁ_norm of Eq. (3.4), g/s.
+    pub fuel_norm_gps: f64,
+    pub gammas: Vec<f64>,
+    /// Every front's points, front after front.
+    pub points: Vec<ParetoPoint>,
+    pub route: String,
+    /// SoC_T of Eq. (3.6), a fraction.
+    pub soc_terminal: f64,
+}
+
 /// One cell of the thesis's Table 3.1, for its surveyed Route 19 (not our reconstruction).
 #[derive(Debug, Clone, Copy, PartialEq, Serialize)]
 pub struct ThesisCell {

@@ -117,6 +117,35 @@ impl Trajectory {
         }
     }
 
+    /// The real-valued columns of the trajectory with their names, one value per node, in the
+    /// CSV's order (`mode`, text, stands between `p_ice_w` and `engine_speed_radps` there).
+    pub fn columns(&self) -> Vec<(&'static str, Vec<f64>)> {
+        let column = |f: fn(&TrajectoryPoint) -> f64| self.points.iter().map(f).collect();
+        vec![
+            ("s_m", column(|p| p.s_m)),
+            ("v_mps", column(|p| p.v_mps)),
+            ("soc", column(|p| p.soc)),
+            ("a_mps2", column(|p| p.a_mps2)),
+            ("p_ice_w", column(|p| p.p_ice_w)),
+            ("engine_speed_radps", column(|p| p.engine_speed_radps)),
+            ("engine_torque_nm", column(|p| p.engine_torque_nm)),
+            ("mga_speed_radps", column(|p| p.mga_speed_radps)),
+            ("mga_torque_nm", column(|p| p.mga_torque_nm)),
+            ("mgb_speed_radps", column(|p| p.mgb_speed_radps)),
+            ("mgb_torque_nm", column(|p| p.mgb_torque_nm)),
+            ("fuel_gps", column(|p| p.fuel_gps)),
+            ("p_batt_w", column(|p| p.p_batt_w)),
+            ("dt_s", column(|p| p.dt_s)),
+            ("brake_force_n", column(|p| p.brake_force_n)),
+            ("stage_cost", column(|p| p.stage_cost)),
+        ]
+    }
+
+    /// Each node's mode (`ev`, `hev`, `end`), the CSV's `mode` column.
+    pub fn modes(&self) -> Vec<&'static str> {
+        self.points.iter().map(|p| p.mode).collect()
+    }
+
     /// The trajectory as CSV, one row per node.
     pub fn to_csv(&self) -> String {
         use std::fmt::Write as _;
@@ -148,5 +177,27 @@ impl Trajectory {
             );
         }
         out
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_named_columns_are_the_csv_header_with_mode_in_its_place() {
+        let t = Trajectory {
+            points: vec![TrajectoryPoint::terminal(0.0, 0.5, 0.0)],
+            cost: 0.0,
+            backward_value: 0.0,
+            forward_wall_s: 0.0,
+            recomputed_stages: 0,
+            backtracks: 0,
+        };
+        let mut names: Vec<&str> = t.columns().iter().map(|(n, _)| *n).collect();
+        names.insert(5, "mode");
+        let csv = t.to_csv();
+        assert_eq!(csv.lines().next(), Some(names.join(",").as_str()));
+        assert_eq!(t.modes(), vec!["end"]);
     }
 }

@@ -45,6 +45,13 @@ pub struct DriverParameters {
 }
 
 impl DriverStyle {
+    /// Every style, in the order the command line lists them.
+    pub const ALL: [DriverStyle; 3] = [
+        DriverStyle::Aggressive,
+        DriverStyle::Normal,
+        DriverStyle::Relaxed,
+    ];
+
     pub fn name(self) -> &'static str {
         match self {
             DriverStyle::Aggressive => "aggressive",

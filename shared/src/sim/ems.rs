@@ -39,6 +39,9 @@ pub enum Strategy {
 }
 
 impl Strategy {
+    /// Every strategy, in the order the command line lists them.
+    pub const ALL: [Strategy; 2] = [Strategy::CdCs, Strategy::ElectricOnly];
+
     pub fn name(self) -> &'static str {
         match self {
             Strategy::CdCs => "cd-cs",

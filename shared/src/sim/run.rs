@@ -47,6 +47,18 @@ pub enum SimError {
     TimeStep { value: f64 },
     #[error("aux_power_w: {value} is out of range; allowed {AUX_POWER_W}")]
     AuxPower { value: f64 },
+    /// An initial SoC outside the battery's window; `field` names it as the caller's user wrote
+    /// it (`--soc0` on the command line, `soc0` in Python).
+    #[error("{field} {value} lies outside the battery's window [{soc_min:.4}, {soc_max:.4}] (SoC_min of Eq. 2.25 and soc_max of the vehicle file)")]
+    OutsideWindow {
+        field: &'static str,
+        value: f64,
+        soc_min: f64,
+        soc_max: f64,
+    },
+    /// A setting outside the range a user may ask for (`limits::SIM_TIME_STEP_S`).
+    #[error(transparent)]
+    Range(#[from] crate::limits::OutOfRange),
     #[error("route `{route}`: the driver did not reach the end within {limit_s} s (stopped at {position_m:.0} m of {length_m:.0} m)")]
     RouteNotFinished {
         route: String,

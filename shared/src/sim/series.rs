@@ -106,43 +106,75 @@ impl SimSeries {
         self.charge_limited.push(s.charge_limited);
     }
 
+    /// The real-valued columns with their names, in [`CSV_HEADER`]'s order (the two flag
+    /// columns, [`SimSeries::flag_columns`], follow them there).
+    pub fn columns(&self) -> [(&'static str, &[f64]); 21] {
+        [
+            ("time_s", &self.time_s),
+            ("reference_speed_mps", &self.reference_speed_mps),
+            ("speed_mps", &self.speed_mps),
+            ("soc", &self.soc),
+            ("distance_m", &self.distance_m),
+            ("battery_current_a", &self.battery_current_a),
+            ("battery_voltage_v", &self.battery_voltage_v),
+            ("battery_power_w", &self.battery_power_w),
+            ("mga_power_w", &self.mga_power_w),
+            ("mgb_power_w", &self.mgb_power_w),
+            ("mga_radps", &self.mga_radps),
+            ("mgb_radps", &self.mgb_radps),
+            ("engine_radps", &self.engine_radps),
+            ("engine_torque_nm", &self.engine_torque_nm),
+            ("mga_torque_nm", &self.mga_torque_nm),
+            ("mgb_torque_nm", &self.mgb_torque_nm),
+            ("output_torque_nm", &self.output_torque_nm),
+            ("fuel_rate_gps", &self.fuel_rate_gps),
+            ("road_load_n", &self.road_load_n),
+            ("brake_n", &self.brake_n),
+            ("grade_rad", &self.grade_rad),
+        ]
+    }
+
+    /// The flag columns (a battery limit cut the step), after [`SimSeries::columns`] in the CSV.
+    pub fn flag_columns(&self) -> [(&'static str, &[bool]); 2] {
+        [
+            ("discharge_limited", &self.discharge_limited),
+            ("charge_limited", &self.charge_limited),
+        ]
+    }
+
     /// Writes the series as CSV with [`CSV_HEADER`] to `out` (a buffered writer: one write per value).
     pub fn write_csv(&self, out: &mut impl Write) -> std::io::Result<()> {
         writeln!(out, "{CSV_HEADER}")?;
+        let columns = self.columns();
+        let [discharge, charge] = self.flag_columns();
         for i in 0..self.len() {
-            let cols = [
-                self.time_s[i],
-                self.reference_speed_mps[i],
-                self.speed_mps[i],
-                self.soc[i],
-                self.distance_m[i],
-                self.battery_current_a[i],
-                self.battery_voltage_v[i],
-                self.battery_power_w[i],
-                self.mga_power_w[i],
-                self.mgb_power_w[i],
-                self.mga_radps[i],
-                self.mgb_radps[i],
-                self.engine_radps[i],
-                self.engine_torque_nm[i],
-                self.mga_torque_nm[i],
-                self.mgb_torque_nm[i],
-                self.output_torque_nm[i],
-                self.fuel_rate_gps[i],
-                self.road_load_n[i],
-                self.brake_n[i],
-                self.grade_rad[i],
-            ];
-            for c in cols {
-                write!(out, "{c},")?;
+            for (_, c) in &columns {
+                write!(out, "{},", c[i])?;
             }
             writeln!(
                 out,
                 "{},{}",
-                u8::from(self.discharge_limited[i]),
-                u8::from(self.charge_limited[i])
+                u8::from(discharge.1[i]),
+                u8::from(charge.1[i])
             )?;
         }
         out.flush()
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn the_named_columns_are_the_csv_header_in_order() {
+        let s = SimSeries::default();
+        let names: Vec<&str> = s
+            .columns()
+            .iter()
+            .map(|(n, _)| *n)
+            .chain(s.flag_columns().iter().map(|(n, _)| *n))
+            .collect();
+        assert_eq!(names.join(","), CSV_HEADER);
     }
 }
