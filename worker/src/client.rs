@@ -279,12 +279,6 @@ impl Client {
         self.get_bytes(&format!("/v1/campaigns/{campaign_id}/files/{name}"))
             .await
     }
-
-    /// A figure of a finished campaign as SVG text, by name (`mpge_vs_frequency`, …).
-    pub async fn figure(&self, campaign_id: i64, name: &str) -> Result<String, ClientError> {
-        self.get_text(&format!("/v1/campaigns/{campaign_id}/figures/{name}"))
-            .await
-    }
 }
 
 fn error_chain(e: &dyn std::error::Error) -> String {
