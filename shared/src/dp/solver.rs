@@ -793,7 +793,7 @@ fn stage_row(ctx: &RowContext<'_>, j: usize, out: RowOut<'_>, scratch: &mut Scra
     // First the row's feasibility boundary and its value (the boundary-line knot),
     // so that the pruning bound ignores the nodes below it.
     let mut least: Option<(f64, f64)> = None;
-    for q in 0..t.n_q {
+    for (q, slot) in knots.iter_mut().enumerate() {
         let jq = j * t.n_q + q;
         if !t.next_ok[jq] {
             continue;
@@ -806,7 +806,7 @@ fn stage_row(ctx: &RowContext<'_>, j: usize, out: RowOut<'_>, scratch: &mut Scra
             t.next_lo[jq] as usize,
             t.next_w[jq],
         );
-        knots[q] = knot;
+        *slot = knot;
         if knot.x == f64::INFINITY {
             continue;
         }
@@ -852,12 +852,12 @@ fn stage_row(ctx: &RowContext<'_>, j: usize, out: RowOut<'_>, scratch: &mut Scra
         let c = NodeCircuit::at(battery, floor_soc, nodes.floor_x);
         let top = nodes.top as f64;
         let mut best = f64::INFINITY;
-        for q in 0..t.n_q {
+        for (q, &knot) in knots.iter().enumerate() {
             let jq = j * t.n_q + q;
             if !t.next_ok[jq] {
                 continue;
             }
-            let (lo, w, knot) = (t.next_lo[jq] as usize, t.next_w[jq], knots[q]);
+            let (lo, w) = (t.next_lo[jq] as usize, t.next_w[jq]);
             for e in t.entries(jq) {
                 let scale = e.dt_over_c * nodes.inv_step;
                 let Some((x, p_eff)) =
