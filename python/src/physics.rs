@@ -160,12 +160,12 @@ pub fn simulate<'py>(
     let run = py.detach(|| request.run()).or_raise(py)?;
     let summary = serde_json::to_string(&run.summary).expect("a summary serialises");
     let columns = PyDict::new(py);
-    let series = run.result.series;
-    for (name, values) in series.columns() {
-        columns.set_item(name, PyArray1::from_slice(py, values))?;
+    let (values, flags) = run.result.series.into_columns();
+    for (name, values) in values {
+        columns.set_item(name, PyArray1::from_vec(py, values))?;
     }
-    for (name, values) in series.flag_columns() {
-        columns.set_item(name, PyArray1::from_slice(py, values))?;
+    for (name, values) in flags {
+        columns.set_item(name, PyArray1::from_vec(py, values))?;
     }
     Ok((summary, columns))
 }

@@ -42,6 +42,34 @@ pub const CSV_HEADER: &str = "time_s,reference_speed_mps,speed_mps,soc,distance_
 mga_power_w,mgb_power_w,mga_radps,mgb_radps,engine_radps,engine_torque_nm,mga_torque_nm,mgb_torque_nm,output_torque_nm,\
 fuel_rate_gps,road_load_n,brake_n,grade_rad,discharge_limited,charge_limited";
 
+/// A named column of a series, moved out of it.
+pub type Column<T> = (&'static str, Vec<T>);
+
+/// The real-valued columns' names, in [`CSV_HEADER`]'s order.
+const COLUMN_NAMES: [&str; 21] = [
+    "time_s",
+    "reference_speed_mps",
+    "speed_mps",
+    "soc",
+    "distance_m",
+    "battery_current_a",
+    "battery_voltage_v",
+    "battery_power_w",
+    "mga_power_w",
+    "mgb_power_w",
+    "mga_radps",
+    "mgb_radps",
+    "engine_radps",
+    "engine_torque_nm",
+    "mga_torque_nm",
+    "mgb_torque_nm",
+    "output_torque_nm",
+    "fuel_rate_gps",
+    "road_load_n",
+    "brake_n",
+    "grade_rad",
+];
+
 impl SimSeries {
     pub fn with_capacity(n: usize) -> SimSeries {
         let f = || Vec::with_capacity(n);
@@ -109,29 +137,65 @@ impl SimSeries {
     /// The real-valued columns with their names, in [`CSV_HEADER`]'s order (the two flag
     /// columns, [`SimSeries::flag_columns`], follow them there).
     pub fn columns(&self) -> [(&'static str, &[f64]); 21] {
-        [
-            ("time_s", &self.time_s),
-            ("reference_speed_mps", &self.reference_speed_mps),
-            ("speed_mps", &self.speed_mps),
-            ("soc", &self.soc),
-            ("distance_m", &self.distance_m),
-            ("battery_current_a", &self.battery_current_a),
-            ("battery_voltage_v", &self.battery_voltage_v),
-            ("battery_power_w", &self.battery_power_w),
-            ("mga_power_w", &self.mga_power_w),
-            ("mgb_power_w", &self.mgb_power_w),
-            ("mga_radps", &self.mga_radps),
-            ("mgb_radps", &self.mgb_radps),
-            ("engine_radps", &self.engine_radps),
-            ("engine_torque_nm", &self.engine_torque_nm),
-            ("mga_torque_nm", &self.mga_torque_nm),
-            ("mgb_torque_nm", &self.mgb_torque_nm),
-            ("output_torque_nm", &self.output_torque_nm),
-            ("fuel_rate_gps", &self.fuel_rate_gps),
-            ("road_load_n", &self.road_load_n),
-            ("brake_n", &self.brake_n),
-            ("grade_rad", &self.grade_rad),
-        ]
+        let values: [&[f64]; 21] = [
+            &self.time_s,
+            &self.reference_speed_mps,
+            &self.speed_mps,
+            &self.soc,
+            &self.distance_m,
+            &self.battery_current_a,
+            &self.battery_voltage_v,
+            &self.battery_power_w,
+            &self.mga_power_w,
+            &self.mgb_power_w,
+            &self.mga_radps,
+            &self.mgb_radps,
+            &self.engine_radps,
+            &self.engine_torque_nm,
+            &self.mga_torque_nm,
+            &self.mgb_torque_nm,
+            &self.output_torque_nm,
+            &self.fuel_rate_gps,
+            &self.road_load_n,
+            &self.brake_n,
+            &self.grade_rad,
+        ];
+        std::array::from_fn(|i| (COLUMN_NAMES[i], values[i]))
+    }
+
+    /// The series taken apart into its named columns, moved (the real-valued ones in
+    /// [`SimSeries::columns`]'s order, then the flags), for callers that keep the vectors.
+    pub fn into_columns(self) -> (Vec<Column<f64>>, [Column<bool>; 2]) {
+        let values = [
+            self.time_s,
+            self.reference_speed_mps,
+            self.speed_mps,
+            self.soc,
+            self.distance_m,
+            self.battery_current_a,
+            self.battery_voltage_v,
+            self.battery_power_w,
+            self.mga_power_w,
+            self.mgb_power_w,
+            self.mga_radps,
+            self.mgb_radps,
+            self.engine_radps,
+            self.engine_torque_nm,
+            self.mga_torque_nm,
+            self.mgb_torque_nm,
+            self.output_torque_nm,
+            self.fuel_rate_gps,
+            self.road_load_n,
+            self.brake_n,
+            self.grade_rad,
+        ];
+        (
+            COLUMN_NAMES.into_iter().zip(values).collect(),
+            [
+                ("discharge_limited", self.discharge_limited),
+                ("charge_limited", self.charge_limited),
+            ],
+        )
     }
 
     /// The flag columns (a battery limit cut the step), after [`SimSeries::columns`] in the CSV.
@@ -176,5 +240,12 @@ mod tests {
             .chain(s.flag_columns().iter().map(|(n, _)| *n))
             .collect();
         assert_eq!(names.join(","), CSV_HEADER);
+        let (moved, flags) = s.into_columns();
+        let moved: Vec<&str> = moved
+            .iter()
+            .map(|(n, _)| *n)
+            .chain(flags.iter().map(|(n, _)| *n))
+            .collect();
+        assert_eq!(moved, names);
     }
 }
