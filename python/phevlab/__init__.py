@@ -251,7 +251,10 @@ def _progress_bar(total: int, description: str) -> Callable[[int], None]:
     """A tqdm bar (notebook-aware) when tqdm is installed, else a line on standard error at
     most every 5 s; returns the function that moves it to `done`."""
     try:
-        from tqdm.auto import tqdm
+        with warnings.catch_warnings():
+            # Without ipywidgets, tqdm.auto falls back to the text bar and says so each time.
+            warnings.simplefilter("ignore")
+            from tqdm.auto import tqdm
     except ImportError:
         state = {"last": 0.0}
         started = time.monotonic()
