@@ -7,6 +7,7 @@ use std::path::{Path, PathBuf};
 use anyhow::Context;
 use rayon::prelude::*;
 use shared::diagnose::recording::Recording;
+use shared::diagnose::scenarios::logger::LoggerKind;
 use shared::diagnose::scenarios::{self, CaseOut, Drives};
 use shared::diagnose::{report, suite};
 use shared::vehicle::Vehicle;
@@ -127,26 +128,53 @@ pub struct ScenariosArgs {
     /// Write only the timing case: a hidden HVAC load over two drives of about an hour each.
     #[arg(long)]
     pub hour: bool,
-    /// Sample step of the recordings, s (the truth plant and its controller step at it too)
+    /// Sample step of the recordings, s (the truth plant and its controller step at it, or a
+    /// tenth of it behind a logger that is not ideal)
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true,
           value_parser = |s: &str| crate::args::SAMPLE_STEP.parse(s))]
     pub dt: f64,
+    /// Loggers between the truth and the recordings: ideal (the truth at each tick), typical (CAN
+    /// means, latencies, a lagged and polled fuel rate), harsh (last values, drifting device
+    /// clocks, slow channels, lost frames and rows, coarse quanta)
+    #[arg(long, num_args = 1.., default_values = ["ideal", "typical", "harsh"],
+          value_parser = |s: &str| LoggerKind::parse(s).ok_or_else(|| format!("`{s}` is not a logger; allowed: ideal, typical, harsh")))]
+    pub logger: Vec<LoggerKind>,
+    /// Only these cases (their names without the noise level: `fuel_map_scale`, `null1`,
+    /// `hidden_aux_load+fuel_map_scale`, `thesis`, ...)
+    #[arg(long, num_args = 1..)]
+    pub case: Vec<String>,
 }
 
 pub fn run_scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
     let vehicle = load_vehicle(args.vehicle.as_deref())?;
     let drives = Drives::load(args.routes_dir.as_deref(), args.cycles_dir.as_deref())?;
-    let mut specs: Vec<_> = if args.hour {
-        args.noise
+    let mut specs: Vec<_> = Vec::new();
+    for &logger in &args.logger {
+        for &l in &args.noise {
+            if args.hour {
+                specs.push(scenarios::hour_case(l, logger));
+            } else {
+                specs.extend(scenarios::suite(l, logger));
+            }
+        }
+    }
+    if !args.case.is_empty() {
+        let known: std::collections::BTreeSet<String> = specs
             .iter()
-            .map(|&l| scenarios::hour_case(l))
-            .collect()
-    } else {
-        args.noise
-            .iter()
-            .flat_map(|&l| scenarios::suite(l))
-            .collect()
-    };
+            .map(|s| s.name.split('@').next().unwrap_or("").to_owned())
+            .collect();
+        if let Some(c) = args.case.iter().find(|c| !known.contains(*c)) {
+            anyhow::bail!(
+                "--case {c}: no such case; the cases are: {}",
+                known.into_iter().collect::<Vec<_>>().join(", ")
+            );
+        }
+        specs.retain(|s| {
+            args.case
+                .iter()
+                .any(|c| s.name.split('@').next() == Some(c.as_str()))
+        });
+    }
     for s in &mut specs {
         s.dt_s = args.dt;
     }

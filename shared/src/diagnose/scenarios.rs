@@ -3,17 +3,21 @@
 //! quantisation, and the thesis's concealment (the logged machine torques are the requests
 //! before the pack's limits, the logged brake force is the driver's command before blending, the
 //! grade is not logged, the HVAC load is missing from the logged auxiliary power), over several
-//! drives, with a manifest of what is hidden.
+//! drives, through a data logger (see [`logger`]: latencies, lags, slow channels, device clocks
+//! that drift, lost frames and rows), with a manifest of what is hidden.
 //!
-//! Guarantee: the effects' parameters are drawn from the seed (the same seed gives the same
-//! files); the truth plant shares no code with the candidate terms of [`super::library`].
+//! Guarantee: the effects' parameters are drawn from the seed and the case (the same seed gives
+//! the same files, and one case through several loggers has one truth); the truth plant shares no
+//! code with the candidate terms of [`super::library`].
 
+pub mod logger;
 pub mod truth;
 
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 
-use truth::{Effects, TruthPlant, TruthState};
+use logger::{Logger, LoggerKind};
+use truth::{Effects, TruthPlant, TruthState, Warmup};
 
 use super::recording::Recording;
 use crate::cycle::Cycle;
@@ -310,9 +314,14 @@ impl Drives {
 /// The suite's noise levels (multiples of each sensor's base noise).
 pub const NOISE_LEVELS: [f64; 3] = [0.5, 1.0, 2.0];
 
+/// Hidden effects that no library term has the form of: the right verdict is `unexplained`.
+pub const OUT_OF_LIBRARY: [&str; 2] = ["coulombic_efficiency", "charge_resistance"];
+
 /// A case to generate.
 #[derive(Debug, Clone)]
 pub struct CaseSpec {
+    /// The case and its noise level, without the logger (the truth's parameters are drawn from
+    /// it, so one case at several logger settings has one truth).
     pub name: String,
     pub hidden: Vec<&'static str>,
     pub noise_level: f64,
@@ -321,12 +330,32 @@ pub struct CaseSpec {
     pub thesis: bool,
     /// Both recordings about an hour long (route 19 and the mixed highway, alternated).
     pub long: bool,
-    /// The recordings' sample step, s (the truth plant and its controller step at it too).
+    /// The recordings' sample step, s (the truth plant and its controller step at it, or finer
+    /// where the logger oversamples).
     pub dt_s: f64,
+    /// The logger between the truth and the recording.
+    pub logger: LoggerKind,
+}
+
+impl CaseSpec {
+    /// The case's name in the manifest and its files: the name and the logger.
+    pub fn case_name(&self) -> String {
+        format!("{}@{}", self.name, self.logger.name())
+    }
+    /// What the diagnosis should answer.
+    pub fn expected_verdict(&self) -> &'static str {
+        if self.hidden.is_empty() {
+            "no_mismatch"
+        } else if self.hidden.iter().any(|h| OUT_OF_LIBRARY.contains(h)) {
+            "unexplained"
+        } else {
+            "explained"
+        }
+    }
 }
 
 /// The case used to time the diagnosis: a hidden HVAC load over two one-hour drives.
-pub fn hour_case(noise_level: f64) -> CaseSpec {
+pub fn hour_case(noise_level: f64, logger: LoggerKind) -> CaseSpec {
     CaseSpec {
         name: format!("hour@noise{noise_level}"),
         hidden: vec!["hidden_aux_load"],
@@ -334,37 +363,37 @@ pub fn hour_case(noise_level: f64) -> CaseSpec {
         thesis: false,
         long: true,
         dt_s: 1.0,
+        logger,
     }
 }
 
-/// The full suite: every library effect alone, four pairs, the thesis's case and three null
-/// cases, each at `noise_level`.
-pub fn suite(noise_level: f64) -> Vec<CaseSpec> {
-    let mut v = suite_cases(noise_level);
+/// The full suite: every library effect alone, four pairs, the thesis's case, the effects out of
+/// the library and three null cases, each at `noise_level` through `logger`.
+pub fn suite(noise_level: f64, logger: LoggerKind) -> Vec<CaseSpec> {
+    let mut v = suite_cases(noise_level, logger);
     for c in &mut v {
         c.name = format!("{}@noise{noise_level}", c.name);
     }
     v
 }
 
-fn suite_cases(noise_level: f64) -> Vec<CaseSpec> {
-    let mut v = vec![CaseSpec {
-        name: "thesis".into(),
-        hidden: vec!["battery_power_limit", "fuel_map_scale"],
+fn suite_cases(noise_level: f64, logger: LoggerKind) -> Vec<CaseSpec> {
+    let case = |name: String, hidden: Vec<&'static str>, thesis: bool| CaseSpec {
+        name,
+        hidden,
         noise_level,
-        thesis: true,
+        thesis,
         long: false,
         dt_s: 1.0,
-    }];
+        logger,
+    };
+    let mut v = vec![case(
+        "thesis".into(),
+        vec!["battery_power_limit", "fuel_map_scale"],
+        true,
+    )];
     for c in super::library::CANDIDATES {
-        v.push(CaseSpec {
-            name: c.id.into(),
-            hidden: vec![c.id],
-            noise_level,
-            thesis: false,
-            long: false,
-            dt_s: 1.0,
-        });
+        v.push(case(c.id.into(), vec![c.id], false));
     }
     for pair in [
         ["battery_power_limit", "fuel_map_scale"],
@@ -372,24 +401,13 @@ fn suite_cases(noise_level: f64) -> Vec<CaseSpec> {
         ["mass_error", "capacity_fade"],
         ["resistance_scale", "engine_warmup"],
     ] {
-        v.push(CaseSpec {
-            name: pair.join("+"),
-            hidden: pair.to_vec(),
-            noise_level,
-            thesis: false,
-            long: false,
-            dt_s: 1.0,
-        });
+        v.push(case(pair.join("+"), pair.to_vec(), false));
+    }
+    for id in OUT_OF_LIBRARY {
+        v.push(case(id.into(), vec![id], false));
     }
     for i in 1..=3 {
-        v.push(CaseSpec {
-            name: format!("null{i}"),
-            hidden: Vec::new(),
-            noise_level,
-            thesis: false,
-            long: false,
-            dt_s: 1.0,
-        });
+        v.push(case(format!("null{i}"), Vec::new(), false));
     }
     v
 }
@@ -569,12 +587,25 @@ fn draw(
                 form.insert(id.into(), "machine losses × factor".into());
             }
             "engine_warmup" => {
-                let a = rng.range(0.25, 0.5);
-                let tau = rng.range(150.0, 400.0);
-                fx.warmup = Some((a, tau));
-                put(&mut truep, id, "extra_fraction", a);
-                put(&mut truep, id, "engine_on_tau_s", tau);
-                form.insert(id.into(), "fuel × (1 + a·exp(−engine-on time/τ)): decays with the engine's own running time".into());
+                let w = Warmup {
+                    extra: rng.range(0.25, 0.5),
+                    ambient_c: rng.range(0.0, 20.0),
+                    warm_c: 90.0,
+                    capacity_j_per_k: rng.range(60e3, 120e3),
+                    heat_share: 0.3,
+                    loss_w_per_k: rng.range(15.0, 40.0),
+                };
+                fx.warmup = Some(w);
+                put(&mut truep, id, "extra_fraction", w.extra);
+                put(&mut truep, id, "ambient_c", w.ambient_c);
+                put(
+                    &mut truep,
+                    id,
+                    "capacity_kj_per_k",
+                    w.capacity_j_per_k / 1e3,
+                );
+                put(&mut truep, id, "loss_w_per_k", w.loss_w_per_k);
+                form.insert(id.into(), "fuel × (1 + a·((90 °C − T)/(90 °C − T_amb))²), T a lumped coolant warmed by 30 % of the fuel's heat and cooled by the air, also while the engine is off".into());
             }
             "current_sensor_bias" => {
                 let b = sign * rng.range(1.0, 3.0);
@@ -583,6 +614,18 @@ fn draw(
                 put(&mut truep, id, "bias_a", b);
                 put(&mut truep, id, "drift_a_per_h", d);
                 form.insert(id.into(), "logged current = true + bias + drift·t".into());
+            }
+            "coulombic_efficiency" => {
+                let eta = rng.range(0.94, 0.98);
+                fx.coulombic_efficiency = Some(eta);
+                put(&mut truep, id, "charge_efficiency", eta);
+                form.insert(id.into(), "only while charging the SoC gains η·|I|·Δt/C (discharge is counted in full): out of the library, whose capacity and current terms act both ways".into());
+            }
+            "charge_resistance" => {
+                let k = rng.range(1.6, 2.4);
+                fx.charge_resistance = Some(k);
+                put(&mut truep, id, "charge_factor", k);
+                form.insert(id.into(), "R0 × factor only while charging (charge-transfer overpotential): out of the library, whose resistance terms act both ways".into());
             }
             _ => {}
         }
@@ -617,13 +660,16 @@ fn run_drive(
     log_machines: bool,
     hidden: &[&'static str],
     drive_dt_s: f64,
+    logger: &mut Logger,
 ) -> DriveOut {
     let plant = TruthPlant::new(model, fx.clone());
     let tables = EmsTables::new(controller);
     let mut ems = CdCsController::new(controller, &tables, Strategy::CdCs, soc0);
     let m_eq = model.equivalent_mass_kg();
     let r_w = model.body.wheel_radius_m;
-    let dt = drive_dt_s;
+    // The truth steps finer than the log where the logger needs sub-tick times.
+    let os = logger.kind.oversample();
+    let dt = drive_dt_s / os as f64;
     let mut x = TruthState {
         t_s: 0.0,
         soc: soc0,
@@ -632,6 +678,7 @@ fn run_drive(
         v_batt_v: model.battery.voc_v(soc0),
         engine_on_s: 0.0,
         wind_mps: 0.0,
+        coolant_c: fx.warmup.map_or(90.0, |w| w.ambient_c),
     };
     let mut cols: BTreeMap<&str, Vec<f64>> = BTreeMap::new();
     let mut active: BTreeMap<&'static str, Vec<bool>> = BTreeMap::new();
@@ -700,7 +747,7 @@ fn run_drive(
             },
             dt,
         );
-        let (soc, v, on) = (x.soc, x.v_mps, x.engine_on_s);
+        let (soc, v) = (x.soc, x.v_mps);
         let (s_before, wind) = (x.s_m, x.wind_mps);
         // The file's rolling (A + B·v) and aerodynamic (C·v²) road load at this step's speed.
         let b = &model.body;
@@ -789,51 +836,135 @@ fn run_drive(
                     let df = (kr - 1.0) * x1 + (ka - 1.0) * x2;
                     (moving * df.abs() * dt / m_eq, half_v)
                 }),
-                "engine_warmup" => fx.warmup.map(|(a, tau)| {
-                    let m = a * (-on / tau).exp();
+                "engine_warmup" => fx.warmup.map(|_| {
+                    let m = sig.warmup_extra;
                     (sig.fuel_gps * m / (1.0 + m), half_f)
                 }),
                 _ => None,
             };
-            let act = size.is_none_or(|(m, half)| m > half);
+            let act = match id {
+                // The out-of-library effects act while charging only.
+                "coulombic_efficiency" | "charge_resistance" => sig.current_a < 0.0,
+                _ => size.is_none_or(|(m, half)| m > half),
+            };
             active.entry(id).or_default().push(act);
             if let Some((m, _)) = size {
                 magnitude.entry(id).or_default().push(m);
             }
         }
     }
+    // The log: one row per tick, each channel through the logger, then the sensors' noise and
+    // quantum (the logger's coarser where it has one), then lost frames and rows.
+    let n_fine = cols.get("t").map_or(0, Vec::len);
+    let ticks = n_fine.div_ceil(os);
+    let every = |v: Vec<bool>| v.into_iter().step_by(os).collect::<Vec<bool>>();
+    let active = active.into_iter().map(|(k, v)| (k, every(v))).collect();
+    let magnitude = magnitude
+        .into_iter()
+        .map(|(k, v)| (k, v.into_iter().step_by(os).collect()))
+        .collect();
     let c = |k: &str| cols.get(k).cloned().unwrap_or_default();
-    let rec = Recording {
+    let mut log = |name: &str, key: &str| logger.sample(name, &c(key), drive_dt_s, ticks);
+    let logged: BTreeMap<&str, Vec<f64>> = [
+        ("v", "v"),
+        ("w_ice", "w_ice"),
+        ("t_mga", "t_mga"),
+        ("t_mgb", "t_mgb"),
+        ("brake", "brake"),
+        ("aux", "aux"),
+        ("soc", "soc"),
+        ("i", "i"),
+        ("v_batt", "v_batt"),
+        ("fuel", "fuel"),
+        ("temp", "temp"),
+        ("p_m", "p_mga"),
+        ("p_m2", "p_mgb"),
+        ("w_mga", "w_mga"),
+        ("w_mgb", "w_mgb"),
+    ]
+    .into_iter()
+    .map(|(name, key)| {
+        let sensor_name = if key.starts_with("w_m") { "w_m" } else { name };
+        (key, log(sensor_name, key))
+    })
+    .collect();
+    // Injectors off, wheels at rest, no brake pressure: such a channel reads zero at the instant
+    // its frame was taken (the lag of the fuel estimate does not outlast the injectors).
+    let fuel_on: Vec<bool> = logger
+        .sample_unlagged("fuel", &c("fuel"), drive_dt_s, ticks)
+        .iter()
+        .map(|f| *f > 0.0)
+        .collect();
+    let l = |k: &str| logged.get(k).cloned().unwrap_or_default();
+    let scaled = |name: &str| {
+        let mut s = sensor(name);
+        s.quantum *= logger.quantum_scale(name);
+        s
+    };
+    let mut fuel_gps = gated(&l("fuel"), scaled("fuel"), level, rng);
+    for (f, on) in fuel_gps.iter_mut().zip(&fuel_on) {
+        if !on {
+            *f = 0.0;
+        }
+    }
+    let mut rec = Recording {
         name: drive.name(),
-        dt_s: dt,
-        time_s: c("t"),
-        speed_mps: gated(&c("v"), sensor("v"), level, rng),
+        dt_s: drive_dt_s,
+        time_s: (0..ticks).map(|k| k as f64 * drive_dt_s).collect(),
+        speed_mps: gated(&l("v"), scaled("v"), level, rng),
         engine_radps: {
-            let clean = c("w_ice");
-            let n = noisy(&clean, sensor("w_ice"), level, rng, Some(0.0));
+            let clean = l("w_ice");
+            let n = noisy(&clean, scaled("w_ice"), level, rng, Some(0.0));
             n.iter()
                 .zip(&clean)
                 .map(|(&n, &c)| if c > 0.0 { n } else { 0.0 })
                 .collect()
         },
-        mga_torque_nm: noisy(&c("t_mga"), sensor("t_mga"), level, rng, None),
-        mgb_torque_nm: noisy(&c("t_mgb"), sensor("t_mgb"), level, rng, None),
-        brake_n: gated(&c("brake"), sensor("brake"), level, rng),
-        aux_w: noisy(&c("aux"), sensor("aux"), level, rng, Some(0.0)),
-        soc: noisy(&c("soc"), sensor("soc"), level, rng, None),
-        current_a: noisy(&c("i"), sensor("i"), level, rng, None),
-        voltage_v: noisy(&c("v_batt"), sensor("v_batt"), level, rng, None),
-        fuel_gps: gated(&c("fuel"), sensor("fuel"), level, rng),
+        mga_torque_nm: noisy(&l("t_mga"), scaled("t_mga"), level, rng, None),
+        mgb_torque_nm: noisy(&l("t_mgb"), scaled("t_mgb"), level, rng, None),
+        brake_n: gated(&l("brake"), scaled("brake"), level, rng),
+        aux_w: noisy(&l("aux"), scaled("aux"), level, rng, Some(0.0)),
+        soc: noisy(&l("soc"), scaled("soc"), level, rng, None),
+        current_a: noisy(&l("i"), scaled("i"), level, rng, None),
+        voltage_v: noisy(&l("v_batt"), scaled("v_batt"), level, rng, None),
+        fuel_gps,
         grade_rad: None,
-        mga_power_w: log_machines.then(|| noisy(&c("p_mga"), sensor("p_m"), level, rng, None)),
-        mgb_power_w: log_machines.then(|| noisy(&c("p_mgb"), sensor("p_m2"), level, rng, None)),
-        mga_radps: log_machines.then(|| noisy(&c("w_mga"), sensor("w_m"), level, rng, None)),
-        mgb_radps: log_machines.then(|| noisy(&c("w_mgb"), sensor("w_m"), level, rng, None)),
+        mga_power_w: log_machines.then(|| noisy(&l("p_mga"), scaled("p_m"), level, rng, None)),
+        mgb_power_w: log_machines.then(|| noisy(&l("p_mgb"), scaled("p_m2"), level, rng, None)),
+        mga_radps: log_machines.then(|| noisy(&l("w_mga"), scaled("w_m"), level, rng, None)),
+        mgb_radps: log_machines.then(|| noisy(&l("w_mgb"), scaled("w_m"), level, rng, None)),
         engine_torque_nm: None,
         output_torque_nm: None,
-        temp_c: Some(noisy(&c("temp"), sensor("temp"), level, rng, None)),
+        temp_c: Some(noisy(&l("temp"), scaled("temp"), level, rng, None)),
         ignored_columns: Vec::new(),
     };
+    for x in [
+        &mut rec.speed_mps,
+        &mut rec.engine_radps,
+        &mut rec.mga_torque_nm,
+        &mut rec.mgb_torque_nm,
+        &mut rec.brake_n,
+        &mut rec.aux_w,
+        &mut rec.soc,
+        &mut rec.current_a,
+        &mut rec.voltage_v,
+        &mut rec.fuel_gps,
+    ] {
+        logger.stale(x);
+    }
+    for x in [
+        &mut rec.mga_power_w,
+        &mut rec.mgb_power_w,
+        &mut rec.mga_radps,
+        &mut rec.mgb_radps,
+        &mut rec.temp_c,
+    ]
+    .into_iter()
+    .flatten()
+    {
+        logger.stale(x);
+    }
+    let rec = logger.drop_rows(rec);
     DriveOut {
         rec,
         active,
@@ -857,6 +988,9 @@ pub fn generate_case(
         h = h.wrapping_mul(1_000_003).wrapping_add(u64::from(b));
     }
     let mut rng = Rng::new(h ^ (spec.noise_level.to_bits()));
+    // The logger draws from its own stream: the truth's draws are the same through every logger.
+    let mut logger_rng = Rng::new(h ^ 0x5EED_0F_10_66E5 ^ (spec.logger as u64));
+    let mut logger = Logger::new(spec.logger, &mut logger_rng);
     let model = if spec.thesis {
         uncalibrated(given).map_err(|message| ScenarioError::Vehicle {
             case: spec.name.clone(),
@@ -942,6 +1076,9 @@ pub fn generate_case(
                 "engine_warmup",
                 "battery_power_limit",
                 "regen_limit",
+                // Charging-only effects need charging: the engine charges in charge sustaining.
+                "coulombic_efficiency",
+                "charge_resistance",
             ]
             .contains(h)
         });
@@ -958,8 +1095,20 @@ pub fn generate_case(
                 ]
                 .contains(h)
             });
-        let s0 = if cd { rng.range(0.45, 0.8) } else { cs0 };
-        let s1 = if cd { rng.range(0.45, 0.8) } else { cs0 };
+        // A cold engine is started after minutes of electric driving, as a plug-in hybrid's is:
+        // warm-up must follow the engine's own heat, not the recording's clock.
+        let cold_ev_start = spec.hidden.contains(&"engine_warmup");
+        let start = |rng: &mut Rng| {
+            if cd {
+                rng.range(0.45, 0.8)
+            } else if cold_ev_start {
+                cs0 + rng.range(0.02, 0.04)
+            } else {
+                cs0
+            }
+        };
+        let s0 = start(&mut rng);
+        let s1 = start(&mut rng);
         (pool[a].clone(), pool[b].clone(), s0, s1)
     };
     let log_machines = spec.thesis || rng.uniform() < 0.5;
@@ -980,6 +1129,7 @@ pub fn generate_case(
         log_machines,
         &spec.hidden,
         spec.dt_s,
+        &mut logger,
     );
     let DriveOut {
         rec: mut v_rec,
@@ -997,8 +1147,9 @@ pub fn generate_case(
         log_machines,
         &spec.hidden,
         spec.dt_s,
+        &mut logger,
     );
-    let stem = spec.name.replace(['+', '@'], "-");
+    let stem = spec.case_name().replace(['+', '@'], "-");
     c_rec.name = format!("{stem}-cal-{}.csv", c_rec.name);
     v_rec.name = format!("{stem}-val-{}.csv", v_rec.name);
     let mut magnitudes = BTreeMap::new();
@@ -1098,7 +1249,7 @@ pub fn generate_case(
         }
     }
     let manifest = ManifestCase {
-        case: spec.name.clone(),
+        case: spec.case_name(),
         hidden: spec.hidden.iter().map(|s| (*s).to_owned()).collect(),
         calibrate: vec![c_rec.name.clone()],
         validate: vec![v_rec.name.clone()],
@@ -1111,6 +1262,9 @@ pub fn generate_case(
         truth_form: form,
         truth_windows,
         truth_magnitude_files,
+        logger: spec.logger.name().to_owned(),
+        expected_verdict: spec.expected_verdict().to_owned(),
+        logger_truth: logger.truth(),
     };
     Ok(CaseOut {
         manifest,

@@ -18,6 +18,8 @@ pub const PARAMETER_TOLERANCE: f64 = 0.05;
 #[derive(Debug, Clone, PartialEq)]
 pub struct CaseScore {
     pub case: String,
+    /// The logger the recordings came through (`ideal`, `typical`, `harsh`).
+    pub logger: String,
     pub hidden: Vec<String>,
     pub named: Vec<String>,
     pub verdict: String,
@@ -27,6 +29,9 @@ pub struct CaseScore {
     pub named_all: bool,
     /// Null case: nothing claimed.
     pub null_clean: Option<bool>,
+    /// A case whose hidden effect has no library term's form: answered `unexplained`, nothing
+    /// named.
+    pub out_of_library: Option<bool>,
     /// (effect, parameter, truth, fitted, relative error).
     pub parameters: Vec<(String, String, f64, f64, f64)>,
     /// Per entry of `parameters`: the reported 95 % interval holds the truth (None: the
@@ -85,6 +90,7 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
     let r = &d.report;
     let named: Vec<String> = r.effects.iter().map(|e| e.name.clone()).collect();
     let null = m.hidden.is_empty();
+    let outside = m.expected_verdict == "unexplained";
     let mut params = Vec::new();
     let mut covered = Vec::new();
     for e in &r.effects {
@@ -173,8 +179,11 @@ pub fn score(out: &CaseOut, d: &Diagnosis) -> CaseScore {
     }
     CaseScore {
         case: m.case.clone(),
+        logger: m.logger.clone(),
         hidden: m.hidden.clone(),
-        named_first: (!null).then(|| named.first().is_some_and(|n| m.hidden.contains(n))),
+        named_first: (!null && !outside)
+            .then(|| named.first().is_some_and(|n| m.hidden.contains(n))),
+        out_of_library: outside.then(|| named.is_empty() && r.verdict == "unexplained"),
         named_all: {
             let mut a = named.clone();
             let mut b = m.hidden.clone();
@@ -234,8 +243,8 @@ pub fn table(scores: &[CaseScore]) -> String {
             c.case,
             c.verdict,
             c.named.join("+"),
-            match (c.named_first, c.null_clean) {
-                (Some(true), _) | (_, Some(true)) => "yes",
+            match (c.named_first, c.null_clean, c.out_of_library) {
+                (Some(true), _, _) | (_, Some(true), _) | (_, _, Some(true)) => "yes",
                 _ => "NO",
             },
             format!("{within}/{}", c.parameters.len()),
@@ -260,8 +269,103 @@ pub fn table(scores: &[CaseScore]) -> String {
             c.iou.map_or("-".into(), |v| format!("{v:.2}")),
         );
     }
-    let effect_cases: Vec<&CaseScore> = scores.iter().filter(|c| c.named_first.is_some()).collect();
-    let nulls: Vec<&CaseScore> = scores.iter().filter(|c| c.null_clean.is_some()).collect();
+    let mut loggers: Vec<&str> = scores.iter().map(|c| c.logger.as_str()).collect();
+    loggers.sort();
+    loggers.dedup();
+    let _ = writeln!(s, "\n{}", summary_header());
+    for l in &loggers {
+        let group: Vec<&CaseScore> = scores.iter().filter(|c| c.logger == *l).collect();
+        let _ = writeln!(
+            s,
+            "{}",
+            summary_row(if l.is_empty() { "-" } else { l }, &group)
+        );
+    }
+    if loggers.len() > 1 {
+        let all: Vec<&CaseScore> = scores.iter().collect();
+        let _ = writeln!(s, "{}", summary_row("all", &all));
+    }
+    let all: Vec<&CaseScore> = scores.iter().collect();
+    s.push_str(&totals(&all));
+    s
+}
+
+/// The header of [`summary_row`].
+pub fn summary_header() -> String {
+    format!(
+        "{:<8} {:>14} {:>14} {:>12} {:>14} {:>14} {:>18} {:>16}",
+        "logger",
+        "named first",
+        "set exact",
+        "null claims",
+        "out-of-lib unx",
+        "params ≤5%",
+        "ΔRMSE≥50% (med)",
+        "IoU≥0.8 (med)"
+    )
+}
+
+/// One line of the issue's measures over `scores`.
+pub fn summary_row(label: &str, scores: &[&CaseScore]) -> String {
+    let effect: Vec<&&CaseScore> = scores.iter().filter(|c| c.named_first.is_some()).collect();
+    let first = effect
+        .iter()
+        .filter(|c| c.named_first == Some(true))
+        .count();
+    let exact = effect.iter().filter(|c| c.named_all).count();
+    let nulls: Vec<&&CaseScore> = scores.iter().filter(|c| c.null_clean.is_some()).collect();
+    let claims = nulls.iter().filter(|c| c.null_clean == Some(false)).count();
+    let outside: Vec<&&CaseScore> = scores
+        .iter()
+        .filter(|c| c.out_of_library.is_some())
+        .collect();
+    let unexplained = outside
+        .iter()
+        .filter(|c| c.out_of_library == Some(true))
+        .count();
+    let ps: Vec<f64> = scores
+        .iter()
+        .flat_map(|c| c.parameters.iter().map(|p| p.4.abs()))
+        .collect();
+    let within = ps.iter().filter(|e| **e <= PARAMETER_TOLERANCE).count();
+    let reds: Vec<f64> = effect
+        .iter()
+        .flat_map(|c| c.held_out_reduction.iter().map(|x| x.1))
+        .collect();
+    let red_ok = reds.iter().filter(|r| **r >= 0.5).count();
+    let ious: Vec<f64> = scores.iter().filter_map(|c| c.iou).collect();
+    let iou_ok = ious.iter().filter(|v| **v >= 0.8).count();
+    let frac = |a: usize, b: usize| format!("{a}/{b}");
+    format!(
+        "{:<8} {:>14} {:>14} {:>12} {:>14} {:>14} {:>18} {:>16}",
+        label,
+        frac(first, effect.len()),
+        frac(exact, effect.len()),
+        frac(claims, nulls.len()),
+        frac(unexplained, outside.len()),
+        frac(within, ps.len()),
+        format!(
+            "{} ({:.0}%)",
+            frac(red_ok, reds.len()),
+            median(&reds) * 100.0
+        ),
+        format!("{} ({:.2})", frac(iou_ok, ious.len()), median(&ious)),
+    )
+}
+
+/// The totals the issues ask for, in words.
+fn totals(scores: &[&CaseScore]) -> String {
+    let mut s = String::new();
+    let effect_cases: Vec<&CaseScore> = scores
+        .iter()
+        .copied()
+        .filter(|c| c.named_first.is_some())
+        .collect();
+    let nulls: Vec<&CaseScore> = scores
+        .iter()
+        .copied()
+        .filter(|c| c.null_clean.is_some())
+        .collect();
     let first = effect_cases
         .iter()
         .filter(|c| c.named_first == Some(true))
@@ -315,6 +419,20 @@ pub fn table(scores: &[CaseScore]) -> String {
         pct(all, effect_cases.len())
     );
     let _ = writeln!(s, "null cases with no claim: {clean}/{}", nulls.len());
+    let outside: Vec<&CaseScore> = scores
+        .iter()
+        .copied()
+        .filter(|c| c.out_of_library.is_some())
+        .collect();
+    let unexplained = outside
+        .iter()
+        .filter(|c| c.out_of_library == Some(true))
+        .count();
+    let _ = writeln!(
+        s,
+        "out-of-library cases answered unexplained (nothing named): {unexplained}/{}",
+        outside.len()
+    );
     let _ = writeln!(
         s,
         "comparable parameters within 5 %: {within}/{} ({:.0} %)",

@@ -1,6 +1,7 @@
 //! The diagnosis on concealed-effect scenarios (a reduced suite: CI runs it), the model with no
 //! term against the simulator, and a vehicle other than the default.
 
+use super::scenarios::logger::LoggerKind;
 use super::scenarios::{self, CaseSpec, Drives};
 use super::{model, run, suite};
 use crate::sim::step::StepInput;
@@ -19,6 +20,7 @@ fn spec(name: &str, hidden: &[&'static str], thesis: bool) -> CaseSpec {
         thesis,
         long: false,
         dt_s: 1.0,
+        logger: LoggerKind::Ideal,
     }
 }
 
@@ -153,6 +155,7 @@ fn the_model_without_terms_replays_like_the_simulator() {
             thesis: false,
             long: false,
             dt_s: 1.0,
+            logger: LoggerKind::Ideal,
         },
         3,
     )

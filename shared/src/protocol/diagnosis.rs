@@ -200,4 +200,16 @@ pub struct ManifestCase {
     /// yardstick.
     #[serde(default)]
     pub truth_magnitude_files: BTreeMap<String, String>,
+    /// The logger between the truth and the recordings: `ideal`, `typical` or `harsh`.
+    #[serde(default)]
+    pub logger: String,
+    /// What the diagnosis should answer: `explained`, `no_mismatch`, or `unexplained` where the
+    /// hidden effect has no library term's form.
+    #[serde(default)]
+    pub expected_verdict: String,
+    /// The logger's truth per recorded column: latency, sensor lag, frame period, device clock
+    /// offset and drift, and the half-tick shift of a tick's mean (what a fitted sensor model
+    /// should find).
+    #[serde(default)]
+    pub logger_truth: BTreeMap<String, BTreeMap<String, f64>>,
 }

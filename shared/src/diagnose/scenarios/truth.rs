@@ -1,7 +1,10 @@
 //! The truth side of the concealed-effect scenarios: a plant written apart from the diagnosis's
 //! model and its candidate terms, in which each hidden effect takes the functional form reality
 //! would give it (a smooth discharge-power taper, an HVAC load that cycles, Arrhenius resistance,
-//! an elevation profile, gusting wind, a coolant-temperature warm-up, a drifting current sensor).
+//! an elevation profile, gusting wind, a coolant-temperature warm-up heated by the fuel burned and
+//! cooling while the engine is off, a drifting current sensor), and two effects no library term
+//! has the form of (a coulombic efficiency below 1 only while charging, a resistance that is
+//! higher only while charging).
 //!
 //! Guarantee: with no effect the plant follows the vehicle's published equations (Eqs. 2.2-2.23,
 //! the pack's current and voltage limits), so a null case differs from the model only by the
@@ -37,10 +40,41 @@ pub struct Effects {
     pub road_load: Option<(f64, f64, f64)>,
     /// (loss factor, extra W per rad/s).
     pub motor_loss: Option<(f64, f64)>,
-    /// (extra fraction cold, engine-on time constant s).
-    pub warmup: Option<(f64, f64)>,
+    /// A cold engine's extra fuel, from a lumped coolant temperature (see [`Warmup`]).
+    pub warmup: Option<Warmup>,
     /// (bias A, drift A per hour).
     pub current_bias: Option<(f64, f64)>,
+    /// Out of the library: the share of a charging current that is stored (< 1 only while
+    /// charging; discharge is counted in full).
+    pub coulombic_efficiency: Option<f64>,
+    /// Out of the library: the factor on R0 while the pack is charging (only then).
+    pub charge_resistance: Option<f64>,
+}
+
+/// Engine warm-up as a lumped coolant and block: C·dT/dt = η_heat·P_fuel − h·(T − T_amb), the
+/// heat of the fuel burned warming it and the air cooling it (also while the engine is off);
+/// friction, hence extra fuel, falls with the square of the temperature deficit:
+/// ṁ·(1 + a·((T_warm − T)/(T_warm − T_amb))²), none once warm.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Warmup {
+    /// Extra fuel fraction at ambient temperature.
+    pub extra: f64,
+    pub ambient_c: f64,
+    pub warm_c: f64,
+    /// Heat capacity of the block and coolant, J/K.
+    pub capacity_j_per_k: f64,
+    /// Share of the fuel's heat (LHV) that goes into the coolant.
+    pub heat_share: f64,
+    /// Heat loss to the air, W/K.
+    pub loss_w_per_k: f64,
+}
+
+impl Warmup {
+    /// The extra fuel fraction at coolant temperature `t_c`.
+    pub fn extra_at(&self, t_c: f64) -> f64 {
+        let deficit = ((self.warm_c - t_c) / (self.warm_c - self.ambient_c)).clamp(0.0, 1.0);
+        self.extra * deficit * deficit
+    }
 }
 
 impl Effects {
@@ -81,6 +115,8 @@ pub struct TruthState {
     pub v_batt_v: f64,
     pub engine_on_s: f64,
     pub wind_mps: f64,
+    /// Coolant temperature, °C (the warm-up's state).
+    pub coolant_c: f64,
 }
 
 /// What one truth step produced (at the step's start state, over the step).
@@ -104,6 +140,8 @@ pub struct TruthSignals {
     pub taper_cut_w: f64,
     /// Charge power the hidden regeneration cap took away, W (≥ 0).
     pub regen_cut_w: f64,
+    /// The warm-up's extra fuel fraction on this step (0 without it).
+    pub warmup_extra: f64,
 }
 
 fn smoothstep(x: f64) -> f64 {
@@ -303,6 +341,11 @@ impl<'a> TruthPlant<'a> {
                 brake += ((after - before) / r_w).max(0.0);
                 let _ = pb;
             }
+            // The charging-only resistance: the circuit while charging has its own R.
+            let r = match (self.fx.charge_resistance, q < 0.0) {
+                (Some(k), true) => r * k,
+                _ => r,
+            };
             let pmax_c = voc * voc / (4.0 * r);
             let disc = (voc * voc - 4.0 * q.min(pmax_c) * r).max(0.0);
             i = (voc - disc.sqrt()) / (2.0 * r);
@@ -331,8 +374,12 @@ impl<'a> TruthPlant<'a> {
             out.fuel_scale = g * (1.0 + slope * (t_ice / tmax - 0.5));
             fuel *= out.fuel_scale;
         }
-        if let Some((extra, tau)) = self.fx.warmup {
-            fuel *= 1.0 + extra * (-x.engine_on_s / tau).exp();
+        if let Some(w) = self.fx.warmup {
+            out.warmup_extra = w.extra_at(x.coolant_c);
+            fuel *= 1.0 + out.warmup_extra;
+            let heat_w = w.heat_share * fuel.max(0.0) * veh.engine.fuel_lhv_jpg;
+            x.coolant_c +=
+                (heat_w - w.loss_w_per_k * (x.coolant_c - w.ambient_c)) * dt_s / w.capacity_j_per_k;
         }
         out.fuel_gps = fuel.max(0.0);
         out.current_a = i;
@@ -341,7 +388,11 @@ impl<'a> TruthPlant<'a> {
         out.temp_c = self.fx.temperature_c(x.t_s);
         out.grade_rad = grade;
         let cap = bat.capacity_c * self.fx.capacity.unwrap_or(1.0);
-        x.soc -= i * dt_s / cap;
+        let stored = match (self.fx.coulombic_efficiency, i < 0.0) {
+            (Some(eta), true) => eta,
+            _ => 1.0,
+        };
+        x.soc -= stored * i * dt_s / cap;
         x.s_m += 0.5 * (x.v_mps + v1) * dt_s;
         x.v_mps = v1;
         x.v_batt_v = vt;
