@@ -3,9 +3,15 @@
 //! calibration recordings and accepted only if they improve held-out recordings, and say so
 //! honestly when nothing in the library explains the mismatch.
 //!
-//! Guarantees: the verdict is `explained` only when a library term passed the held-out test,
-//! `unexplained` only when a residual is predictable on held-out data but no term is, and
-//! `no_mismatch` otherwise; bad input is an error naming the file and line, never a panic.
+//! The recordings' sensors are modelled first, as nuisance (see [`sensor`]): the model is compared
+//! with each recording through the delays, lags and holds its logger put between them, and those
+//! are reported apart from physics.
+//!
+//! Guarantees: the verdict is `explained` only when a library term passed the held-out test, the
+//! totals test and its regime tests; `unexplained` only when a term passed the held-out test but
+//! failed its regime tests (the physics is there, not in the library's form) or a residual is
+//! predictable on held-out data but no term is; and `no_mismatch` otherwise; bad input is an
+//! error naming the file and line, never a panic.
 
 pub mod compare;
 pub mod fit;
@@ -13,9 +19,11 @@ pub mod library;
 pub mod locate;
 pub mod model;
 pub mod recording;
+pub mod regime;
 pub mod report;
 pub mod scenarios;
 pub mod select;
+pub mod sensor;
 pub mod sparse;
 pub mod suite;
 
@@ -177,6 +185,65 @@ fn held_out_refit(vehicle: &Vehicle, val: &Set, t: &Tried, sigma: &[f64; 5]) -> 
     f.x.iter().all(|v| v.is_finite()).then_some(f.x)
 }
 
+/// Per recording of `sets`: where `with` changes channel `ch` from `without` by more than half
+/// its noise scale, sample by sample (the difference is noiseless, so no smoothing, which would
+/// widen every window by half its span).
+fn term_windows(
+    vehicle: &Vehicle,
+    sets: &[&Set],
+    without: &Terms,
+    with: &Terms,
+    ch: usize,
+    sigma: &[f64; 5],
+) -> BTreeMap<String, Vec<[f64; 2]>> {
+    let mut windows = BTreeMap::new();
+    for set in sets {
+        for (i, (r, _)) in set.recs.iter().enumerate() {
+            let (mut a, mut b) = (Channels::default(), Channels::default());
+            set.replay_into(vehicle, i, with, &mut a);
+            set.replay_into(vehicle, i, without, &mut b);
+            let mut d: Vec<f64> = a
+                .get(ch)
+                .iter()
+                .zip(b.get(ch))
+                .map(|(x, y)| x - y)
+                .collect();
+            if ch == SPEED_CHANNEL {
+                // The speed channel integrates forces between re-anchors; the term acts where
+                // it changes one step's speed change (the noise scale is per step too).
+                d = per_step_speed_effect(&d, r.dt_s);
+            }
+            let flag: Vec<bool> = d.iter().map(|x| x.abs() > 0.5 * sigma[ch]).collect();
+            windows.insert(r.name.clone(), compare::windows_of(&r.time_s, &flag));
+        }
+    }
+    windows
+}
+
+/// The held-out windowed totals before/after, RMS per window, for the rate channels a term moved.
+fn cumulative_map(h: &fit::HeldOut) -> BTreeMap<String, [f64; 2]> {
+    let windows = (h.before.n.iter().copied().max().unwrap_or(1) as f64 / fit::CUMULATIVE_WINDOW_S)
+        .ceil()
+        .max(1.0);
+    fit::CUMULATIVE_CHANNELS
+        .iter()
+        .filter(|&&c| {
+            (h.cumulative_before[c] - h.cumulative_after[c]).abs()
+                > 1e-12 * h.cumulative_before[c].max(1e-300)
+        })
+        .map(|&c| {
+            let name = if c == 3 { "fuel_g" } else { "charge_as" };
+            (
+                name.to_owned(),
+                [
+                    (h.cumulative_before[c] / windows).sqrt(),
+                    (h.cumulative_after[c] / windows).sqrt(),
+                ],
+            )
+        })
+        .collect()
+}
+
 fn rmse_map(before: &fit::ChannelStats, after: &fit::ChannelStats) -> BTreeMap<String, [f64; 2]> {
     (0..5)
         .filter(|&c| (before.ssr[c] - after.ssr[c]).abs() > 1e-12 * before.ssr[c].max(1e-300))
@@ -232,8 +299,17 @@ pub fn run(
             "the recording's second half held out, its first half fitted",
         )
     };
-    let cal = Set::new(vehicle, &cal_v);
-    let val = Set::new(vehicle, &val_v);
+    // The sensors first: every comparison below goes through them.
+    let sensors = sensor::fit(vehicle, &cal_v, &val_v);
+    let (cal_v, val_v) = (sensors.cal, sensors.val);
+    let sensor_models: Vec<crate::protocol::diagnosis::SensorModel> = cal_v
+        .iter()
+        .zip(&sensors.cal_obs)
+        .chain(val_v.iter().zip(&sensors.val_obs))
+        .flat_map(|(r, o)| o.report(&r.name))
+        .collect();
+    let cal = Set::new(vehicle, &cal_v).observed(sensors.cal_obs);
+    let val = Set::new(vehicle, &val_v).observed(sensors.val_obs);
     let sel = select::select(vehicle, &cal, &val);
     let base = Terms::nominal(vehicle);
     let after_terms = sel.terms.clone();
@@ -262,42 +338,16 @@ pub fn run(
         let c = t.fit.spec.candidates[i.min(t.fit.spec.candidates.len() - 1)];
         let range = t.fit.spec.ranges[i.min(t.fit.spec.ranges.len() - 1)];
         let ch = primary_channel(c.id);
-        let mut windows = BTreeMap::new();
         // Where this term changes its channel (a noiseless difference) by more than half the
         // channel's noise scale.
-        let with: Vec<Channels> = all
-            .iter()
-            .map(|(r, p, _, _)| {
-                let mut o = Channels::default();
-                model::components(vehicle, r, p, &t.fit.terms, &mut o);
-                o
-            })
-            .collect();
-        let without: Vec<Channels> = all
-            .iter()
-            .map(|(r, p, _, _)| {
-                let mut o = Channels::default();
-                model::components(vehicle, r, p, &prev_terms, &mut o);
-                o
-            })
-            .collect();
-        for (((r, _, _, _), w), wo) in all.iter().zip(&with).zip(&without) {
-            let mut d: Vec<f64> = w
-                .get(ch)
-                .iter()
-                .zip(wo.get(ch))
-                .map(|(a, b)| a - b)
-                .collect();
-            if ch == SPEED_CHANNEL {
-                // The speed channel integrates forces between re-anchors; the term acts where
-                // it changes one step's speed change (the noise scale is per step too).
-                d = per_step_speed_effect(&d, r.dt_s);
-            }
-            // The difference is noiseless, so it is flagged sample by sample (no smoothing,
-            // which would widen every window by half its span).
-            let flag: Vec<bool> = d.iter().map(|x| x.abs() > 0.5 * sigma[ch]).collect();
-            windows.insert(r.name.clone(), compare::windows_of(&r.time_s, &flag));
-        }
+        let windows = term_windows(
+            vehicle,
+            &[&cal, &val],
+            &prev_terms,
+            &t.fit.terms,
+            ch,
+            &sigma,
+        );
         let combos = t
             .fit
             .combinations
@@ -333,6 +383,8 @@ pub fn run(
             held_out_gain: t.held_out.gain,
             windows,
             channel: model::CHANNELS[ch].to_owned(),
+            cumulative_validation: cumulative_map(&t.held_out),
+            regime_checks: t.regime.clone(),
         });
         prev_terms = t.fit.terms.clone();
     }
@@ -354,7 +406,15 @@ pub fn run(
                     .iter()
                     .any(|a| a.fit.spec.candidates.iter().any(|x| x.id == c.id)),
                 note: match (t.held_out.accepted, select::doubt(t, &sigma)) {
-                    (true, None) => "passes the held-out test alone".into(),
+                    (true, None) => match sel.rejected.iter().find(|r| r.0.id == c.id) {
+                        Some((_, why, _)) => format!(
+                            "passes the held-out test, but fails a regime test: {why}"
+                        ),
+                        None if sel.withheld.iter().any(|w| w.fit.spec.candidates.iter().any(|x| x.id == c.id)) => {
+                            "passes every test, but is withheld: a term that fails its regime tests explains more of the mismatch".into()
+                        }
+                        None => "passes the held-out test alone".into(),
+                    },
                     (true, Some(why)) => format!("passes the held-out test, but {why}"),
                     (false, _) if t.held_out.lr > t.held_out.threshold => format!(
                         "fails the held-out test: its likelihood ratio passes, but it cuts no channel's held-out sum of squares by {:.0} % (best {:.1} %)",
@@ -381,12 +441,64 @@ pub fn run(
     let hints: Vec<_> = (0..5)
         .map(|c| sparse::hint(&cal, &ca, &val, &va, c, &sigma))
         .collect();
-    let verdict = if !effects.is_empty() {
-        "explained"
-    } else if hints.iter().any(|h| h.significant) {
-        "unexplained"
+    let (verdict, verdict_reason) = if !effects.is_empty() {
+        (
+            "explained",
+            format!(
+                "{} passed the held-out, totals and regime tests",
+                effects
+                    .iter()
+                    .map(|e| e.name.as_str())
+                    .collect::<Vec<_>>()
+                    .join(" and ")
+            ),
+        )
+    } else if let Some((c, why, _)) = sel.outside.map(|i| &sel.rejected[i]) {
+        let withheld: Vec<&str> = sel
+            .withheld
+            .iter()
+            .flat_map(|t| t.fit.spec.candidates.iter().map(|c| c.id))
+            .collect();
+        (
+            "unexplained",
+            format!(
+                "{} passes the held-out test but not its regime tests ({why}): the physics is real but has no library term's form{}",
+                c.id,
+                if withheld.is_empty() {
+                    String::new()
+                } else {
+                    format!(
+                        "; {} passed too but explains less of it and is not named",
+                        withheld.join(" and ")
+                    )
+                }
+            ),
+        )
+    } else if let Some(h) = hints.iter().find(|h| h.significant) {
+        (
+            "unexplained",
+            format!(
+                "no library term passes, but the {} residual is predictable on held-out data (see the residual hint)",
+                h.signal
+            ),
+        )
     } else {
-        "no_mismatch"
+        (
+            "no_mismatch",
+            "no library term passes the held-out test and no residual is predictable on held-out data".to_owned(),
+        )
+    };
+
+    // Where a term rejected by its regime tests acts: where the unexplained physics shows.
+    let (rejected_windows, rejected_channel) = match sel.outside.map(|i| &sel.rejected[i]) {
+        Some((c, _, t)) if effects.is_empty() => {
+            let ch = primary_channel(c.id);
+            (
+                term_windows(vehicle, &[&cal, &val], &base, &t.fit.terms, ch, &sigma),
+                model::CHANNELS[ch].to_owned(),
+            )
+        }
+        _ => (BTreeMap::new(), String::new()),
     };
 
     // Open loop, before and after.
@@ -451,6 +563,9 @@ pub fn run(
                 }
             }
         } else if verdict == "unexplained" {
+            if let Some(w) = rejected_windows.get(&r.name) {
+                push(&rejected_channel, w.clone());
+            }
             for (c, h) in hints.iter().enumerate() {
                 if h.significant {
                     let resid: Vec<f64> = model::recorded(r, c)
@@ -601,6 +716,8 @@ pub fn run(
             .map(|(c, s)| ((*c).to_owned(), s))
             .collect(),
         elapsed_s: t0.elapsed().as_secs_f64(),
+        sensors: sensor_models,
+        verdict_reason,
     };
     Ok(Diagnosis {
         report,

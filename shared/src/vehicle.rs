@@ -387,9 +387,11 @@ impl Vehicle {
             (D::Resistance, "resistance_ohm", Range::positive(10.0)),
         )?;
         check_covers_unit_interval(&r, "battery.internal_resistance", &r0)?;
+        let cells_in_series = r.count("battery.cells_in_series", &bt.cells_in_series, 1_000.0)?;
         let battery = Battery {
             open_circuit_voltage: ocv,
             internal_resistance: r0,
+            cells_in_series,
             capacity_c: r.scalar(
                 "battery.capacity",
                 &bt.capacity,
@@ -419,7 +421,6 @@ impl Vehicle {
                 Range::positive(5_000.0),
             )?,
         };
-        r.count("battery.cells_in_series", &bt.cells_in_series, 1_000.0)?;
 
         let mga = read_motor(&r, "mga", &f.mga)?;
         let mgb = read_motor(&r, "mgb", &f.mgb)?;

@@ -12,6 +12,7 @@ use nalgebra::{storage::Owned, DMatrix, DVector, Dyn};
 use super::library::{self, Candidate};
 use super::model::{self, Channels, Prepared, Terms};
 use super::recording::Recording;
+use super::sensor::Observation;
 use crate::vehicle::Vehicle;
 
 /// Least noise scale of each channel (sensor resolution), in the channel's unit.
@@ -30,10 +31,21 @@ const MAX_GRADE_KNOTS: usize = 40;
 /// taper widths for the discharge limit).
 const MAX_START_GRID: usize = 600;
 
-/// Recordings made ready for replay.
-#[derive(Debug)]
+/// Windows of the cumulative comparison (fuel mass, charge), s.
+pub const CUMULATIVE_WINDOW_S: f64 = 300.0;
+/// The rate channels compared as windowed totals too: current (charge) and fuel (mass).
+pub const CUMULATIVE_CHANNELS: [usize; 2] = [0, 3];
+
+/// Recordings made ready for replay, with their sensor models and, in a regime test, the
+/// regime each sample is in.
+#[derive(Debug, Clone)]
 pub struct Set<'a> {
     pub recs: Vec<(&'a Recording, Prepared)>,
+    /// Per recording: the sensor models the model's outputs are compared through.
+    pub obs: Vec<Observation>,
+    /// Per recording, per sample: in regime A (true) or B, for a split model (see
+    /// [`Terms::regime_b`]); None outside regime tests.
+    pub regime: Option<Vec<Vec<bool>>>,
 }
 
 impl<'a> Set<'a> {
@@ -43,7 +55,38 @@ impl<'a> Set<'a> {
                 .iter()
                 .map(|r| (r, Prepared::new(vehicle, r)))
                 .collect(),
+            obs: vec![Observation::default(); recs.len()],
+            regime: None,
         }
+    }
+    /// The set compared through `obs` (one per recording).
+    pub fn observed(mut self, obs: Vec<Observation>) -> Set<'a> {
+        if obs.len() == self.recs.len() {
+            self.obs = obs;
+        }
+        self
+    }
+    /// The same recordings split into two regimes by `masks` (one per recording).
+    pub fn with_regime(&self, masks: Vec<Vec<bool>>) -> Set<'a> {
+        let mut s = self.clone();
+        s.regime = Some(masks);
+        s
+    }
+    /// Whether sample k of recording i's channel c takes part in comparisons.
+    #[inline]
+    pub fn valid(&self, i: usize, c: usize, k: usize) -> bool {
+        self.obs[i].valid(c, k)
+    }
+    /// Replays recording i under `terms` into `out`, through its sensor models.
+    pub fn replay_into(&self, vehicle: &Vehicle, i: usize, terms: &Terms, out: &mut Channels) {
+        let (rec, p) = &self.recs[i];
+        let regime = self
+            .regime
+            .as_ref()
+            .and_then(|m| m.get(i))
+            .map(Vec::as_slice);
+        model::components(vehicle, rec, p, terms, regime, out);
+        self.obs[i].apply(rec, out);
     }
     pub fn samples(&self) -> usize {
         self.recs.iter().map(|r| r.1.n).sum()
@@ -61,11 +104,10 @@ impl<'a> Set<'a> {
 
 /// Replays every recording of `set` under `terms`.
 pub fn replay(vehicle: &Vehicle, set: &Set, terms: &Terms) -> Vec<Channels> {
-    set.recs
-        .iter()
-        .map(|(r, p)| {
+    (0..set.recs.len())
+        .map(|i| {
             let mut c = Channels::default();
-            model::components(vehicle, r, p, terms, &mut c);
+            set.replay_into(vehicle, i, terms, &mut c);
             c
         })
         .collect()
@@ -82,11 +124,17 @@ pub struct ChannelStats {
 
 pub fn stats(set: &Set, out: &[Channels]) -> ChannelStats {
     let mut s = ChannelStats::default();
-    for ((rec, _), ch) in set.recs.iter().zip(out) {
+    for (i, ((rec, _), ch)) in set.recs.iter().zip(out).enumerate() {
         for c in 0..5 {
             let (m, d) = (ch.get(c), model::recorded(rec, c));
             let mut prev = f64::NAN;
+            let mut count = 0;
             for k in 0..m.len() {
+                if !set.valid(i, c, k) {
+                    prev = f64::NAN;
+                    continue;
+                }
+                count += 1;
                 let r = d[k] - m[k];
                 s.ssr[c] += r * r;
                 s.sum[c] += r;
@@ -95,7 +143,31 @@ pub fn stats(set: &Set, out: &[Channels]) -> ChannelStats {
                 }
                 prev = r;
             }
-            s.n[c] += m.len();
+            s.n[c] += count;
+        }
+    }
+    s
+}
+
+/// Per channel, Σ over [`CUMULATIVE_WINDOW_S`] windows of (Σ residual·Δt)²: the windowed totals'
+/// disagreement (fuel mass in g, charge in A·s) for the rate channels of
+/// [`CUMULATIVE_CHANNELS`], 0 for the others. A sensor's timing moves no total.
+pub fn cumulative(set: &Set, out: &[Channels]) -> [f64; 5] {
+    let mut s = [0.0; 5];
+    for (i, ((rec, _), ch)) in set.recs.iter().zip(out).enumerate() {
+        let window = ((CUMULATIVE_WINDOW_S / rec.dt_s).round() as usize).max(2);
+        for c in CUMULATIVE_CHANNELS {
+            let (m, d) = (ch.get(c), model::recorded(rec, c));
+            let mut total = 0.0;
+            for k in 0..m.len() {
+                if set.valid(i, c, k) {
+                    total += (d[k] - m[k]) * rec.dt_s;
+                }
+                if (k + 1) % window == 0 || k + 1 == m.len() {
+                    s[c] += total * total;
+                    total = 0.0;
+                }
+            }
         }
     }
     s
@@ -129,10 +201,12 @@ pub fn noise_scale(set: &Set, out: &[Channels]) -> [f64; 5] {
     let mut sigma = SIGMA_FLOOR;
     for (c, s) in sigma.iter_mut().enumerate() {
         let mut d: Vec<f64> = Vec::new();
-        for ((rec, _), ch) in set.recs.iter().zip(out) {
+        for (i, ((rec, _), ch)) in set.recs.iter().zip(out).enumerate() {
             let (m, x) = (ch.get(c), model::recorded(rec, c));
             for k in 1..m.len() {
-                d.push(((x[k] - m[k]) - (x[k - 1] - m[k - 1])).abs());
+                if set.valid(i, c, k) && set.valid(i, c, k - 1) {
+                    d.push(((x[k] - m[k]) - (x[k - 1] - m[k - 1])).abs());
+                }
             }
         }
         if d.is_empty() {
@@ -157,6 +231,9 @@ pub struct Spec {
     /// Parameter index range per candidate.
     pub ranges: Vec<(usize, usize)>,
     pub grade_spacing_m: f64,
+    /// A regime test's split: one candidate with its parameters twice, the first set acting in
+    /// regime A, the second in B (see [`Terms::regime_b`]).
+    pub regime_split: bool,
 }
 
 impl Spec {
@@ -169,6 +246,7 @@ impl Spec {
             units: Vec::new(),
             ranges: Vec::new(),
             grade_spacing_m: 250.0,
+            regime_split: false,
         };
         for c in cands {
             let start = s.lo.len();
@@ -185,14 +263,7 @@ impl Spec {
                     s.units.push("rad".into());
                 }
             } else {
-                for p in c.params {
-                    let (lo, hi) = match (c.id, p.name) {
-                        ("battery_power_limit", "v_min") => {
-                            let v = vehicle.battery.v_min;
-                            (0.9 * v, 1.1 * v)
-                        }
-                        _ => (p.lo, p.hi),
-                    };
+                for (p, (lo, hi)) in c.params.iter().zip(library::bounds(c, vehicle)) {
                     s.lo.push(lo);
                     s.hi.push(hi);
                     s.names.push(p.name.to_owned());
@@ -201,6 +272,25 @@ impl Spec {
             }
             s.ranges.push((start, s.lo.len()));
         }
+        s
+    }
+    /// The split of a one-candidate, fixed-parameter `spec` for a regime test: its parameters
+    /// for regime A, then again for B.
+    pub fn split(spec: &Spec, sides: [&str; 2]) -> Spec {
+        let mut s = spec.clone();
+        let p = spec.len();
+        s.candidates = vec![spec.candidates[0], spec.candidates[0]];
+        s.lo.extend_from_slice(&spec.lo);
+        s.hi.extend_from_slice(&spec.hi);
+        s.units.extend_from_slice(&spec.units);
+        s.names = spec
+            .names
+            .iter()
+            .map(|n| format!("{n} ({})", sides[0]))
+            .chain(spec.names.iter().map(|n| format!("{n} ({})", sides[1])))
+            .collect();
+        s.ranges = vec![(0, p), (p, 2 * p)];
+        s.regime_split = true;
         s
     }
     pub fn len(&self) -> usize {
@@ -224,6 +314,15 @@ impl Spec {
             .collect()
     }
     pub fn terms(&self, base: &Terms, x: &[f64]) -> Terms {
+        if self.regime_split {
+            let (c, (a, b), (b2, e)) = (self.candidates[0], self.ranges[0], self.ranges[1]);
+            let mut ta = base.clone();
+            library::apply(c, &x[a..b], &mut ta);
+            let mut tb = base.clone();
+            library::apply(c, &x[b2..e], &mut tb);
+            ta.regime_b = Some(Box::new(tb));
+            return ta;
+        }
         let mut t = base.clone();
         for (c, &(a, b)) in self.candidates.iter().zip(&self.ranges) {
             if c.profile {
@@ -264,11 +363,17 @@ fn residual_vector(
 ) {
     out.clear();
     let mut ch = Channels::default();
-    for (rec, p) in &set.recs {
-        model::components(vehicle, rec, p, terms, &mut ch);
+    for (i, (rec, _)) in set.recs.iter().enumerate() {
+        set.replay_into(vehicle, i, terms, &mut ch);
         for (c, s) in sigma.iter().enumerate() {
             let (m, d) = (ch.get(c), model::recorded(rec, c));
-            out.extend(m.iter().zip(d).map(|(m, d)| (d - m) / s));
+            out.extend(m.iter().zip(d).enumerate().map(|(k, (m, d))| {
+                if set.valid(i, c, k) {
+                    (d - m) / s
+                } else {
+                    0.0
+                }
+            }));
         }
     }
 }
@@ -478,9 +583,14 @@ fn start_levels(spec: &Spec, i: usize, cal: &Set, vehicle: &Vehicle) -> Vec<f64>
 /// sequence of autocorrelations, per recording, up to 200 lags).
 pub fn n_eff(set: &Set, out: &[Channels], c: usize) -> f64 {
     let mut total = 0.0;
-    for ((rec, _), ch) in set.recs.iter().zip(out) {
+    for (i, ((rec, _), ch)) in set.recs.iter().zip(out).enumerate() {
         let (m, d) = (ch.get(c), model::recorded(rec, c));
-        let r: Vec<f64> = m.iter().zip(d).map(|(m, d)| d - m).collect();
+        let r: Vec<f64> = m
+            .iter()
+            .zip(d)
+            .enumerate()
+            .map(|(k, (m, d))| if set.valid(i, c, k) { d - m } else { 0.0 })
+            .collect();
         let n = r.len();
         let mean = r.iter().sum::<f64>() / n.max(1) as f64;
         let c0: f64 = r.iter().map(|x| (x - mean) * (x - mean)).sum::<f64>();
@@ -616,6 +726,9 @@ pub struct HeldOut {
     pub accepted: bool,
     /// RMS change of each channel's model output the term makes on the held-out recordings.
     pub effect_rms: [f64; 5],
+    /// The windowed totals' disagreement before and after (see [`cumulative`]).
+    pub cumulative_before: [f64; 5],
+    pub cumulative_after: [f64; 5],
 }
 
 /// χ²_p quantile at p = 0.001 (Wilson-Hilferty).
@@ -664,6 +777,8 @@ pub fn held_out(
     let after_out = replay(vehicle, val, fitted);
     let effect_rms = rms_difference(&before_out, &after_out);
     let after = stats(val, &after_out);
+    let (cumulative_before, cumulative_after) =
+        (cumulative(val, &before_out), cumulative(val, &after_out));
     // Gaussian likelihood with each channel's noise scale σ_c known from calibration:
     // Λ = Σ_c (SSR_before,c − SSR_after,c)/(σ_c²·κ_c), with κ_c = n_c/N_eff,c the variance
     // inflation of the extended model's (autocorrelated) residual.
@@ -694,5 +809,7 @@ pub fn held_out(
         gain,
         accepted: lr > threshold && gain >= min_gain,
         effect_rms,
+        cumulative_before,
+        cumulative_after,
     }
 }

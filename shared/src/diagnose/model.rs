@@ -49,9 +49,14 @@ pub struct Terms {
     pub rolling_scale: f64,
     pub aero_scale: f64,
     pub motor_loss_scale: f64,
+    /// Extra fuel of a cold engine, decaying with the fuel energy burned since the recording
+    /// began (the heat that warms the engine): ṁ·(1 + a·e^(−E/E_τ)).
     pub warmup_fraction: f64,
-    pub warmup_tau_s: f64,
+    pub warmup_energy_mj: f64,
     pub current_bias_a: f64,
+    /// The terms in the other operating regime of a regime test (see [`components`]): where the
+    /// replay's regime mask is false, these apply instead; None everywhere else.
+    pub regime_b: Option<Box<Terms>>,
 }
 
 impl Terms {
@@ -75,8 +80,9 @@ impl Terms {
             aero_scale: 1.0,
             motor_loss_scale: 1.0,
             warmup_fraction: 0.0,
-            warmup_tau_s: 300.0,
+            warmup_energy_mj: 20.0,
             current_bias_a: 0.0,
+            regime_b: None,
         }
     }
 
@@ -132,6 +138,9 @@ pub struct Prepared {
     /// The SoC the pack's limits and circuit see: the logged SoC's slow part with the logged
     /// current's fast part (see [`soc_estimate`]).
     pub soc: Vec<f64>,
+    /// Fuel energy burned since the recording began, before sample k (LHV × Σ logged fuel·Δt),
+    /// MJ: what warms the engine.
+    pub fuel_energy_mj: Vec<f64>,
 }
 
 /// Half-width of the SoC estimate's moving average, samples.
@@ -191,6 +200,18 @@ impl Prepared {
             temperature_c: rec.temp_c.clone(),
             equivalent_mass_kg: vehicle.equivalent_mass_kg(),
             soc: soc_estimate(vehicle, rec),
+            fuel_energy_mj: {
+                let mut e = 0.0;
+                let per_g = vehicle.engine.fuel_lhv_jpg * rec.dt_s / 1e6;
+                rec.fuel_gps
+                    .iter()
+                    .map(|f| {
+                        let before = e;
+                        e += f.max(0.0) * per_g;
+                        before
+                    })
+                    .collect()
+            },
         };
         let mut s = 0.0;
         for k in 0..n {
@@ -456,10 +477,32 @@ fn current_a(voc: f64, r0: f64, power_w: f64) -> f64 {
     (voc - disc.sqrt()) / (2.0 * r0)
 }
 
-/// Fuel rate with the fuel terms.
+/// Fuel rate with the fuel terms; `energy_mj` is the fuel energy burned so far.
 #[inline]
-fn fuel(terms: &Terms, base: f64, t_s: f64) -> f64 {
-    base * terms.fuel_scale * (1.0 + terms.warmup_fraction * (-t_s / terms.warmup_tau_s).exp())
+fn fuel(terms: &Terms, base: f64, energy_mj: f64) -> f64 {
+    let warm = if terms.warmup_fraction > 0.0 {
+        1.0 + terms.warmup_fraction * (-energy_mj / terms.warmup_energy_mj.max(1e-6)).exp()
+    } else {
+        1.0
+    };
+    base * terms.fuel_scale * warm
+}
+
+/// Profiles out each SoC window's offset (SoC = offset + ∫I): `model` is shifted window by window
+/// so that its mean residual against `data` is zero.
+pub fn profile_soc_offsets(data: &[f64], model: &mut [f64], dt_s: f64) {
+    let n = model.len().min(data.len());
+    let soc_window = ((SOC_WINDOW_S / dt_s).round() as usize).max(2);
+    let mut start = 0;
+    while start < n {
+        let end = (start + soc_window).min(n);
+        let mean_res: f64 =
+            (start..end).map(|k| data[k] - model[k]).sum::<f64>() / (end - start) as f64;
+        for m in &mut model[start..end] {
+            *m += mean_res;
+        }
+        start = end;
+    }
 }
 
 /// Road load with the body terms and grade, Eqs. (2.21)-(2.23).
@@ -471,8 +514,17 @@ fn road_load_n(veh: &Vehicle, terms: &Terms, v: f64, grade: f64, m_eq: f64) -> f
         + m_eq * G_MPS2 * grade.sin()
 }
 
-/// Component-by-component replay: every component fed its recorded inputs.
-pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, out: &mut Channels) {
+/// Component-by-component replay: every component fed its recorded inputs. With a `regime` mask
+/// and `terms.regime_b`, sample k uses `terms` where the mask is true and `regime_b` elsewhere
+/// (a regime test's split model); otherwise `terms` throughout.
+pub fn components(
+    veh: &Vehicle,
+    rec: &Recording,
+    p: &Prepared,
+    all_terms: &Terms,
+    regime: Option<&[bool]>,
+    out: &mut Channels,
+) {
     let n = p.n;
     let dt = p.dt_s;
     for v in [
@@ -492,15 +544,18 @@ pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, o
     }
     out.discharge_limited.clear();
     let tr = &veh.transmission;
-    let carrier = tr.carrier_factor();
-    let m_eq = p.equivalent_mass_kg + terms.mass_delta_kg;
     let r_w = veh.body.wheel_radius_m;
-    let cap = veh.battery.capacity_c * terms.capacity_scale;
     let speed_window = ((SPEED_WINDOW_S / dt).round() as usize).max(2);
     let soc_window = ((SOC_WINDOW_S / dt).round() as usize).max(2);
     let mut v_pred = 0.0;
     let mut soc_int = 0.0;
     for k in 0..n {
+        let terms = match (&all_terms.regime_b, regime) {
+            (Some(b), Some(mask)) if !mask.get(k).copied().unwrap_or(true) => b.as_ref(),
+            _ => all_terms,
+        };
+        let m_eq = p.equivalent_mass_kg + terms.mass_delta_kg;
+        let cap = veh.battery.capacity_c * terms.capacity_scale;
         let temp = p.temperature_c.as_ref().map(|t| t[k]);
         let (voc, r0) = circuit(terms, p.voc_v[k], p.r0_ohm[k], temp);
         let e = electric(veh, terms, k, p, rec.aux_w[k], p.soc[k], voc, r0);
@@ -529,8 +584,7 @@ pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, o
         } else {
             veh.engine.fuel_rate_gps(eng, t_ice)
         };
-        out.fuel_gps
-            .push(fuel(terms, base, rec.time_s[k] - rec.time_s[0]));
+        out.fuel_gps.push(fuel(terms, base, p.fuel_energy_mj[k]));
         // Longitudinal dynamics, Eq. (2.19), re-anchored every window.
         if k % speed_window == 0 {
             v_pred = rec.speed_mps[k].max(0.0);
@@ -550,19 +604,9 @@ pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, o
         let f =
             t_out / r_w - rec.brake_n[k].max(0.0) - road_load_n(veh, terms, v_pred, grade, m_eq);
         v_pred = (v_pred + f / m_eq * dt).max(0.0);
-        let _ = carrier;
     }
     // Profile out each SoC window's offset: SoC = offset + ∫.
-    let mut start = 0;
-    while start < n {
-        let end = (start + soc_window).min(n);
-        let mean_res: f64 =
-            (start..end).map(|k| rec.soc[k] - out.soc[k]).sum::<f64>() / (end - start) as f64;
-        for k in start..end {
-            out.soc[k] += mean_res;
-        }
-        start = end;
-    }
+    profile_soc_offsets(&rec.soc, &mut out.soc, dt);
 }
 
 /// Open-loop replay: the logged inputs drive the whole model from the logged initial SoC and
@@ -590,6 +634,8 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
         tr.mgb_factor(),
     );
     let mut o = OpenLoop::default();
+    let mut energy_mj = 0.0;
+    let per_g_mj = veh.engine.fuel_lhv_jpg * dt / 1e6;
     let mut soc = rec.soc[0];
     let mut v = rec.speed_mps[0].max(0.0);
     let mut s = 0.0;
@@ -615,6 +661,7 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
         temperature_c: None,
         equivalent_mass_kg: m_eq,
         soc: vec![0.0],
+        fuel_energy_mj: vec![0.0],
     };
     let mut step = one;
     for k in 0..n {
@@ -673,8 +720,8 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
         o.battery_power_w.push(e.battery_power_w);
         let t_ice = tr.engine_torque_nm(e.mga_torque_nm, e_w);
         let base = veh.engine.fuel_rate_gps(e_w, t_ice);
-        o.fuel_gps
-            .push(fuel(terms, base, rec.time_s[k] - rec.time_s[0]));
+        o.fuel_gps.push(fuel(terms, base, energy_mj));
+        energy_mj += rec.fuel_gps[k].max(0.0) * per_g_mj;
         soc -= i * dt / cap;
         s += 0.5 * (v + v1) * dt;
         v = v1;

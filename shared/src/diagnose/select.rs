@@ -1,15 +1,29 @@
 //! Naming the missing physics: every candidate fitted alone on the calibration recordings and
-//! tested on held-out ones; the strongest accepted term is kept, then every other candidate is
-//! fitted jointly with it and kept only if the pair beats the single on held-out data.
+//! tested on held-out ones; the strongest accepted term that also holds in every operating
+//! regime it acts in (see [`super::regime`]) is kept, then every other candidate is fitted
+//! jointly with it and kept only if the pair beats the single on held-out data and its partner
+//! passes the regime tests too.
 //!
-//! Guarantee: a term is named only if it passed the held-out test against the model it extends.
+//! Guarantee: a term is named only if it passed the held-out test against the model it extends,
+//! brought the held-out totals of the rate it acts on closer (fuel mass, charge), and passed its
+//! regime tests.
 
 use rayon::prelude::*;
 
 use super::fit::{self, Fit, HeldOut, Set, Spec};
 use super::library::{Candidate, CANDIDATES};
 use super::model::Terms;
+use super::regime;
+use crate::protocol::diagnosis::RegimeCheck;
 use crate::vehicle::Vehicle;
+
+/// A term that failed its regime tests is evidence of physics outside the library only where it
+/// cuts a channel's held-out sum of squares by this much (as a significant residual hint must).
+pub const MIN_OUTSIDE_GAIN: f64 = super::sparse::MIN_HINT_GAIN;
+
+/// Least relative cut of the held-out windowed totals (fuel mass, charge) a term acting on a
+/// rate must bring: a rate's timing (a lagging sensor) moves no total, physics does.
+pub const MIN_CUMULATIVE_CUT: f64 = 0.10;
 
 /// One candidate's fit and held-out test.
 #[derive(Debug, Clone)]
@@ -17,6 +31,8 @@ pub struct Tried {
     pub fit: Fit,
     pub held_out: HeldOut,
     pub note: String,
+    /// The regime tests it passed (empty until it is tested).
+    pub regime: Vec<RegimeCheck>,
 }
 
 impl Tried {
@@ -39,6 +55,33 @@ pub struct Selection {
     pub accepted: Vec<Tried>,
     /// The model with every accepted term.
     pub terms: Terms,
+    /// Terms that passed the held-out test and were credible but failed a regime test, with
+    /// why: physics the library has no form for.
+    pub rejected: Vec<(&'static Candidate, String, Tried)>,
+    /// The index in `rejected` of the term that shows physics outside the library: it cuts its
+    /// channel by [`MIN_OUTSIDE_GAIN`] and removes more of the held-out mismatch than any
+    /// accepted term (which is then withheld: the strongest physics in the data has no library
+    /// form, and naming a weaker term would say otherwise).
+    pub outside: Option<usize>,
+    /// Terms that passed every test but were withheld for that reason.
+    pub withheld: Vec<Tried>,
+}
+
+/// The term of `rejected` that shows physics outside the library, against the accepted ones.
+fn outside_of(
+    rejected: &[(&'static Candidate, String, Tried)],
+    accepted: &[Tried],
+    sigma: &[f64; 5],
+) -> Option<usize> {
+    let strongest = rejected
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.2.held_out.gain >= MIN_OUTSIDE_GAIN)
+        .max_by(|a, b| rank(&a.1 .2, sigma).total_cmp(&rank(&b.1 .2, sigma)))?;
+    let named = accepted
+        .first()
+        .map_or(f64::NEG_INFINITY, |t| rank(t, sigma));
+    (rank(&strongest.1 .2, sigma) > named).then_some(strongest.0)
 }
 
 /// Accepted on held-out data, material (it moves the channel it acts on by at least that
@@ -62,6 +105,25 @@ pub fn doubt(t: &Tried, sigma: &[f64; 5]) -> Option<String> {
             t.held_out.effect_rms[ch],
             sigma[ch]
         ));
+    }
+    if fit::CUMULATIVE_CHANNELS.contains(&ch) {
+        let (b, a) = (
+            t.held_out.cumulative_before[ch],
+            t.held_out.cumulative_after[ch],
+        );
+        if b > 0.0 && a > (1.0 - MIN_CUMULATIVE_CUT) * b {
+            let (what, unit) = if ch == 3 {
+                ("fuel", "g")
+            } else {
+                ("charge", "A·s")
+            };
+            return Some(format!(
+                "it brings the held-out {what} totals no closer (over {:.0} s windows, RMS {:.2} → {:.2} {unit}): a rate's timing, not physics",
+                fit::CUMULATIVE_WINDOW_S,
+                window_rms(t, b),
+                window_rms(t, a)
+            ));
+        }
     }
     // Parameters whose bound is the term's simpler form (no regeneration cap, a hard cap, the
     // hard SoC floor): resting there is a finding, not a patch.
@@ -90,6 +152,47 @@ pub fn doubt(t: &Tried, sigma: &[f64; 5]) -> Option<String> {
             };
             format!("{} rests on its bound {bound} {}", s.names[i], s.units[i])
         })
+}
+
+/// The RMS of a windowed-total statistic (its sum of squares over the windows).
+fn window_rms(t: &Tried, ssq: f64) -> f64 {
+    let n: usize = t.held_out.before.n.iter().copied().max().unwrap_or(1);
+    let windows = (n as f64 / fit::CUMULATIVE_WINDOW_S).ceil().max(1.0);
+    (ssq / windows).sqrt()
+}
+
+/// The regime tests of the last candidate of `t` (a single's, or a pair's partner with the first
+/// term held at the joint fit). On success the checks are kept in `t`.
+fn regime_test(
+    vehicle: &Vehicle,
+    cal: &Set,
+    val: &Set,
+    base: &Terms,
+    t: &mut Tried,
+    sigma: &[f64; 5],
+) -> Option<String> {
+    let f = &t.fit;
+    let k = f.spec.candidates.len() - 1;
+    let c = f.spec.candidates[k];
+    let (a, b) = f.spec.ranges[k];
+    // The model the term extends: the others at their joint fit, this one at nominal.
+    let mut x0 = f.x.clone();
+    x0[a..b].copy_from_slice(&f.spec.nominal(vehicle)[a..b]);
+    let extended = f.spec.terms(base, &x0);
+    let single = Spec::new(&[c], vehicle, cal);
+    let o = regime::test(
+        vehicle,
+        cal,
+        val,
+        &extended,
+        &single,
+        &f.x[a..b],
+        &f.terms,
+        super::primary_channel(c.id),
+        sigma,
+    );
+    t.regime = o.checks;
+    o.failed
 }
 
 /// How well an accepted candidate explains the held-out recordings, for choosing among
@@ -127,25 +230,41 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
                     fit: f,
                     held_out: h,
                     note: String::new(),
+                    regime: Vec::new(),
                 }),
                 String::new(),
             )
         })
         .collect();
-    let mut best: Option<&Tried> = None;
-    for (_, t, _) in &singles {
-        if let Some(t) = t {
-            if credible(t, &sigma) && best.is_none_or(|b| rank(t, &sigma) > rank(b, &sigma)) {
+    // The credible singles, strongest first; the first that holds in its regimes is kept.
+    let mut ranked: Vec<&Tried> = singles
+        .iter()
+        .filter_map(|(_, t, _)| t.as_ref())
+        .filter(|t| credible(t, &sigma))
+        .collect();
+    ranked.sort_by(|a, b| rank(b, &sigma).total_cmp(&rank(a, &sigma)));
+    let mut rejected = Vec::new();
+    let mut best: Option<Tried> = None;
+    for t in ranked {
+        let mut t = t.clone();
+        match regime_test(vehicle, cal, val, &base, &mut t, &sigma) {
+            None => {
                 best = Some(t);
+                break;
             }
+            Some(why) => rejected.push((t.fit.spec.candidates[0], why, t)),
         }
     }
-    let Some(first) = best.cloned() else {
+    let Some(first) = best else {
+        let outside = outside_of(&rejected, &[], &sigma);
         return Selection {
             sigma,
             singles,
             accepted: Vec::new(),
             terms: base,
+            rejected,
+            outside,
+            withheld: Vec::new(),
         };
     };
     let first_c = first.fit.spec.candidates[0];
@@ -175,13 +294,22 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
                 fit: f,
                 held_out: h,
                 note: String::new(),
+                regime: Vec::new(),
             })
         })
         .collect();
-    let second = pairs
-        .into_iter()
-        .filter(|p| credible(p, &sigma))
-        .max_by(|a, b| rank(a, &sigma).total_cmp(&rank(b, &sigma)));
+    let mut pairs: Vec<Tried> = pairs.into_iter().filter(|p| credible(p, &sigma)).collect();
+    pairs.sort_by(|a, b| rank(b, &sigma).total_cmp(&rank(a, &sigma)));
+    let mut second = None;
+    for mut p in pairs {
+        match regime_test(vehicle, cal, val, &base, &mut p, &sigma) {
+            None => {
+                second = Some(p);
+                break;
+            }
+            Some(why) => rejected.push((p.fit.spec.candidates[1], why, p)),
+        }
+    }
     let mut accepted = vec![first.clone()];
     let terms = match second {
         Some(p) => {
@@ -196,23 +324,42 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
                 fit::held_out(vehicle, val, &a.fit.terms, &p.fit.terms, d, &sigma, true).accepted
             });
             let t = p.fit.terms.clone();
-            if keep_first {
-                accepted.push(p);
-                t
-            } else if let Some(a) = alone.filter(|a| credible(a, &sigma)) {
-                accepted = vec![a.clone()];
-                a.fit.terms.clone()
-            } else {
-                accepted.push(p);
-                t
+            // The partner alone, where it is credible and holds in its regimes.
+            let alone = alone
+                .filter(|a| credible(a, &sigma))
+                .cloned()
+                .and_then(|mut a| {
+                    regime_test(vehicle, cal, val, &base, &mut a, &sigma)
+                        .is_none()
+                        .then_some(a)
+                });
+            match alone {
+                Some(a) if !keep_first => {
+                    let terms = a.fit.terms.clone();
+                    accepted = vec![a];
+                    terms
+                }
+                _ => {
+                    accepted.push(p);
+                    t
+                }
             }
         }
         None => first.fit.terms.clone(),
+    };
+    let outside = outside_of(&rejected, &accepted, &sigma);
+    let (accepted, terms, withheld) = if outside.is_some() {
+        (Vec::new(), base, accepted)
+    } else {
+        (accepted, terms, Vec::new())
     };
     Selection {
         sigma,
         singles,
         accepted,
         terms,
+        rejected,
+        outside,
+        withheld,
     }
 }

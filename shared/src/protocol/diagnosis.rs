@@ -33,6 +33,52 @@ pub struct DiagnosisReport {
     /// in the channel's unit: the yardstick of every threshold above.
     pub noise_scale: BTreeMap<String, f64>,
     pub elapsed_s: f64,
+    /// The sensor models fitted before any physics term (nuisance, not physics): per recording
+    /// and channel where one is not the identity.
+    #[serde(default)]
+    pub sensors: Vec<SensorModel>,
+    /// Why the verdict is what it is, in words.
+    #[serde(default)]
+    pub verdict_reason: String,
+}
+
+/// A channel's sensor model on one recording: the model's output is compared through it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensorModel {
+    pub recording: String,
+    pub channel: String,
+    /// The recording lags the model by delay_s + drift·t, s (for `speed`: the logged speed lagged
+    /// the force inputs by that much, and was re-timed onto their clock).
+    pub delay_s: f64,
+    pub drift_ppm: f64,
+    /// First-order lag, s.
+    pub lag_s: f64,
+    /// Ticks between the channel's updates (1: every tick).
+    pub hold_ticks: usize,
+    /// Samples left out as a lost frame's repeat.
+    pub lost_frames: usize,
+    /// Relative cut of the channel's residual sum of squares (gain and offset profiled).
+    pub residual_cut: f64,
+}
+
+/// A candidate's regime test on one split of the operating points.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RegimeCheck {
+    /// `charge/discharge`, `engine on/off` or `speed above/below 15 m/s`.
+    pub split: String,
+    /// Whether the term claims to act in each side (its effect there is at least a quarter of
+    /// its effect on the other side).
+    pub acts_in: [bool; 2],
+    /// The term refitted with its own parameters on each side, against the term: held-out
+    /// likelihood ratio and threshold (0 where the split was not fitted).
+    pub split_lr: f64,
+    pub split_threshold: f64,
+    /// Per side, the refitted split's effect projected on the term's own (1: the same effect;
+    /// below 0.5 the term's claim on that side is contradicted).
+    pub agreement: [f64; 2],
+    /// Per side, the relative cut of the held-out residual the term brings there.
+    pub side_cut: [f64; 2],
+    pub holds: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -96,6 +142,13 @@ pub struct Effect {
     /// [start_s, end_s] per recording where the term changes its channel beyond the noise.
     pub windows: BTreeMap<String, Vec<[f64; 2]>>,
     pub channel: String,
+    /// The held-out windowed totals (fuel g, charge A·s over 300 s windows) before/after: the
+    /// root of their mean square residual, where the term acts on a rate.
+    #[serde(default)]
+    pub cumulative_validation: BTreeMap<String, [f64; 2]>,
+    /// The regime tests the term passed.
+    #[serde(default)]
+    pub regime_checks: Vec<RegimeCheck>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -119,6 +172,9 @@ pub struct ResidualHint {
     /// Held-out likelihood-ratio statistic of the regression.
     pub held_out_lr: f64,
     pub held_out_threshold: f64,
+    /// Relative cut of the channel's held-out sum of squares.
+    #[serde(default)]
+    pub held_out_gain: f64,
     pub significant: bool,
 }
 

@@ -20,6 +20,8 @@ pub struct Battery {
     pub soc_max: f64,
     pub max_charge_current_a: f64,
     pub max_discharge_current_a: f64,
+    /// Cells in series (what bounds the pack's voltage window per cell).
+    pub cells_in_series: f64,
 }
 
 impl Battery {
