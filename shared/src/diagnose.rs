@@ -69,21 +69,6 @@ pub enum DiagnoseError {
 /// Index of the speed channel in [`model::CHANNELS`].
 const SPEED_CHANNEL: usize = 4;
 
-/// One step's part of a speed-channel difference `d`: d[k+1] − d[k], and 0 where the channel
-/// re-anchors to the logged speed (there the difference restarts from zero).
-fn per_step_speed_effect(d: &[f64], dt_s: f64) -> Vec<f64> {
-    let window = ((model::SPEED_WINDOW_S / dt_s).round() as usize).max(2);
-    (0..d.len())
-        .map(|k| {
-            if k + 1 < d.len() && (k + 1) % window != 0 {
-                d[k + 1] - d[k]
-            } else {
-                0.0
-            }
-        })
-        .collect()
-}
-
 /// The channel each candidate acts on first (for its windows).
 pub fn primary_channel(id: &str) -> usize {
     match id {
@@ -198,7 +183,7 @@ fn term_windows(
 ) -> BTreeMap<String, Vec<[f64; 2]>> {
     let mut windows = BTreeMap::new();
     for set in sets {
-        for (i, (r, _)) in set.recs.iter().enumerate() {
+        for (i, (r, p)) in set.recs.iter().enumerate() {
             let (mut a, mut b) = (Channels::default(), Channels::default());
             set.replay_into(vehicle, i, with, &mut a);
             set.replay_into(vehicle, i, without, &mut b);
@@ -211,7 +196,7 @@ fn term_windows(
             if ch == SPEED_CHANNEL {
                 // The speed channel integrates forces between re-anchors; the term acts where
                 // it changes one step's speed change (the noise scale is per step too).
-                d = per_step_speed_effect(&d, r.dt_s);
+                d = model::speed_steps(&d, &p.speed_anchor);
             }
             let flag: Vec<bool> = d.iter().map(|x| x.abs() > 0.5 * sigma[ch]).collect();
             windows.insert(r.name.clone(), compare::windows_of(&r.time_s, &flag));
@@ -222,9 +207,7 @@ fn term_windows(
 
 /// The held-out windowed totals before/after, RMS per window, for the rate channels a term moved.
 fn cumulative_map(h: &fit::HeldOut) -> BTreeMap<String, [f64; 2]> {
-    let windows = (h.before.n.iter().copied().max().unwrap_or(1) as f64 / fit::CUMULATIVE_WINDOW_S)
-        .ceil()
-        .max(1.0);
+    let windows = h.windows as f64;
     fit::CUMULATIVE_CHANNELS
         .iter()
         .filter(|&&c| {
@@ -301,16 +284,29 @@ pub fn run(
     };
     // The sensors first: every comparison below goes through them.
     let sensors = sensor::fit(vehicle, &cal_v, &val_v);
-    let (cal_v, val_v) = (sensors.cal, sensors.val);
+    // The same sensors a tenth of a tick either way: what the log resolves poorly.
+    let shifted: Vec<sensor::Fitted> = [-1.0, 1.0]
+        .iter()
+        .filter_map(|s| sensors.shifted(&cal_v, &val_v, s * select::TIMING_SHIFT_TICKS * dt))
+        .collect();
+    let shifted_sets: Vec<(Set, Set)> = shifted
+        .iter()
+        .map(|f| {
+            (
+                Set::with_input_speeds(vehicle, &cal_v, &f.cal).observed(f.cal_obs.clone()),
+                Set::with_input_speeds(vehicle, &val_v, &f.val).observed(f.val_obs.clone()),
+            )
+        })
+        .collect();
     let sensor_models: Vec<crate::protocol::diagnosis::SensorModel> = cal_v
         .iter()
         .zip(&sensors.cal_obs)
         .chain(val_v.iter().zip(&sensors.val_obs))
         .flat_map(|(r, o)| o.report(&r.name))
         .collect();
-    let cal = Set::new(vehicle, &cal_v).observed(sensors.cal_obs);
-    let val = Set::new(vehicle, &val_v).observed(sensors.val_obs);
-    let sel = select::select(vehicle, &cal, &val);
+    let cal = Set::with_input_speeds(vehicle, &cal_v, &sensors.cal).observed(sensors.cal_obs);
+    let val = Set::with_input_speeds(vehicle, &val_v, &sensors.val).observed(sensors.val_obs);
+    let sel = select::select(vehicle, &cal, &val, &shifted_sets);
     let base = Terms::nominal(vehicle);
     let after_terms = sel.terms.clone();
     let cb = fit::replay(vehicle, &cal, &base);
@@ -410,6 +406,10 @@ pub fn run(
                         Some((_, why, _)) => format!(
                             "passes the held-out test, but fails a regime test: {why}"
                         ),
+                        None if sel.fragile.iter().any(|f| f.0.id == c.id) => format!(
+                            "passes the held-out and regime tests, but {}",
+                            sel.fragile.iter().find(|f| f.0.id == c.id).map_or("", |f| f.1.as_str())
+                        ),
                         None if sel.withheld.iter().any(|w| w.fit.spec.candidates.iter().any(|x| x.id == c.id)) => {
                             "passes every test, but is withheld: a term that fails its regime tests explains more of the mismatch".into()
                         }
@@ -423,6 +423,19 @@ pub fn run(
                     ),
                     (false, _) => "fails the held-out test: likelihood ratio below the threshold".into(),
                 },
+                regime_checks: sel
+                    .rejected
+                    .iter()
+                    .find(|r| r.0.id == c.id && r.2.fit.spec.candidates.len() == 1)
+                    .map(|r| r.2.regime.clone())
+                    .or_else(|| {
+                        sel.accepted
+                            .iter()
+                            .chain(&sel.withheld)
+                            .find(|a| a.fit.spec.candidates.len() == 1 && a.fit.spec.candidates[0].id == c.id)
+                            .map(|a| a.regime.clone())
+                    })
+                    .unwrap_or_default(),
             },
             None => CandidateResult {
                 name: c.id.to_owned(),
@@ -433,6 +446,7 @@ pub fn run(
                 held_out_gain: 0.0,
                 accepted: false,
                 note: note.clone(),
+                regime_checks: Vec::new(),
             },
         })
         .collect();

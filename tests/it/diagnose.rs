@@ -1,7 +1,8 @@
 //! `phevlab scenarios` and `phevlab diagnose` end to end: the thesis's case from the generated
-//! files, through the real binary, with `--vehicle`, `--json` and `--out`; strict parsing errors.
+//! files, through the real binary, with `--vehicle`, `--json` and `--out`; a vehicle file from
+//! `campaigns/vehicles` through a realistic logger; strict parsing errors.
 
-use crate::support::{failure, success, temp_dir};
+use crate::support::{failure, repo_root, success, temp_dir};
 
 #[test]
 fn thesis_case_from_generated_files() {
@@ -111,6 +112,70 @@ fn a_bad_recording_is_refused_with_its_line() {
     let err = failure(&["diagnose", "--calibrate", g, "--validate", g]);
     assert!(
         err.contains("both to --calibrate and to --validate"),
+        "{err}"
+    );
+}
+
+#[test]
+fn a_campaign_vehicle_through_a_typical_logger_end_to_end() {
+    // The compact PHEV's file (not the built-in van) generates, through the typical logger, a
+    // case whose fuel rate lags; diagnosed from the files, the lag is a sensor model and the
+    // fuel-map scale is the physics.
+    let tmp = temp_dir("diagnose-compact");
+    let dir = tmp.path();
+    let d = dir.to_str().unwrap();
+    let vehicle = repo_root().join("campaigns/vehicles/compact-phev.yaml");
+    let vehicle = vehicle.to_str().unwrap();
+    let args = [
+        "scenarios",
+        "--out",
+        d,
+        "--seed",
+        "3",
+        "--noise",
+        "1",
+        "--logger",
+        "typical",
+        "--vehicle",
+        vehicle,
+        "--case",
+        "fuel_map_scale",
+    ];
+    success(&args);
+    let manifest: serde_json::Value =
+        serde_json::from_str(&std::fs::read_to_string(dir.join("manifest.json")).unwrap()).unwrap();
+    let cases = manifest["cases"].as_array().unwrap();
+    assert_eq!(cases.len(), 1, "{cases:?}");
+    let case = &cases[0];
+    assert_eq!(case["logger"], "typical");
+    assert_eq!(case["expected_verdict"], "explained");
+    assert_eq!(case["logger_truth"]["fuel_gps"]["lag_s"], 1.2);
+    let file = |k: &str| dir.join(case[k][0].as_str().unwrap()).display().to_string();
+    let out = success(&[
+        "diagnose",
+        "--vehicle",
+        vehicle,
+        "--calibrate",
+        &file("calibrate"),
+        "--validate",
+        &file("validate"),
+        "--json",
+    ]);
+    let r: serde_json::Value = serde_json::from_slice(&out.stdout).expect("JSON report");
+    assert_eq!(r["verdict"], "explained", "{}", r["verdict_reason"]);
+    assert_eq!(r["effects"][0]["name"], "fuel_map_scale");
+    let lag = r["sensors"]
+        .as_array()
+        .unwrap()
+        .iter()
+        .find(|s| s["channel"] == "fuel")
+        .and_then(|s| s["lag_s"].as_f64())
+        .expect("a fuel sensor model");
+    assert!((0.5..=2.0).contains(&lag), "fuel lag {lag} s");
+
+    let err = failure(&["scenarios", "--out", d, "--case", "fuel_map"]);
+    assert!(
+        err.contains("no such case") && err.contains("fuel_map_scale"),
         "{err}"
     );
 }

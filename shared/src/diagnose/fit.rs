@@ -59,6 +59,23 @@ impl<'a> Set<'a> {
             regime: None,
         }
     }
+    /// The same recordings with the components fed `speeds` (one per recording: the logged
+    /// speed re-timed onto the inputs' clock).
+    pub fn with_input_speeds(
+        vehicle: &Vehicle,
+        recs: &'a [Recording],
+        speeds: &[Vec<f64>],
+    ) -> Set<'a> {
+        Set {
+            recs: recs
+                .iter()
+                .zip(speeds)
+                .map(|(r, v)| (r, Prepared::with_input_speed(vehicle, r, v)))
+                .collect(),
+            obs: vec![Observation::default(); recs.len()],
+            regime: None,
+        }
+    }
     /// The set compared through `obs` (one per recording).
     pub fn observed(mut self, obs: Vec<Observation>) -> Set<'a> {
         if obs.len() == self.recs.len() {
@@ -566,7 +583,7 @@ fn start_levels(spec: &Spec, i: usize, cal: &Set, vehicle: &Vehicle) -> Vec<f64>
         }
         // 0 is the hard floor of Eq. (2.25); the rest span a BMS's usual derating bands.
         "taper_width" => vec![0.0, 0.01, 0.02, 0.04],
-        "knee" => vec![0.0, 0.25, 0.5, 0.75],
+        "knee" => vec![0.0, 0.25, 0.5, 1.0, 2.0],
         "max_charge_power" => (0..12)
             .map(|j| lo * (hi / lo).powf(j as f64 / 11.0))
             .collect(),
@@ -726,9 +743,14 @@ pub struct HeldOut {
     pub accepted: bool,
     /// RMS change of each channel's model output the term makes on the held-out recordings.
     pub effect_rms: [f64; 5],
-    /// The windowed totals' disagreement before and after (see [`cumulative`]).
+    /// The windowed totals' disagreement before and after (see [`cumulative`]), and the RMS a
+    /// window's total would have from the noise alone (σ_c·Δt·√(n_window·κ_c), κ_c the extended
+    /// model's residual's variance inflation).
     pub cumulative_before: [f64; 5],
     pub cumulative_after: [f64; 5],
+    pub total_noise: [f64; 5],
+    /// Windows per channel in the held-out recordings.
+    pub windows: usize,
 }
 
 /// χ²_p quantile at p = 0.001 (Wilson-Hilferty).
@@ -784,6 +806,20 @@ pub fn held_out(
     // inflation of the extended model's (autocorrelated) residual.
     let mut lr = 0.0;
     let mut gain: f64 = 0.0;
+    let mut total_noise = [0.0; 5];
+    let dt = val.recs.first().map_or(1.0, |r| r.0.dt_s);
+    let per_window = (CUMULATIVE_WINDOW_S / dt).round().max(2.0);
+    let windows: usize = val
+        .recs
+        .iter()
+        .map(|r| (r.1.n as f64 / per_window).ceil() as usize)
+        .sum();
+    for c in CUMULATIVE_CHANNELS {
+        if after.n[c] > 0 {
+            let kappa = (after.n[c] as f64 / n_eff(val, &after_out, c)).max(1.0);
+            total_noise[c] = sigma[c] * dt * (per_window * kappa).sqrt();
+        }
+    }
     for (c, s) in sigma.iter().enumerate() {
         if before.n[c] == 0
             || (before.ssr[c] - after.ssr[c]).abs() <= 1e-12 * before.ssr[c].max(1e-300)
@@ -811,5 +847,7 @@ pub fn held_out(
         effect_rms,
         cumulative_before,
         cumulative_after,
+        total_noise,
+        windows: windows.max(1),
     }
 }

@@ -107,7 +107,7 @@ pub const CANDIDATES: [Candidate; 14] = [
         description: "regeneration saturates at a charge power below the model's current limit, sharply or over a soft knee; the rest goes to the friction brake",
         params: &[
             p("max_charge_power", "W", 1_000.0, 200_000.0),
-            p("knee", "1", 0.0, 1.0),
+            p("knee", "1", 0.0, 3.0),
         ],
         needs_temperature: false,
         profile: false,

@@ -19,6 +19,10 @@ const MIN_CORRECTION_SPEED_RADPS: f64 = 1.0;
 /// Length of the speed channel's re-anchored windows, s: long enough to integrate a force error
 /// above the speed noise, short enough that open-loop drift stays small.
 pub const SPEED_WINDOW_S: f64 = 20.0;
+/// A logged speed at or below this, m/s, is a standstill: the sample after one re-anchors the
+/// speed channel (the brake's release inside a tick is not in a 1 Hz log, and integrating a
+/// launch's tick from rest with the tick's mean torque and brake force misreads it).
+pub const STANDSTILL_MPS: f64 = 0.05;
 /// Length of the SoC channel's windows, s (each window's offset is profiled out).
 pub const SOC_WINDOW_S: f64 = 600.0;
 /// Reference temperature of `resistance_temperature`, °C.
@@ -114,6 +118,8 @@ pub struct Prepared {
     pub dt_s: f64,
     /// Mean speed over the step, (v_k + v_k+1)/2, m/s.
     pub mean_speed_mps: Vec<f64>,
+    /// The input speed at the step's start, m/s.
+    pub start_speed_mps: Vec<f64>,
     pub distance_m: Vec<f64>,
     pub wheel_radps: Vec<f64>,
     pub mga_radps: Vec<f64>,
@@ -141,6 +147,45 @@ pub struct Prepared {
     /// Fuel energy burned since the recording began, before sample k (LHV × Σ logged fuel·Δt),
     /// MJ: what warms the engine.
     pub fuel_energy_mj: Vec<f64>,
+    /// Where the speed channel re-anchors to the logged speed (see [`speed_anchors`]).
+    pub speed_anchor: Vec<bool>,
+}
+
+/// Where the speed channel re-anchors to the logged speed: every [`SPEED_WINDOW_S`], on the
+/// first sample after a standstill, and after a tick the engine started or stopped in (see
+/// [`partial_engine_ticks`]).
+pub fn speed_anchors(vehicle: &Vehicle, rec: &Recording) -> Vec<bool> {
+    let window = ((SPEED_WINDOW_S / rec.dt_s).round() as usize).max(2);
+    let partial = partial_engine_ticks(vehicle, rec);
+    (0..rec.len())
+        .map(|k| k % window == 0 || rec.speed_mps[k - 1] <= STANDSTILL_MPS || partial[k - 1])
+        .collect()
+}
+
+/// Ticks whose logged engine speed lies between standstill and idle: a tick's mean over which
+/// the engine started or stopped (it cannot run below idle). A 1 Hz model cannot say what the
+/// powertrain did within such a tick; its current and fuel are not compared (the speed channel
+/// re-anchors after it). A log of instantaneous values has none.
+pub fn partial_engine_ticks(vehicle: &Vehicle, rec: &Recording) -> Vec<bool> {
+    let idle = vehicle.engine.idle_speed_radps;
+    rec.engine_radps
+        .iter()
+        .map(|w| *w > 0.1 && *w < 0.95 * idle)
+        .collect()
+}
+
+/// One step's part of a speed-channel difference `d`: d[k+1] − d[k], and 0 where the channel
+/// re-anchors at k + 1 (there the difference restarts from zero).
+pub fn speed_steps(d: &[f64], anchors: &[bool]) -> Vec<f64> {
+    (0..d.len())
+        .map(|k| {
+            if k + 1 < d.len() && !anchors[k + 1] {
+                d[k + 1] - d[k]
+            } else {
+                0.0
+            }
+        })
+        .collect()
 }
 
 /// Half-width of the SoC estimate's moving average, samples.
@@ -174,7 +219,15 @@ pub fn soc_estimate(vehicle: &Vehicle, rec: &Recording) -> Vec<f64> {
 
 impl Prepared {
     pub fn new(vehicle: &Vehicle, rec: &Recording) -> Prepared {
-        let n = rec.len();
+        Prepared::with_input_speed(vehicle, rec, &rec.speed_mps)
+    }
+
+    /// The same with `speed` as the speed the components are fed (the machines' speeds, the
+    /// road distance, the output torque's wheel speed): the logged speed re-timed onto the
+    /// inputs' clock (see `sensor`). The speed channel still starts from and is compared with
+    /// the logged speed.
+    pub fn with_input_speed(vehicle: &Vehicle, rec: &Recording, speed: &[f64]) -> Prepared {
+        let n = rec.len().min(speed.len());
         let t = &vehicle.transmission;
         let r_w = vehicle.body.wheel_radius_m;
         let (carrier, ring, mgbf) = (t.carrier_factor(), t.ring_to_wheel_factor(), t.mgb_factor());
@@ -182,6 +235,7 @@ impl Prepared {
             n,
             dt_s: rec.dt_s,
             mean_speed_mps: Vec::with_capacity(n),
+            start_speed_mps: Vec::with_capacity(n),
             distance_m: Vec::with_capacity(n),
             wheel_radps: Vec::with_capacity(n),
             mga_radps: Vec::with_capacity(n),
@@ -212,15 +266,13 @@ impl Prepared {
                     })
                     .collect()
             },
+            speed_anchor: speed_anchors(vehicle, rec),
         };
         let mut s = 0.0;
         for k in 0..n {
-            let v0 = rec.speed_mps[k].max(0.0);
-            let v1 = if k + 1 < n {
-                rec.speed_mps[k + 1].max(0.0)
-            } else {
-                v0
-            };
+            let v0 = speed[k].max(0.0);
+            let v1 = if k + 1 < n { speed[k + 1].max(0.0) } else { v0 };
+            p.start_speed_mps.push(v0);
             let vbar = 0.5 * (v0 + v1);
             p.distance_m.push(s);
             s += vbar * rec.dt_s;
@@ -279,7 +331,8 @@ pub struct Channels {
     pub soc: Vec<f64>,
     /// Fuel rate from ω_ICE and the engine torque of Eq. (2.13).
     pub fuel_gps: Vec<f64>,
-    /// Speed from the forces, re-anchored to the logged speed every [`SPEED_WINDOW_S`].
+    /// Speed from the forces, re-anchored to the logged speed every [`SPEED_WINDOW_S`] and after
+    /// each standstill.
     pub speed_mps: Vec<f64>,
     /// Intermediate signals, for localisation.
     pub battery_power_w: Vec<f64>,
@@ -545,7 +598,6 @@ pub fn components(
     out.discharge_limited.clear();
     let tr = &veh.transmission;
     let r_w = veh.body.wheel_radius_m;
-    let speed_window = ((SPEED_WINDOW_S / dt).round() as usize).max(2);
     let soc_window = ((SOC_WINDOW_S / dt).round() as usize).max(2);
     let mut v_pred = 0.0;
     let mut soc_int = 0.0;
@@ -586,7 +638,7 @@ pub fn components(
         };
         out.fuel_gps.push(fuel(terms, base, p.fuel_energy_mj[k]));
         // Longitudinal dynamics, Eq. (2.19), re-anchored every window.
-        if k % speed_window == 0 {
+        if p.speed_anchor[k] {
             v_pred = rec.speed_mps[k].max(0.0);
         }
         out.speed_mps.push(v_pred);
@@ -596,7 +648,7 @@ pub fn components(
             tr.output_torque_nm(
                 e.mga_torque_nm,
                 p.mgb_torque_nm[k],
-                rec.speed_mps[k].max(0.0) / r_w,
+                p.start_speed_mps[k] / r_w,
                 eng,
             )
         };
@@ -643,6 +695,7 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
         n: 1,
         dt_s: dt,
         mean_speed_mps: vec![0.0],
+        start_speed_mps: vec![0.0],
         distance_m: vec![0.0],
         wheel_radps: vec![0.0],
         mga_radps: vec![0.0],
@@ -662,6 +715,7 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
         equivalent_mass_kg: m_eq,
         soc: vec![0.0],
         fuel_energy_mj: vec![0.0],
+        speed_anchor: vec![true],
     };
     let mut step = one;
     for k in 0..n {

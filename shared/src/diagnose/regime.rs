@@ -7,7 +7,9 @@
 //!   other side), it must not make the held-out residual on that side worse;
 //! - where it acts on both sides, it is refitted with its own parameters on each side; if that
 //!   split beats the term on held-out data (the pair test's level) while one side keeps less than
-//!   [`MIN_AGREEMENT`] of the effect the term claims there, the term's form is wrong (a
+//!   [`MIN_AGREEMENT`] of the effect the term claims there (and, on a channel that does not
+//!   integrate, the term alone does not cut that side's residual by [`CLEAR_SIDE_CUT`]), the
+//!   term's form is wrong (a
 //!   coulombic efficiency below 1 only while charging is not a capacity fade; a resistance that
 //!   rises only while charging is not a resistance scale) and it is not named.
 //!
@@ -26,8 +28,12 @@ use crate::vehicle::Vehicle;
 pub const SPEED_SPLIT_MPS: f64 = 15.0;
 /// A side keeps less than this share of the term's claimed effect: the claim is contradicted.
 pub const MIN_AGREEMENT: f64 = 0.3;
-/// A side's residual may get worse by this fraction where the term acts before it counts.
-pub const MAX_SIDE_LOSS: f64 = 0.1;
+/// A side's residual may get worse by this fraction where the term acts before it counts: a
+/// form that differs from the truth's may trade a little between sides, a term acting where
+/// nothing is missing doubles the residual there.
+pub const MAX_SIDE_LOSS: f64 = 1.0;
+/// A term that cuts a side's held-out residual by this much holds there, whatever a split says.
+pub const CLEAR_SIDE_CUT: f64 = 0.5;
 /// A term acts on a side where its effect there is at least this share of the other side's.
 const ACTS_SHARE: f64 = 0.25;
 /// Each side must hold this share of the samples (of calibration and of held-out data).
@@ -79,13 +85,13 @@ impl Split {
 
 /// What the channel `c` of `x` adds per sample: its increments on an integrating channel (0
 /// across a re-anchored or re-profiled window's start), its values otherwise.
-pub fn per_sample(x: &[f64], c: usize, dt_s: f64) -> Vec<f64> {
-    let window_s = match c {
-        2 => model::SOC_WINDOW_S,
-        4 => model::SPEED_WINDOW_S,
+pub fn per_sample(x: &[f64], c: usize, p: &model::Prepared) -> Vec<f64> {
+    match c {
+        2 => {}
+        4 => return model::speed_steps(x, &p.speed_anchor),
         _ => return x.to_vec(),
-    };
-    let window = ((window_s / dt_s).round() as usize).max(2);
+    }
+    let window = ((model::SOC_WINDOW_S / p.dt_s).round() as usize).max(2);
     (0..x.len())
         .map(|k| {
             if k + 1 < x.len() && (k + 1) % window != 0 {
@@ -121,14 +127,14 @@ fn side_effects(
     c: usize,
 ) -> ([f64; 2], [f64; 2]) {
     let (mut ss, mut n, mut proj) = ([0.0; 2], [0usize; 2], [0.0; 2]);
-    for (i, (rec, _)) in set.recs.iter().enumerate() {
+    for (i, (_, p)) in set.recs.iter().enumerate() {
         let d: Vec<f64> = a[i]
             .get(c)
             .iter()
             .zip(b[i].get(c))
             .map(|(x, y)| x - y)
             .collect();
-        let d = per_sample(&d, c, rec.dt_s);
+        let d = per_sample(&d, c, p);
         let other = e.map(|e| {
             let d2: Vec<f64> = e[i]
                 .get(c)
@@ -136,7 +142,7 @@ fn side_effects(
                 .zip(b[i].get(c))
                 .map(|(x, y)| x - y)
                 .collect();
-            per_sample(&d2, c, rec.dt_s)
+            per_sample(&d2, c, p)
         });
         for (k, v) in d.iter().enumerate() {
             let side = usize::from(!masks[i][k]);
@@ -251,8 +257,15 @@ pub fn test(
             check.split_lr = h.lr;
             check.split_threshold = h.threshold;
             check.agreement = agreement;
+            // A side keeps too little of the term's effect, and the term does not clearly help
+            // there on its own (where it does, the split refines it: it does not contradict it).
+            // An integrating channel's residual on a side carries what the other side added, so
+            // there a side's cut proves nothing.
+            let integrating = c == 2 || c == 4;
             let weak = (0..2)
-                .filter(|&s| agreement[s] < MIN_AGREEMENT)
+                .filter(|&s| {
+                    agreement[s] < MIN_AGREEMENT && (integrating || side_cut[s] < CLEAR_SIDE_CUT)
+                })
                 .min_by(|&a, &b| agreement[a].total_cmp(&agreement[b]));
             if let (true, Some(s)) = (h.accepted, weak) {
                 check.holds = false;

@@ -35,7 +35,47 @@ pub fn text(d: &Diagnosis) -> String {
     let _ = writeln!(s, "vehicle: {}", r.vehicle);
     let _ = writeln!(s, "calibration: {}", r.calibrate.join(", "));
     let _ = writeln!(s, "held out: {} ({})", r.validate.join(", "), r.held_out);
-    let _ = writeln!(s, "verdict: {}", r.verdict);
+    let _ = writeln!(s, "verdict: {} ({})", r.verdict, r.verdict_reason);
+    if !r.sensors.is_empty() {
+        let _ = writeln!(
+            s,
+            "\nsensor models (fitted before any term, against the model without terms; nuisance, not physics):"
+        );
+        for m in &r.sensors {
+            let mut parts = vec![format!(
+                "delay {:+.2} s{}",
+                m.delay_s,
+                if m.drift_ppm != 0.0 {
+                    format!(" drifting {:+.0} ppm", m.drift_ppm)
+                } else {
+                    String::new()
+                }
+            )];
+            if m.lag_s > 0.0 {
+                parts.push(format!("lag {:.2} s", m.lag_s));
+            }
+            if m.hold_ticks > 1 {
+                parts.push(format!("updates every {} ticks", m.hold_ticks));
+            }
+            if m.lost_frames > 0 {
+                parts.push(format!("{} samples left out", m.lost_frames));
+            }
+            if m.partial_ticks > 0 {
+                parts.push(format!(
+                    "{} ticks the engine started or stopped in",
+                    m.partial_ticks
+                ));
+            }
+            let _ = writeln!(
+                s,
+                "  {} on {}: {} (residual cut {:.0} %)",
+                m.channel,
+                m.recording,
+                parts.join(", "),
+                m.residual_cut * 100.0
+            );
+        }
+    }
     let _ = writeln!(s, "\nlocated: {}", r.located.component);
     if !r.located.trace.is_empty() {
         let _ = writeln!(s, "  trace: {}", r.located.trace.join(" → "));
@@ -71,6 +111,9 @@ pub fn text(d: &Diagnosis) -> String {
     }
     for (i, e) in r.effects.iter().enumerate() {
         let _ = writeln!(s, "\neffect: {} — {}", e.name, e.description);
+        if let Some(c) = super::library::candidate(&e.name) {
+            let _ = writeln!(s, "  driven by: {}", c.driven_by);
+        }
         for p in &e.parameters {
             let _ = writeln!(s, "  {}", fmt_param(p));
         }
@@ -118,6 +161,42 @@ pub fn text(d: &Diagnosis) -> String {
                 "  RMSE {k}: calibration {}, held out {}",
                 pair(e.rmse_calibration.get(k)),
                 pair(e.rmse_validation.get(k))
+            );
+        }
+        for (k, v) in &e.cumulative_validation {
+            let _ = writeln!(
+                s,
+                "  held-out totals over {:.0} s windows ({k}), RMS: {:.2} → {:.2}",
+                super::fit::CUMULATIVE_WINDOW_S,
+                v[0],
+                v[1]
+            );
+        }
+        for k in &e.regime_checks {
+            let sides = |b: [bool; 2]| match b {
+                [true, true] => "both sides",
+                [true, false] => "the first side",
+                [false, true] => "the second side",
+                _ => "neither side",
+            };
+            let _ = writeln!(
+                s,
+                "  regime test {}: acts on {}, held-out cut per side {:.0} % / {:.0} %{}",
+                k.split,
+                sides(k.acts_in),
+                k.side_cut[0] * 100.0,
+                k.side_cut[1] * 100.0,
+                if k.split_threshold > 0.0 {
+                    format!(
+                        ", refitted per side it keeps {:.0} % / {:.0} % of its effect (split likelihood ratio {:.1}, threshold {:.1})",
+                        k.agreement[0] * 100.0,
+                        k.agreement[1] * 100.0,
+                        k.split_lr,
+                        k.split_threshold
+                    )
+                } else {
+                    String::new()
+                }
             );
         }
     }

@@ -901,12 +901,8 @@ fn run_drive(
         s.quantum *= logger.quantum_scale(name);
         s
     };
-    let mut fuel_gps = gated(&l("fuel"), scaled("fuel"), level, rng);
-    for (f, on) in fuel_gps.iter_mut().zip(&fuel_on) {
-        if !on {
-            *f = 0.0;
-        }
-    }
+    // The noise is drawn in the order the generator drew it before it had a logger, so that an
+    // ideal log is the recording it made then.
     let mut rec = Recording {
         name: drive.name(),
         dt_s: drive_dt_s,
@@ -927,7 +923,7 @@ fn run_drive(
         soc: noisy(&l("soc"), scaled("soc"), level, rng, None),
         current_a: noisy(&l("i"), scaled("i"), level, rng, None),
         voltage_v: noisy(&l("v_batt"), scaled("v_batt"), level, rng, None),
-        fuel_gps,
+        fuel_gps: gated(&l("fuel"), scaled("fuel"), level, rng),
         grade_rad: None,
         mga_power_w: log_machines.then(|| noisy(&l("p_mga"), scaled("p_m"), level, rng, None)),
         mgb_power_w: log_machines.then(|| noisy(&l("p_mgb"), scaled("p_m2"), level, rng, None)),
@@ -938,6 +934,11 @@ fn run_drive(
         temp_c: Some(noisy(&l("temp"), scaled("temp"), level, rng, None)),
         ignored_columns: Vec::new(),
     };
+    for (f, on) in rec.fuel_gps.iter_mut().zip(&fuel_on) {
+        if !on {
+            *f = 0.0;
+        }
+    }
     for x in [
         &mut rec.speed_mps,
         &mut rec.engine_radps,

@@ -5,8 +5,8 @@
 //! passes the regime tests too.
 //!
 //! Guarantee: a term is named only if it passed the held-out test against the model it extends,
-//! brought the held-out totals of the rate it acts on closer (fuel mass, charge), and passed its
-//! regime tests.
+//! did not take the held-out totals of the rate it acts on (fuel mass, charge) away from the
+//! recording, and passed its regime tests.
 
 use rayon::prelude::*;
 
@@ -21,9 +21,10 @@ use crate::vehicle::Vehicle;
 /// cuts a channel's held-out sum of squares by this much (as a significant residual hint must).
 pub const MIN_OUTSIDE_GAIN: f64 = super::sparse::MIN_HINT_GAIN;
 
-/// Least relative cut of the held-out windowed totals (fuel mass, charge) a term acting on a
-/// rate must bring: a rate's timing (a lagging sensor) moves no total, physics does.
-pub const MIN_CUMULATIVE_CUT: f64 = 0.10;
+/// A term acting on a rate must not take the held-out windowed totals (fuel mass, charge) away
+/// from the recording: beyond this fraction of what they were (or of their noise) plus their
+/// noise, it fits a rate's timing (a lagging sensor moves no total), not physics.
+pub const MAX_TOTALS_LOSS: f64 = 0.1;
 
 /// One candidate's fit and held-out test.
 #[derive(Debug, Clone)]
@@ -65,6 +66,9 @@ pub struct Selection {
     pub outside: Option<usize>,
     /// Terms that passed every test but were withheld for that reason.
     pub withheld: Vec<Tried>,
+    /// Terms that passed the held-out and regime tests but whose estimate rests on the sensor
+    /// models' timing, with why.
+    pub fragile: Vec<(&'static Candidate, String)>,
 }
 
 /// The term of `rejected` that shows physics outside the library, against the accepted ones.
@@ -92,8 +96,9 @@ pub fn credible(t: &Tried, sigma: &[f64; 5]) -> bool {
 }
 
 /// Why a term that may pass the held-out test is still not credible, in words (None: it is):
-/// it moves its own channel less than that channel's noise, or a parameter rests on a bound that
-/// is not the term's simpler form (a term used as a patch for something else).
+/// it moves its own channel less than that channel's noise, it takes the held-out totals of its rate away
+/// from the recording, or a parameter rests on a bound that is not the term's simpler form (a
+/// term used as a patch for something else).
 pub fn doubt(t: &Tried, sigma: &[f64; 5]) -> Option<String> {
     let s = &t.fit.spec;
     let last = s.candidates.last()?;
@@ -107,21 +112,23 @@ pub fn doubt(t: &Tried, sigma: &[f64; 5]) -> Option<String> {
         ));
     }
     if fit::CUMULATIVE_CHANNELS.contains(&ch) {
-        let (b, a) = (
-            t.held_out.cumulative_before[ch],
-            t.held_out.cumulative_after[ch],
+        // RMS of a window's total before and after, and from the noise alone.
+        let h = &t.held_out;
+        let per = |ssq: f64| (ssq / h.windows as f64).sqrt();
+        let (b, a, n) = (
+            per(h.cumulative_before[ch]),
+            per(h.cumulative_after[ch]),
+            h.total_noise[ch],
         );
-        if b > 0.0 && a > (1.0 - MIN_CUMULATIVE_CUT) * b {
+        if a > (1.0 + MAX_TOTALS_LOSS) * b.max(n) + n {
             let (what, unit) = if ch == 3 {
                 ("fuel", "g")
             } else {
                 ("charge", "A·s")
             };
             return Some(format!(
-                "it brings the held-out {what} totals no closer (over {:.0} s windows, RMS {:.2} → {:.2} {unit}): a rate's timing, not physics",
-                fit::CUMULATIVE_WINDOW_S,
-                window_rms(t, b),
-                window_rms(t, a)
+                "it takes the held-out {what} totals away from the recording (over {:.0} s windows, RMS {b:.2} → {a:.2} {unit}, noise {n:.2} {unit}): a rate's timing, not physics",
+                fit::CUMULATIVE_WINDOW_S
             ));
         }
     }
@@ -152,13 +159,6 @@ pub fn doubt(t: &Tried, sigma: &[f64; 5]) -> Option<String> {
             };
             format!("{} rests on its bound {bound} {}", s.names[i], s.units[i])
         })
-}
-
-/// The RMS of a windowed-total statistic (its sum of squares over the windows).
-fn window_rms(t: &Tried, ssq: f64) -> f64 {
-    let n: usize = t.held_out.before.n.iter().copied().max().unwrap_or(1);
-    let windows = (n as f64 / fit::CUMULATIVE_WINDOW_S).ceil().max(1.0);
-    (ssq / windows).sqrt()
 }
 
 /// The regime tests of the last candidate of `t` (a single's, or a pair's partner with the first
@@ -195,6 +195,92 @@ fn regime_test(
     o.failed
 }
 
+/// A term whose held-out effect on its channel is below this many noise scales is marginal: the
+/// kind a residue of the sensor models' timing could make, so it must survive [`timing_test`].
+pub const MARGINAL_EFFECT: f64 = 3.0;
+/// A term's effect may move this much, as a share of itself, when every fitted sensor delay is
+/// moved by [`TIMING_SHIFT_TICKS`]; beyond it, the estimate rests on the sensor model's timing.
+pub const MAX_TIMING_SENSITIVITY: f64 = 0.5;
+/// A timing a log resolves poorly, in ticks (a tick's mean or last value says little of when
+/// within it a force acted).
+pub const TIMING_SHIFT_TICKS: f64 = 0.1;
+
+/// Whether the last candidate of `t`, where its effect is marginal, holds when the sensor models'
+/// delays move by [`TIMING_SHIFT_TICKS`] either way (`shifted`: the calibration and held-out sets so shifted): refitted there, its
+/// effect on its channel (on the held-out recordings, as logged) must stay within
+/// [`MAX_TIMING_SENSITIVITY`] of itself. Where the sensors are the identity there is nothing to
+/// shift and the test is not made.
+fn timing_test(
+    vehicle: &Vehicle,
+    val: &Set,
+    shifted: &[(Set, Set)],
+    base: &Terms,
+    t: &Tried,
+    sigma: &[f64; 5],
+) -> Option<String> {
+    let f = &t.fit;
+    let k = f.spec.candidates.len() - 1;
+    let c = f.spec.candidates[k];
+    if c.profile {
+        return None;
+    }
+    let (a, b) = f.spec.ranges[k];
+    let mut x0 = f.x.clone();
+    x0[a..b].copy_from_slice(&f.spec.nominal(vehicle)[a..b]);
+    let extended = f.spec.terms(base, &x0);
+    let ch = super::primary_channel(c.id);
+    let effect = |terms: &Terms| -> Vec<f64> {
+        let (with, without) = (
+            fit::replay(vehicle, val, terms),
+            fit::replay(vehicle, val, &extended),
+        );
+        with.iter()
+            .zip(&without)
+            .flat_map(|(w, o)| {
+                w.get(ch)
+                    .iter()
+                    .zip(o.get(ch))
+                    .map(|(x, y)| x - y)
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    let main = effect(&f.terms);
+    let size = (main.iter().map(|v| v * v).sum::<f64>() / main.len().max(1) as f64).sqrt();
+    // Only a marginal effect is one a timing residue could make.
+    if size <= 0.0 || size >= MARGINAL_EFFECT * sigma[ch] {
+        return None;
+    }
+    let single = Spec::new(&[c], vehicle, &shifted.first()?.0);
+    let mut worst: f64 = 0.0;
+    for (cal_s, _) in shifted {
+        let g = fit::fit(
+            vehicle,
+            cal_s,
+            &extended,
+            single.clone(),
+            sigma,
+            Some(&f.x[a..b]),
+        );
+        let moved = effect(&g.terms);
+        let d = (main
+            .iter()
+            .zip(&moved)
+            .map(|(x, y)| (x - y) * (x - y))
+            .sum::<f64>()
+            / main.len().max(1) as f64)
+            .sqrt();
+        worst = worst.max(d / size);
+    }
+    (worst > MAX_TIMING_SENSITIVITY).then(|| {
+        format!(
+            "its estimate rests on the sensor models' timing: refitted with every fitted delay moved by a tenth of a tick, its effect on the held-out {} moves by {:.0} % of itself (a 1 Hz log cannot tell timing within a tick)",
+            super::model::CHANNELS[ch],
+            worst * 100.0
+        )
+    })
+}
+
 /// How well an accepted candidate explains the held-out recordings, for choosing among
 /// several: the drop of the noise-weighted held-out sum of squares. (The likelihood ratio also
 /// divides by each residual's own autocorrelation, which favours a term that explains less
@@ -211,7 +297,9 @@ fn dof(c: &Candidate, spec: &Spec) -> usize {
     }
 }
 
-pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
+/// Selects the terms: `shifted` holds the calibration and held-out sets with every fitted sensor
+/// delay moved by a quarter tick either way (empty where the sensors are the identity).
+pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set, shifted: &[(Set, Set)]) -> Selection {
     let base = Terms::nominal(vehicle);
     let sigma = fit::noise_scale(cal, &fit::replay(vehicle, cal, &base));
     let singles: Vec<(&'static Candidate, Option<Tried>, String)> = CANDIDATES
@@ -244,14 +332,18 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
         .collect();
     ranked.sort_by(|a, b| rank(b, &sigma).total_cmp(&rank(a, &sigma)));
     let mut rejected = Vec::new();
+    let mut fragile = Vec::new();
     let mut best: Option<Tried> = None;
     for t in ranked {
         let mut t = t.clone();
         match regime_test(vehicle, cal, val, &base, &mut t, &sigma) {
-            None => {
-                best = Some(t);
-                break;
-            }
+            None => match timing_test(vehicle, val, shifted, &base, &t, &sigma) {
+                None => {
+                    best = Some(t);
+                    break;
+                }
+                Some(why) => fragile.push((t.fit.spec.candidates[0], why)),
+            },
             Some(why) => rejected.push((t.fit.spec.candidates[0], why, t)),
         }
     }
@@ -265,6 +357,7 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
             rejected,
             outside,
             withheld: Vec::new(),
+            fragile,
         };
     };
     let first_c = first.fit.spec.candidates[0];
@@ -303,10 +396,13 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
     let mut second = None;
     for mut p in pairs {
         match regime_test(vehicle, cal, val, &base, &mut p, &sigma) {
-            None => {
-                second = Some(p);
-                break;
-            }
+            None => match timing_test(vehicle, val, shifted, &base, &p, &sigma) {
+                None => {
+                    second = Some(p);
+                    break;
+                }
+                Some(why) => fragile.push((p.fit.spec.candidates[1], why)),
+            },
             Some(why) => rejected.push((p.fit.spec.candidates[1], why, p)),
         }
     }
@@ -361,5 +457,6 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
         rejected,
         outside,
         withheld,
+        fragile,
     }
 }

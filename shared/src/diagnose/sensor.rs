@@ -1,12 +1,14 @@
 //! Sensor models as nuisance terms, fitted per channel before any physics term is tried and
 //! reported apart from physics. A logger stamps channels from several ECUs and devices (field
-//! notes, "Vehicle data loggers"): the logged speed is re-timed onto the force inputs' clock (it
-//! is an input of every component); each compared output — battery current, terminal voltage,
-//! fuel rate — is compared through the same sensor model as the recording, applied to the
-//! model's output: a pure delay that may drift (CAN latency, a device clock of its own), a
-//! first-order lag (the fuel rate: an ECU's filtered estimate or a flow meter), a zero-order hold
-//! where a channel updates less often than the log, and lost frames (a repeated value where the
-//! model moved by far more than the noise) left out of every comparison.
+//! notes, "Vehicle data loggers"), so each compared channel — battery current, terminal voltage,
+//! SoC, fuel rate, speed — is compared with the recording through the sensor model its logger
+//! put between them, applied to the model's output: a pure delay that may drift (CAN latency, a
+//! device clock of its own), a first-order lag (the fuel rate: an ECU's filtered estimate or a
+//! flow meter; the speed: a tick's mean is a smoothing of what the forces do within it), a
+//! zero-order hold where a channel updates less often than the log, and lost frames (a repeated
+//! value where the model moved by far more than the noise) left out of every comparison. The
+//! speed channel integrates the forces from its anchors, so its sensor acts on the model's
+//! one-step speed changes, which are then integrated again from the same anchors.
 //!
 //! Offsets and gains are not nuisance here: a fuel gain is `fuel_map_scale`, a current offset is
 //! `current_sensor_bias`, a voltage offset is `ocv_offset` — the library names them, and a sensor
@@ -35,10 +37,17 @@ pub const LAG_LEVELS_S: [f64; 12] = [
 ];
 /// A sensor model is kept only where it cuts the channel's (gain- and offset-profiled) sum of
 /// squares by this fraction; otherwise the channel is compared as logged.
-pub const MIN_SENSOR_CUT: f64 = 0.02;
+pub const MIN_SENSOR_CUT: f64 = 0.05;
+/// The speed channel's delay is kept only where it cuts its changes' sum of squares by this.
+pub const MIN_SPEED_TIMING_CUT: f64 = 0.2;
+/// A re-timing of the logged speed is kept only where it cuts the speed changes' profiled sum of
+/// squares by this fraction (interpolating the recording smooths its noise, which alone cuts it
+/// by up to a third).
+pub const MIN_RETIMING_CUT: f64 = 0.4;
 /// The longest hold (ticks between a channel's updates) looked for.
 const MAX_HOLD_TICKS: usize = 10;
-/// The channels that get an output sensor model (indices into [`model::CHANNELS`]).
+/// The channels compared on their levels (indices into [`model::CHANNELS`]); the speed is
+/// compared on its one-step changes.
 const OUTPUT_CHANNELS: [usize; 4] = [0, 1, 2, 3];
 const SOC: usize = 2;
 const FUEL: usize = 3;
@@ -97,16 +106,15 @@ impl ChannelSensor {
     }
 }
 
-/// The sensor models of one recording: the logged speed's re-timing onto the inputs' clock, and
-/// per fitted channel the model applied to the model's output.
+/// The sensor models of one recording, one per compared channel. The speed's acts on the
+/// model's one-step speed changes, integrated again from the channel's anchors.
 #[derive(Debug, Clone, PartialEq, Default)]
 pub struct Observation {
-    /// The logged speed lagged the force inputs by speed_delay_s + speed_drift·(t − t₀), s; the
-    /// recording the diagnosis uses is re-timed by that much.
-    pub speed_delay_s: f64,
-    pub speed_drift: f64,
-    pub speed_cut: f64,
     pub channels: [ChannelSensor; 5],
+    /// Ticks the engine started or stopped in, left out of the current and fuel comparisons.
+    pub partial_ticks: usize,
+    /// The speed channel's anchors (where its integration restarts from the logged speed).
+    pub speed_anchor: Vec<bool>,
 }
 
 impl Observation {
@@ -129,6 +137,16 @@ impl Observation {
                 model::profile_soc_offsets(&rec.soc, &mut out.soc, rec.dt_s);
             }
         }
+        let s = &self.channels[SPEED];
+        if !s.is_identity() && self.speed_anchor.len() == out.speed_mps.len() {
+            let mut inc = model::speed_steps(&out.speed_mps, &self.speed_anchor);
+            s.observe(&mut inc, rec.dt_s);
+            for k in 1..out.speed_mps.len() {
+                if !self.speed_anchor[k] {
+                    out.speed_mps[k] = (out.speed_mps[k - 1] + inc[k - 1]).max(0.0);
+                }
+            }
+        }
     }
 
     /// Whether sample k of channel c takes part in comparisons (not a lost frame's repeat).
@@ -140,18 +158,6 @@ impl Observation {
     /// The models in the report's form (only those that are not the identity).
     pub fn report(&self, recording: &str) -> Vec<SensorModel> {
         let mut v = Vec::new();
-        if self.speed_delay_s != 0.0 || self.speed_drift != 0.0 {
-            v.push(SensorModel {
-                recording: recording.to_owned(),
-                channel: model::CHANNELS[SPEED].to_owned(),
-                delay_s: self.speed_delay_s,
-                drift_ppm: self.speed_drift * 1e6,
-                lag_s: 0.0,
-                hold_ticks: 1,
-                lost_frames: 0,
-                residual_cut: self.speed_cut,
-            });
-        }
         for (c, s) in self.channels.iter().enumerate() {
             let stale = s.stale.iter().filter(|x| **x).count();
             if s.is_identity() && stale == 0 {
@@ -165,6 +171,11 @@ impl Observation {
                 lag_s: s.lag_s,
                 hold_ticks: s.hold_ticks.max(1),
                 lost_frames: stale,
+                partial_ticks: if c == 0 || c == FUEL {
+                    self.partial_ticks
+                } else {
+                    0
+                },
                 residual_cut: s.cut,
             });
         }
@@ -246,14 +257,47 @@ fn align(
     model: &[f64],
     dt_s: f64,
     lag_s: f64,
+    compare: Compare,
     use_k: &dyn Fn(usize) -> bool,
 ) -> (f64, f64, f64) {
     let mut buf = vec![0.0; model.len()];
-    let mut cost = |d: f64, e: f64| {
+    search(model.len() as f64 * dt_s, |d: f64, e: f64| {
         buf.copy_from_slice(model);
         transform(&mut buf, dt_s, d, e, lag_s);
-        profiled_ssr(data, &buf, use_k)
-    };
+        ssr(compare, data, &buf, use_k)
+    })
+}
+
+/// What a timing is read from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+enum Compare {
+    /// The series as they are (the speed's one-step changes already are changes).
+    Levels,
+    /// Their one-step changes: a timing shows in a channel's fast changes, while a physics
+    /// error (an offset, a gain, a slow function of the state) mostly does not, so it cannot
+    /// bend the timing.
+    Changes,
+}
+
+/// [`profiled_ssr`] of the series or of their one-step changes.
+fn ssr(compare: Compare, data: &[f64], x: &[f64], use_k: &dyn Fn(usize) -> bool) -> f64 {
+    match compare {
+        Compare::Levels => profiled_ssr(data, x, use_k),
+        Compare::Changes => {
+            let n = data.len().min(x.len());
+            let dd: Vec<f64> = (0..n)
+                .map(|k| if k > 0 { data[k] - data[k - 1] } else { 0.0 })
+                .collect();
+            let dx: Vec<f64> = (0..n)
+                .map(|k| if k > 0 { x[k] - x[k - 1] } else { 0.0 })
+                .collect();
+            profiled_ssr(&dd, &dx, &|k| k > 0 && use_k(k) && use_k(k - 1))
+        }
+    }
+}
+
+/// The grid search of [`align`] over any cost of (delay, drift), for a recording `span_s` long.
+fn search(span_s: f64, mut cost: impl FnMut(f64, f64) -> f64) -> (f64, f64, f64) {
     let steps = ((DELAY_RANGE_S.1 - DELAY_RANGE_S.0) / DELAY_STEP_S).round() as usize;
     let mut best = (0.0, 0.0, cost(0.0, 0.0));
     for i in 0..=steps {
@@ -264,7 +308,6 @@ fn align(
         }
     }
     // Drift only where the recording is long enough for it to move the delay by a step.
-    let span_s = model.len() as f64 * dt_s;
     if DRIFT_MAX * span_s > DELAY_STEP_S {
         let d0 = best.0;
         for i in 0..DRIFT_LEVELS {
@@ -383,237 +426,338 @@ fn hold_of(data: &[f64], model: &[f64]) -> (usize, Vec<bool>) {
     (hold, updates)
 }
 
-/// Increments of the model's speed channel: one step's change inside a re-anchored window, 0
-/// across an anchor (where the step is not the forces' doing).
-fn speed_increments(model_speed: &[f64], dt_s: f64) -> (Vec<f64>, Vec<bool>) {
-    let window = ((model::SPEED_WINDOW_S / dt_s).round() as usize).max(2);
-    let n = model_speed.len();
-    let mut inc = vec![0.0; n];
-    let mut ok = vec![false; n];
-    for k in 0..n.saturating_sub(1) {
-        if (k + 1) % window != 0 {
-            inc[k] = model_speed[k + 1] - model_speed[k];
-            ok[k] = true;
-        }
-    }
-    (inc, ok)
+/// Increments of a speed: one step's change, 0 where the channel re-anchors at the next sample.
+fn increments(speed: &[f64], anchors: &[bool]) -> Vec<f64> {
+    model::speed_steps(speed, anchors)
 }
 
-/// The recording with its speed re-timed by d(t) = delay + drift·t: v_new(t) = v(t + d(t)).
-fn retimed(rec: &Recording, delay_s: f64, drift: f64) -> Recording {
-    let mut r = rec.clone();
+/// The samples whose one-step speed change says something of time: moving, inside an anchored
+/// window.
+fn moving(rec: &Recording, model_inc: &[f64], anchors: &[bool]) -> Vec<bool> {
+    let n = rec.len();
+    (0..n)
+        .map(|k| {
+            k + 1 < n && !anchors[k + 1] && (rec.speed_mps[k] > 0.5 || model_inc[k].abs() > 0.05)
+        })
+        .collect()
+}
+
+/// The logged speed re-timed by d(t) = delay + drift·t: v_new(t) = v(t + d(t)).
+fn retimed(rec: &Recording, delay_s: f64, drift: f64) -> Vec<f64> {
     if delay_s == 0.0 && drift == 0.0 {
-        return r;
+        return rec.speed_mps.clone();
     }
     let dt = rec.dt_s;
-    r.speed_mps = (0..rec.len())
+    (0..rec.len())
         .map(|k| {
             let t = k as f64 * dt;
-            interpolate(&rec.speed_mps, (t + delay_s + drift * t) / dt).max(0.0)
+            let v = interpolate(&rec.speed_mps, (t + delay_s + drift * t) / dt);
+            // A standstill stays one (interpolating into a stop would creep).
+            if rec.speed_mps[k] <= model::STANDSTILL_MPS && v <= 2.0 * model::STANDSTILL_MPS {
+                rec.speed_mps[k]
+            } else {
+                v.max(0.0)
+            }
         })
-        .collect();
-    r
+        .collect()
 }
 
-/// The speed's re-timing: the model's one-step speed changes (from the logged forces) against
-/// the logged speed's, at the delay and drift that align them best (gain and offset profiled:
-/// a mass or road-load error scales or shifts the forces, it does not move them in time).
-fn speed_alignment(vehicle: &Vehicle, rec: &Recording) -> (f64, f64, f64) {
+/// The logged speed onto the force inputs' clock: the delay and drift at which the logged
+/// speed's one-step changes, re-timed, best match the model's (from the logged forces; gain and
+/// offset profiled: a mass or road-load error scales or shifts the forces, it does not move them
+/// in time). The machines' speeds come from the logged speed, so this aligns the electrical
+/// model's inputs; a tick's mean of speed, against the step mean the model takes, shows as about
+/// half a tick. Re-timing interpolates, which also smooths the recording's noise and so cuts its
+/// sum of squares by itself: a re-timing is kept only where it cuts by [`MIN_RETIMING_CUT`].
+/// Returns (delay, drift, cut of the profiled sum of squares).
+fn speed_retiming(vehicle: &Vehicle, rec: &Recording) -> (f64, f64, f64) {
     let p = Prepared::new(vehicle, rec);
     let mut out = Channels::default();
     model::components(vehicle, rec, &p, &Terms::nominal(vehicle), None, &mut out);
-    let (inc, ok) = speed_increments(&out.speed_mps, rec.dt_s);
-    let n = rec.len();
-    let data: Vec<f64> = (0..n)
-        .map(|k| {
-            if k + 1 < n {
-                rec.speed_mps[k + 1] - rec.speed_mps[k]
-            } else {
-                0.0
-            }
-        })
-        .collect();
-    // Moving samples only (at rest both are zero and say nothing of time).
-    let moving = |k: usize| ok[k] && (rec.speed_mps[k] > 0.5 || inc[k].abs() > 0.05);
-    let identity = profiled_ssr(&data, &inc, &moving);
-    let (d, e, c) = align(&data, &inc, rec.dt_s, 0.0, &moving);
+    let anchors = &p.speed_anchor;
+    let model_inc = increments(&out.speed_mps, anchors);
+    let ok = moving(rec, &model_inc, anchors);
+    let use_k = |k: usize| ok[k];
+    let cost = |d: f64, e: f64| {
+        profiled_ssr(
+            &increments(&retimed(rec, d, e), anchors),
+            &model_inc,
+            &use_k,
+        )
+    };
+    let identity = cost(0.0, 0.0);
+    let (d, e, c) = search(rec.len() as f64 * rec.dt_s, cost);
     let cut = if identity > 0.0 {
         1.0 - c / identity
     } else {
         0.0
     };
-    if cut >= MIN_SENSOR_CUT {
+    if cut >= MIN_RETIMING_CUT {
         (d, e, cut)
     } else {
         (0.0, 0.0, 0.0)
     }
 }
 
-/// The sensor models of a diagnosis: calibration and held-out recordings re-timed, and one
-/// [`Observation`] for each. The fuel lag is one for all (one sensor); delays, drifts, holds and
+/// The series a channel's sensor is fitted on, and what is compared: its levels' one-step
+/// changes, or for the speed its one-step changes (logged and modelled) as they are, with the
+/// samples that carry them.
+fn series(
+    rec: &Recording,
+    out: &Channels,
+    anchors: &[bool],
+    c: usize,
+) -> (Vec<f64>, Vec<f64>, Vec<bool>, Compare) {
+    if c != SPEED {
+        return (
+            model::recorded(rec, c).to_vec(),
+            out.get(c).to_vec(),
+            vec![true; rec.len()],
+            Compare::Changes,
+        );
+    }
+    let model_inc = increments(&out.speed_mps, anchors);
+    let ok = moving(rec, &model_inc, anchors);
+    (
+        increments(&rec.speed_mps, anchors),
+        model_inc,
+        ok,
+        Compare::Levels,
+    )
+}
+
+/// The sensor models of a diagnosis: per recording the logged speed re-timed onto the force
+/// inputs' clock (what the components are fed), and one [`Observation`] per calibration and
+/// held-out recording. A lag is one for all recordings (one sensor); delays, drifts, holds and
 /// lost frames are per recording (a logger restarts its clocks with each drive).
 #[derive(Debug)]
 pub struct Fitted {
-    pub cal: Vec<Recording>,
-    pub val: Vec<Recording>,
+    pub cal: Vec<Vec<f64>>,
+    pub val: Vec<Vec<f64>>,
     pub cal_obs: Vec<Observation>,
     pub val_obs: Vec<Observation>,
+    /// Per calibration then held-out recording: the speed's re-timing (delay, drift, cut).
+    pub retiming: Vec<(f64, f64, f64)>,
+}
+
+impl Fitted {
+    /// The same sensor models with every fitted delay (the speed's re-timing too) moved by
+    /// `shift_s`: a timing the log cannot tell from the fitted one (see `select::timing_test`).
+    /// None where no delay was fitted.
+    pub fn shifted(
+        &self,
+        cal_in: &[Recording],
+        val_in: &[Recording],
+        shift_s: f64,
+    ) -> Option<Fitted> {
+        let any = self.retiming.iter().any(|t| t.0 != 0.0 || t.1 != 0.0)
+            || self.cal_obs.iter().chain(&self.val_obs).any(|o| {
+                o.channels
+                    .iter()
+                    .any(|c| c.delay_s != 0.0 || c.drift != 0.0)
+            });
+        if !any {
+            return None;
+        }
+        let mut retiming = self.retiming.clone();
+        for t in &mut retiming {
+            if t.0 != 0.0 || t.1 != 0.0 {
+                t.0 += shift_s;
+            }
+        }
+        let n = cal_in.len();
+        let recs = |ins: &[Recording], ts: &[(f64, f64, f64)]| -> Vec<Vec<f64>> {
+            ins.iter()
+                .zip(ts)
+                .map(|(r, t)| retimed(r, t.0, t.1))
+                .collect()
+        };
+        let shift = |obs: &[Observation]| -> Vec<Observation> {
+            obs.iter()
+                .map(|o| {
+                    let mut o = o.clone();
+                    for c in &mut o.channels {
+                        if c.delay_s != 0.0 || c.drift != 0.0 {
+                            c.delay_s += shift_s;
+                        }
+                    }
+                    o
+                })
+                .collect()
+        };
+        Some(Fitted {
+            cal: recs(cal_in, &retiming[..n]),
+            val: recs(val_in, &retiming[n..]),
+            cal_obs: shift(&self.cal_obs),
+            val_obs: shift(&self.val_obs),
+            retiming,
+        })
+    }
 }
 
 /// Fits the sensor models against the model without terms.
 pub fn fit(vehicle: &Vehicle, cal: &[Recording], val: &[Recording]) -> Fitted {
     let nominal = Terms::nominal(vehicle);
-    // 1. The speed onto the inputs' clock.
-    let retime = |recs: &[Recording]| -> (Vec<Recording>, Vec<Observation>) {
+    // 1. The logged speed onto the inputs' clock.
+    let mut retiming = Vec::new();
+    let mut retime = |recs: &[Recording]| -> Vec<Vec<f64>> {
         recs.iter()
             .map(|r| {
-                let (d, e, cut) = speed_alignment(vehicle, r);
-                let obs = Observation {
-                    speed_delay_s: d,
-                    speed_drift: e,
-                    speed_cut: cut,
-                    ..Observation::default()
-                };
-                (retimed(r, d, e), obs)
+                let (d, e, cut) = speed_retiming(vehicle, r);
+                retiming.push((d, e, cut));
+                retimed(r, d, e)
             })
-            .unzip()
+            .collect()
     };
-    let (cal_r, mut cal_obs) = retime(cal);
-    let (val_r, mut val_obs) = retime(val);
-    // 2. The nominal replay of every (re-timed) recording.
-    let replay = |recs: &[Recording]| -> Vec<Channels> {
+    let cal_speed = retime(cal);
+    let val_speed = retime(val);
+    // 2. The model without terms, fed the re-timed speed.
+    let replay = |recs: &[Recording], speeds: &[Vec<f64>]| -> Vec<Channels> {
         recs.iter()
-            .map(|r| {
-                let p = Prepared::new(vehicle, r);
+            .zip(speeds)
+            .map(|(r, v)| {
+                let p = Prepared::with_input_speed(vehicle, r, v);
                 let mut o = Channels::default();
                 model::components(vehicle, r, &p, &nominal, None, &mut o);
                 o
             })
             .collect()
     };
-    let cal_out = replay(&cal_r);
-    let val_out = replay(&val_r);
-    // 3. Lost frames and holds per recording and channel.
-    for (recs, outs, obs) in [
-        (&cal_r, &cal_out, &mut cal_obs),
-        (&val_r, &val_out, &mut val_obs),
-    ] {
+    let (cal_out, val_out) = (replay(cal, &cal_speed), replay(val, &val_speed));
+    let blank = |recs: &[Recording]| -> Vec<Observation> {
+        recs.iter()
+            .map(|r| Observation {
+                speed_anchor: model::speed_anchors(vehicle, r),
+                ..Observation::default()
+            })
+            .collect()
+    };
+    let (mut cal_obs, mut val_obs) = (blank(cal), blank(val));
+    // 3. Partial engine ticks, lost frames and holds per recording and channel.
+    for (recs, outs, obs) in [(cal, &cal_out, &mut cal_obs), (val, &val_out, &mut val_obs)] {
         for ((r, o), ob) in recs.iter().zip(outs.iter()).zip(obs.iter_mut()) {
-            for c in OUTPUT_CHANNELS {
+            let partial = model::partial_engine_ticks(vehicle, r);
+            ob.partial_ticks = partial.iter().filter(|p| **p).count();
+            for c in [0, 1, 3] {
                 let (data, m) = (model::recorded(r, c), o.get(c));
                 let (hold, updates) = hold_of(data, m);
+                let s = &mut ob.channels[c];
                 if hold > 1 {
                     // A held channel repeats by design: its repeats are not lost frames.
-                    ob.channels[c].hold_ticks = hold;
-                    ob.channels[c].updates = updates;
+                    s.hold_ticks = hold;
+                    s.updates = updates;
                 } else {
-                    ob.channels[c].stale = stale_frames(data, m, noise_of(data, m));
+                    s.stale = stale_frames(data, m, noise_of(data, m));
+                }
+                if c != 1 && ob.partial_ticks > 0 {
+                    if s.stale.is_empty() {
+                        s.stale = vec![false; r.len()];
+                    }
+                    for (x, p) in s.stale.iter_mut().zip(&partial) {
+                        *x |= *p;
+                    }
                 }
             }
         }
     }
-    // 4. The fuel lag, one for all calibration recordings: each lag with its best delays.
     let fuel_gate = |r: &Recording| -> Vec<bool> { r.fuel_gps.iter().map(|f| *f == 0.0).collect() };
-    let channel_cost = |r: &Recording, o: &Channels, ob: &Observation, c: usize, lag: f64| {
-        let data = model::recorded(r, c);
+    // A channel's best delay and drift at a lag (None: the identity's cost), on one recording.
+    let cost = |r: &Recording, o: &Channels, ob: &Observation, c: usize, lag: Option<f64>| {
+        let (data, m, ok, compare) = series(r, o, &ob.speed_anchor, c);
         let s = &ob.channels[c];
-        let gate = if c == FUEL && lag > 0.0 {
-            fuel_gate(r)
-        } else {
-            Vec::new()
+        let gate = match (c, lag) {
+            (FUEL, Some(l)) if l > 0.0 => fuel_gate(r),
+            _ => Vec::new(),
         };
         let use_k = |k: usize| {
-            !s.stale.get(k).copied().unwrap_or(false) && !gate.get(k).copied().unwrap_or(false)
+            ok[k]
+                && !s.stale.get(k).copied().unwrap_or(false)
+                && !gate.get(k).copied().unwrap_or(false)
         };
-        let m = o.get(c);
-        // A hold is applied after the delay and lag: align on the held model.
-        if s.hold_ticks > 1 {
-            let held_cost = |d: f64, e: f64| {
+        let held = |x: &mut Vec<f64>| {
+            if s.hold_ticks > 1 {
                 let probe = ChannelSensor {
-                    delay_s: d,
-                    drift: e,
-                    lag_s: lag,
                     hold_ticks: s.hold_ticks,
                     updates: s.updates.clone(),
                     ..ChannelSensor::default()
                 };
-                let mut x = m.to_vec();
-                probe.observe(&mut x, r.dt_s);
-                profiled_ssr(data, &x, &use_k)
+                probe.observe(x, r.dt_s);
+            }
+        };
+        match lag {
+            None => {
+                let mut x = m.clone();
+                held(&mut x);
+                (0.0, 0.0, ssr(compare, &data, &x, &use_k))
+            }
+            Some(lag) => {
+                let (d, e, c0) = align(&data, &m, r.dt_s, lag, compare, &use_k);
+                if s.hold_ticks > 1 {
+                    // A hold is applied after the delay and lag: the cost of the held model.
+                    let mut x = m.clone();
+                    transform(&mut x, r.dt_s, d, e, lag);
+                    held(&mut x);
+                    (d, e, ssr(compare, &data, &x, &use_k))
+                } else {
+                    (d, e, c0)
+                }
+            }
+        }
+    };
+    // 4. Per compared channel (the speed on its one-step changes, against the recorded speed as
+    // logged): the lag (one for all calibration recordings, each at its best delay), then the
+    // delay and drift of each recording with that lag.
+    for c in [0, 1, 2, 3, SPEED] {
+        let levels: &[f64] = if c == FUEL { &LAG_LEVELS_S } else { &[0.0] };
+        let total = |lag: Option<f64>| -> f64 {
+            cal.iter()
+                .zip(&cal_out)
+                .zip(&cal_obs)
+                .map(|((r, o), ob)| cost(r, o, ob, c, lag).2)
+                .sum()
+        };
+        let identity = total(None);
+        let (mut lag, mut best) = (0.0, f64::INFINITY);
+        for &l in levels {
+            let t = total(Some(l));
+            if t < best {
+                (lag, best) = (l, t);
+            }
+        }
+        if !(identity > 0.0 && best < (1.0 - MIN_SENSOR_CUT) * identity) {
+            lag = 0.0;
+        }
+        for (recs, outs, obs) in [(cal, &cal_out, &mut cal_obs), (val, &val_out, &mut val_obs)] {
+            // The speed's timing must explain a share of its changes that a mass or road-load
+            // error's change of their shape cannot (in a log with no timing error, one of those
+            // lets a delay cut up to about 15 %).
+            let min_cut = if c == SPEED {
+                MIN_SPEED_TIMING_CUT
+            } else {
+                MIN_SENSOR_CUT
             };
-            let (d, e, _) = align(data, m, r.dt_s, lag, &use_k);
-            (d, e, held_cost(d, e))
-        } else {
-            align(data, m, r.dt_s, lag, &use_k)
-        }
-    };
-    let identity_cost = |r: &Recording, o: &Channels, ob: &Observation, c: usize| {
-        let s = &ob.channels[c];
-        let use_k = |k: usize| !s.stale.get(k).copied().unwrap_or(false);
-        let mut x = o.get(c).to_vec();
-        if s.hold_ticks > 1 {
-            let probe = ChannelSensor {
-                hold_ticks: s.hold_ticks,
-                updates: s.updates.clone(),
-                ..ChannelSensor::default()
-            };
-            probe.observe(&mut x, r.dt_s);
-        }
-        profiled_ssr(model::recorded(r, c), &x, &use_k)
-    };
-    let mut best_lag = (0.0, f64::INFINITY);
-    for lag in LAG_LEVELS_S {
-        let total: f64 = cal_r
-            .iter()
-            .zip(&cal_out)
-            .zip(&cal_obs)
-            .map(|((r, o), ob)| channel_cost(r, o, ob, FUEL, lag).2)
-            .sum();
-        if total < best_lag.1 {
-            best_lag = (lag, total);
-        }
-    }
-    let fuel_identity: f64 = cal_r
-        .iter()
-        .zip(&cal_out)
-        .zip(&cal_obs)
-        .map(|((r, o), ob)| identity_cost(r, o, ob, FUEL))
-        .sum();
-    let fuel_lag = if fuel_identity > 0.0 && best_lag.1 < (1.0 - MIN_SENSOR_CUT) * fuel_identity {
-        best_lag.0
-    } else {
-        0.0
-    };
-    // 5. Delays (and drifts) per recording and channel, with that lag.
-    for (recs, outs, obs) in [
-        (&cal_r, &cal_out, &mut cal_obs),
-        (&val_r, &val_out, &mut val_obs),
-    ] {
-        for ((r, o), ob) in recs.iter().zip(outs.iter()).zip(obs.iter_mut()) {
-            for c in OUTPUT_CHANNELS {
-                let lag = if c == FUEL { fuel_lag } else { 0.0 };
-                let identity = identity_cost(r, o, ob, c);
-                let (d, e, cost) = channel_cost(r, o, ob, c, lag);
-                let s = &mut ob.channels[c];
-                if identity > 0.0 && cost < (1.0 - MIN_SENSOR_CUT) * identity {
+            for ((r, o), ob) in recs.iter().zip(outs.iter()).zip(obs.iter_mut()) {
+                let id = cost(r, o, ob, c, None).2;
+                let (d, e, fitted) = cost(r, o, ob, c, Some(lag));
+                if id > 0.0 && fitted < (1.0 - min_cut) * id {
+                    let s = &mut ob.channels[c];
                     s.delay_s = d;
                     s.drift = e;
                     s.lag_s = lag;
-                    s.cut = 1.0 - cost / identity;
+                    s.cut = 1.0 - fitted / id;
                     if c == FUEL && lag > 0.0 {
                         s.gate = fuel_gate(r);
                     }
-                } else if s.hold_ticks > 1 {
-                    s.cut = 0.0;
                 }
             }
         }
     }
     Fitted {
-        cal: cal_r,
-        val: val_r,
+        cal: cal_speed,
+        val: val_speed,
         cal_obs,
         val_obs,
+        retiming,
     }
 }
 
@@ -640,7 +784,7 @@ mod tests {
         let all = |_k: usize| true;
         let mut best = (0.0, 0.0, f64::INFINITY, 0.0);
         for lag in LAG_LEVELS_S {
-            let (d, e, c) = align(&data, &model, dt, lag, &all);
+            let (d, e, c) = align(&data, &model, dt, lag, Compare::Levels, &all);
             if c < best.2 {
                 best = (d, e, c, lag);
             }

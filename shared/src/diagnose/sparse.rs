@@ -137,7 +137,7 @@ fn columns(
             .collect(),
         4 => raw
             .into_iter()
-            .map(|x| integrated(&x, p.dt_s, model::SPEED_WINDOW_S))
+            .map(|x| from_anchors(&x, p.dt_s, &p.speed_anchor))
             .collect(),
         _ => raw,
     }
@@ -151,6 +151,22 @@ fn integrated(x: &[f64], dt_s: f64, window_s: f64) -> Vec<f64> {
         .enumerate()
         .map(|(k, v)| {
             if k % window == 0 {
+                acc = 0.0;
+            }
+            let before = acc;
+            acc += v * dt_s;
+            before
+        })
+        .collect()
+}
+
+/// Σ_{j<k} x_j·Δt from the last anchor (as the speed channel integrates the forces).
+fn from_anchors(x: &[f64], dt_s: f64, anchors: &[bool]) -> Vec<f64> {
+    let mut acc = 0.0;
+    x.iter()
+        .zip(anchors)
+        .map(|(v, a)| {
+            if *a {
                 acc = 0.0;
             }
             let before = acc;

@@ -289,8 +289,8 @@ fn a_mismatch_no_candidate_explains_is_called_unexplained() {
     );
     assert_eq!(
         r.located.component, "battery circuit (V_oc, R_0)",
-        "{:#?}",
-        r.located
+        "{:#?} {:#?}",
+        r.located, r.sensors
     );
     // Nothing else is wrong: the fuel and speed components agree.
     assert!(
@@ -326,4 +326,189 @@ fn works_at_another_sample_step() {
         s.parameters
     );
     assert!(s.iou.is_some_and(|i| i >= 0.8), "IoU {:?}", s.iou);
+}
+
+fn through(name: &str, hidden: &[&'static str], logger: LoggerKind) -> CaseSpec {
+    CaseSpec {
+        logger,
+        ..spec(name, hidden, false)
+    }
+}
+
+/// The fitted sensor model of `channel` on the first calibration recording.
+fn sensor_of<'a>(
+    d: &'a super::Diagnosis,
+    channel: &str,
+) -> Option<&'a crate::protocol::diagnosis::SensorModel> {
+    d.report
+        .sensors
+        .iter()
+        .find(|s| s.channel == channel && s.recording == d.report.calibrate[0])
+}
+
+#[test]
+fn noise_only_drives_through_realistic_loggers_claim_no_physics() {
+    // A lagging, polled fuel rate, CAN latencies, device clocks that drift, slow channels and
+    // lost frames: the sensors are modelled (and reported) as nuisance, and no term is named.
+    let v = Vehicle::pacifica_hybrid();
+    let d = drives();
+    for (name, logger) in [
+        ("null1", LoggerKind::Typical),
+        ("null3", LoggerKind::Typical),
+        ("null1", LoggerKind::Harsh),
+    ] {
+        let out = scenarios::generate_case(&v, &d, &through(name, &[], logger), 7).expect("case");
+        let diag = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+        let r = &diag.report;
+        let named: Vec<&str> = r.effects.iter().map(|e| e.name.as_str()).collect();
+        assert_eq!(
+            r.verdict, "no_mismatch",
+            "{name} through {logger:?}: named {named:?}: {}",
+            r.verdict_reason
+        );
+        // The fuel rate was compared through a lag: the logger's is 1.2 s (typical), 2 s (harsh).
+        let fuel = sensor_of(&diag, "fuel").expect("a fuel sensor model");
+        let truth = if logger == LoggerKind::Typical {
+            1.2
+        } else {
+            2.0
+        };
+        assert!(
+            (fuel.lag_s - truth).abs() <= 0.75,
+            "{name} {logger:?}: fuel lag {} s against the logger's {truth} s",
+            fuel.lag_s
+        );
+    }
+}
+
+#[test]
+fn a_fuel_map_scale_is_found_through_a_lagging_fuel_sensor() {
+    // The lag moves no total: the fuel gain is recovered within 5 % through the typical logger.
+    let v = Vehicle::pacifica_hybrid();
+    let c = through("fuel_map_scale", &["fuel_map_scale"], LoggerKind::Typical);
+    let out = scenarios::generate_case(&v, &drives(), &c, 7).expect("case");
+    let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+    let s = suite::score(&out, &d);
+    assert_eq!(s.named, ["fuel_map_scale"], "{}", d.report.verdict_reason);
+    assert!(
+        s.parameters
+            .iter()
+            .all(|p| p.4.abs() <= suite::PARAMETER_TOLERANCE),
+        "{:?}",
+        s.parameters
+    );
+    // Its totals came closer: the fuel mass over the held-out windows.
+    let e = &d.report.effects[0];
+    let totals = e.cumulative_validation.get("fuel_g").expect("fuel totals");
+    assert!(totals[1] < 0.5 * totals[0], "fuel totals {totals:?}");
+}
+
+#[test]
+fn a_resistance_that_rises_only_while_charging_is_unexplained_not_named() {
+    // resistance_scale passes the held-out test, but refitted on charge and discharge apart it
+    // keeps none of its effect while discharging: the regime test refuses to name it, and the
+    // verdict says where (the battery circuit) and when (charging).
+    let v = Vehicle::pacifica_hybrid();
+    let c = through(
+        "charge_resistance",
+        &["charge_resistance"],
+        LoggerKind::Typical,
+    );
+    let out = scenarios::generate_case(&v, &drives(), &c, 7).expect("case");
+    let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+    let r = &d.report;
+    let named: Vec<&str> = r.effects.iter().map(|e| e.name.as_str()).collect();
+    assert_eq!(
+        r.verdict, "unexplained",
+        "named {named:?}: {}",
+        r.verdict_reason
+    );
+    assert!(named.is_empty(), "named {named:?}");
+    assert!(r.verdict_reason.contains("regime"), "{}", r.verdict_reason);
+    let rs = r
+        .candidates
+        .iter()
+        .find(|c| c.name == "resistance_scale")
+        .expect("resistance_scale tried");
+    assert!(
+        rs.regime_checks
+            .iter()
+            .any(|k| k.split == "charge/discharge" && !k.holds),
+        "{:?}",
+        rs.regime_checks
+    );
+    assert!(
+        r.mismatches.iter().any(|m| !m.windows.is_empty()),
+        "{:?}",
+        r.mismatches
+    );
+    assert_eq!(r.located.component, "battery circuit (V_oc, R_0)");
+    let hint = r
+        .residual_hints
+        .iter()
+        .find(|h| h.significant && h.signal == "voltage")
+        .expect("a voltage hint");
+    assert!(hint.terms.contains_key("I·charging"), "{:?}", hint.terms);
+}
+
+#[test]
+fn warm_up_follows_the_fuel_burned_not_the_recording_clock() {
+    // The drives start with minutes of electric driving, then a cold engine: the warm-up term,
+    // driven by the fuel energy burned, is named and cuts the held-out fuel residual.
+    let v = Vehicle::pacifica_hybrid();
+    let out = scenarios::generate_case(
+        &v,
+        &drives(),
+        &spec("engine_warmup", &["engine_warmup"], false),
+        7,
+    )
+    .expect("case");
+    let first_fuel = out.calibrate[0]
+        .fuel_gps
+        .iter()
+        .position(|f| *f > 0.0)
+        .unwrap_or(0);
+    assert!(first_fuel >= 60, "engine on after {first_fuel} s");
+    let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+    let s = suite::score(&out, &d);
+    assert_eq!(s.named, ["engine_warmup"], "{}", d.report.verdict_reason);
+    assert!(
+        s.strongest_reduction.iter().all(|r| r.2 >= 0.5),
+        "{:?}",
+        s.strongest_reduction
+    );
+}
+
+#[test]
+fn a_vehicle_file_from_elsewhere_is_diagnosed_with_its_own_limits() {
+    // The compact PHEV's file (other maps, 104 LFP cells, its own V_min and currents): its
+    // discharge limit is found with V_min bounded by its cells, not by ±10 % of its file.
+    let path = std::path::Path::new(env!("CARGO_MANIFEST_DIR"))
+        .join("../campaigns/vehicles/compact-phev.yaml");
+    let v = Vehicle::from_file(&path).expect("compact PHEV");
+    let bp = super::library::candidate("battery_power_limit").expect("candidate");
+    let b = super::library::bounds(bp, &v);
+    assert_eq!(b[1], (1.5 * 104.0, 3.5 * 104.0));
+    let c = through(
+        "battery_power_limit",
+        &["battery_power_limit"],
+        LoggerKind::Typical,
+    );
+    let out = scenarios::generate_case(&v, &drives(), &c, 7).expect("case");
+    let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+    let s = suite::score(&out, &d);
+    assert_eq!(
+        s.named_first,
+        Some(true),
+        "{:?}: {}",
+        s.named,
+        d.report.verdict_reason
+    );
+    assert!(
+        s.parameters
+            .iter()
+            .all(|p| p.4.abs() <= suite::PARAMETER_TOLERANCE),
+        "{:?}",
+        s.parameters
+    );
 }

@@ -47,8 +47,8 @@ pub struct DiagnosisReport {
 pub struct SensorModel {
     pub recording: String,
     pub channel: String,
-    /// The recording lags the model by delay_s + drift·t, s (for `speed`: the logged speed lagged
-    /// the force inputs by that much, and was re-timed onto their clock).
+    /// The recording lags the model by delay_s + drift·t, s (for `speed`: its one-step changes lag
+    /// the forces' by that much; a tick's mean shows as a half-tick lead).
     pub delay_s: f64,
     pub drift_ppm: f64,
     /// First-order lag, s.
@@ -57,6 +57,10 @@ pub struct SensorModel {
     pub hold_ticks: usize,
     /// Samples left out as a lost frame's repeat.
     pub lost_frames: usize,
+    /// Ticks the engine started or stopped in (its logged speed between standstill and idle),
+    /// left out of the current and fuel comparisons.
+    #[serde(default)]
+    pub partial_ticks: usize,
     /// Relative cut of the channel's residual sum of squares (gain and offset profiled).
     pub residual_cut: f64,
 }
@@ -162,6 +166,9 @@ pub struct CandidateResult {
     pub held_out_gain: f64,
     pub accepted: bool,
     pub note: String,
+    /// Its regime tests, where it was credible enough to be tested.
+    #[serde(default)]
+    pub regime_checks: Vec<RegimeCheck>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
