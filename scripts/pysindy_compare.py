@@ -13,7 +13,12 @@ constant -> ocv_offset, with temperature -> resistance_temperature, else resista
 capacity_fade; speed: a -> mass_error, v -> road_load_error, else road_grade; current: constant
 -> hidden_aux_load, with SoC -> battery_power_limit, with I or P -> motor_loss_scale, else
 regen_limit). Prints, per case, the hidden effects, PySINDy's claim and its held-out RMSE
-reduction on the hidden effect's channel next to phevlab's, and the totals.
+reduction on the hidden effect's channel next to phevlab's, and the totals per logger (the
+manifest's `logger`). A case whose hidden effect is outside the library (the manifest's
+`expected_verdict` is `unexplained`) is right for PySINDy only if it claims nothing (it has no
+notion of "a mismatch no library term explains"), for phevlab if it answers `unexplained` and
+names nothing. The residuals are those phevlab starts from: the model without terms, compared
+through the sensor models it fitted (a scenarios run of an older phevlab writes them raw).
 """
 import csv
 import json
@@ -112,9 +117,9 @@ def ours(report, manifest_case, channel):
 
 
 def main(dirs):
-    n_eff = first_sindy = first_ours = null_sindy = null_ours = n_null = 0
+    stats = {}
     fits_s, fits_o, terms = [], [], []
-    print(f"{'case':44} {'hidden':40} {'PySINDy claims':28} {'ΔRMSE SINDy':>11} {'ΔRMSE ours':>10} {'ours named':30}")
+    print(f"{'case':48} {'hidden':40} {'PySINDy claims':28} {'ΔRMSE SINDy':>11} {'ΔRMSE ours':>10} {'ours named':30}")
     for d in dirs:
         d = Path(d)
         manifest = json.loads((d / "manifest.json").read_text())
@@ -128,25 +133,37 @@ def main(dirs):
             claim = name_of(best[0], best[2]) if best else None
             named = [e["name"] for e in report["effects"]]
             hidden = c["hidden"]
-            if hidden:
-                n_eff += 1
-                first_sindy += int(claim in hidden)
-                first_ours += int(bool(named) and named[0] in hidden)
+            st = stats.setdefault(c.get("logger", "-"), dict(n_eff=0, first_s=0, first_o=0, n_null=0, null_s=0, null_o=0, n_out=0, out_s=0, out_o=0))
+            outside = c.get("expected_verdict") == "unexplained"
+            if outside:
+                st["n_out"] += 1
+                st["out_s"] += int(claim is None)
+                st["out_o"] += int(not named and report["verdict"] == "unexplained")
+            elif hidden:
+                st["n_eff"] += 1
+                st["first_s"] += int(claim in hidden)
+                st["first_o"] += int(bool(named) and named[0] in hidden)
                 ch = PRIMARY.get(hidden[0], "current")
                 fits_s.append(gains[ch])
                 fits_o.append(ours(report, c, ch))
                 if best:
                     terms.append(best[3])
             else:
-                n_null += 1
-                null_sindy += int(claim is None)
-                null_ours += int(not named)
+                st["n_null"] += 1
+                st["null_s"] += int(claim is None)
+                st["null_o"] += int(not named and report["verdict"] == "no_mismatch")
             label = f"{claim} ({best[2]} on {best[0]}, {best[3]} terms)" if best else "-"
-            print(f"{c['case']:44} {'+'.join(hidden) or '(null)':40} {label[:28]:28} "
-                  f"{(fits_s[-1] if hidden else float('nan')) * 100:10.0f}% {(fits_o[-1] if hidden else float('nan')) * 100:9.0f}% {'+'.join(named):30}")
+            effect = hidden and not outside
+            print(f"{c['case']:48} {'+'.join(hidden) or '(null)':40} {label[:28]:28} "
+                  f"{(fits_s[-1] if effect else float('nan')) * 100:10.0f}% {(fits_o[-1] if effect else float('nan')) * 100:9.0f}% {'+'.join(named):30}")
     print()
-    print(f"identification (claim = a hidden effect): PySINDy {first_sindy}/{n_eff} ({100 * first_sindy / max(n_eff, 1):.0f} %), phevlab {first_ours}/{n_eff} ({100 * first_ours / max(n_eff, 1):.0f} %)")
-    print(f"null cases with no claim: PySINDy {null_sindy}/{n_null}, phevlab {null_ours}/{n_null}")
+    print(f"{'logger':8} {'identified: PySINDy':>20} {'phevlab':>9} {'nulls clean: PySINDy':>21} {'phevlab':>9} {'out-of-lib: PySINDy':>20} {'phevlab':>9}")
+    tot = {}
+    for lg, st in sorted(stats.items()):
+        for k, v in st.items():
+            tot[k] = tot.get(k, 0) + v
+    for lg, st in sorted(stats.items()) + [("all", tot)]:
+        print(f"{lg:8} {st['first_s']:>12}/{st['n_eff']:<7} {st['first_o']:>3}/{st['n_eff']:<5} {st['null_s']:>13}/{st['n_null']:<7} {st['null_o']:>3}/{st['n_null']:<5} {st['out_s']:>12}/{st['n_out']:<7} {st['out_o']:>3}/{st['n_out']:<5}")
     print(f"median held-out RMSE reduction on the hidden effect's channel: PySINDy {100 * np.nanmedian(fits_s):.0f} %, phevlab {100 * np.nanmedian(fits_o):.0f} %")
     if terms:
         print(f"PySINDy terms in its claimed residual model: median {int(np.median(terms))}, max {max(terms)}")

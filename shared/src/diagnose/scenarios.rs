@@ -990,7 +990,7 @@ pub fn generate_case(
     }
     let mut rng = Rng::new(h ^ (spec.noise_level.to_bits()));
     // The logger draws from its own stream: the truth's draws are the same through every logger.
-    let mut logger_rng = Rng::new(h ^ 0x5EED_0F_10_66E5 ^ (spec.logger as u64));
+    let mut logger_rng = Rng::new(h ^ 0x5EED_0F10_66E5 ^ (spec.logger as u64));
     let mut logger = Logger::new(spec.logger, &mut logger_rng);
     let model = if spec.thesis {
         uncalibrated(given).map_err(|message| ScenarioError::Vehicle {
