@@ -6,6 +6,7 @@ use std::path::{Path, PathBuf};
 
 use anyhow::Context;
 use rayon::prelude::*;
+use shared::diagnose::scenarios::logger::LoggerKind;
 use shared::diagnose::scenarios::{self, CaseOut, Drives};
 use shared::diagnose::{report, suite};
 use shared::vehicle::Vehicle;
@@ -104,29 +105,61 @@ pub struct ScenariosArgs {
     /// Also diagnose every case against its manifest and print the suite's table.
     #[arg(long)]
     pub score: bool,
+    /// Score the reports another diagnoser wrote instead of diagnosing: `<DIR>/<case>.report.json`
+    /// per case, in the format of `phevlab diagnose --json` (an older build, another tool), with
+    /// the case file names `--score` uses. Implies `--score`.
+    #[arg(long, value_name = "DIR")]
+    pub score_reports: Option<PathBuf>,
     /// Write only the timing case: a hidden HVAC load over two drives of about an hour each.
     #[arg(long)]
     pub hour: bool,
-    /// Sample step of the recordings, s (the truth plant and its controller step at it too)
+    /// Sample step of the recordings, s (the truth plant and its controller step at it, or a
+    /// tenth of it behind a logger that is not ideal)
     #[arg(long, default_value_t = 1.0, allow_negative_numbers = true,
           value_parser = |s: &str| crate::args::SAMPLE_STEP.parse(s))]
     pub dt: f64,
+    /// Loggers between the truth and the recordings: ideal (the truth at each tick), typical (CAN
+    /// means, latencies, a lagged and polled fuel rate), harsh (last values, drifting device
+    /// clocks, slow channels, lost frames and rows, coarse quanta)
+    #[arg(long, num_args = 1.., default_values = ["ideal", "typical", "harsh"],
+          value_parser = |s: &str| LoggerKind::parse(s).ok_or_else(|| format!("`{s}` is not a logger; allowed: ideal, typical, harsh")))]
+    pub logger: Vec<LoggerKind>,
+    /// Only these cases (their names without the noise level: `fuel_map_scale`, `null1`,
+    /// `hidden_aux_load+fuel_map_scale`, `thesis`, ...)
+    #[arg(long, num_args = 1..)]
+    pub case: Vec<String>,
 }
 
 pub fn run_scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
     let vehicle = load_vehicle(args.vehicle.as_deref())?;
     let drives = Drives::load(args.routes_dir.as_deref(), args.cycles_dir.as_deref())?;
-    let mut specs: Vec<_> = if args.hour {
-        args.noise
+    let mut specs: Vec<_> = Vec::new();
+    for &logger in &args.logger {
+        for &l in &args.noise {
+            if args.hour {
+                specs.push(scenarios::hour_case(l, logger));
+            } else {
+                specs.extend(scenarios::suite(l, logger));
+            }
+        }
+    }
+    if !args.case.is_empty() {
+        let known: std::collections::BTreeSet<String> = specs
             .iter()
-            .map(|&l| scenarios::hour_case(l))
-            .collect()
-    } else {
-        args.noise
-            .iter()
-            .flat_map(|&l| scenarios::suite(l))
-            .collect()
-    };
+            .map(|s| s.name.split('@').next().unwrap_or("").to_owned())
+            .collect();
+        if let Some(c) = args.case.iter().find(|c| !known.contains(*c)) {
+            anyhow::bail!(
+                "--case {c}: no such case; the cases are: {}",
+                known.into_iter().collect::<Vec<_>>().join(", ")
+            );
+        }
+        specs.retain(|s| {
+            args.case
+                .iter()
+                .any(|c| s.name.split('@').next() == Some(c.as_str()))
+        });
+    }
     for s in &mut specs {
         s.dt_s = args.dt;
     }
@@ -136,9 +169,33 @@ pub fn run_scenarios(args: ScenariosArgs) -> anyhow::Result<()> {
         .collect::<Result<_, _>>()?;
     let manifest = scenarios::write(&args.out, &vehicle, args.seed, &cases)?;
     println!("wrote {} cases to {}", cases.len(), manifest.display());
-    if args.score {
+    if let Some(dir) = &args.score_reports {
+        score_reports(&vehicle, &cases, dir)?;
+    } else if args.score {
         score(&vehicle, &cases, &args.out)?;
     }
+    Ok(())
+}
+
+/// The file stem `--score` gives a case's outputs.
+fn case_stem(c: &CaseOut) -> String {
+    c.manifest.case.replace(['+', '@'], "-")
+}
+
+fn score_reports(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()> {
+    let mut scores = Vec::new();
+    for c in cases {
+        let path = dir.join(format!("{}.report.json", case_stem(c)));
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        let r: shared::protocol::diagnosis::DiagnosisReport = serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a diagnosis report", path.display()))?;
+        let mut s = suite::score_report(c, &r);
+        s.oracle_reduction =
+            suite::oracle_reduction(c.model_vehicle.as_ref().unwrap_or(vehicle), c);
+        scores.push(s);
+    }
+    print!("{}", suite::table(&scores));
     Ok(())
 }
 
@@ -150,18 +207,9 @@ fn score(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()>
         let mut s = suite::score(c, &d);
         s.oracle_reduction = suite::oracle_reduction(v, c);
         scores.push(s);
-        write_residuals(
-            &d,
-            &dir.join(format!(
-                "{}.residuals.csv",
-                c.manifest.case.replace(['+', '@'], "-")
-            )),
-        )?;
+        write_residuals(&d, &dir.join(format!("{}.residuals.csv", case_stem(c))))?;
         std::fs::write(
-            dir.join(format!(
-                "{}.report.json",
-                c.manifest.case.replace(['+', '@'], "-")
-            )),
+            dir.join(format!("{}.report.json", case_stem(c))),
             serde_json::to_string_pretty(&d.report)?,
         )?;
     }

@@ -19,6 +19,10 @@ const MIN_CORRECTION_SPEED_RADPS: f64 = 1.0;
 /// Length of the speed channel's re-anchored windows, s: long enough to integrate a force error
 /// above the speed noise, short enough that open-loop drift stays small.
 pub const SPEED_WINDOW_S: f64 = 20.0;
+/// A logged speed at or below this, m/s, is a standstill: the sample after one re-anchors the
+/// speed channel (the brake's release inside a tick is not in a 1 Hz log, and integrating a
+/// launch's tick from rest with the tick's mean torque and brake force misreads it).
+pub const STANDSTILL_MPS: f64 = 0.05;
 /// Length of the SoC channel's windows, s (each window's offset is profiled out).
 pub const SOC_WINDOW_S: f64 = 600.0;
 /// Reference temperature of `resistance_temperature`, °C.
@@ -49,9 +53,14 @@ pub struct Terms {
     pub rolling_scale: f64,
     pub aero_scale: f64,
     pub motor_loss_scale: f64,
+    /// Extra fuel of a cold engine, decaying with the fuel energy burned since the recording
+    /// began (the heat that warms the engine): ṁ·(1 + a·e^(−E/E_τ)).
     pub warmup_fraction: f64,
-    pub warmup_tau_s: f64,
+    pub warmup_energy_mj: f64,
     pub current_bias_a: f64,
+    /// The terms in the other operating regime of a regime test (see [`components`]): where the
+    /// replay's regime mask is false, these apply instead; None everywhere else.
+    pub regime_b: Option<Box<Terms>>,
 }
 
 impl Terms {
@@ -75,8 +84,9 @@ impl Terms {
             aero_scale: 1.0,
             motor_loss_scale: 1.0,
             warmup_fraction: 0.0,
-            warmup_tau_s: 300.0,
+            warmup_energy_mj: 20.0,
             current_bias_a: 0.0,
+            regime_b: None,
         }
     }
 
@@ -108,6 +118,8 @@ pub struct Prepared {
     pub dt_s: f64,
     /// Mean speed over the step, (v_k + v_k+1)/2, m/s.
     pub mean_speed_mps: Vec<f64>,
+    /// The input speed at the step's start, m/s.
+    pub start_speed_mps: Vec<f64>,
     pub distance_m: Vec<f64>,
     pub wheel_radps: Vec<f64>,
     pub mga_radps: Vec<f64>,
@@ -132,6 +144,48 @@ pub struct Prepared {
     /// The SoC the pack's limits and circuit see: the logged SoC's slow part with the logged
     /// current's fast part (see [`soc_estimate`]).
     pub soc: Vec<f64>,
+    /// Fuel energy burned since the recording began, before sample k (LHV × Σ logged fuel·Δt),
+    /// MJ: what warms the engine.
+    pub fuel_energy_mj: Vec<f64>,
+    /// Where the speed channel re-anchors to the logged speed (see [`speed_anchors`]).
+    pub speed_anchor: Vec<bool>,
+}
+
+/// Where the speed channel re-anchors to the logged speed: every [`SPEED_WINDOW_S`], on the
+/// first sample after a standstill, and after a tick the engine started or stopped in (see
+/// [`partial_engine_ticks`]).
+pub fn speed_anchors(vehicle: &Vehicle, rec: &Recording) -> Vec<bool> {
+    let window = ((SPEED_WINDOW_S / rec.dt_s).round() as usize).max(2);
+    let partial = partial_engine_ticks(vehicle, rec);
+    (0..rec.len())
+        .map(|k| k % window == 0 || rec.speed_mps[k - 1] <= STANDSTILL_MPS || partial[k - 1])
+        .collect()
+}
+
+/// Ticks whose logged engine speed lies between standstill and idle: a tick's mean over which
+/// the engine started or stopped (it cannot run below idle). A 1 Hz model cannot say what the
+/// powertrain did within such a tick; its current and fuel are not compared (the speed channel
+/// re-anchors after it). A log of instantaneous values has none.
+pub fn partial_engine_ticks(vehicle: &Vehicle, rec: &Recording) -> Vec<bool> {
+    let idle = vehicle.engine.idle_speed_radps;
+    rec.engine_radps
+        .iter()
+        .map(|w| *w > 0.1 && *w < 0.95 * idle)
+        .collect()
+}
+
+/// One step's part of a speed-channel difference `d`: d[k+1] − d[k], and 0 where the channel
+/// re-anchors at k + 1 (there the difference restarts from zero).
+pub fn speed_steps(d: &[f64], anchors: &[bool]) -> Vec<f64> {
+    (0..d.len())
+        .map(|k| {
+            if k + 1 < d.len() && !anchors[k + 1] {
+                d[k + 1] - d[k]
+            } else {
+                0.0
+            }
+        })
+        .collect()
 }
 
 /// Half-width of the SoC estimate's moving average, samples.
@@ -165,7 +219,15 @@ pub fn soc_estimate(vehicle: &Vehicle, rec: &Recording) -> Vec<f64> {
 
 impl Prepared {
     pub fn new(vehicle: &Vehicle, rec: &Recording) -> Prepared {
-        let n = rec.len();
+        Prepared::with_input_speed(vehicle, rec, &rec.speed_mps)
+    }
+
+    /// The same with `speed` as the speed the components are fed (the machines' speeds, the
+    /// road distance, the output torque's wheel speed): the logged speed re-timed onto the
+    /// inputs' clock (see `sensor`). The speed channel still starts from and is compared with
+    /// the logged speed.
+    pub fn with_input_speed(vehicle: &Vehicle, rec: &Recording, speed: &[f64]) -> Prepared {
+        let n = rec.len().min(speed.len());
         let t = &vehicle.transmission;
         let r_w = vehicle.body.wheel_radius_m;
         let (carrier, ring, mgbf) = (t.carrier_factor(), t.ring_to_wheel_factor(), t.mgb_factor());
@@ -173,6 +235,7 @@ impl Prepared {
             n,
             dt_s: rec.dt_s,
             mean_speed_mps: Vec::with_capacity(n),
+            start_speed_mps: Vec::with_capacity(n),
             distance_m: Vec::with_capacity(n),
             wheel_radps: Vec::with_capacity(n),
             mga_radps: Vec::with_capacity(n),
@@ -191,15 +254,25 @@ impl Prepared {
             temperature_c: rec.temp_c.clone(),
             equivalent_mass_kg: vehicle.equivalent_mass_kg(),
             soc: soc_estimate(vehicle, rec),
+            fuel_energy_mj: {
+                let mut e = 0.0;
+                let per_g = vehicle.engine.fuel_lhv_jpg * rec.dt_s / 1e6;
+                rec.fuel_gps
+                    .iter()
+                    .map(|f| {
+                        let before = e;
+                        e += f.max(0.0) * per_g;
+                        before
+                    })
+                    .collect()
+            },
+            speed_anchor: speed_anchors(vehicle, rec),
         };
         let mut s = 0.0;
         for k in 0..n {
-            let v0 = rec.speed_mps[k].max(0.0);
-            let v1 = if k + 1 < n {
-                rec.speed_mps[k + 1].max(0.0)
-            } else {
-                v0
-            };
+            let v0 = speed[k].max(0.0);
+            let v1 = if k + 1 < n { speed[k + 1].max(0.0) } else { v0 };
+            p.start_speed_mps.push(v0);
             let vbar = 0.5 * (v0 + v1);
             p.distance_m.push(s);
             s += vbar * rec.dt_s;
@@ -258,7 +331,8 @@ pub struct Channels {
     pub soc: Vec<f64>,
     /// Fuel rate from ω_ICE and the engine torque of Eq. (2.13).
     pub fuel_gps: Vec<f64>,
-    /// Speed from the forces, re-anchored to the logged speed every [`SPEED_WINDOW_S`].
+    /// Speed from the forces, re-anchored to the logged speed every [`SPEED_WINDOW_S`] and after
+    /// each standstill.
     pub speed_mps: Vec<f64>,
     /// Intermediate signals, for localisation.
     pub battery_power_w: Vec<f64>,
@@ -456,10 +530,32 @@ fn current_a(voc: f64, r0: f64, power_w: f64) -> f64 {
     (voc - disc.sqrt()) / (2.0 * r0)
 }
 
-/// Fuel rate with the fuel terms.
+/// Fuel rate with the fuel terms; `energy_mj` is the fuel energy burned so far.
 #[inline]
-fn fuel(terms: &Terms, base: f64, t_s: f64) -> f64 {
-    base * terms.fuel_scale * (1.0 + terms.warmup_fraction * (-t_s / terms.warmup_tau_s).exp())
+fn fuel(terms: &Terms, base: f64, energy_mj: f64) -> f64 {
+    let warm = if terms.warmup_fraction > 0.0 {
+        1.0 + terms.warmup_fraction * (-energy_mj / terms.warmup_energy_mj.max(1e-6)).exp()
+    } else {
+        1.0
+    };
+    base * terms.fuel_scale * warm
+}
+
+/// Profiles out each SoC window's offset (SoC = offset + ∫I): `model` is shifted window by window
+/// so that its mean residual against `data` is zero.
+pub fn profile_soc_offsets(data: &[f64], model: &mut [f64], dt_s: f64) {
+    let n = model.len().min(data.len());
+    let soc_window = ((SOC_WINDOW_S / dt_s).round() as usize).max(2);
+    let mut start = 0;
+    while start < n {
+        let end = (start + soc_window).min(n);
+        let mean_res: f64 =
+            (start..end).map(|k| data[k] - model[k]).sum::<f64>() / (end - start) as f64;
+        for m in &mut model[start..end] {
+            *m += mean_res;
+        }
+        start = end;
+    }
 }
 
 /// Road load with the body terms and grade, Eqs. (2.21)-(2.23).
@@ -471,8 +567,17 @@ fn road_load_n(veh: &Vehicle, terms: &Terms, v: f64, grade: f64, m_eq: f64) -> f
         + m_eq * G_MPS2 * grade.sin()
 }
 
-/// Component-by-component replay: every component fed its recorded inputs.
-pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, out: &mut Channels) {
+/// Component-by-component replay: every component fed its recorded inputs. With a `regime` mask
+/// and `terms.regime_b`, sample k uses `terms` where the mask is true and `regime_b` elsewhere
+/// (a regime test's split model); otherwise `terms` throughout.
+pub fn components(
+    veh: &Vehicle,
+    rec: &Recording,
+    p: &Prepared,
+    all_terms: &Terms,
+    regime: Option<&[bool]>,
+    out: &mut Channels,
+) {
     let n = p.n;
     let dt = p.dt_s;
     for v in [
@@ -492,15 +597,17 @@ pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, o
     }
     out.discharge_limited.clear();
     let tr = &veh.transmission;
-    let carrier = tr.carrier_factor();
-    let m_eq = p.equivalent_mass_kg + terms.mass_delta_kg;
     let r_w = veh.body.wheel_radius_m;
-    let cap = veh.battery.capacity_c * terms.capacity_scale;
-    let speed_window = ((SPEED_WINDOW_S / dt).round() as usize).max(2);
     let soc_window = ((SOC_WINDOW_S / dt).round() as usize).max(2);
     let mut v_pred = 0.0;
     let mut soc_int = 0.0;
     for k in 0..n {
+        let terms = match (&all_terms.regime_b, regime) {
+            (Some(b), Some(mask)) if !mask.get(k).copied().unwrap_or(true) => b.as_ref(),
+            _ => all_terms,
+        };
+        let m_eq = p.equivalent_mass_kg + terms.mass_delta_kg;
+        let cap = veh.battery.capacity_c * terms.capacity_scale;
         let temp = p.temperature_c.as_ref().map(|t| t[k]);
         let (voc, r0) = circuit(terms, p.voc_v[k], p.r0_ohm[k], temp);
         let e = electric(veh, terms, k, p, rec.aux_w[k], p.soc[k], voc, r0);
@@ -529,10 +636,9 @@ pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, o
         } else {
             veh.engine.fuel_rate_gps(eng, t_ice)
         };
-        out.fuel_gps
-            .push(fuel(terms, base, rec.time_s[k] - rec.time_s[0]));
+        out.fuel_gps.push(fuel(terms, base, p.fuel_energy_mj[k]));
         // Longitudinal dynamics, Eq. (2.19), re-anchored every window.
-        if k % speed_window == 0 {
+        if p.speed_anchor[k] {
             v_pred = rec.speed_mps[k].max(0.0);
         }
         out.speed_mps.push(v_pred);
@@ -542,7 +648,7 @@ pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, o
             tr.output_torque_nm(
                 e.mga_torque_nm,
                 p.mgb_torque_nm[k],
-                rec.speed_mps[k].max(0.0) / r_w,
+                p.start_speed_mps[k] / r_w,
                 eng,
             )
         };
@@ -550,19 +656,9 @@ pub fn components(veh: &Vehicle, rec: &Recording, p: &Prepared, terms: &Terms, o
         let f =
             t_out / r_w - rec.brake_n[k].max(0.0) - road_load_n(veh, terms, v_pred, grade, m_eq);
         v_pred = (v_pred + f / m_eq * dt).max(0.0);
-        let _ = carrier;
     }
     // Profile out each SoC window's offset: SoC = offset + ∫.
-    let mut start = 0;
-    while start < n {
-        let end = (start + soc_window).min(n);
-        let mean_res: f64 =
-            (start..end).map(|k| rec.soc[k] - out.soc[k]).sum::<f64>() / (end - start) as f64;
-        for k in start..end {
-            out.soc[k] += mean_res;
-        }
-        start = end;
-    }
+    profile_soc_offsets(&rec.soc, &mut out.soc, dt);
 }
 
 /// Open-loop replay: the logged inputs drive the whole model from the logged initial SoC and
@@ -590,6 +686,8 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
         tr.mgb_factor(),
     );
     let mut o = OpenLoop::default();
+    let mut energy_mj = 0.0;
+    let per_g_mj = veh.engine.fuel_lhv_jpg * dt / 1e6;
     let mut soc = rec.soc[0];
     let mut v = rec.speed_mps[0].max(0.0);
     let mut s = 0.0;
@@ -597,6 +695,7 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
         n: 1,
         dt_s: dt,
         mean_speed_mps: vec![0.0],
+        start_speed_mps: vec![0.0],
         distance_m: vec![0.0],
         wheel_radps: vec![0.0],
         mga_radps: vec![0.0],
@@ -615,6 +714,8 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
         temperature_c: None,
         equivalent_mass_kg: m_eq,
         soc: vec![0.0],
+        fuel_energy_mj: vec![0.0],
+        speed_anchor: vec![true],
     };
     let mut step = one;
     for k in 0..n {
@@ -673,8 +774,8 @@ pub fn open_loop(veh: &Vehicle, rec: &Recording, terms: &Terms) -> OpenLoop {
         o.battery_power_w.push(e.battery_power_w);
         let t_ice = tr.engine_torque_nm(e.mga_torque_nm, e_w);
         let base = veh.engine.fuel_rate_gps(e_w, t_ice);
-        o.fuel_gps
-            .push(fuel(terms, base, rec.time_s[k] - rec.time_s[0]));
+        o.fuel_gps.push(fuel(terms, base, energy_mj));
+        energy_mj += rec.fuel_gps[k].max(0.0) * per_g_mj;
         soc -= i * dt / cap;
         s += 0.5 * (v + v1) * dt;
         v = v1;

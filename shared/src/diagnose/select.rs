@@ -1,15 +1,30 @@
 //! Naming the missing physics: every candidate fitted alone on the calibration recordings and
-//! tested on held-out ones; the strongest accepted term is kept, then every other candidate is
-//! fitted jointly with it and kept only if the pair beats the single on held-out data.
+//! tested on held-out ones; the strongest accepted term that also holds in every operating
+//! regime it acts in (see [`super::regime`]) is kept, then every other candidate is fitted
+//! jointly with it and kept only if the pair beats the single on held-out data and its partner
+//! passes the regime tests too.
 //!
-//! Guarantee: a term is named only if it passed the held-out test against the model it extends.
+//! Guarantee: a term is named only if it passed the held-out test against the model it extends,
+//! did not take the held-out totals of the rate it acts on (fuel mass, charge) away from the
+//! recording, and passed its regime tests.
 
 use rayon::prelude::*;
 
 use super::fit::{self, Fit, HeldOut, Set, Spec};
 use super::library::{Candidate, CANDIDATES};
 use super::model::Terms;
+use super::regime;
+use crate::protocol::diagnosis::RegimeCheck;
 use crate::vehicle::Vehicle;
+
+/// A term that failed its regime tests is evidence of physics outside the library only where it
+/// cuts a channel's held-out sum of squares by this much (as a significant residual hint must).
+pub const MIN_OUTSIDE_GAIN: f64 = super::sparse::MIN_HINT_GAIN;
+
+/// A term acting on a rate must not take the held-out windowed totals (fuel mass, charge) away
+/// from the recording: beyond this fraction of what they were (or of their noise) plus their
+/// noise, it fits a rate's timing (a lagging sensor moves no total), not physics.
+pub const MAX_TOTALS_LOSS: f64 = 0.1;
 
 /// One candidate's fit and held-out test.
 #[derive(Debug, Clone)]
@@ -17,6 +32,8 @@ pub struct Tried {
     pub fit: Fit,
     pub held_out: HeldOut,
     pub note: String,
+    /// The regime tests it passed (empty until it is tested).
+    pub regime: Vec<RegimeCheck>,
 }
 
 impl Tried {
@@ -39,6 +56,36 @@ pub struct Selection {
     pub accepted: Vec<Tried>,
     /// The model with every accepted term.
     pub terms: Terms,
+    /// Terms that passed the held-out test and were credible but failed a regime test, with
+    /// why: physics the library has no form for.
+    pub rejected: Vec<(&'static Candidate, String, Tried)>,
+    /// The index in `rejected` of the term that shows physics outside the library: it cuts its
+    /// channel by [`MIN_OUTSIDE_GAIN`] and removes more of the held-out mismatch than any
+    /// accepted term (which is then withheld: the strongest physics in the data has no library
+    /// form, and naming a weaker term would say otherwise).
+    pub outside: Option<usize>,
+    /// Terms that passed every test but were withheld for that reason.
+    pub withheld: Vec<Tried>,
+    /// Terms that passed the held-out and regime tests but whose estimate rests on the sensor
+    /// models' timing, with why.
+    pub fragile: Vec<(&'static Candidate, String)>,
+}
+
+/// The term of `rejected` that shows physics outside the library, against the accepted ones.
+fn outside_of(
+    rejected: &[(&'static Candidate, String, Tried)],
+    accepted: &[Tried],
+    sigma: &[f64; 5],
+) -> Option<usize> {
+    let strongest = rejected
+        .iter()
+        .enumerate()
+        .filter(|(_, r)| r.2.held_out.gain >= MIN_OUTSIDE_GAIN)
+        .max_by(|a, b| rank(&a.1 .2, sigma).total_cmp(&rank(&b.1 .2, sigma)))?;
+    let named = accepted
+        .first()
+        .map_or(f64::NEG_INFINITY, |t| rank(t, sigma));
+    (rank(&strongest.1 .2, sigma) > named).then_some(strongest.0)
 }
 
 /// Accepted on held-out data, material (it moves the channel it acts on by at least that
@@ -49,8 +96,9 @@ pub fn credible(t: &Tried, sigma: &[f64; 5]) -> bool {
 }
 
 /// Why a term that may pass the held-out test is still not credible, in words (None: it is):
-/// it moves its own channel less than that channel's noise, or a parameter rests on a bound that
-/// is not the term's simpler form (a term used as a patch for something else).
+/// it moves its own channel less than that channel's noise, it takes the held-out totals of its rate away
+/// from the recording, or a parameter rests on a bound that is not the term's simpler form (a
+/// term used as a patch for something else).
 pub fn doubt(t: &Tried, sigma: &[f64; 5]) -> Option<String> {
     let s = &t.fit.spec;
     let last = s.candidates.last()?;
@@ -62,6 +110,27 @@ pub fn doubt(t: &Tried, sigma: &[f64; 5]) -> Option<String> {
             t.held_out.effect_rms[ch],
             sigma[ch]
         ));
+    }
+    if fit::CUMULATIVE_CHANNELS.contains(&ch) {
+        // RMS of a window's total before and after, and from the noise alone.
+        let h = &t.held_out;
+        let per = |ssq: f64| (ssq / h.windows as f64).sqrt();
+        let (b, a, n) = (
+            per(h.cumulative_before[ch]),
+            per(h.cumulative_after[ch]),
+            h.total_noise[ch],
+        );
+        if a > (1.0 + MAX_TOTALS_LOSS) * b.max(n) + n {
+            let (what, unit) = if ch == 3 {
+                ("fuel", "g")
+            } else {
+                ("charge", "A·s")
+            };
+            return Some(format!(
+                "it takes the held-out {what} totals away from the recording (over {:.0} s windows, RMS {b:.2} → {a:.2} {unit}, noise {n:.2} {unit}): a rate's timing, not physics",
+                fit::CUMULATIVE_WINDOW_S
+            ));
+        }
     }
     // Parameters whose bound is the term's simpler form (no regeneration cap, a hard cap, the
     // hard SoC floor): resting there is a finding, not a patch.
@@ -92,6 +161,126 @@ pub fn doubt(t: &Tried, sigma: &[f64; 5]) -> Option<String> {
         })
 }
 
+/// The regime tests of the last candidate of `t` (a single's, or a pair's partner with the first
+/// term held at the joint fit). On success the checks are kept in `t`.
+fn regime_test(
+    vehicle: &Vehicle,
+    cal: &Set,
+    val: &Set,
+    base: &Terms,
+    t: &mut Tried,
+    sigma: &[f64; 5],
+) -> Option<String> {
+    let f = &t.fit;
+    let k = f.spec.candidates.len() - 1;
+    let c = f.spec.candidates[k];
+    let (a, b) = f.spec.ranges[k];
+    // The model the term extends: the others at their joint fit, this one at nominal.
+    let mut x0 = f.x.clone();
+    x0[a..b].copy_from_slice(&f.spec.nominal(vehicle)[a..b]);
+    let extended = f.spec.terms(base, &x0);
+    let single = Spec::new(&[c], vehicle, cal);
+    let o = regime::test(
+        vehicle,
+        cal,
+        val,
+        &extended,
+        &single,
+        &f.x[a..b],
+        &f.terms,
+        super::primary_channel(c.id),
+        sigma,
+    );
+    t.regime = o.checks;
+    o.failed
+}
+
+/// A term whose held-out effect on its channel is below this many noise scales is marginal: the
+/// kind a residue of the sensor models' timing could make, so it must survive [`timing_test`].
+pub const MARGINAL_EFFECT: f64 = 3.0;
+/// A term's effect may move this much, as a share of itself, when every fitted sensor delay is
+/// moved by [`TIMING_SHIFT_TICKS`]; beyond it, the estimate rests on the sensor model's timing.
+pub const MAX_TIMING_SENSITIVITY: f64 = 0.5;
+/// A timing a log resolves poorly, in ticks (a tick's mean or last value says little of when
+/// within it a force acted).
+pub const TIMING_SHIFT_TICKS: f64 = 0.1;
+
+/// Whether the last candidate of `t`, where its effect is marginal, holds when the sensor models'
+/// delays move by [`TIMING_SHIFT_TICKS`] either way (`shifted`: the calibration and held-out sets so shifted): refitted there, its
+/// effect on its channel (on the held-out recordings, as logged) must stay within
+/// [`MAX_TIMING_SENSITIVITY`] of itself. Where the sensors are the identity there is nothing to
+/// shift and the test is not made.
+fn timing_test(
+    vehicle: &Vehicle,
+    val: &Set,
+    shifted: &[(Set, Set)],
+    base: &Terms,
+    t: &Tried,
+    sigma: &[f64; 5],
+) -> Option<String> {
+    let f = &t.fit;
+    let k = f.spec.candidates.len() - 1;
+    let c = f.spec.candidates[k];
+    if c.profile {
+        return None;
+    }
+    let (a, b) = f.spec.ranges[k];
+    let mut x0 = f.x.clone();
+    x0[a..b].copy_from_slice(&f.spec.nominal(vehicle)[a..b]);
+    let extended = f.spec.terms(base, &x0);
+    let ch = super::primary_channel(c.id);
+    let effect = |terms: &Terms| -> Vec<f64> {
+        let (with, without) = (
+            fit::replay(vehicle, val, terms),
+            fit::replay(vehicle, val, &extended),
+        );
+        with.iter()
+            .zip(&without)
+            .flat_map(|(w, o)| {
+                w.get(ch)
+                    .iter()
+                    .zip(o.get(ch))
+                    .map(|(x, y)| x - y)
+                    .collect::<Vec<_>>()
+            })
+            .collect()
+    };
+    let main = effect(&f.terms);
+    let size = (main.iter().map(|v| v * v).sum::<f64>() / main.len().max(1) as f64).sqrt();
+    // Only a marginal effect is one a timing residue could make.
+    if size <= 0.0 || size >= MARGINAL_EFFECT * sigma[ch] {
+        return None;
+    }
+    let single = Spec::new(&[c], vehicle, &shifted.first()?.0);
+    let mut worst: f64 = 0.0;
+    for (cal_s, _) in shifted {
+        let g = fit::fit(
+            vehicle,
+            cal_s,
+            &extended,
+            single.clone(),
+            sigma,
+            Some(&f.x[a..b]),
+        );
+        let moved = effect(&g.terms);
+        let d = (main
+            .iter()
+            .zip(&moved)
+            .map(|(x, y)| (x - y) * (x - y))
+            .sum::<f64>()
+            / main.len().max(1) as f64)
+            .sqrt();
+        worst = worst.max(d / size);
+    }
+    (worst > MAX_TIMING_SENSITIVITY).then(|| {
+        format!(
+            "its estimate rests on the sensor models' timing: refitted with every fitted delay moved by a tenth of a tick, its effect on the held-out {} moves by {:.0} % of itself (a 1 Hz log cannot tell timing within a tick)",
+            super::model::CHANNELS[ch],
+            worst * 100.0
+        )
+    })
+}
+
 /// How well an accepted candidate explains the held-out recordings, for choosing among
 /// several: the drop of the noise-weighted held-out sum of squares. (The likelihood ratio also
 /// divides by each residual's own autocorrelation, which favours a term that explains less
@@ -108,7 +297,9 @@ fn dof(c: &Candidate, spec: &Spec) -> usize {
     }
 }
 
-pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
+/// Selects the terms: `shifted` holds the calibration and held-out sets with every fitted sensor
+/// delay moved by a quarter tick either way (empty where the sensors are the identity).
+pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set, shifted: &[(Set, Set)]) -> Selection {
     let base = Terms::nominal(vehicle);
     let sigma = fit::noise_scale(cal, &fit::replay(vehicle, cal, &base));
     let singles: Vec<(&'static Candidate, Option<Tried>, String)> = CANDIDATES
@@ -127,25 +318,46 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
                     fit: f,
                     held_out: h,
                     note: String::new(),
+                    regime: Vec::new(),
                 }),
                 String::new(),
             )
         })
         .collect();
-    let mut best: Option<&Tried> = None;
-    for (_, t, _) in &singles {
-        if let Some(t) = t {
-            if credible(t, &sigma) && best.is_none_or(|b| rank(t, &sigma) > rank(b, &sigma)) {
-                best = Some(t);
-            }
+    // The credible singles, strongest first; the first that holds in its regimes is kept.
+    let mut ranked: Vec<&Tried> = singles
+        .iter()
+        .filter_map(|(_, t, _)| t.as_ref())
+        .filter(|t| credible(t, &sigma))
+        .collect();
+    ranked.sort_by(|a, b| rank(b, &sigma).total_cmp(&rank(a, &sigma)));
+    let mut rejected = Vec::new();
+    let mut fragile = Vec::new();
+    let mut best: Option<Tried> = None;
+    for t in ranked {
+        let mut t = t.clone();
+        match regime_test(vehicle, cal, val, &base, &mut t, &sigma) {
+            None => match timing_test(vehicle, val, shifted, &base, &t, &sigma) {
+                None => {
+                    best = Some(t);
+                    break;
+                }
+                Some(why) => fragile.push((t.fit.spec.candidates[0], why)),
+            },
+            Some(why) => rejected.push((t.fit.spec.candidates[0], why, t)),
         }
     }
-    let Some(first) = best.cloned() else {
+    let Some(first) = best else {
+        let outside = outside_of(&rejected, &[], &sigma);
         return Selection {
             sigma,
             singles,
             accepted: Vec::new(),
             terms: base,
+            rejected,
+            outside,
+            withheld: Vec::new(),
+            fragile,
         };
     };
     let first_c = first.fit.spec.candidates[0];
@@ -175,13 +387,25 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
                 fit: f,
                 held_out: h,
                 note: String::new(),
+                regime: Vec::new(),
             })
         })
         .collect();
-    let second = pairs
-        .into_iter()
-        .filter(|p| credible(p, &sigma))
-        .max_by(|a, b| rank(a, &sigma).total_cmp(&rank(b, &sigma)));
+    let mut pairs: Vec<Tried> = pairs.into_iter().filter(|p| credible(p, &sigma)).collect();
+    pairs.sort_by(|a, b| rank(b, &sigma).total_cmp(&rank(a, &sigma)));
+    let mut second = None;
+    for mut p in pairs {
+        match regime_test(vehicle, cal, val, &base, &mut p, &sigma) {
+            None => match timing_test(vehicle, val, shifted, &base, &p, &sigma) {
+                None => {
+                    second = Some(p);
+                    break;
+                }
+                Some(why) => fragile.push((p.fit.spec.candidates[1], why)),
+            },
+            Some(why) => rejected.push((p.fit.spec.candidates[1], why, p)),
+        }
+    }
     let mut accepted = vec![first.clone()];
     let terms = match second {
         Some(p) => {
@@ -196,23 +420,43 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set) -> Selection {
                 fit::held_out(vehicle, val, &a.fit.terms, &p.fit.terms, d, &sigma, true).accepted
             });
             let t = p.fit.terms.clone();
-            if keep_first {
-                accepted.push(p);
-                t
-            } else if let Some(a) = alone.filter(|a| credible(a, &sigma)) {
-                accepted = vec![a.clone()];
-                a.fit.terms.clone()
-            } else {
-                accepted.push(p);
-                t
+            // The partner alone, where it is credible and holds in its regimes.
+            let alone = alone
+                .filter(|a| credible(a, &sigma))
+                .cloned()
+                .and_then(|mut a| {
+                    regime_test(vehicle, cal, val, &base, &mut a, &sigma)
+                        .is_none()
+                        .then_some(a)
+                });
+            match alone {
+                Some(a) if !keep_first => {
+                    let terms = a.fit.terms.clone();
+                    accepted = vec![a];
+                    terms
+                }
+                _ => {
+                    accepted.push(p);
+                    t
+                }
             }
         }
         None => first.fit.terms.clone(),
+    };
+    let outside = outside_of(&rejected, &accepted, &sigma);
+    let (accepted, terms, withheld) = if outside.is_some() {
+        (Vec::new(), base, accepted)
+    } else {
+        (accepted, terms, Vec::new())
     };
     Selection {
         sigma,
         singles,
         accepted,
         terms,
+        rejected,
+        outside,
+        withheld,
+        fragile,
     }
 }

@@ -33,6 +33,56 @@ pub struct DiagnosisReport {
     /// in the channel's unit: the yardstick of every threshold above.
     pub noise_scale: BTreeMap<String, f64>,
     pub elapsed_s: f64,
+    /// The sensor models fitted before any physics term (nuisance, not physics): per recording
+    /// and channel where one is not the identity.
+    #[serde(default)]
+    pub sensors: Vec<SensorModel>,
+    /// Why the verdict is what it is, in words.
+    #[serde(default)]
+    pub verdict_reason: String,
+}
+
+/// A channel's sensor model on one recording: the model's output is compared through it.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct SensorModel {
+    pub recording: String,
+    pub channel: String,
+    /// The recording lags the model by delay_s + drift·t, s (for `speed`: its one-step changes lag
+    /// the forces' by that much; a tick's mean shows as a half-tick lead).
+    pub delay_s: f64,
+    pub drift_ppm: f64,
+    /// First-order lag, s.
+    pub lag_s: f64,
+    /// Ticks between the channel's updates (1: every tick).
+    pub hold_ticks: usize,
+    /// Samples left out as a lost frame's repeat.
+    pub lost_frames: usize,
+    /// Ticks the engine started or stopped in (its logged speed between standstill and idle),
+    /// left out of the current and fuel comparisons.
+    #[serde(default)]
+    pub partial_ticks: usize,
+    /// Relative cut of the channel's residual sum of squares (gain and offset profiled).
+    pub residual_cut: f64,
+}
+
+/// A candidate's regime test on one split of the operating points.
+#[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+pub struct RegimeCheck {
+    /// `charge/discharge`, `engine on/off` or `speed above/below 15 m/s`.
+    pub split: String,
+    /// Whether the term claims to act in each side (its effect there is at least a quarter of
+    /// its effect on the other side).
+    pub acts_in: [bool; 2],
+    /// The term refitted with its own parameters on each side, against the term: held-out
+    /// likelihood ratio and threshold (0 where the split was not fitted).
+    pub split_lr: f64,
+    pub split_threshold: f64,
+    /// Per side, the refitted split's effect projected on the term's own (1: the same effect;
+    /// below 0.5 the term's claim on that side is contradicted).
+    pub agreement: [f64; 2],
+    /// Per side, the relative cut of the held-out residual the term brings there.
+    pub side_cut: [f64; 2],
+    pub holds: bool,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -66,7 +116,9 @@ pub struct Parameter {
     pub ci_high: Option<f64>,
     pub identified: bool,
     /// Half-width of the noise-only 95 % interval (the calibration fit's covariance, with the
-    /// residual's autocorrelation).
+    /// residual's autocorrelation). NaN where the parameter is not identified, which JSON writes
+    /// as null; null reads back as NaN.
+    #[serde(deserialize_with = "nan_if_null")]
     pub noise_half_width: f64,
     /// The same term refitted on the held-out recordings (null for a grade profile, which only
     /// transfers along the same road, or where no held-out refit was possible).
@@ -96,6 +148,13 @@ pub struct Effect {
     /// [start_s, end_s] per recording where the term changes its channel beyond the noise.
     pub windows: BTreeMap<String, Vec<[f64; 2]>>,
     pub channel: String,
+    /// The held-out windowed totals (fuel g, charge A·s over 300 s windows) before/after: the
+    /// root of their mean square residual, where the term acts on a rate.
+    #[serde(default)]
+    pub cumulative_validation: BTreeMap<String, [f64; 2]>,
+    /// The regime tests the term passed.
+    #[serde(default)]
+    pub regime_checks: Vec<RegimeCheck>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -109,6 +168,9 @@ pub struct CandidateResult {
     pub held_out_gain: f64,
     pub accepted: bool,
     pub note: String,
+    /// Its regime tests, where it was credible enough to be tested.
+    #[serde(default)]
+    pub regime_checks: Vec<RegimeCheck>,
 }
 
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
@@ -119,6 +181,9 @@ pub struct ResidualHint {
     /// Held-out likelihood-ratio statistic of the regression.
     pub held_out_lr: f64,
     pub held_out_threshold: f64,
+    /// Relative cut of the channel's held-out sum of squares.
+    #[serde(default)]
+    pub held_out_gain: f64,
     pub significant: bool,
 }
 
@@ -200,4 +265,53 @@ pub struct ManifestCase {
     /// yardstick.
     #[serde(default)]
     pub truth_magnitude_files: BTreeMap<String, String>,
+    /// The logger between the truth and the recordings: `ideal`, `typical` or `harsh`.
+    #[serde(default)]
+    pub logger: String,
+    /// What the diagnosis should answer: `explained`, `no_mismatch`, or `unexplained` where the
+    /// hidden effect has no library term's form.
+    #[serde(default)]
+    pub expected_verdict: String,
+    /// The logger's truth per recorded column: latency, sensor lag, frame period, device clock
+    /// offset and drift, and the half-tick shift of a tick's mean (what a fitted sensor model
+    /// should find).
+    #[serde(default)]
+    pub logger_truth: BTreeMap<String, BTreeMap<String, f64>>,
+}
+
+/// serde_json writes a non-finite f64 as null; this reads that null back as NaN.
+fn nan_if_null<'de, D: serde::Deserializer<'de>>(d: D) -> Result<f64, D::Error> {
+    Ok(Option::<f64>::deserialize(d)?.unwrap_or(f64::NAN))
+}
+
+#[cfg(test)]
+mod tests {
+    use super::Parameter;
+
+    #[test]
+    fn a_parameter_without_a_noise_interval_reads_back_from_its_own_json() {
+        let p = Parameter {
+            name: "v_min".into(),
+            unit: "V".into(),
+            value: 259.2,
+            ci_low: None,
+            ci_high: None,
+            identified: false,
+            noise_half_width: f64::NAN,
+            held_out_value: Some(259.2),
+        };
+        let text = serde_json::to_string(&p).unwrap();
+        assert!(text.contains("\"noise_half_width\":null"), "{text}");
+        let back: Parameter = serde_json::from_str(&text).unwrap();
+        assert!(back.noise_half_width.is_nan());
+        assert_eq!(back.value, 259.2);
+        assert_eq!(back.held_out_value, Some(259.2));
+        let finite = Parameter {
+            noise_half_width: 0.25,
+            ..back
+        };
+        let again: Parameter =
+            serde_json::from_str(&serde_json::to_string(&finite).unwrap()).unwrap();
+        assert_eq!(again.noise_half_width, 0.25);
+    }
 }

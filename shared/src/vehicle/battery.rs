@@ -24,6 +24,8 @@ pub struct Battery {
     pub soc_max: f64,
     pub max_charge_current_a: f64,
     pub max_discharge_current_a: f64,
+    /// Cells in series (what bounds the pack's voltage window per cell).
+    pub cells_in_series: f64,
 }
 
 impl Battery {
@@ -184,9 +186,11 @@ impl Battery {
         )?;
         covers_unit_interval(r, "internal_resistance", &r0)?;
         let current = |name: &str, q| r.scalar(name, q, D::Current, Range::positive(5_000.0));
+        let cells_in_series = r.count("cells_in_series", &b.cells_in_series, 1_000.0)?;
         let battery = Battery {
             open_circuit_voltage: ocv,
             internal_resistance: r0,
+            cells_in_series,
             capacity_c: r.scalar("capacity", &b.capacity, D::Charge, Range::positive(1e7))?,
             nominal_energy_j: r.scalar(
                 "nominal_energy",
@@ -201,7 +205,6 @@ impl Battery {
             max_charge_current_a: current("max_charge_current", &b.max_charge_current)?,
             max_discharge_current_a: current("max_discharge_current", &b.max_discharge_current)?,
         };
-        r.count("cells_in_series", &b.cells_in_series, 1_000.0)?;
         Ok(battery)
     }
 }
