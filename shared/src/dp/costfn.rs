@@ -324,6 +324,12 @@ pub(crate) fn interp_rows_x(
     }
     // Only the slice values around x are needed (three, so that nothing differs from the full slice).
     let i0 = x as usize;
+    let shift = i0 as f64;
+    // Below the knot the slice is infinite: `interp_slice`'s first test, in its own arithmetic,
+    // before the rows are combined (most discharging arcs from the window's floor land there).
+    if x - shift < (knot.x - shift) - BOUNDARY_TOLERANCE_INDEX {
+        return f64::INFINITY;
+    }
     let len = (n - i0).min(3);
     let mut local = [f64::INFINITY; 3];
     combine_rows(
@@ -332,7 +338,6 @@ pub(crate) fn interp_rows_x(
         &row(lo + 1)[i0..i0 + len],
         w,
     );
-    let shift = i0 as f64;
     interp_slice(
         &local[..len],
         x - shift,

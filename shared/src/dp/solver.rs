@@ -276,6 +276,7 @@ fn relax(
     slice: &[f64],
     knot: Knot,
     infs: &mut Vec<usize>,
+    prune: bool,
 ) {
     infs.clear();
     infs.extend(
@@ -289,7 +290,16 @@ fn relax(
         return;
     }
     for e in entries {
-        relax_nodes(row, nodes.first..nodes.top + 1, nodes, e, slice, knot, infs);
+        relax_nodes(
+            row,
+            nodes.first..nodes.top + 1,
+            nodes,
+            e,
+            slice,
+            knot,
+            infs,
+            prune,
+        );
     }
 }
 
@@ -335,6 +345,13 @@ impl Scratch {
 /// AVX-512 register, two AVX2, four SSE2).
 const LANES: usize = 8;
 
+/// Relative slack of [`relax_chunk`]'s skip test: far above the interpolation's rounding
+/// (a few ulps, 1e-15 relative), far below any difference between arcs that matters.
+const BOUND_MARGIN: f64 = 1e-12;
+/// How far [`ArcConsts`]'s weight interval is widened, in cells: far above the rounding of a
+/// node's current times di (1e-15 relative of a shift under one cell).
+const WEIGHT_MARGIN: f64 = 1e-9;
+
 /// What one arc's vectorised relaxation needs besides the nodes (see [`relax_nodes`]).
 struct ArcConsts {
     p: f64,
@@ -343,6 +360,11 @@ struct ArcConsts {
     x_high: f64,
     cell_offset: f64,
     cost: f64,
+    /// Bounds on the interpolation weight any node's landing takes in its cell, from the row's
+    /// current bounds: w = cell_offset − I·di with I in [i_lo, i_hi], widened by WEIGHT_MARGIN.
+    w_lo: f64,
+    w_hi: f64,
+    prune: bool,
 }
 
 /// The per-node inputs of [`relax_nodes`]'s vector loop, each cut to the same nodes.
@@ -373,6 +395,22 @@ fn relax_chunk<const N: usize>(a: &ArcConsts, n: &NodeInputs<'_>, k0: usize, bes
     let (i_max, i_min, index) = (cut(n.i_max), cut(n.i_min), cut(n.index));
     let (lows, highs) = (cut(n.lows), cut(n.highs));
     let best: &mut [f64; N] = best.try_into().expect("the chunk has N nodes");
+    // A node's total is the arc's cost plus its cell's interpolation at w = cell_offset − I·di,
+    // linear in w, and every node's current lies within the row's bounds, so w lies in
+    // [w_lo, w_hi] (see `ArcConsts`). Where no node of the chunk can beat its best at either
+    // end of that interval, the chunk is left as it is, before any square root: exact, since the
+    // update is a minimum. The interval is widened and the bound lowered by margins far above
+    // the arithmetic's rounding, so that no update the full computation makes is skipped. A
+    // NaN bound (an infinite cell end) skips only nodes whose total is not finite either.
+    let mut any = !a.prune;
+    for k in 0..N {
+        let rise = highs[k] - lows[k];
+        let bound = a.cost + (lows[k] + (a.w_lo * rise).min(a.w_hi * rise));
+        any |= bound - bound.abs() * BOUND_MARGIN < best[k];
+    }
+    if !any {
+        return;
+    }
     for k in 0..N {
         let disc = voc2[k] - r0x4[k] * a.p;
         let current = (voc[k] - disc.sqrt()) * inv_2r0[k]; // NaN when disc < 0
@@ -398,6 +436,7 @@ fn relax_chunk<const N: usize>(a: &ArcConsts, n: &NodeInputs<'_>, k0: usize, bes
 /// the arc charges harder than the battery may take, and arcs whose shift spans more than one
 /// cell take the scalar path with the full rule ([`arc_battery`], [`interp_slice`]).
 #[inline(always)]
+#[allow(clippy::too_many_arguments)]
 fn relax_nodes(
     row: &mut [f64],
     range: std::ops::Range<usize>,
@@ -406,15 +445,16 @@ fn relax_nodes(
     slice: &[f64],
     knot: Knot,
     infs: &[usize],
+    prune: bool,
 ) {
     let n = nodes.top + 1;
     let p = e.p_batt_w;
     let di = e.dt_over_c * nodes.inv_step;
     let window = current_bounds(nodes, p).and_then(|(i_lo, i_hi)| {
         let (m_lo, m_hi) = ((i_lo * di).floor(), (i_hi * di).ceil());
-        (m_hi - m_lo <= 1.0 && m_lo.abs() < n as f64).then_some(m_lo as i64)
+        (m_hi - m_lo <= 1.0 && m_lo.abs() < n as f64).then_some((m_lo as i64, i_lo, i_hi))
     });
-    let Some(m) = window else {
+    let Some((m, i_lo, i_hi)) = window else {
         for i in range {
             relax_node_scalar(row, i, nodes, e, slice, knot);
         }
@@ -456,6 +496,9 @@ fn relax_nodes(
             x_high,
             cell_offset,
             cost,
+            w_lo: cell_offset - i_hi * di - WEIGHT_MARGIN,
+            w_hi: cell_offset - i_lo * di + WEIGHT_MARGIN,
+            prune,
         };
         let inputs = NodeInputs {
             voc,
@@ -665,6 +708,8 @@ struct RowContext<'a> {
     nodes: &'a SocNodes,
     floor_soc: f64,
     top_soc: f64,
+    /// Whether arcs that cannot improve a chunk of nodes are skipped (see [`relax_chunk`]).
+    prune: bool,
 }
 
 /// What one speed row of a stage writes: its SoC row, its feasibility boundary and the value
@@ -769,6 +814,7 @@ fn stage_row(ctx: &RowContext<'_>, j: usize, out: RowOut<'_>, scratch: &mut Scra
         nodes,
         floor_soc,
         top_soc,
+        prune,
     } = *ctx;
     let RowOut {
         row,
@@ -845,7 +891,7 @@ fn stage_row(ctx: &RowContext<'_>, j: usize, out: RowOut<'_>, scratch: &mut Scra
         let entries = t.entries(jq);
         count += entries.len() as u64;
         let slice = slice_of(slice_buf, next_rows, n_soc, lo, w);
-        relax(row, nodes, entries, slice, knot, infs);
+        relax(row, nodes, entries, slice, knot, infs, prune);
     }
     let floor_value = || {
         // The row's value at the floor of the window, every arc, the full rule.
@@ -883,6 +929,7 @@ fn stage_row(ctx: &RowContext<'_>, j: usize, out: RowOut<'_>, scratch: &mut Scra
 fn backward_range(
     problem: &Problem,
     kernel: Kernel,
+    prune: bool,
     cache: &mut TableCache<'_, '_>,
     k_start: usize,
     k_end: usize,
@@ -916,6 +963,7 @@ fn backward_range(
             nodes: &nodes,
             floor_soc,
             top_soc,
+            prune,
         };
         let (rows, rest) = current.split_at_mut(n_states);
         let (bounds, knots) = rest.split_at_mut(n_v);
@@ -976,6 +1024,28 @@ pub fn backward_with(
     storage: Storage,
     kernel: Kernel,
 ) -> Result<CostToGo, SolveError> {
+    backward_pass(problem, terminal, storage, kernel, true)
+}
+
+/// [`backward_with`] without the bound that skips arcs which cannot improve a node (every arc
+/// evaluated at every node): the reference the pruned pass must equal bit for bit.
+#[cfg(test)]
+pub(crate) fn backward_unpruned(
+    problem: &Problem,
+    terminal: Terminal,
+    storage: Storage,
+    kernel: Kernel,
+) -> Result<CostToGo, SolveError> {
+    backward_pass(problem, terminal, storage, kernel, false)
+}
+
+fn backward_pass(
+    problem: &Problem,
+    terminal: Terminal,
+    storage: Storage,
+    kernel: Kernel,
+    prune: bool,
+) -> Result<CostToGo, SolveError> {
     let started = Instant::now();
     let n = problem.course.n_stages();
     let model = stage_model(problem);
@@ -995,6 +1065,7 @@ pub fn backward_with(
     backward_range(
         problem,
         kernel,
+        prune,
         &mut cache,
         0,
         n,
@@ -1280,6 +1351,7 @@ pub fn forward_from(
             backward_range(
                 problem,
                 Kernel::get(),
+                true,
                 &mut cache,
                 k + 1,
                 end,

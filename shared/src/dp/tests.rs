@@ -125,6 +125,50 @@ fn every_kernel_gives_the_same_cost_to_go_bit_for_bit() {
     }
 }
 
+#[test]
+fn skipping_arcs_that_cannot_improve_a_node_changes_no_table_bit() {
+    // The bound test of `relax_chunk` leaves out (arc, chunk) pairs before their square roots;
+    // the tables must equal those of every arc at every node, bit for bit, on every kernel, at
+    // the γ where the engine, the battery and both mix.
+    let highway = Route::from_yaml_str(
+        "name: test highway\nlength_m: 1200\nspeed_limits:\n  - {from_m: 0, limit_mph: 70}\nstops: []\n",
+        "test highway",
+    )
+    .expect("test route is valid");
+    for (route, grid) in [
+        (short_route(), DpGrid::thesis()),
+        (short_route(), coarse_grid()),
+        (highway, DpGrid::thesis()),
+    ] {
+        for gamma in [0.1, 0.5, 0.9] {
+            let p = problem(&route, grid.clone(), gamma);
+            let terminal = Terminal::SocAtLeast(p.cost.soc_terminal);
+            for &k in &Kernel::available() {
+                let pruned = backward_with(&p, terminal.clone(), Storage::All, k).unwrap();
+                let full =
+                    solver::backward_unpruned(&p, terminal.clone(), Storage::All, k).unwrap();
+                for stage in 0..=p.course.n_stages() {
+                    let (a, b) = (pruned.table(stage).unwrap(), full.table(stage).unwrap());
+                    let differ = a
+                        .iter()
+                        .zip(b)
+                        .position(|(x, y)| x.to_bits() != y.to_bits());
+                    assert_eq!(
+                        differ,
+                        None,
+                        "γ {gamma}, {}: stage {stage} differs at {differ:?}",
+                        k.name()
+                    );
+                }
+                assert!(
+                    pruned.stats.inner_evaluations == full.stats.inner_evaluations,
+                    "the evaluation count is the work asked for, not the work done"
+                );
+            }
+        }
+    }
+}
+
 /// A grid whose speed nodes are √(4m): from a node, every acceleration that is a multiple of
 /// 0.2 m/s² lands exactly on a node over ds = 10 m (v'² = v² + 2·a·ds), so speed is never
 /// interpolated and only SoC is.
