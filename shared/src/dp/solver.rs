@@ -71,6 +71,22 @@ impl Storage {
     }
 }
 
+/// Extremes of V_oc and R_0 over a problem's SoC nodes, (lo, hi) each.
+pub(crate) type CircuitRanges = ((f64, f64), (f64, f64));
+
+/// [`CircuitRanges`] of a problem's SoC grid: what bounds an arc's current at every node.
+pub(crate) fn circuit_ranges(problem: &Problem) -> CircuitRanges {
+    let b = &problem.vehicle.battery;
+    let g = &problem.grid.soc;
+    let extremes = |f: &dyn Fn(f64) -> f64| {
+        (0..g.n).fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), i| {
+            let x = f(g.value(i));
+            (lo.min(x), hi.max(x))
+        })
+    };
+    (extremes(&|s| b.voc_v(s)), extremes(&|s| b.r0_ohm(s)))
+}
+
 /// Per-SoC-node battery circuit values, precomputed once per solve (Eq. 2.2 pieces).
 #[derive(Debug)]
 pub(crate) struct SocNodes {
@@ -93,9 +109,6 @@ pub(crate) struct SocNodes {
     pub index: Vec<f64>,
     /// The same values node by node, for the scalar path.
     pub circuit: Vec<NodeCircuit>,
-    /// Extremes of V_oc and R_0 over the nodes, to bound an arc's current over the whole row.
-    pub voc_range: (f64, f64),
-    pub r0_range: (f64, f64),
     /// The SoC window (see [`Problem::soc_window`]) as node indices: the first node at or above
     /// the floor, the top node, and the floor as a fractional index.
     pub first: usize,
@@ -189,12 +202,6 @@ impl SocNodes {
         let soc: Vec<f64> = (0..g.n).map(|i| g.value(i)).collect();
         let voc: Vec<f64> = soc.iter().map(|&s| b.voc_v(s)).collect();
         let r0: Vec<f64> = soc.iter().map(|&s| b.r0_ohm(s)).collect();
-        let extremes = |v: &[f64]| {
-            v.iter()
-                .fold((f64::INFINITY, f64::NEG_INFINITY), |(lo, hi), &x| {
-                    (lo.min(x), hi.max(x))
-                })
-        };
         let i_min: Vec<f64> = voc
             .iter()
             .zip(&r0)
@@ -207,8 +214,6 @@ impl SocNodes {
         let floor_x = (floor - g.min) / g.step;
         let mut nodes = SocNodes {
             index: (0..g.n).map(|i| i as f64).collect(),
-            voc_range: extremes(&voc),
-            r0_range: extremes(&r0),
             circuit: Vec::new(),
             voc2: voc.iter().map(|v| v * v).collect(),
             r0x4: r0.iter().map(|r| 4.0 * r).collect(),
@@ -306,9 +311,12 @@ fn relax(
 /// Bounds on the current an arc draws at any node of the row (Eq. 2.2 is monotone in V_oc and
 /// R_0: it rises with R_0, and falls with V_oc when discharging, rises when charging).
 #[inline]
-fn current_bounds(nodes: &SocNodes, p_batt_w: f64) -> Option<(f64, f64)> {
-    let (v_lo, v_hi) = nodes.voc_range;
-    let (r_lo, r_hi) = nodes.r0_range;
+pub(crate) fn current_bounds(
+    (voc_range, r0_range): CircuitRanges,
+    p_batt_w: f64,
+) -> Option<(f64, f64)> {
+    let (v_lo, v_hi) = voc_range;
+    let (r_lo, r_hi) = r0_range;
     let (lo, hi) = if p_batt_w >= 0.0 {
         ((v_hi, r_lo), (v_lo, r_hi))
     } else {
@@ -391,8 +399,6 @@ fn relax_chunk<const N: usize>(a: &ArcConsts, n: &NodeInputs<'_>, k0: usize, bes
             .try_into()
             .expect("the inputs cover the chunk")
     };
-    let (voc, voc2, r0x4, inv_2r0) = (cut(n.voc), cut(n.voc2), cut(n.r0x4), cut(n.inv_2r0));
-    let (i_max, i_min, index) = (cut(n.i_max), cut(n.i_min), cut(n.index));
     let (lows, highs) = (cut(n.lows), cut(n.highs));
     let best: &mut [f64; N] = best.try_into().expect("the chunk has N nodes");
     // A node's total is the arc's cost plus its cell's interpolation at w = cell_offset − I·di,
@@ -411,6 +417,9 @@ fn relax_chunk<const N: usize>(a: &ArcConsts, n: &NodeInputs<'_>, k0: usize, bes
     if !any {
         return;
     }
+    // The node inputs only now: most chunks stop above.
+    let (voc, voc2, r0x4, inv_2r0) = (cut(n.voc), cut(n.voc2), cut(n.r0x4), cut(n.inv_2r0));
+    let (i_max, i_min, index) = (cut(n.i_max), cut(n.i_min), cut(n.index));
     for k in 0..N {
         let disc = voc2[k] - r0x4[k] * a.p;
         let current = (voc[k] - disc.sqrt()) * inv_2r0[k]; // NaN when disc < 0
@@ -450,7 +459,8 @@ fn relax_nodes(
     let n = nodes.top + 1;
     let p = e.p_batt_w;
     let di = e.dt_over_c * nodes.inv_step;
-    let window = current_bounds(nodes, p).and_then(|(i_lo, i_hi)| {
+    // The arc's current bounds over the row, from its table entry (`current_bounds` at build).
+    let window = e.current_bounds().and_then(|(i_lo, i_hi)| {
         let (m_lo, m_hi) = ((i_lo * di).floor(), (i_hi * di).ceil());
         (m_hi - m_lo <= 1.0 && m_lo.abs() < n as f64).then_some((m_lo as i64, i_lo, i_hi))
     });

@@ -25,6 +25,18 @@ pub(crate) struct Entry {
     pub dt_over_c: f64,
     /// ∂(stage cost)/∂P_batt = γ·dt/(ṁ_norm·LHV): what cutting regeneration costs.
     pub cost_per_w: f64,
+    /// Bounds on the current this arc draws at any SoC node (`solver::current_bounds`),
+    /// computed once per table; NaN where the power exceeds what some node can deliver.
+    pub current_lo_a: f64,
+    pub current_hi_a: f64,
+}
+
+impl Entry {
+    /// `solver::current_bounds` of this arc's battery power.
+    #[inline]
+    pub fn current_bounds(&self) -> Option<(f64, f64)> {
+        (!self.current_lo_a.is_nan()).then_some((self.current_lo_a, self.current_hi_a))
+    }
 }
 
 /// The stage condition a table is built for; bit patterns so that equal floats share a table.
@@ -112,6 +124,7 @@ impl StageTable {
         let n_a = grid.accel_mps2.len();
         let n_q = n_a + 1;
         let c_nom = problem.vehicle.battery.capacity_c;
+        let ranges = super::solver::circuit_ranges(problem);
         let v_top = grid.speed_mps.last();
         let n_speed_ok = speeds.iter().take_while(|&&v| v <= limit + 1e-9).count();
         let mut q_order: Vec<usize> = (0..n_q).collect();
@@ -149,7 +162,12 @@ impl StageTable {
                                 t.next_ok[jq] = true;
                                 for &power in &grid.engine_power_w {
                                     if let Ok(tr) = model.transition(v, a, power, grade) {
+                                        let (current_lo_a, current_hi_a) =
+                                            super::solver::current_bounds(ranges, tr.p_batt_w)
+                                                .unwrap_or((f64::NAN, f64::NAN));
                                         t.entries.push(Entry {
+                                            current_lo_a,
+                                            current_hi_a,
                                             cost: problem.stage_cost(
                                                 tr.fuel_gps,
                                                 tr.p_batt_w,
