@@ -200,13 +200,16 @@ def test_the_client_gets_the_in_process_files_from_a_coordinator_and_its_worker(
 def recordings(cli, tmp_path_factory):
     """Concealed-effect recordings (`phevlab scenarios`) and their manifest."""
     out = tmp_path_factory.mktemp("scenarios")
-    cli.run("scenarios", "--out", str(out), "--noise", "1")
+    cli.run(
+        "scenarios", "--out", str(out), "--noise", "1", "--logger", "typical",
+        "--case", "hidden_aux_load",
+    )
     return out, json.loads((out / "manifest.json").read_text())
 
 
 def test_diagnose_equals_the_cli_report(cli, recordings):
     out, manifest = recordings
-    case = next(c for c in manifest["cases"] if c["case"] == "hidden_aux_load@noise1")
+    case = next(c for c in manifest["cases"] if c["case"] == "hidden_aux_load@noise1@typical")
     cal = [str(out / f) for f in case["calibrate"]]
     val = [str(out / f) for f in case["validate"]]
     want = cli.json("diagnose", "--calibrate", *cal, "--validate", *val, "--json")
