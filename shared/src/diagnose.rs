@@ -337,15 +337,21 @@ pub fn run(
             )
         })
         .collect();
-    let sensor_models: Vec<crate::protocol::diagnosis::SensorModel> = cal_v
-        .iter()
-        .zip(&sensors.cal_obs)
-        .chain(val_v.iter().zip(&sensors.val_obs))
-        .flat_map(|(r, o)| o.report(&r.name))
-        .collect();
     let cal = Set::with_input_speeds(vehicle, &cal_v, &sensors.cal).observed(sensors.cal_obs);
     let val = Set::with_input_speeds(vehicle, &val_v, &sensors.val).observed(sensors.val_obs);
     let sel = select::select(vehicle, &cal, &val, &shifted_sets);
+    // The speed channel's sensor models refitted with the accepted terms, where that changed
+    // them: everything below compares through those.
+    let (cal, val) = match &sel.refit_obs {
+        Some((c, v)) => (cal.observed(c.clone()), val.observed(v.clone())),
+        None => (cal, val),
+    };
+    let sensor_models: Vec<crate::protocol::diagnosis::SensorModel> = cal_v
+        .iter()
+        .zip(&cal.obs)
+        .chain(val_v.iter().zip(&val.obs))
+        .flat_map(|(r, o)| o.report(&r.name))
+        .collect();
     let base = Terms::nominal(vehicle);
     let after_terms = sel.terms.clone();
     let cb = fit::replay(vehicle, &cal, &base);

@@ -764,6 +764,16 @@ fn chi2_threshold_at(dof: usize, z: f64) -> f64 {
     k * (1.0 - a + z * a.sqrt()).powi(3)
 }
 
+/// The held-out test's χ² threshold and least gain: a single's (p = 0.001, 10 %), or with
+/// `strict` a pair's partner's (p = 1e-4, 15 %).
+pub fn acceptance(dof: usize, strict: bool) -> (f64, f64) {
+    if strict {
+        (chi2_threshold_at(dof, PAIR_P_VALUE_Z), MIN_PAIR_GAIN)
+    } else {
+        (chi2_threshold(dof), MIN_HELD_OUT_GAIN)
+    }
+}
+
 /// RMS change of each channel's model output between `a` and `b` over a set.
 pub fn effect_rms(vehicle: &Vehicle, set: &Set, a: &Terms, b: &Terms) -> [f64; 5] {
     rms_difference(&replay(vehicle, set, a), &replay(vehicle, set, b))
@@ -832,11 +842,7 @@ pub fn held_out(
             gain = gain.max(1.0 - after.ssr[c] / before.ssr[c]);
         }
     }
-    let (threshold, min_gain) = if strict {
-        (chi2_threshold_at(dof, PAIR_P_VALUE_Z), MIN_PAIR_GAIN)
-    } else {
-        (chi2_threshold(dof), MIN_HELD_OUT_GAIN)
-    };
+    let (threshold, min_gain) = acceptance(dof, strict);
     HeldOut {
         before,
         after,

@@ -14,6 +14,7 @@ use super::fit::{self, Fit, HeldOut, Set, Spec};
 use super::library::{Candidate, CANDIDATES};
 use super::model::Terms;
 use super::regime;
+use super::sensor::Observation;
 use crate::protocol::diagnosis::RegimeCheck;
 use crate::vehicle::Vehicle;
 
@@ -69,6 +70,10 @@ pub struct Selection {
     /// Terms that passed the held-out and regime tests but whose estimate rests on the sensor
     /// models' timing, with why.
     pub fragile: Vec<(&'static Candidate, String)>,
+    /// The sensor models of the calibration and held-out recordings refitted with the accepted
+    /// terms in the model (see [`refit_with_terms`]), where that changed them: the report
+    /// compares through these.
+    pub refit_obs: Option<(Vec<Observation>, Vec<Observation>)>,
 }
 
 /// The term of `rejected` that shows physics outside the library, against the accepted ones.
@@ -281,6 +286,68 @@ fn timing_test(
     })
 }
 
+/// The speed channel (index into [`super::model::CHANNELS`]).
+const SPEED: usize = 4;
+
+/// Whether the last candidate of `t`, where it acts on the speed channel, still passes the
+/// held-out test on that channel when the channel's timing is free: the model it extends and
+/// the model with it are each compared through the speed channel's best delay and drift on
+/// every recording (no keep threshold, see [`super::sensor::free_speed_timing`]), the term
+/// refitted on the calibration recordings under its own timing. A 1 Hz log's tick means,
+/// latencies and clocks leave a residue in the integrated speed shaped like the acceleration
+/// (a tick's mean lags the forces by half a tick); a force term with free parameters (opposite
+/// rolling and aero factors, a grade profile) can fit part of it on any drive, and the sensor
+/// models' keep threshold, which protects a real mass error from a delay, leaves it in. So a
+/// speed term is credited only with what timing cannot explain, at the held-out test's own χ²
+/// and gain on the speed channel alone.
+fn timing_alternative(
+    vehicle: &Vehicle,
+    cal: &Set,
+    val: &Set,
+    base: &Terms,
+    t: &Tried,
+    sigma: &[f64; 5],
+    strict: bool,
+) -> Option<String> {
+    let f = &t.fit;
+    let k = f.spec.candidates.len() - 1;
+    let c = f.spec.candidates[k];
+    if super::primary_channel(c.id) != SPEED {
+        return None;
+    }
+    let (a, b) = f.spec.ranges[k];
+    let mut x0 = f.x.clone();
+    x0[a..b].copy_from_slice(&f.spec.nominal(vehicle)[a..b]);
+    let extended = f.spec.terms(base, &x0);
+    fn free<'a>(vehicle: &Vehicle, set: &Set<'a>, terms: &Terms) -> Set<'a> {
+        set.clone()
+            .observed(super::sensor::free_speed_timing(vehicle, set, terms))
+    }
+    let val_before = free(vehicle, val, &extended);
+    let before_out = fit::replay(vehicle, &val_before, &extended);
+    let before = fit::stats(&val_before, &before_out);
+    let cal_t = free(vehicle, cal, &f.terms);
+    let single = Spec::new(&[c], vehicle, &cal_t);
+    let dof = dof(c, &single);
+    let g = fit::fit(vehicle, &cal_t, &extended, single, sigma, Some(&f.x[a..b]));
+    let val_after = free(vehicle, val, &g.terms);
+    let after_out = fit::replay(vehicle, &val_after, &g.terms);
+    let after = fit::stats(&val_after, &after_out);
+    if before.ssr[SPEED] <= 0.0 || after.n[SPEED] == 0 {
+        return None;
+    }
+    let kappa = (after.n[SPEED] as f64 / fit::n_eff(&val_after, &after_out, SPEED)).max(1.0);
+    let lr = (before.ssr[SPEED] - after.ssr[SPEED]) / (sigma[SPEED] * sigma[SPEED] * kappa);
+    let gain = 1.0 - after.ssr[SPEED] / before.ssr[SPEED];
+    let (threshold, min_gain) = fit::acceptance(dof, strict);
+    (lr <= threshold || gain < min_gain).then(|| {
+        format!(
+            "with the speed channel's timing free (a delay and drift per recording, refitted with and without it), it cuts the held-out speed by {:.1} % (Λ {lr:.1} against {threshold:.1}): the rest was the log's timing, not physics",
+            gain * 100.0
+        )
+    })
+}
+
 /// How well an accepted candidate explains the held-out recordings, for choosing among
 /// several: the drop of the noise-weighted held-out sum of squares. (The likelihood ratio also
 /// divides by each residual's own autocorrelation, which favours a term that explains less
@@ -337,7 +404,9 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set, shifted: &[(Set, Set)]) -
     for t in ranked {
         let mut t = t.clone();
         match regime_test(vehicle, cal, val, &base, &mut t, &sigma) {
-            None => match timing_test(vehicle, val, shifted, &base, &t, &sigma) {
+            None => match timing_test(vehicle, val, shifted, &base, &t, &sigma)
+                .or_else(|| timing_alternative(vehicle, cal, val, &base, &t, &sigma, false))
+            {
                 None => {
                     best = Some(t);
                     break;
@@ -358,6 +427,7 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set, shifted: &[(Set, Set)]) -
             outside,
             withheld: Vec::new(),
             fragile,
+            refit_obs: None,
         };
     };
     let first_c = first.fit.spec.candidates[0];
@@ -396,7 +466,9 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set, shifted: &[(Set, Set)]) -
     let mut second = None;
     for mut p in pairs {
         match regime_test(vehicle, cal, val, &base, &mut p, &sigma) {
-            None => match timing_test(vehicle, val, shifted, &base, &p, &sigma) {
+            None => match timing_test(vehicle, val, shifted, &base, &p, &sigma)
+                .or_else(|| timing_alternative(vehicle, cal, val, &base, &p, &sigma, true))
+            {
                 None => {
                     second = Some(p);
                     break;
@@ -444,11 +516,19 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set, shifted: &[(Set, Set)]) -
         None => first.fit.terms.clone(),
     };
     let outside = outside_of(&rejected, &accepted, &sigma);
-    let (accepted, terms, withheld) = if outside.is_some() {
+    let (mut accepted, mut terms, withheld) = if outside.is_some() {
         (Vec::new(), base, accepted)
     } else {
         (accepted, terms, Vec::new())
     };
+    let mut refit_obs = None;
+    if let Some(last) = accepted.last_mut() {
+        if let Some((t, obs)) = refit_with_terms(vehicle, cal, val, last, &sigma) {
+            terms = t.fit.terms.clone();
+            *last = t;
+            refit_obs = Some(obs);
+        }
+    }
     Selection {
         sigma,
         singles,
@@ -458,5 +538,92 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set, shifted: &[(Set, Set)]) -
         outside,
         withheld,
         fragile,
+        refit_obs,
     }
+}
+
+/// The speed channel's sensor models re-estimated with the accepted terms `t` in the model, and
+/// the terms acting on the speed channel refitted from their values through them. Which
+/// recordings have a speed timing at all was decided against the model without terms (the
+/// 20 % rule, [`super::sensor::MIN_SPEED_TIMING_CUT`]); only the values of those timings are
+/// profiled again here, with no threshold. Before any term, a mass or road-load error changes
+/// the shape of the speed's one-step changes and the delay fitted against the model without it
+/// takes part of that effect (a few hundredths of a second on a log with no timing error, a
+/// tenth of a mass error); with the term in the model the delay keeps only the log's timing.
+/// The other channels' timings are read from their changes with gain and offset profiled, which
+/// a physics term does not bend, so they are kept, and so are the parameters of a pair's term
+/// that acts elsewhere. None where no speed timing was fitted or the refit fails.
+fn refit_with_terms(
+    vehicle: &Vehicle,
+    cal: &Set,
+    val: &Set,
+    t: &Tried,
+    sigma: &[f64; 5],
+) -> Option<(Tried, (Vec<Observation>, Vec<Observation>))> {
+    let spec = &t.fit.spec;
+    let on_speed: Vec<usize> = (0..spec.candidates.len())
+        .filter(|&k| super::primary_channel(spec.candidates[k].id) == SPEED)
+        .collect();
+    if on_speed.is_empty() {
+        return None;
+    }
+    let timed =
+        |o: &Observation| o.channels[SPEED].delay_s != 0.0 || o.channels[SPEED].drift != 0.0;
+    if !cal.obs.iter().chain(&val.obs).any(timed) {
+        return None;
+    }
+    // The timings re-estimated where one was fitted; the identity stays the identity.
+    let again = |set: &Set, terms: &Terms| -> Vec<Observation> {
+        super::sensor::free_speed_timing(vehicle, set, terms)
+            .into_iter()
+            .zip(&set.obs)
+            .map(|(new, old)| if timed(old) { new } else { old.clone() })
+            .collect()
+    };
+    let cal_obs = again(cal, &t.fit.terms);
+    let cal_r = cal.clone().observed(cal_obs.clone());
+    let base = Terms::nominal(vehicle);
+    let mut f = t.fit.clone();
+    if on_speed.len() == spec.candidates.len() {
+        f = fit::fit(vehicle, &cal_r, &base, spec.clone(), sigma, Some(&t.fit.x));
+    } else {
+        // A pair with one term on the speed channel: that term alone, the other held.
+        let k = on_speed[0];
+        let c = spec.candidates[k];
+        let (a, b) = spec.ranges[k];
+        let mut x0 = t.fit.x.clone();
+        x0[a..b].copy_from_slice(&spec.nominal(vehicle)[a..b]);
+        let others = spec.terms(&base, &x0);
+        let g = fit::fit(
+            vehicle,
+            &cal_r,
+            &others,
+            Spec::new(&[c], vehicle, cal),
+            sigma,
+            Some(&t.fit.x[a..b]),
+        );
+        f.x[a..b].copy_from_slice(&g.x);
+        f.half_width[a..b].copy_from_slice(&g.half_width);
+        f.identified[a..b].copy_from_slice(&g.identified);
+        f.terms = spec.terms(&base, &f.x);
+        f.cal_after = g.cal_after;
+    }
+    if !f.x.iter().all(|v| v.is_finite()) {
+        return None;
+    }
+    let val_obs = again(val, &f.terms);
+    let val_r = val.clone().observed(val_obs.clone());
+    let mut refit = t.clone();
+    if spec.candidates.len() == 1 {
+        // The verdict stands (the term passed every test); the statistics are the refitted
+        // ones. (A pair's were taken against its first term and stay those of its test.)
+        let d = dof(spec.candidates[0], spec);
+        let held_out = fit::held_out(vehicle, &val_r, &base, &f.terms, d, sigma, false);
+        refit.held_out = HeldOut {
+            accepted: t.held_out.accepted,
+            ..held_out
+        };
+    }
+    refit.fit = f;
+    Some((refit, (cal_obs, val_obs)))
 }

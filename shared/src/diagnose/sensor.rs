@@ -499,6 +499,61 @@ fn speed_retiming(vehicle: &Vehicle, rec: &Recording) -> (f64, f64, f64) {
     }
 }
 
+/// The speed channel's best timing on each recording of `set` against the model under `terms`,
+/// with no keep threshold: the most of the speed's mismatch that a delay and drift of the
+/// channel can take (the other channels' sensor models are kept as they are). A term on the
+/// speed channel is credited only with what such a timing cannot explain (see
+/// `select::timing_alternative`): a 1 Hz log's tick means and latencies leave a residue shaped
+/// like the acceleration, which a force term with free parameters can partly fit.
+pub fn free_speed_timing(
+    vehicle: &Vehicle,
+    set: &super::fit::Set,
+    terms: &Terms,
+) -> Vec<Observation> {
+    speed_timing(vehicle, set, terms, 0.0)
+}
+
+/// The speed channel's timing on each recording of `set` against the model under `terms`, kept
+/// where it cuts the changes' profiled sum of squares by `min_cut` (0: wherever it cuts at all).
+fn speed_timing(
+    vehicle: &Vehicle,
+    set: &super::fit::Set,
+    terms: &Terms,
+    min_cut: f64,
+) -> Vec<Observation> {
+    set.recs
+        .iter()
+        .zip(&set.obs)
+        .map(|((rec, p), ob)| {
+            let mut out = Channels::default();
+            model::components(vehicle, rec, p, terms, None, &mut out);
+            let mut ob = ob.clone();
+            if ob.speed_anchor.len() != rec.len() {
+                ob.speed_anchor = p.speed_anchor.clone();
+            }
+            let anchors = &ob.speed_anchor;
+            let model_inc = increments(&out.speed_mps, anchors);
+            let ok = moving(rec, &model_inc, anchors);
+            let data = increments(&rec.speed_mps, anchors);
+            let use_k = |k: usize| ok[k];
+            let id = profiled_ssr(&data, &model_inc, &use_k);
+            let (d, e, c) = align(&data, &model_inc, rec.dt_s, 0.0, Compare::Levels, &use_k);
+            let s = &mut ob.channels[SPEED];
+            if id > 0.0 && c < (1.0 - min_cut) * id {
+                s.delay_s = d;
+                s.drift = e;
+                s.cut = 1.0 - c / id;
+            } else {
+                s.delay_s = 0.0;
+                s.drift = 0.0;
+                s.cut = 0.0;
+            }
+            s.lag_s = 0.0;
+            ob
+        })
+        .collect()
+}
+
 /// The series a channel's sensor is fitted on, and what is compared: its levels' one-step
 /// changes, or for the speed its one-step changes (logged and modelled) as they are, with the
 /// samples that carry them.

@@ -531,3 +531,66 @@ fn a_vehicle_file_from_elsewhere_is_diagnosed_with_its_own_limits() {
         s.parameters
     );
 }
+
+/// Case `name` of the full suite at `noise_level` through `logger`, as `phevlab scenarios`
+/// generates it with `seed`.
+fn suite_case(
+    name: &str,
+    noise_level: f64,
+    logger: LoggerKind,
+    seed: u64,
+) -> (Vehicle, scenarios::CaseOut) {
+    let v = Vehicle::pacifica_hybrid();
+    let c = scenarios::suite(noise_level, logger)
+        .into_iter()
+        .find(|c| c.name.starts_with(&format!("{name}@")))
+        .expect("a suite case");
+    let out = scenarios::generate_case(&v, &drives(), &c, seed).expect("case");
+    (v, out)
+}
+
+#[test]
+fn a_speed_term_is_credited_only_with_what_the_speed_channels_timing_cannot_explain() {
+    // Noise-only drives through loggers whose tick means and latencies leave a residue in the
+    // integrated speed: a road-load error with opposite rolling and aero factors fitted part of
+    // it on held-out drives too, until the speed channel's timing was left free.
+    for (name, noise, logger, seed) in [
+        ("null3", 0.5, LoggerKind::Typical, 1),
+        ("null1", 1.0, LoggerKind::Typical, 1),
+    ] {
+        let (v, out) = suite_case(name, noise, logger, seed);
+        let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+        let named: Vec<&str> = d.report.effects.iter().map(|e| e.name.as_str()).collect();
+        assert!(
+            named.is_empty(),
+            "{name}@noise{noise} {logger:?} seed {seed}: named {named:?}: {}",
+            d.report.verdict_reason
+        );
+    }
+}
+
+#[test]
+fn a_mass_error_is_not_shared_with_a_speed_delay_fitted_before_it() {
+    // Against the model without a term, a mass error's change of the speed's one-step changes
+    // lets a speed delay pass its keep threshold on a log with no timing error and take part of
+    // the mass; estimated again with the term in the model, the delay keeps only the log's
+    // timing and the mass is whole.
+    let (v, out) = suite_case("mass_error+capacity_fade", 1.0, LoggerKind::Ideal, 1);
+    let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
+    let s = suite::score(&out, &d);
+    let mut named = s.named.clone();
+    named.sort();
+    assert_eq!(
+        named,
+        ["capacity_fade", "mass_error"],
+        "{}",
+        d.report.verdict_reason
+    );
+    assert!(
+        s.parameters
+            .iter()
+            .all(|p| p.4.abs() <= suite::PARAMETER_TOLERANCE),
+        "{:?}",
+        s.parameters
+    );
+}
