@@ -48,6 +48,9 @@ impl Tried {
     }
 }
 
+/// The calibration and held-out recordings' sensor models, refitted (see [`refit_with_terms`]).
+pub type RefitObs = (Vec<Observation>, Vec<Observation>);
+
 /// The outcome of selection.
 #[derive(Debug, Clone)]
 pub struct Selection {
@@ -73,7 +76,7 @@ pub struct Selection {
     /// The sensor models of the calibration and held-out recordings refitted with the accepted
     /// terms in the model (see [`refit_with_terms`]), where that changed them: the report
     /// compares through these.
-    pub refit_obs: Option<(Vec<Observation>, Vec<Observation>)>,
+    pub refit_obs: Option<RefitObs>,
 }
 
 /// The term of `rejected` that shows physics outside the library, against the accepted ones.
@@ -559,7 +562,7 @@ fn refit_with_terms(
     val: &Set,
     t: &Tried,
     sigma: &[f64; 5],
-) -> Option<(Tried, (Vec<Observation>, Vec<Observation>))> {
+) -> Option<(Tried, RefitObs)> {
     let spec = &t.fit.spec;
     let on_speed: Vec<usize> = (0..spec.candidates.len())
         .filter(|&k| super::primary_channel(spec.candidates[k].id) == SPEED)
