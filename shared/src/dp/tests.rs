@@ -96,19 +96,7 @@ fn every_kernel_gives_the_same_cost_to_go_bit_for_bit() {
             .map(|&k| backward_with(&p, terminal.clone(), Storage::All, k).unwrap())
             .collect();
         for (k, t) in kernels.iter().zip(&tables).skip(1) {
-            for stage in 0..=p.course.n_stages() {
-                let (a, b) = (tables[0].table(stage).unwrap(), t.table(stage).unwrap());
-                let differ = a
-                    .iter()
-                    .zip(b)
-                    .position(|(x, y)| x.to_bits() != y.to_bits());
-                assert_eq!(
-                    differ,
-                    None,
-                    "{} differs from baseline at stage {stage}",
-                    k.name()
-                );
-            }
+            assert_same_bits(&p, &tables[0], t, &format!("{} against baseline", k.name()));
         }
     }
     let p = problem(&route, coarse_grid(), 0.3);
@@ -122,6 +110,21 @@ fn every_kernel_gives_the_same_cost_to_go_bit_for_bit() {
         )
         .unwrap();
         assert_tables_agree(&p, &fast, &slow);
+    }
+}
+
+/// Every stored table of `a` equals `b`'s bit for bit.
+fn assert_same_bits(p: &Problem, a: &CostToGo, b: &CostToGo, what: &str) {
+    for stage in 0..=p.course.n_stages() {
+        let (x, y) = (a.table(stage).unwrap(), b.table(stage).unwrap());
+        let differ = x
+            .iter()
+            .zip(y)
+            .position(|(u, v)| u.to_bits() != v.to_bits());
+        assert_eq!(
+            differ, None,
+            "{what}: stage {stage} differs at node {differ:?}"
+        );
     }
 }
 
@@ -147,19 +150,7 @@ fn skipping_arcs_that_cannot_improve_a_node_changes_no_table_bit() {
                 let pruned = backward_with(&p, terminal.clone(), Storage::All, k).unwrap();
                 let full =
                     solver::backward_unpruned(&p, terminal.clone(), Storage::All, k).unwrap();
-                for stage in 0..=p.course.n_stages() {
-                    let (a, b) = (pruned.table(stage).unwrap(), full.table(stage).unwrap());
-                    let differ = a
-                        .iter()
-                        .zip(b)
-                        .position(|(x, y)| x.to_bits() != y.to_bits());
-                    assert_eq!(
-                        differ,
-                        None,
-                        "γ {gamma}, {}: stage {stage} differs at {differ:?}",
-                        k.name()
-                    );
-                }
+                assert_same_bits(&p, &pruned, &full, &format!("γ {gamma}, {}", k.name()));
                 assert!(
                     pruned.stats.inner_evaluations == full.stats.inner_evaluations,
                     "the evaluation count is the work asked for, not the work done"
