@@ -9,6 +9,7 @@ use rayon::prelude::*;
 use shared::diagnose::scenarios::logger::LoggerKind;
 use shared::diagnose::scenarios::{self, CaseOut, Drives};
 use shared::diagnose::{report, suite};
+use shared::protocol::diagnosis::DiagnosisReport;
 use shared::vehicle::Vehicle;
 
 use crate::vehicle_cmd::load_vehicle;
@@ -182,39 +183,45 @@ fn case_stem(c: &CaseOut) -> String {
     c.manifest.case.replace(['+', '@'], "-")
 }
 
-fn score_reports(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()> {
+/// Scores every case on the report `report_of` gives it, and prints the suite's table.
+fn score_cases(
+    vehicle: &Vehicle,
+    cases: &[CaseOut],
+    mut report_of: impl FnMut(&CaseOut, &Vehicle) -> anyhow::Result<DiagnosisReport>,
+) -> anyhow::Result<()> {
     let mut scores = Vec::new();
     for c in cases {
-        let path = dir.join(format!("{}.report.json", case_stem(c)));
-        let text = std::fs::read_to_string(&path)
-            .with_context(|| format!("reading {}", path.display()))?;
-        let r: shared::protocol::diagnosis::DiagnosisReport = serde_json::from_str(&text)
-            .with_context(|| format!("{} is not a diagnosis report", path.display()))?;
-        let mut s = suite::score_report(c, &r);
-        s.oracle_reduction =
-            suite::oracle_reduction(c.model_vehicle.as_ref().unwrap_or(vehicle), c);
+        let v = c.model_vehicle.as_ref().unwrap_or(vehicle);
+        let mut s = suite::score_report(c, &report_of(c, v)?);
+        s.oracle_reduction = suite::oracle_reduction(v, c);
         scores.push(s);
     }
     print!("{}", suite::table(&scores));
     Ok(())
 }
 
+/// `--score-reports`: the reports another diagnoser wrote into `dir`.
+fn score_reports(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()> {
+    score_cases(vehicle, cases, |c, _| {
+        let path = dir.join(format!("{}.report.json", case_stem(c)));
+        let text = std::fs::read_to_string(&path)
+            .with_context(|| format!("reading {}", path.display()))?;
+        serde_json::from_str(&text)
+            .with_context(|| format!("{} is not a diagnosis report", path.display()))
+    })
+}
+
+/// `--score`: every case diagnosed here, its report and residuals written into `dir`.
 fn score(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()> {
-    let mut scores = Vec::new();
-    for c in cases {
-        let v = c.model_vehicle.as_ref().unwrap_or(vehicle);
+    score_cases(vehicle, cases, |c, v| {
         let d = shared::diagnose::run(v, c.calibrate.clone(), c.validate.clone())?;
-        let mut s = suite::score(c, &d);
-        s.oracle_reduction = suite::oracle_reduction(v, c);
-        scores.push(s);
         write_residuals(&d, &dir.join(format!("{}.residuals.csv", case_stem(c))))?;
         std::fs::write(
             dir.join(format!("{}.report.json", case_stem(c))),
             serde_json::to_string_pretty(&d.report)?,
         )?;
-    }
-    print!("{}", suite::table(&scores));
-    Ok(())
+        Ok(d.report)
+    })
 }
 
 /// The component residuals of the model without terms, with physical features, for comparison
