@@ -313,7 +313,11 @@ pub fn summary_header() -> String {
 
 /// One line of the issue's measures over `scores`.
 pub fn summary_row(label: &str, scores: &[&CaseScore]) -> String {
-    let effect: Vec<&&CaseScore> = scores.iter().filter(|c| c.named_first.is_some()).collect();
+    let effect: Vec<&CaseScore> = scores
+        .iter()
+        .copied()
+        .filter(|c| c.named_first.is_some())
+        .collect();
     let first = effect
         .iter()
         .filter(|c| c.named_first == Some(true))
@@ -329,16 +333,8 @@ pub fn summary_row(label: &str, scores: &[&CaseScore]) -> String {
         .iter()
         .filter(|c| c.out_of_library == Some(true))
         .count();
-    let ps: Vec<f64> = scores
-        .iter()
-        .flat_map(|c| c.parameters.iter().map(|p| p.4.abs()))
-        .collect();
-    let within = ps.iter().filter(|e| **e <= PARAMETER_TOLERANCE).count();
-    let reds: Vec<f64> = effect
-        .iter()
-        .flat_map(|c| c.held_out_reduction.iter().map(|x| x.1))
-        .collect();
-    let red_ok = reds.iter().filter(|r| **r >= 0.5).count();
+    let (within, ps) = parameters_within(scores);
+    let (red_ok, reds) = reductions_of(&effect);
     let ious: Vec<f64> = scores.iter().filter_map(|c| c.iou).collect();
     let iou_ok = ious.iter().filter(|v| **v >= 0.8).count();
     let frac = |a: usize, b: usize| format!("{a}/{b}");
@@ -357,6 +353,26 @@ pub fn summary_row(label: &str, scores: &[&CaseScore]) -> String {
         ),
         format!("{} ({:.2})", frac(iou_ok, ious.len()), median(&ious)),
     )
+}
+
+/// Comparable parameters within [`PARAMETER_TOLERANCE`], and every one's relative error.
+fn parameters_within(scores: &[&CaseScore]) -> (usize, Vec<f64>) {
+    let errors: Vec<f64> = scores
+        .iter()
+        .flat_map(|c| c.parameters.iter().map(|p| p.4.abs()))
+        .collect();
+    let within = errors.iter().filter(|e| **e <= PARAMETER_TOLERANCE).count();
+    (within, errors)
+}
+
+/// Held-out RMSE reductions of the hidden effects' channels cut by at least half, and all of them.
+fn reductions_of(cases: &[&CaseScore]) -> (usize, Vec<f64>) {
+    let reductions: Vec<f64> = cases
+        .iter()
+        .flat_map(|c| c.held_out_reduction.iter().map(|x| x.1))
+        .collect();
+    let halved = reductions.iter().filter(|r| **r >= 0.5).count();
+    (halved, reductions)
 }
 
 /// The totals the issues ask for, in words.
@@ -378,16 +394,8 @@ fn totals(scores: &[&CaseScore]) -> String {
         .count();
     let all = effect_cases.iter().filter(|c| c.named_all).count();
     let clean = nulls.iter().filter(|c| c.null_clean == Some(true)).count();
-    let ps: Vec<f64> = scores
-        .iter()
-        .flat_map(|c| c.parameters.iter().map(|p| p.4.abs()))
-        .collect();
-    let within = ps.iter().filter(|e| **e <= PARAMETER_TOLERANCE).count();
-    let reds: Vec<f64> = effect_cases
-        .iter()
-        .flat_map(|c| c.held_out_reduction.iter().map(|x| x.1))
-        .collect();
-    let red_ok = reds.iter().filter(|r| **r >= 0.5).count();
+    let (within, ps) = parameters_within(scores);
+    let (red_ok, reds) = reductions_of(&effect_cases);
     // Reductions against what the truth's own library-equivalent parameters reach.
     let (mut vs_oracle, mut vs_oracle_ok) = (0usize, 0usize);
     for c in &effect_cases {
