@@ -20,36 +20,35 @@ use shared::vehicle::Vehicle;
 use crate::errors::{Failure, OrRaise};
 use crate::vehicle::{or_builtin, PyRoute, PyVehicle};
 
-fn strategy(name: &str) -> Result<Strategy, Failure> {
-    Strategy::ALL
-        .into_iter()
-        .find(|s| s.name() == name)
+/// The one of `all` whose `name_of` is `name`, or an invalid-input failure on `field` that lists
+/// the names there are.
+fn by_name<T: Copy>(
+    field: &str,
+    all: &[T],
+    name_of: fn(T) -> &'static str,
+    name: &str,
+) -> Result<T, Failure> {
+    all.iter()
+        .copied()
+        .find(|x| name_of(*x) == name)
         .ok_or_else(|| {
-            let names: Vec<&str> = Strategy::ALL.iter().map(|s| s.name()).collect();
+            let names: Vec<&str> = all.iter().map(|x| name_of(*x)).collect();
             Failure::invalid(
-                "strategy",
+                field,
                 format!(
-                    "strategy `{name}` is unknown; give one of {}",
+                    "{field} `{name}` is unknown; give one of {}",
                     names.join(", ")
                 ),
             )
         })
 }
 
+fn strategy(name: &str) -> Result<Strategy, Failure> {
+    by_name("strategy", &Strategy::ALL, Strategy::name, name)
+}
+
 fn driver(name: &str) -> Result<DriverStyle, Failure> {
-    DriverStyle::ALL
-        .into_iter()
-        .find(|s| s.name() == name)
-        .ok_or_else(|| {
-            let names: Vec<&str> = DriverStyle::ALL.iter().map(|s| s.name()).collect();
-            Failure::invalid(
-                "driver",
-                format!(
-                    "driver `{name}` is unknown; give one of {}",
-                    names.join(", ")
-                ),
-            )
-        })
+    by_name("driver", &DriverStyle::ALL, DriverStyle::name, name)
 }
 
 /// What is driven, as the caller gave it.
