@@ -76,6 +76,23 @@ pub struct Transition {
 }
 
 /// The vehicle seen stage by stage.
+/// The part of a stage that does not depend on the engine ([`StageModel::motion`]).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Motion {
+    pub next_speed_mps: f64,
+    pub dt_s: f64,
+    pub wheel_speed_radps: f64,
+    pub wheel_torque_nm: f64,
+    /// The mesh term of Eq. (2.16) at the wheel's power and speed.
+    pub mesh_loss_w: f64,
+    pub mgb_speed_radps: f64,
+    pub mgb_speed_ok: bool,
+    pub mgb_max_torque_nm: f64,
+    pub mgb_min_torque_nm: f64,
+    /// MGB's electrical power at zero torque (its spinning losses), for the regeneration floor.
+    pub mgb_idle_power_w: f64,
+}
+
 #[derive(Debug, Clone)]
 pub struct StageModel<'v> {
     pub vehicle: &'v Vehicle,
@@ -137,7 +154,8 @@ impl<'v> StageModel<'v> {
         }
     }
 
-    /// The stage from speed `v`, acceleration `a`, engine power `p_ice` on grade `grade`.
+    /// The stage from speed `v`, acceleration `a`, engine power `p_ice` on grade `grade`:
+    /// [`StageModel::motion`] then [`StageModel::transition_from`].
     pub fn transition(
         &self,
         speed_mps: f64,
@@ -145,6 +163,21 @@ impl<'v> StageModel<'v> {
         engine_power_w: f64,
         grade_rad: f64,
     ) -> Result<Transition, Infeasible> {
+        self.transition_from(
+            &self.motion(speed_mps, accel_mps2, grade_rad)?,
+            engine_power_w,
+        )
+    }
+
+    /// What a stage from speed `v` with acceleration `a` on grade `grade` is whatever the
+    /// engine does: the kinematics (Eqs. 3.15-3.18), MGB's speed (Eq. 3.20) and its limits, and
+    /// the mesh losses. Every engine power tried at one (v, a) shares it.
+    pub fn motion(
+        &self,
+        speed_mps: f64,
+        accel_mps2: f64,
+        grade_rad: f64,
+    ) -> Result<Motion, Infeasible> {
         let veh = self.vehicle;
         let tr = &veh.transmission;
         let r_wheel = veh.body.wheel_radius_m;
@@ -162,7 +195,43 @@ impl<'v> StageModel<'v> {
         let traction_n =
             accel_mps2 * m_eq + veh.body.aero_roll_n(speed_mps) + m_eq * G_MPS2 * grade_rad.sin();
         let wheel_torque_nm = traction_n * r_wheel;
+        let mgb_speed_radps = tr.mgb_speed_radps(wheel_speed_radps); // Eq. (3.20)
+        Ok(Motion {
+            next_speed_mps,
+            dt_s,
+            wheel_speed_radps,
+            wheel_torque_nm,
+            mesh_loss_w: tr.mesh_loss_w(wheel_torque_nm * wheel_speed_radps, wheel_speed_radps),
+            mgb_speed_radps,
+            mgb_speed_ok: veh.mgb.speed_ok(mgb_speed_radps),
+            mgb_max_torque_nm: veh.mgb.max_torque_nm(mgb_speed_radps),
+            mgb_min_torque_nm: veh.mgb.min_torque_nm(mgb_speed_radps),
+            mgb_idle_power_w: veh.mgb.electric_power_w(mgb_speed_radps, 0.0),
+        })
+    }
 
+    /// The stage of `motion` with engine power `engine_power_w` (0 = EV mode): the same
+    /// arithmetic as [`StageModel::transition`], bit for bit.
+    pub fn transition_from(
+        &self,
+        motion: &Motion,
+        engine_power_w: f64,
+    ) -> Result<Transition, Infeasible> {
+        let veh = self.vehicle;
+        let tr = &veh.transmission;
+        let r_wheel = veh.body.wheel_radius_m;
+        let Motion {
+            next_speed_mps,
+            dt_s,
+            wheel_speed_radps,
+            wheel_torque_nm,
+            mesh_loss_w,
+            mgb_speed_radps,
+            mgb_speed_ok,
+            mgb_max_torque_nm,
+            mgb_min_torque_nm,
+            mgb_idle_power_w,
+        } = *motion;
         let (mode, engine_speed_radps, engine_torque_nm, fuel_gps) = if engine_power_w > 0.0 {
             let p = self
                 .engine_point(engine_power_w)
@@ -172,18 +241,13 @@ impl<'v> StageModel<'v> {
             (Mode::Ev, 0.0, 0.0, 0.0)
         };
         // Eq. (3.19): losses from the wheel torque's power, the wheel speed and the engine speed.
-        let losses_w = tr.losses_w(
-            wheel_torque_nm * wheel_speed_radps,
-            wheel_speed_radps,
-            engine_speed_radps,
-        );
+        let losses_w = tr.losses_after_mesh_w(mesh_loss_w, wheel_speed_radps, engine_speed_radps);
         let output_torque_nm = wheel_torque_nm + losses_w / wheel_speed_radps;
-        let mgb_speed_radps = tr.mgb_speed_radps(wheel_speed_radps); // Eq. (3.20)
         let mga_speed_radps = tr.mga_speed_radps(engine_speed_radps, wheel_speed_radps); // Eq. (3.21)
         if !veh.mga.speed_ok(mga_speed_radps) {
             return Err(Infeasible::MgaSpeed);
         }
-        if !veh.mgb.speed_ok(mgb_speed_radps) {
+        if !mgb_speed_ok {
             return Err(Infeasible::MgbSpeed);
         }
         let mga_torque_nm = match mode {
@@ -196,12 +260,11 @@ impl<'v> StageModel<'v> {
             return Err(Infeasible::MgaTorque); // Eq. (3.28)
         }
         let mut mgb_torque_nm = tr.mgb_torque_for_nm(output_torque_nm, mga_torque_nm); // Eq. (3.23)
-        if mgb_torque_nm > veh.mgb.max_torque_nm(mgb_speed_radps) + 1e-9 {
+        if mgb_torque_nm > mgb_max_torque_nm + 1e-9 {
             return Err(Infeasible::MgbTorque); // Eq. (3.29)
         }
-        let mgb_min = veh.mgb.min_torque_nm(mgb_speed_radps);
-        if mgb_torque_nm < mgb_min {
-            mgb_torque_nm = mgb_min; // Eq. (3.30): the excess goes to the friction brake
+        if mgb_torque_nm < mgb_min_torque_nm {
+            mgb_torque_nm = mgb_min_torque_nm; // Eq. (3.30): the excess goes to the friction brake
         }
         let p_mga_w = veh.mga.electric_power_w(mga_speed_radps, mga_torque_nm); // Eq. (2.6)
         let mut p_mgb_w = veh.mgb.electric_power_w(mgb_speed_radps, mgb_torque_nm); // Eq. (2.7)
@@ -217,7 +280,7 @@ impl<'v> StageModel<'v> {
             p_batt_w = p_mga_w + p_mgb_w + self.aux_power_w;
         }
         let p_floor_w = if mgb_torque_nm < 0.0 {
-            p_mga_w + veh.mgb.electric_power_w(mgb_speed_radps, 0.0) + self.aux_power_w
+            p_mga_w + mgb_idle_power_w + self.aux_power_w
         } else {
             p_batt_w
         }

@@ -1151,26 +1151,31 @@ fn candidates(
     let circuit = NodeCircuit::at(battery, soc, f64::NAN);
     let top = problem.soc_window().1;
     out.clear();
-    out.par_extend(
-        (0..=grid.accel_mps2.len())
-            .into_par_iter()
-            .flat_map_iter(|q| {
-                let a = accel_of_slot(problem, model, q, v, next_limit);
-                let v_ok = a
-                    .and_then(|a| model.next_speed_mps(v, a))
-                    .is_some_and(|vn| {
-                        vn <= next_limit + 1e-9 && vn <= grid.speed_mps.last() + 1e-9
-                    });
-                grid.engine_power_w
-                    .iter()
-                    .filter(move |_| v_ok)
-                    .filter_map(move |&power| {
-                        let a = a?;
-                        let tr = model.transition(v, a, power, grade).ok()?;
-                        candidate(problem, model, &circuit, soc, top, j_next, a, power, tr)
-                    })
-            }),
-    );
+    let slot = |q: usize| {
+        let a = accel_of_slot(problem, model, q, v, next_limit);
+        let v_ok = a
+            .and_then(|a| model.next_speed_mps(v, a))
+            .is_some_and(|vn| vn <= next_limit + 1e-9 && vn <= grid.speed_mps.last() + 1e-9);
+        // What every engine power at this (v, a) shares, looked up once.
+        let motion = a
+            .filter(|_| v_ok)
+            .and_then(|a| Some((a, model.motion(v, a, grade).ok()?)));
+        grid.engine_power_w.iter().filter_map(move |&power| {
+            let (a, motion) = motion.as_ref()?;
+            let tr = model.transition_from(motion, power).ok()?;
+            candidate(problem, model, &circuit, soc, top, j_next, *a, power, tr)
+        })
+    };
+    // A pass called from inside the pool runs beside others (a job's passes, one per region or
+    // chain, `campaign::exec`): a stage's few hundred controls are too little work to share
+    // with a thread that has its own, so they stay on this one. A lone pass (`solve`, `bench
+    // dp`) spreads them over the pool. The candidates come out in the same order either way.
+    let slots = 0..=grid.accel_mps2.len();
+    if rayon::current_thread_index().is_some() {
+        out.extend(slots.flat_map(slot));
+    } else {
+        out.par_extend(slots.into_par_iter().flat_map_iter(slot));
+    }
     if keep == Keep::AllSorted {
         // Stable: equal totals keep the control order.
         out.sort_by(|x, y| x.total.total_cmp(&y.total));
@@ -1258,9 +1263,12 @@ fn refine(
     let top = problem.soc_window().1;
     let grade = problem.course.grade_rad[k];
     let a = best.accel_mps2;
+    let Ok(motion) = model.motion(v, a, grade) else {
+        return best;
+    };
     let eval = |p: f64| {
         model
-            .transition(v, a, p, grade)
+            .transition_from(&motion, p)
             .ok()
             .and_then(|tr| candidate(problem, model, &circuit, soc, top, j_next, a, p, tr))
     };

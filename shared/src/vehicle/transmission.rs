@@ -86,9 +86,27 @@ impl Transmission {
     /// P_losses, Eq. (2.16).
     #[inline]
     pub fn losses_w(&self, ideal_output_power_w: f64, wheel_radps: f64, engine_radps: f64) -> f64 {
-        (self.mesh_loss.eval(ideal_output_power_w, wheel_radps)
-            + self.spin_loss.eval(wheel_radps, engine_radps))
-        .max(0.0)
+        self.losses_after_mesh_w(
+            self.mesh_loss_w(ideal_output_power_w, wheel_radps),
+            wheel_radps,
+            engine_radps,
+        )
+    }
+    /// The mesh-loss term of Eq. (2.16): it depends on the wheel alone, so a caller trying
+    /// several engine speeds at one wheel state looks it up once.
+    #[inline]
+    pub fn mesh_loss_w(&self, ideal_output_power_w: f64, wheel_radps: f64) -> f64 {
+        self.mesh_loss.eval(ideal_output_power_w, wheel_radps)
+    }
+    /// P_losses of Eq. (2.16) from its mesh-loss term ([`Transmission::mesh_loss_w`]).
+    #[inline]
+    pub fn losses_after_mesh_w(
+        &self,
+        mesh_loss_w: f64,
+        wheel_radps: f64,
+        engine_radps: f64,
+    ) -> f64 {
+        (mesh_loss_w + self.spin_loss.eval(wheel_radps, engine_radps)).max(0.0)
     }
     /// T_losses, Eq. (2.17); zero at rest (see [`MIN_WHEEL_SPEED_FOR_LOSSES_RADPS`]).
     #[inline]
