@@ -1,11 +1,13 @@
-//! A campaign run in this process: every job on a pool running `jobs_at_once` jobs at a time
-//! (each job uses rayon inside as well), then assembled together with region results found
+//! A campaign run in this process: every job on a pool running `jobs_at_once` jobs at a time,
+//! taken in plan order (largest first) as the coordinator hands them out (each job uses rayon
+//! inside as well), then assembled together with region results found
 //! elsewhere (a cache). `phevlab run --in-process` and the Python binding's `run_campaign` both
 //! call [`Campaign::run_in_process`], so they write the same files byte for byte.
 //!
 //! Guarantee: the outputs do not depend on the order in which jobs finish (assembly matches
 //! regions by key); the first job that fails stops the run with its error.
 
+use std::sync::atomic::{AtomicBool, AtomicUsize, Ordering};
 use std::sync::Mutex;
 
 use rayon::prelude::*;
@@ -34,13 +36,30 @@ impl Campaign {
             .build()
             .map_err(|e| CampaignError::Solve(format!("starting the job pool: {e}")))?;
         let results: Mutex<Vec<JobResult>> = Mutex::new(Vec::with_capacity(jobs.len()));
+        // `jobs_at_once` lanes take the next job in plan order (largest first) when free, as
+        // the coordinator hands jobs to workers, so both runners meet the same job mix at once.
+        let next = AtomicUsize::new(0);
+        let failed = AtomicBool::new(false);
         pool.install(|| {
-            jobs.par_iter()
+            (0..jobs_at_once.max(1))
+                .into_par_iter()
                 .with_max_len(1)
-                .try_for_each(|job| -> Result<(), E> {
-                    let result = super::execute(self, job)?;
-                    on_done(job, &result)?;
-                    results.lock().expect("no job panics").push(result);
+                .try_for_each(|_lane| -> Result<(), E> {
+                    while !failed.load(Ordering::Relaxed) {
+                        let Some(job) = jobs.get(next.fetch_add(1, Ordering::Relaxed)) else {
+                            break;
+                        };
+                        let done = super::execute(self, job)
+                            .map_err(E::from)
+                            .and_then(|result| on_done(job, &result).map(|()| result));
+                        match done {
+                            Ok(result) => results.lock().expect("no job panics").push(result),
+                            Err(e) => {
+                                failed.store(true, Ordering::Relaxed);
+                                return Err(e);
+                            }
+                        }
+                    }
                     Ok(())
                 })
         })?;
