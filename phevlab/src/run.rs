@@ -80,18 +80,67 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             "largest job: {:.1} % of the work ({largest} of {total} backward-stage equivalents)",
             100.0 * largest as f64 / total.max(1) as f64
         );
-        let (s_per_work, threads, sampled) = calibrate(&campaign)?;
+        let cost = calibrate(&campaign)?;
         eprintln!(
-            "calibrated on {sampled} stages of this campaign's course: {:.2} ms a backward stage on {threads} threads (load average {})",
-            s_per_work * 1e3,
+            "calibrated on {} stages of this campaign's course with {} threads: {:.3} ms a backward stage, {:.3} ms a forward stage (two passes at once; load average {})",
+            cost.stages,
+            cost.threads,
+            cost.backward_s * 1e3,
+            cost.forward_s * 1e3,
             crate::measure::load_average()
         );
-        for n in [1usize, 2, 8, 32, 128] {
-            let makespan = makespan(&works, n);
+        let seconds: Vec<f64> = jobs.iter().map(|j| cost.job_s(j)).collect();
+        let alone = seconds.iter().sum::<f64>();
+        for n in WORKERS {
+            let makespan = makespan(&seconds, n);
             eprintln!(
-                "  {n:>3} workers: makespan {makespan} stage-equivalents ≈ {:.0} s with {threads} threads each, {:.1}× one worker (largest first, in plan order)",
-                makespan as f64 * s_per_work,
-                total as f64 / makespan.max(1) as f64
+                "  {n:>3} workers: makespan ≈ {makespan:.0} s with {} threads each, {:.1}× one worker (largest first, in plan order)",
+                cost.threads,
+                alone / makespan.max(1e-9)
+            );
+        }
+        eprintln!(
+            "max_job_percent (cut jobs for more workers; every result the same bit for bit):"
+        );
+        eprintln!(
+            "  {:>7} {:>5} {:>10} {:>8} {:>8}   makespan s at {}",
+            "percent",
+            "jobs",
+            "work",
+            "+work",
+            "largest",
+            WORKERS.map(|n| n.to_string()).join("/")
+        );
+        let whole: u64 = campaign
+            .plan_split(&known, None)
+            .iter()
+            .map(JobSpec::work)
+            .sum();
+        let mut options: Vec<Option<f64>> = vec![None, Some(8.0), Some(6.0), Some(5.0)];
+        if !options.contains(&campaign.file.max_job_percent) {
+            options.push(campaign.file.max_job_percent);
+        }
+        for percent in options {
+            let plan = campaign.plan_split(&known, percent);
+            let work: u64 = plan.iter().map(JobSpec::work).sum();
+            let largest = plan.iter().map(JobSpec::work).max().unwrap_or(0);
+            let seconds: Vec<f64> = plan.iter().map(|j| cost.job_s(j)).collect();
+            let spans: Vec<String> = WORKERS
+                .map(|n| format!("{:.0}", makespan(&seconds, n)))
+                .to_vec();
+            eprintln!(
+                "  {:>7} {:>5} {:>10} {:>7.1}% {:>7.1}%   {}{}",
+                percent.map_or("none".to_owned(), |p| p.to_string()),
+                plan.len(),
+                work,
+                100.0 * (work as f64 / whole.max(1) as f64 - 1.0),
+                100.0 * largest as f64 / work.max(1) as f64,
+                spans.join("/"),
+                if percent == campaign.file.max_job_percent {
+                    "   (this file)"
+                } else {
+                    ""
+                }
             );
         }
         return Ok(());
@@ -135,7 +184,30 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
 /// Seconds per backward stage of this campaign's problems on this machine's threads, from one
 /// backward pass over the first stages of its course (at most 300, ending at rest): the stage
 /// counts' unit, measured. Returns (seconds per stage, threads, stages sampled).
-fn calibrate(campaign: &Campaign) -> anyhow::Result<(f64, usize, usize)> {
+/// Worker counts the dry run predicts a makespan for.
+const WORKERS: [usize; 5] = [1, 2, 8, 32, 128];
+
+/// What one stage costs on this machine, measured on the campaign's own course.
+struct StageCost {
+    backward_s: f64,
+    /// Per forward stage with the pool's threads shared by forward passes run at once, as a
+    /// job's passes are.
+    forward_s: f64,
+    threads: usize,
+    stages: usize,
+}
+
+impl StageCost {
+    /// A job's predicted time on one worker with this machine's threads.
+    fn job_s(&self, job: &JobSpec) -> f64 {
+        job.backward_stages as f64 * self.backward_s + job.forward_stages as f64 * self.forward_s
+    }
+}
+
+/// Times a backward pass over the first 300 stages of the campaign's course (its end made a
+/// stop), then forward passes over them from two SoCs at once on the pool.
+fn calibrate(campaign: &Campaign) -> anyhow::Result<StageCost> {
+    use rayon::prelude::*;
     let n = campaign.course.n_stages().min(300);
     let mut course = campaign.course.slice(0, n);
     if let Some(end) = course.limit_mps.last_mut() {
@@ -143,26 +215,44 @@ fn calibrate(campaign: &Campaign) -> anyhow::Result<(f64, usize, usize)> {
     }
     let problem = campaign.scenario.problem(course);
     let started = Instant::now();
-    shared::dp::backward(
+    let ctg = shared::dp::backward(
         &problem,
         shared::dp::Terminal::SocAtLeast(problem.cost.soc_terminal),
         shared::dp::Storage::All,
     )
     .context("calibrating the cost of a stage")?;
-    let s = started.elapsed().as_secs_f64() / n.max(1) as f64;
-    Ok((s, rayon::current_num_threads(), n))
+    let backward_s = started.elapsed().as_secs_f64() / n.max(1) as f64;
+    let threads = rayon::current_num_threads();
+    let socs: Vec<f64> = (0..threads.max(2) * 2)
+        .map(|i| {
+            let f = i as f64 / (threads.max(2) * 2) as f64;
+            campaign.soc_full - f * (campaign.soc_full - problem.cost.soc_terminal)
+        })
+        .collect();
+    let started = Instant::now();
+    socs.par_iter()
+        .map(|&soc| shared::dp::forward_from(&problem, &ctg, 0, (soc, 0.0), &[]).map(|_| ()))
+        .collect::<Result<Vec<()>, _>>()
+        .context("calibrating the cost of a forward stage")?;
+    let forward_s = started.elapsed().as_secs_f64() / (socs.len() * n.max(1)) as f64;
+    Ok(StageCost {
+        backward_s,
+        forward_s,
+        threads,
+        stages: n,
+    })
 }
 
-/// The finish time of `works` (in plan order, largest first) on `n` workers that each take the
-/// next job when free, as the coordinator hands them out.
-fn makespan(works: &[u64], n: usize) -> u64 {
-    let mut free_at = vec![0u64; n.max(1)];
-    for &w in works {
-        if let Some(slot) = free_at.iter_mut().min() {
-            *slot += w;
+/// The finish time of jobs taking `seconds` (in plan order, largest first) on `n` workers that
+/// each take the next job when free, as the coordinator hands them out.
+fn makespan(seconds: &[f64], n: usize) -> f64 {
+    let mut free_at = vec![0.0f64; n.max(1)];
+    for &s in seconds {
+        if let Some(slot) = free_at.iter_mut().min_by(|a, b| a.total_cmp(b)) {
+            *slot += s;
         }
     }
-    free_at.into_iter().max().unwrap_or(0)
+    free_at.into_iter().fold(0.0, f64::max)
 }
 
 /// A bar with ETA on a terminal, else one line per finished job.
@@ -275,10 +365,10 @@ mod tests {
 
     #[test]
     fn the_makespan_is_the_last_worker_to_finish_taking_jobs_in_order() {
-        assert_eq!(makespan(&[5, 3, 3, 1], 1), 12);
-        assert_eq!(makespan(&[5, 3, 3, 1], 2), 6);
+        assert_eq!(makespan(&[5.0, 3.0, 3.0, 1.0], 1), 12.0);
+        assert_eq!(makespan(&[5.0, 3.0, 3.0, 1.0], 2), 6.0);
         // The largest job bounds it however many workers there are.
-        assert_eq!(makespan(&[9, 1, 1], 8), 9);
-        assert_eq!(makespan(&[], 4), 0);
+        assert_eq!(makespan(&[9.0, 1.0, 1.0], 8), 9.0);
+        assert_eq!(makespan(&[], 4), 0.0);
     }
 }

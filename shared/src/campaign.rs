@@ -296,6 +296,11 @@ impl Campaign {
                 ),
             ));
         }
+        if let Some(percent) = f.max_job_percent {
+            crate::limits::JOB_SHARE_PERCENT
+                .check("max_job_percent", percent)
+                .map_err(|e| scenario_error(e, file))?;
+        }
         if f.modes.is_empty() {
             return Err(invalid(
                 "modes",

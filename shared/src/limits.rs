@@ -183,6 +183,8 @@ pub const WORKERS: Count = Count {
     max: 1024,
     unit: "workers",
 };
+/// The largest job's share of a campaign's work that its plan aims for (`max_job_percent`), %.
+pub const JOB_SHARE_PERCENT: Range = Range::open_below(0.0, 100.0, "%");
 /// Auxiliary electrical load P_aux of Eq. (2.5), W (simulator and optimiser alike).
 pub const AUX_POWER_W: Range = Range::closed(0.0, 20_000.0, "W");
 /// The simulator's time step Δt a user may ask for, s: beyond 2 s the driver and the explicit

@@ -52,6 +52,88 @@ fn run_writes_the_tables_and_figures_of_a_one_day_campaign() {
 }
 
 #[test]
+fn a_split_plan_through_the_service_writes_the_same_tables_as_the_whole_plan_in_process() {
+    let tmp = temp_dir("run-split");
+    let dir = tmp.path();
+    let whole = dir.join("whole.yaml");
+    let split = dir.join("split.yaml");
+    std::fs::write(&whole, ONE_DAY).unwrap();
+    std::fs::write(&split, format!("{ONE_DAY}max_job_percent: 15\n")).unwrap();
+    let jobs = |spec: &std::path::Path| {
+        let o = success(&["run", spec.to_str().unwrap(), "--dry-run"]);
+        String::from_utf8_lossy(&o.stdout)
+            .lines()
+            .filter(|l| l.contains(" regions "))
+            .count()
+    };
+    assert!(jobs(&split) > jobs(&whole), "the split must cut some job");
+    let (a, b) = (dir.join("a"), dir.join("b"));
+    success(&[
+        "run",
+        whole.to_str().unwrap(),
+        "--in-process",
+        "--out",
+        a.to_str().unwrap(),
+    ]);
+    success(&[
+        "run",
+        split.to_str().unwrap(),
+        "--workers",
+        "2",
+        "--out",
+        b.to_str().unwrap(),
+    ]);
+    for file in ["variations.csv", "regions.csv"] {
+        assert_eq!(
+            std::fs::read_to_string(a.join(file)).unwrap(),
+            std::fs::read_to_string(b.join(file)).unwrap(),
+            "{file}"
+        );
+    }
+}
+
+#[test]
+fn the_dry_run_prints_the_plan_its_calibrated_makespans_and_what_each_split_costs() {
+    let quick = repo_root().join("campaigns/quick.yaml");
+    let o = success(&["run", quick.to_str().unwrap(), "--dry-run"]);
+    let stderr = String::from_utf8_lossy(&o.stderr);
+    assert!(stderr.contains("largest job: "), "{stderr}");
+    assert!(stderr.contains("ms a backward stage"), "{stderr}");
+    assert!(stderr.contains("ms a forward stage"), "{stderr}");
+    // The split table: none first, then the percentages, each with more work and a smaller
+    // (or equal) largest share than the plan without a split.
+    let rows: Vec<Vec<String>> = stderr
+        .lines()
+        .skip_while(|l| !l.starts_with("max_job_percent"))
+        .skip(2)
+        .take_while(|l| l.starts_with("  "))
+        .map(|l| l.split_whitespace().map(str::to_owned).collect())
+        .collect();
+    assert!(rows.len() >= 4, "{stderr}");
+    assert_eq!(rows[0][0], "none");
+    let pct = |s: &str| s.trim_end_matches('%').parse::<f64>().unwrap();
+    let work = |r: &[String]| r[2].parse::<u64>().unwrap();
+    assert_eq!(pct(&rows[0][3]), 0.0, "no split, no extra work");
+    for r in &rows[1..] {
+        assert!(work(r) >= work(&rows[0]), "{r:?}");
+        assert!(pct(&r[4]) <= pct(&rows[0][4]) + 1e-9, "{r:?}");
+        let spans: Vec<f64> = r[5].split('/').map(|x| x.parse().unwrap()).collect();
+        assert_eq!(spans.len(), 5);
+        assert!(
+            spans.windows(2).all(|w| w[0] >= w[1]),
+            "{r:?}: more workers, never slower"
+        );
+    }
+    // The jobs listed on stdout are the plan's: one line per job.
+    let stdout = String::from_utf8_lossy(&o.stdout);
+    let jobs: usize = rows[0][1].parse().unwrap();
+    assert_eq!(
+        stdout.lines().filter(|l| l.contains(" regions ")).count(),
+        jobs
+    );
+}
+
+#[test]
 fn run_refuses_a_bad_campaign_with_the_field_and_range() {
     let tmp = temp_dir("run-bad");
     let dir = tmp.path();

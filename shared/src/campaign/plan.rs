@@ -1,8 +1,10 @@
 //! The plan: the distinct regions a campaign needs, grouped into jobs (one per grouped region
-//! end, one for every route-by-route chain), and the content keys that identify their results.
+//! end, one for every route-by-route chain, each cut by start where `max_job_percent` asks),
+//! and the content keys that identify their results.
 //!
 //! Guarantees: every region of every variation (and of the sample) is answered by exactly one
-//! job; jobs are sorted by size, largest first (ties by key), so the plan is deterministic.
+//! job; a split changes which job answers a region, never its result; jobs are sorted by size,
+//! largest first (ties by key), so the plan is deterministic.
 
 use std::collections::{BTreeMap, BTreeSet};
 
@@ -88,7 +90,8 @@ impl Campaign {
         need
     }
 
-    /// The distinct work: one grouped job per region end, one route-by-route job for all chains.
+    /// The distinct work: one grouped job per region end, one route-by-route job for all chains,
+    /// each split further where the campaign's `max_job_percent` asks for it.
     pub fn plan(&self) -> Vec<JobSpec> {
         self.plan_excluding(&std::collections::HashSet::new())
     }
@@ -97,6 +100,39 @@ impl Campaign {
     /// a grouped job then starts its backward pass at its earliest unknown start, a chain at its
     /// furthest unknown end.
     pub fn plan_excluding(&self, known: &std::collections::HashSet<String>) -> Vec<JobSpec> {
+        self.plan_split(known, self.file.max_job_percent)
+    }
+
+    /// [`Campaign::plan_excluding`] with `max_job_percent` in place of the file's (the dry
+    /// run's comparison of splits).
+    pub fn plan_split(
+        &self,
+        known: &std::collections::HashSet<String>,
+        max_job_percent: Option<f64>,
+    ) -> Vec<JobSpec> {
+        let whole = self.whole_jobs(known);
+        let mut jobs = match max_job_percent {
+            None => whole,
+            Some(percent) => {
+                let total: u64 = whole.iter().map(JobSpec::work).sum();
+                // Rounded down, and never below one stage, so the cap is a whole number of work.
+                let cap = ((total as f64 * percent / 100.0) as u64).max(1);
+                whole
+                    .into_iter()
+                    .flat_map(|job| self.split(job, cap))
+                    .collect()
+            }
+        };
+        jobs.sort_by(|a, b| {
+            b.backward_stages
+                .cmp(&a.backward_stages)
+                .then_with(|| a.key.cmp(&b.key))
+        });
+        jobs
+    }
+
+    /// One grouped job per region end, one route-by-route job for every chain.
+    fn whole_jobs(&self, known: &std::collections::HashSet<String>) -> Vec<JobSpec> {
         let need = self.regions_needed();
         let spec = |mode: Mode, (s, e): (usize, usize), trace: bool| RegionSpec {
             start: s,
@@ -113,11 +149,11 @@ impl Campaign {
                     by_end.entry(e).or_default().push(region);
                 }
             }
-            for (e, regions) in by_end {
-                let first = regions.iter().map(|r| r.start).min().expect("one region");
-                let forward = regions.iter().map(|r| self.stages(r.start, e)).sum();
-                jobs.push(self.job(Mode::Grouped, regions, self.stages(first, e), forward));
-            }
+            jobs.extend(
+                by_end
+                    .into_values()
+                    .map(|regions| self.job(Mode::Grouped, regions)),
+            );
         }
         if self.modes().contains(&Mode::RouteByRoute) {
             let regions: Vec<RegionSpec> = need
@@ -126,40 +162,106 @@ impl Campaign {
                 .filter(|r| !known.contains(&r.key))
                 .collect();
             if !regions.is_empty() {
+                jobs.push(self.job(Mode::RouteByRoute, regions));
+            }
+        }
+        jobs
+    }
+
+    /// `job` cut into jobs of at most `cap` work where that is possible without changing a
+    /// result: a grouped job's regions (one end) are cut by start, each part running its own
+    /// backward pass from its earliest start (the region solved inside a shorter backward pass
+    /// is the same problem, bit for bit); a route-by-route job's chains are cut by start, each
+    /// part solving the backward passes of the routes its chains drive. Of the cuts into runs of
+    /// consecutive starts that keep every part within `cap`, the one with the least total work
+    /// (the least recomputation) is taken. A single region (or chain) larger than `cap` stays
+    /// whole: one backward pass over it is the floor of any exact split.
+    fn split(&self, job: JobSpec, cap: u64) -> Vec<JobSpec> {
+        if job.work() <= cap {
+            return vec![job];
+        }
+        // Units that must stay together: a grouped region, or a route-by-route chain (its
+        // regions share one start and one forward pass).
+        let mode = job.mode;
+        let mut units: Vec<Vec<RegionSpec>> = Vec::new();
+        for r in job.regions {
+            match units.last_mut() {
+                Some(u) if mode == Mode::RouteByRoute && u[0].start == r.start => u.push(r),
+                _ => units.push(vec![r]),
+            }
+        }
+        let n = units.len();
+        let work = |i: usize, j: usize| {
+            let regions: Vec<&RegionSpec> = units[i..j].iter().flatten().collect();
+            let (b, f) = self.sizes(mode, &regions);
+            JobSpec::work_of(b, f)
+        };
+        // least[i]: the least total work of units i.. cut into parts within the cap (a lone
+        // unit is always allowed), and where its first part ends.
+        let mut least = vec![(0u64, n); n + 1];
+        for i in (0..n).rev() {
+            least[i] = (u64::MAX, i + 1);
+            for j in i + 1..=n {
+                let w = work(i, j);
+                if j > i + 1 && w > cap {
+                    break;
+                }
+                let total = w.saturating_add(least[j].0);
+                if total < least[i].0 {
+                    least[i] = (total, j);
+                }
+            }
+        }
+        let mut parts = Vec::new();
+        let mut units = units.into_iter();
+        let mut i = 0;
+        while i < n {
+            let j = least[i].1;
+            let regions: Vec<RegionSpec> = units.by_ref().take(j - i).flatten().collect();
+            parts.push(self.job(mode, regions));
+            i = j;
+        }
+        parts
+    }
+
+    /// Backward and forward stages of a job over `regions` (sorted by start, then end), band
+    /// refinement included: grouped, one backward pass from the earliest start to the shared
+    /// end and a forward pass per region; route by route, every route a chain drives solved
+    /// once and a forward pass per chain (a start, to its furthest end).
+    fn sizes(&self, mode: Mode, regions: &[&RegionSpec]) -> (u64, u64) {
+        let (backward_stages, forward_stages) = match mode {
+            Mode::Grouped => {
+                let end = regions[0].end;
+                let first = regions.iter().map(|r| r.start).min().expect("one region");
+                let forward = regions.iter().map(|r| self.stages(r.start, end)).sum();
+                (self.stages(first, end), forward)
+            }
+            Mode::RouteByRoute => {
                 let routes: BTreeSet<usize> = regions.iter().flat_map(|r| r.start..r.end).collect();
                 let backward = routes.iter().map(|&r| self.stages(r, r + 1)).sum();
                 let mut chain_end: BTreeMap<usize, usize> = BTreeMap::new();
-                for r in &regions {
+                for r in regions {
                     let e = chain_end.entry(r.start).or_default();
                     *e = (*e).max(r.end);
                 }
                 let forward = chain_end.iter().map(|(&s, &e)| self.stages(s, e)).sum();
-                jobs.push(self.job(Mode::RouteByRoute, regions, backward, forward));
+                (backward, forward)
             }
-        }
-        jobs.sort_by(|a, b| {
-            b.backward_stages
-                .cmp(&a.backward_stages)
-                .then_with(|| a.key.cmp(&b.key))
-        });
-        jobs
-    }
-
-    fn job(
-        &self,
-        mode: Mode,
-        regions: Vec<RegionSpec>,
-        backward_stages: u64,
-        forward_stages: u64,
-    ) -> JobSpec {
+        };
         // Band refinement re-solves every leg on a grid `refine` times finer over at most the
         // whole SoC range: an upper bound of `refine` backward stages per forward stage.
         let refine = self.file.refine as u64;
-        let backward_stages = if refine > 1 {
-            backward_stages + refine * forward_stages
+        if refine > 1 {
+            (backward_stages + refine * forward_stages, forward_stages)
         } else {
-            backward_stages
-        };
+            (backward_stages, forward_stages)
+        }
+    }
+
+    /// A job over `regions` (sorted by start, then end), with its stage counts.
+    fn job(&self, mode: Mode, regions: Vec<RegionSpec>) -> JobSpec {
+        let (backward_stages, forward_stages) =
+            self.sizes(mode, &regions.iter().collect::<Vec<_>>());
         let mut h = Sha256::new();
         h.update(&self.settings_key);
         h.update(mode.as_str());

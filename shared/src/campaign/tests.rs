@@ -375,6 +375,119 @@ fn each_region_is_answered_by_exactly_one_job_and_grouped_jobs_share_one_end() {
     );
 }
 
+#[test]
+fn a_split_plan_answers_every_region_once_within_the_cap_unless_one_region_exceeds_it() {
+    let whole = small_campaign(1200.0, "[route_by_route, grouped]", "");
+    let split = small_campaign(1200.0, "[route_by_route, grouped]", "max_job_percent: 12\n");
+    let (whole_jobs, split_jobs) = (whole.plan(), split.plan());
+    let total: u64 = whole_jobs.iter().map(JobSpec::work).sum();
+    let cap = (total as f64 * 0.12) as u64;
+    assert!(
+        whole_jobs.iter().any(|j| j.work() > cap),
+        "the test must need a split"
+    );
+    assert!(split_jobs.len() > whole_jobs.len());
+    // The same regions with the same keys, each in exactly one job. (Keys hash content, and
+    // the test week's routes are alike, so the position names a region here.)
+    let regions = |jobs: &[JobSpec]| {
+        let mut keys: Vec<(Mode, usize, usize, String)> = jobs
+            .iter()
+            .flat_map(|j| {
+                j.regions
+                    .iter()
+                    .map(move |r| (j.mode, r.start, r.end, r.key.clone()))
+            })
+            .collect();
+        keys.sort();
+        keys
+    };
+    let split_regions = regions(&split_jobs);
+    assert_eq!(split_regions, regions(&whole_jobs));
+    assert!(split_regions.windows(2).all(|w| w[0] != w[1]));
+    for j in &split_jobs {
+        let starts: std::collections::BTreeSet<usize> = j.regions.iter().map(|r| r.start).collect();
+        // Over the cap only as one unit: a grouped region, or one route-by-route chain.
+        let one_unit = match j.mode {
+            Mode::Grouped => j.regions.len() == 1,
+            Mode::RouteByRoute => starts.len() == 1,
+        };
+        assert!(
+            j.work() <= cap || one_unit,
+            "{} work {} > cap {cap}",
+            j.key,
+            j.work()
+        );
+        if j.mode == Mode::Grouped {
+            assert!(j.regions.windows(2).all(|w| w[0].end == w[1].end));
+        }
+    }
+    // A chain is never cut: all regions of one route-by-route start share a job.
+    let mut chain_job = std::collections::BTreeMap::new();
+    for j in split_jobs.iter().filter(|j| j.mode == Mode::RouteByRoute) {
+        for r in &j.regions {
+            assert_eq!(*chain_job.entry(r.start).or_insert(&j.key), &j.key);
+        }
+    }
+    // Splitting costs recomputed backward stages, never fewer.
+    let backward = |jobs: &[JobSpec]| jobs.iter().map(|j| j.backward_stages).sum::<u64>();
+    assert!(backward(&split_jobs) > backward(&whole_jobs));
+    assert_eq!(split_jobs, split.plan(), "the plan is deterministic");
+}
+
+#[test]
+fn a_split_plan_gives_every_region_the_same_result_bit_for_bit() {
+    let whole = small_campaign(1200.0, "[route_by_route, grouped]", "");
+    let split = small_campaign(1200.0, "[route_by_route, grouped]", "max_job_percent: 12\n");
+    let by_key = |c: &Campaign| -> std::collections::BTreeMap<String, String> {
+        run_all(c)
+            .into_iter()
+            .flat_map(|(_, r)| r.regions)
+            .map(|r| {
+                (
+                    r.key.clone(),
+                    serde_json::to_string(&r).expect("serialises"),
+                )
+            })
+            .collect()
+    };
+    let (a, b) = (by_key(&whole), by_key(&split));
+    assert!(a.len() >= 10, "{} regions", a.len());
+    assert_eq!(a, b);
+    // And the assembled outputs are the same files.
+    let out = |c: &Campaign, name: &str| {
+        let dir = std::env::temp_dir().join(format!("phevlab-split-{}-{name}", std::process::id()));
+        let _ = std::fs::remove_dir_all(&dir);
+        let outputs = c
+            .run_in_process(&c.plan(), &[], 2, |_, _| Ok::<(), CampaignError>(()))
+            .expect("runs");
+        outputs.write(&dir).expect("writes");
+        dir
+    };
+    let (da, db) = (out(&whole, "whole"), out(&split, "split"));
+    for file in ["variations.csv", "regions.csv"] {
+        assert_eq!(
+            std::fs::read(da.join(file)).expect("written"),
+            std::fs::read(db.join(file)).expect("written"),
+            "{file}"
+        );
+    }
+    let _ = std::fs::remove_dir_all(&da);
+    let _ = std::fs::remove_dir_all(&db);
+}
+
+#[test]
+fn max_job_percent_outside_its_range_is_refused_with_the_range() {
+    for bad in ["0", "-3", "150", ".nan"] {
+        check_invalid(
+            &format!(
+                "max_job_percent: {bad}\ncharging: {{seed: 1, extended: {{frequencies: [1, 2], variations: 2}}}}\n"
+            ),
+            "max_job_percent",
+            "(0, 100] %",
+        );
+    }
+}
+
 /// A plain solve of one region: grouped = one problem over its routes from the full SoC;
 /// route by route = each route solved on its own from the previous route's end.
 fn plain(c: &Campaign, mode: Mode, s: usize, e: usize) -> (f64, f64, f64, f64, f64, f64) {

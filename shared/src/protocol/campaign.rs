@@ -57,6 +57,13 @@ pub struct CampaignFile {
     /// method; N > 1 costs up to N more backward stages per forward stage.
     #[serde(default = "one")]
     pub refine: usize,
+    /// The largest job's share of the campaign's work the plan aims for, % (absent: one job per
+    /// grouped region end and one route-by-route job, the least work). Larger jobs are cut by
+    /// start, each part re-solving the backward pass its regions need: every result is the same
+    /// bit for bit, the campaign costs that recomputation more, and more workers can share it.
+    /// A single region's backward pass is the floor.
+    #[serde(default)]
+    pub max_job_percent: Option<f64>,
     #[serde(default)]
     pub outputs: OutputsFile,
 }
@@ -228,7 +235,12 @@ impl JobSpec {
     /// continuous-state step through one stage table) is counted as a tenth of a backward stage
     /// (every node of the stage), the weighting `phevlab run --in-process` has always used.
     pub fn work(&self) -> u64 {
-        self.backward_stages + self.forward_stages / 10
+        Self::work_of(self.backward_stages, self.forward_stages)
+    }
+
+    /// [`JobSpec::work`] of a job with these stage counts.
+    pub fn work_of(backward_stages: u64, forward_stages: u64) -> u64 {
+        backward_stages + forward_stages / 10
     }
 }
 
