@@ -82,7 +82,7 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
         );
         let cost = calibrate(&campaign)?;
         eprintln!(
-            "calibrated on {} stages of this campaign's course with {} threads: {:.3} ms a backward stage, {:.3} ms a forward stage (two passes at once; load average {})",
+            "calibrated on {} stages spread along this campaign's course with {} threads: {:.3} ms a backward stage, {:.3} ms a forward stage (passes run at once; load average {})",
             cost.stages,
             cost.threads,
             cost.backward_s * 1e3,
@@ -204,42 +204,51 @@ impl StageCost {
     }
 }
 
-/// Times a backward pass over the first 300 stages of the campaign's course (its end made a
-/// stop), then forward passes over them from two SoCs at once on the pool.
+/// Times backward passes over four slices of 75 stages spread along the campaign's course
+/// (each slice's end made a stop; a stage's cost depends on how many speeds its limits allow, so
+/// one place would not do), then forward passes over them from several SoCs at once on the pool.
 fn calibrate(campaign: &Campaign) -> anyhow::Result<StageCost> {
     use rayon::prelude::*;
-    let n = campaign.course.n_stages().min(300);
-    let mut course = campaign.course.slice(0, n);
-    if let Some(end) = course.limit_mps.last_mut() {
-        *end = 0.0;
-    }
-    let problem = campaign.scenario.problem(course);
-    let started = Instant::now();
-    let ctg = shared::dp::backward(
-        &problem,
-        shared::dp::Terminal::SocAtLeast(problem.cost.soc_terminal),
-        shared::dp::Storage::All,
-    )
-    .context("calibrating the cost of a stage")?;
-    let backward_s = started.elapsed().as_secs_f64() / n.max(1) as f64;
+    const SLICES: usize = 4;
+    let total = campaign.course.n_stages();
+    let n = total.min(300) / SLICES;
+    let n = n.max(1);
     let threads = rayon::current_num_threads();
-    let socs: Vec<f64> = (0..threads.max(2) * 2)
-        .map(|i| {
-            let f = i as f64 / (threads.max(2) * 2) as f64;
-            campaign.soc_full - f * (campaign.soc_full - problem.cost.soc_terminal)
-        })
-        .collect();
-    let started = Instant::now();
-    socs.par_iter()
-        .map(|&soc| shared::dp::forward_from(&problem, &ctg, 0, (soc, 0.0), &[]).map(|_| ()))
-        .collect::<Result<Vec<()>, _>>()
-        .context("calibrating the cost of a forward stage")?;
-    let forward_s = started.elapsed().as_secs_f64() / (socs.len() * n.max(1)) as f64;
+    let (mut backward_s, mut forward_s, mut stages) = (0.0, 0.0, 0);
+    for k in 0..SLICES {
+        let start = k * (total - n) / (SLICES - 1).max(1);
+        let mut course = campaign.course.slice(start, start + n);
+        if let Some(end) = course.limit_mps.last_mut() {
+            *end = 0.0;
+        }
+        let problem = campaign.scenario.problem(course);
+        let started = Instant::now();
+        let ctg = shared::dp::backward(
+            &problem,
+            shared::dp::Terminal::SocAtLeast(problem.cost.soc_terminal),
+            shared::dp::Storage::All,
+        )
+        .context("calibrating the cost of a stage")?;
+        backward_s += started.elapsed().as_secs_f64();
+        let socs: Vec<f64> = (0..threads.max(2) * 2)
+            .map(|i| {
+                let f = i as f64 / (threads.max(2) * 2) as f64;
+                campaign.soc_full - f * (campaign.soc_full - problem.cost.soc_terminal)
+            })
+            .collect();
+        let started = Instant::now();
+        socs.par_iter()
+            .map(|&soc| shared::dp::forward_from(&problem, &ctg, 0, (soc, 0.0), &[]).map(|_| ()))
+            .collect::<Result<Vec<()>, _>>()
+            .context("calibrating the cost of a forward stage")?;
+        forward_s += started.elapsed().as_secs_f64() / socs.len() as f64;
+        stages += n;
+    }
     Ok(StageCost {
-        backward_s,
-        forward_s,
+        backward_s: backward_s / stages as f64,
+        forward_s: forward_s / stages as f64,
         threads,
-        stages: n,
+        stages,
     })
 }
 
