@@ -295,7 +295,7 @@ impl Progress {
         }
     }
     fn done(&self, job: &JobSpec, result: &JobResult) {
-        let work = job.backward_stages + job.forward_stages / 10;
+        let work = job.work();
         let done = self.done.fetch_add(work, Ordering::Relaxed) + work;
         let jobs = self.jobs_done.fetch_add(1, Ordering::Relaxed) + 1;
         let msg = format!(

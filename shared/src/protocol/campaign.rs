@@ -230,17 +230,22 @@ pub struct JobSpec {
     pub forward_stages: u64,
 }
 
+/// Forward stages that cost one backward stage (see [`JobSpec::work`]).
+pub const FORWARD_STAGES_PER_BACKWARD: u64 = 7;
+
 impl JobSpec {
-    /// The job's size for progress and ETA, in backward-stage equivalents: a forward stage (one
-    /// continuous-state step through one stage table) is counted as a tenth of a backward stage
-    /// (every node of the stage), the weighting `phevlab run --in-process` has always used.
+    /// The job's size for progress, ETA and `max_job_percent`, in backward-stage equivalents: a
+    /// forward stage (one continuous-state step: every control at the actual state, then the
+    /// engine power refined) counts as 1/7 of a backward stage (every node of the stage). A
+    /// least-squares fit of the thesis campaign's 37 per-job times gives 0.146-0.149 (three runs
+    /// on this project's 2-core machine); until then a tenth was assumed.
     pub fn work(&self) -> u64 {
         Self::work_of(self.backward_stages, self.forward_stages)
     }
 
     /// [`JobSpec::work`] of a job with these stage counts.
     pub fn work_of(backward_stages: u64, forward_stages: u64) -> u64 {
-        backward_stages + forward_stages / 10
+        backward_stages + forward_stages / FORWARD_STAGES_PER_BACKWARD
     }
 }
 
