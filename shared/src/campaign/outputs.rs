@@ -208,15 +208,18 @@ impl Campaign {
                 std_distance_between_charges_km: m.std_region_km,
             });
             let n = w.regions.len();
-            for (k, r) in w.regions.iter().enumerate() {
+            // Positions come from the variation: a result is shared by every region of equal
+            // content (the same trip driven on two days has one key), so its own start and end
+            // may be another day's.
+            for (k, (r, (start, end))) in w.regions.iter().zip(v.regions()).enumerate() {
                 regions.push(RegionRow {
                     frequency: v.frequency,
                     variation: v.index,
                     mode: w.mode,
                     region: k,
                     label: region_label(k, n),
-                    first_route: names(r.start),
-                    last_route: names(r.end - 1),
+                    first_route: names(start),
+                    last_route: names(end - 1),
                     energy_mj: r.energy_j / 1e6,
                     fuel_g: r.fuel_g,
                     battery_kwh: r.battery_kwh,
@@ -401,15 +404,25 @@ impl Campaign {
         let (Some(rbr), Some(grp)) = (find(Mode::RouteByRoute), find(Mode::Grouped)) else {
             return Vec::new();
         };
-        let legs = |w: &Week| -> Vec<crate::protocol::campaign::LegResult> {
-            w.regions.iter().flat_map(|r| r.legs.clone()).collect()
+        // Each leg with its route's position in the variation (not the shared result's own).
+        let legs = |w: &Week| -> Vec<(usize, crate::protocol::campaign::LegResult)> {
+            w.regions
+                .iter()
+                .zip(w.variation.regions())
+                .flat_map(|(r, (start, _))| {
+                    r.legs
+                        .iter()
+                        .enumerate()
+                        .map(move |(i, leg)| (start + i, leg.clone()))
+                })
+                .collect()
         };
         let (a, b) = (legs(rbr), legs(grp));
         let mut rows: Vec<SampleRow> = a
             .iter()
             .zip(&b)
-            .map(|(x, y)| SampleRow {
-                route: self.week.routes[x.route].label.clone(),
+            .map(|((route, x), (_, y))| SampleRow {
+                route: self.week.routes[*route].label.clone(),
                 distance_m: x.distance_m,
                 fuel_g_route_by_route: x.fuel_g,
                 fuel_g_grouped: y.fuel_g,

@@ -476,6 +476,59 @@ fn a_split_plan_gives_every_region_the_same_result_bit_for_bit() {
 }
 
 #[test]
+fn region_rows_name_the_variations_own_routes_whatever_order_shared_results_arrive_in() {
+    // The test week drives alike routes, so regions at different positions share a key and a
+    // result; the rows must still name each variation's own routes, in any arrival order.
+    let c = small_campaign(1200.0, "[route_by_route, grouped]", "");
+    let results = run_all(&c);
+    let mut reversed = results.clone();
+    reversed.reverse();
+    let (a, b) = (
+        c.assemble(&results).expect("assembles"),
+        c.assemble(&reversed).expect("assembles"),
+    );
+    let rows = |o: &Outputs| -> Vec<(usize, usize, String, usize, String, String)> {
+        o.regions
+            .iter()
+            .map(|r| {
+                (
+                    r.frequency,
+                    r.variation,
+                    r.mode.as_str().to_owned(),
+                    r.region,
+                    r.first_route.clone(),
+                    r.last_route.clone(),
+                )
+            })
+            .collect()
+    };
+    assert_eq!(rows(&a), rows(&b));
+    let shared_keys = {
+        let mut keys: Vec<&str> = results
+            .iter()
+            .flat_map(|(_, r)| r.regions.iter().map(|x| x.key.as_str()))
+            .collect();
+        let n = keys.len();
+        keys.sort_unstable();
+        keys.dedup();
+        keys.len() < n
+    };
+    assert!(shared_keys, "the test needs regions that share a result");
+    for v in c.variations.iter() {
+        let spans = v.regions();
+        for row in a
+            .regions
+            .iter()
+            .filter(|r| r.frequency == v.frequency && r.variation == v.index)
+        {
+            let (start, end) = spans[row.region];
+            assert_eq!(row.first_route, c.week.routes[start].label, "{row:?}");
+            assert_eq!(row.last_route, c.week.routes[end - 1].label, "{row:?}");
+        }
+    }
+}
+
+#[test]
 fn max_job_percent_outside_its_range_is_refused_with_the_range() {
     for bad in ["0", "-3", "150", ".nan"] {
         check_invalid(

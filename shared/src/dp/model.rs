@@ -86,11 +86,6 @@ pub struct Motion {
     /// The mesh term of Eq. (2.16) at the wheel's power and speed.
     pub mesh_loss_w: f64,
     pub mgb_speed_radps: f64,
-    pub mgb_speed_ok: bool,
-    pub mgb_max_torque_nm: f64,
-    pub mgb_min_torque_nm: f64,
-    /// MGB's electrical power at zero torque (its spinning losses), for the regeneration floor.
-    pub mgb_idle_power_w: f64,
 }
 
 #[derive(Debug, Clone)]
@@ -170,8 +165,10 @@ impl<'v> StageModel<'v> {
     }
 
     /// What a stage from speed `v` with acceleration `a` on grade `grade` is whatever the
-    /// engine does: the kinematics (Eqs. 3.15-3.18), MGB's speed (Eq. 3.20) and its limits, and
-    /// the mesh losses. Every engine power tried at one (v, a) shares it.
+    /// engine does: the kinematics (Eqs. 3.15-3.18), MGB's speed (Eq. 3.20) and the mesh
+    /// losses. Every engine power tried at one (v, a) shares it. It holds only what every
+    /// transition that gets past the engine needs; MGB's limits stay where the checks need them,
+    /// so a transition that fails early costs what it did before the split.
     pub fn motion(
         &self,
         speed_mps: f64,
@@ -203,10 +200,6 @@ impl<'v> StageModel<'v> {
             wheel_torque_nm,
             mesh_loss_w: tr.mesh_loss_w(wheel_torque_nm * wheel_speed_radps, wheel_speed_radps),
             mgb_speed_radps,
-            mgb_speed_ok: veh.mgb.speed_ok(mgb_speed_radps),
-            mgb_max_torque_nm: veh.mgb.max_torque_nm(mgb_speed_radps),
-            mgb_min_torque_nm: veh.mgb.min_torque_nm(mgb_speed_radps),
-            mgb_idle_power_w: veh.mgb.electric_power_w(mgb_speed_radps, 0.0),
         })
     }
 
@@ -227,10 +220,6 @@ impl<'v> StageModel<'v> {
             wheel_torque_nm,
             mesh_loss_w,
             mgb_speed_radps,
-            mgb_speed_ok,
-            mgb_max_torque_nm,
-            mgb_min_torque_nm,
-            mgb_idle_power_w,
         } = *motion;
         let (mode, engine_speed_radps, engine_torque_nm, fuel_gps) = if engine_power_w > 0.0 {
             let p = self
@@ -247,7 +236,7 @@ impl<'v> StageModel<'v> {
         if !veh.mga.speed_ok(mga_speed_radps) {
             return Err(Infeasible::MgaSpeed);
         }
-        if !mgb_speed_ok {
+        if !veh.mgb.speed_ok(mgb_speed_radps) {
             return Err(Infeasible::MgbSpeed);
         }
         let mga_torque_nm = match mode {
@@ -260,11 +249,12 @@ impl<'v> StageModel<'v> {
             return Err(Infeasible::MgaTorque); // Eq. (3.28)
         }
         let mut mgb_torque_nm = tr.mgb_torque_for_nm(output_torque_nm, mga_torque_nm); // Eq. (3.23)
-        if mgb_torque_nm > mgb_max_torque_nm + 1e-9 {
+        if mgb_torque_nm > veh.mgb.max_torque_nm(mgb_speed_radps) + 1e-9 {
             return Err(Infeasible::MgbTorque); // Eq. (3.29)
         }
-        if mgb_torque_nm < mgb_min_torque_nm {
-            mgb_torque_nm = mgb_min_torque_nm; // Eq. (3.30): the excess goes to the friction brake
+        let mgb_min = veh.mgb.min_torque_nm(mgb_speed_radps);
+        if mgb_torque_nm < mgb_min {
+            mgb_torque_nm = mgb_min; // Eq. (3.30): the excess goes to the friction brake
         }
         let p_mga_w = veh.mga.electric_power_w(mga_speed_radps, mga_torque_nm); // Eq. (2.6)
         let mut p_mgb_w = veh.mgb.electric_power_w(mgb_speed_radps, mgb_torque_nm); // Eq. (2.7)
@@ -280,7 +270,7 @@ impl<'v> StageModel<'v> {
             p_batt_w = p_mga_w + p_mgb_w + self.aux_power_w;
         }
         let p_floor_w = if mgb_torque_nm < 0.0 {
-            p_mga_w + mgb_idle_power_w + self.aux_power_w
+            p_mga_w + veh.mgb.electric_power_w(mgb_speed_radps, 0.0) + self.aux_power_w
         } else {
             p_batt_w
         }
