@@ -4,10 +4,11 @@
 #       charges a week (§5.2);
 #   552 extended weeks: 12-36 charges placed uniformly among the 36 route ends, 552 spread
 #       evenly over the 25 frequencies: 23 each for 12-13 charges, 22 each for 14-36.
-# `phevlab run campaigns/thesis.yaml --out out/thesis`. Measured (commit 2d52b59, the DP as of the
-# issue-6 merge; /usr/bin/time -v): 37 jobs, 530,685 backward stages solved against 86,650,810 for
-# a plain per-variation solve (163× fewer), 3,017,858 forward stages; 1,291 CPU-seconds, 933 MB
-# peak RSS; 2,814 s wall on a 2-core machine shared with other work (the run got 45 % of one core).
+# `phevlab run campaigns/thesis.yaml --out out/thesis`. Measured (commit e982417, `phevlab bench
+# campaign` on a quiet 2-core machine): 37 jobs, 530,685 backward stages solved against 86,650,810
+# for a plain per-variation solve (163x fewer), 3,017,858 forward stages; 343.5 s wall and 658.3 s
+# CPU through the embedded service, 319.9 s and 635.9 s in process. `--dry-run` prints the plan
+# and what `max_job_percent` (absent here: the least work) would buy on more machines.
 #
 # thesis-coarse.yaml is the same study on quick.yaml's coarse grid (SoC every 2.5 %, speed every
 # 2 m/s, a every 0.6 m/s², 10 engine powers, ds = 20 m): about 30 times less work, for machines
