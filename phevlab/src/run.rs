@@ -111,17 +111,17 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             "largest",
             WORKERS.map(|n| n.to_string()).join("/")
         );
-        let whole: u64 = campaign
-            .plan_split(&known, None)
-            .iter()
-            .map(JobSpec::work)
-            .sum();
         let mut options: Vec<Option<f64>> = vec![None, Some(8.0), Some(6.0), Some(5.0)];
         if !options.contains(&campaign.file.max_job_percent) {
             options.push(campaign.file.max_job_percent);
         }
-        for percent in options {
-            let plan = campaign.plan_split(&known, percent);
+        let plans: Vec<(Option<f64>, Vec<JobSpec>)> = options
+            .into_iter()
+            .map(|percent| (percent, campaign.plan_split(&known, percent)))
+            .collect();
+        // The first option is no split: the least work, which the others are compared with.
+        let whole: u64 = plans[0].1.iter().map(JobSpec::work).sum();
+        for (percent, plan) in plans {
             let work: u64 = plan.iter().map(JobSpec::work).sum();
             let largest = plan.iter().map(JobSpec::work).max().unwrap_or(0);
             let seconds: Vec<f64> = plan.iter().map(|j| cost.job_s(j)).collect();
@@ -211,12 +211,20 @@ fn calibrate(campaign: &Campaign) -> anyhow::Result<StageCost> {
     use rayon::prelude::*;
     const SLICES: usize = 4;
     let total = campaign.course.n_stages();
-    let n = total.min(300) / SLICES;
-    let n = n.max(1);
+    let n = (total.min(300) / SLICES).max(1);
     let threads = rayon::current_num_threads();
+    // Starts from full down towards SoC_T, two passes per thread, the same for every slice.
+    let soc_terminal = campaign.scenario.cost().soc_terminal;
+    let passes = threads.max(2) * 2;
+    let socs: Vec<f64> = (0..passes)
+        .map(|i| {
+            let f = i as f64 / passes as f64;
+            campaign.soc_full - f * (campaign.soc_full - soc_terminal)
+        })
+        .collect();
     let (mut backward_s, mut forward_s, mut stages) = (0.0, 0.0, 0);
     for k in 0..SLICES {
-        let start = k * (total - n) / (SLICES - 1).max(1);
+        let start = k * (total - n) / (SLICES - 1);
         let mut course = campaign.course.slice(start, start + n);
         if let Some(end) = course.limit_mps.last_mut() {
             *end = 0.0;
@@ -230,12 +238,6 @@ fn calibrate(campaign: &Campaign) -> anyhow::Result<StageCost> {
         )
         .context("calibrating the cost of a stage")?;
         backward_s += started.elapsed().as_secs_f64();
-        let socs: Vec<f64> = (0..threads.max(2) * 2)
-            .map(|i| {
-                let f = i as f64 / (threads.max(2) * 2) as f64;
-                campaign.soc_full - f * (campaign.soc_full - problem.cost.soc_terminal)
-            })
-            .collect();
         let started = Instant::now();
         socs.par_iter()
             .map(|&soc| shared::dp::forward_from(&problem, &ctg, 0, (soc, 0.0), &[]).map(|_| ()))

@@ -323,13 +323,7 @@ fn works_at_another_sample_step() {
     let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
     let s = suite::score(&out, &d);
     assert_eq!(s.named, ["fuel_map_scale"], "{:?}", s.named);
-    assert!(
-        s.parameters
-            .iter()
-            .all(|p| p.4.abs() <= suite::PARAMETER_TOLERANCE),
-        "{:?}",
-        s.parameters
-    );
+    assert_parameters_within_tolerance(&s);
     assert!(s.iou.is_some_and(|i| i >= 0.8), "IoU {:?}", s.iou);
 }
 
@@ -395,13 +389,7 @@ fn a_fuel_map_scale_is_found_through_a_lagging_fuel_sensor() {
     let d = run(&v, out.calibrate.clone(), out.validate.clone()).expect("diagnosis");
     let s = suite::score(&out, &d);
     assert_eq!(s.named, ["fuel_map_scale"], "{}", d.report.verdict_reason);
-    assert!(
-        s.parameters
-            .iter()
-            .all(|p| p.4.abs() <= suite::PARAMETER_TOLERANCE),
-        "{:?}",
-        s.parameters
-    );
+    assert_parameters_within_tolerance(&s);
     // Its totals came closer: the fuel mass over the held-out windows.
     let e = &d.report.effects[0];
     let totals = e.cumulative_validation.get("fuel_g").expect("fuel totals");
@@ -523,6 +511,11 @@ fn a_vehicle_file_from_elsewhere_is_diagnosed_with_its_own_limits() {
         s.named,
         d.report.verdict_reason
     );
+    assert_parameters_within_tolerance(&s);
+}
+
+/// Every scored parameter within the suite's tolerance of its truth.
+fn assert_parameters_within_tolerance(s: &suite::CaseScore) {
     assert!(
         s.parameters
             .iter()
@@ -586,11 +579,5 @@ fn a_mass_error_is_not_shared_with_a_speed_delay_fitted_before_it() {
         "{}",
         d.report.verdict_reason
     );
-    assert!(
-        s.parameters
-            .iter()
-            .all(|p| p.4.abs() <= suite::PARAMETER_TOLERANCE),
-        "{:?}",
-        s.parameters
-    );
+    assert_parameters_within_tolerance(&s);
 }

@@ -75,7 +75,6 @@ pub struct Transition {
     pub p_floor_w: f64,
 }
 
-/// The vehicle seen stage by stage.
 /// The part of a stage that does not depend on the engine ([`StageModel::motion`]).
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Motion {
@@ -88,6 +87,7 @@ pub struct Motion {
     pub mgb_speed_radps: f64,
 }
 
+/// The vehicle seen stage by stage.
 #[derive(Debug, Clone)]
 pub struct StageModel<'v> {
     pub vehicle: &'v Vehicle,

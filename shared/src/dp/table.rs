@@ -160,13 +160,12 @@ impl StageTable {
                                 t.next_lo[jq] = lo as u32;
                                 t.next_w[jq] = w;
                                 t.next_ok[jq] = true;
-                                let motion = model.motion(v, a, grade);
+                                let motion = model.motion(v, a, grade).ok();
                                 for &power in &grid.engine_power_w {
                                     let tr = motion
                                         .as_ref()
-                                        .map_err(|e| *e)
-                                        .and_then(|m| model.transition_from(m, power));
-                                    if let Ok(tr) = tr {
+                                        .and_then(|m| model.transition_from(m, power).ok());
+                                    if let Some(tr) = tr {
                                         let (current_lo_a, current_hi_a) =
                                             super::solver::current_bounds(ranges, tr.p_batt_w)
                                                 .unwrap_or((f64::NAN, f64::NAN));
