@@ -5,8 +5,9 @@
 //! dashboard's pages under `/ui/` (shells without data: `dashboard`). Bad input is answered
 //! with its status and never stops the server.
 
-use std::collections::HashMap;
+use std::collections::{HashMap, VecDeque};
 use std::pin::pin;
+use std::sync::atomic::{AtomicBool, Ordering};
 use std::sync::{Arc, Mutex};
 use std::time::{Duration, Instant};
 
@@ -18,7 +19,9 @@ use axum::response::{IntoResponse, Response};
 use axum::routing::{get, post};
 use axum::{Json, Router};
 use serde::de::DeserializeOwned;
-use tokio::sync::Notify;
+use tokio::sync::{Notify, Semaphore};
+
+use shared::campaign::PlanBudget;
 
 use shared::protocol::campaign::SummarySoFar;
 use shared::protocol::queue::{
@@ -28,9 +31,13 @@ use shared::protocol::queue::{
 
 use crate::auth::{Role, Tokens};
 use crate::error::AppError;
+use crate::guard::{BodyLimits, InFlightLimit, OwnPort};
 use crate::metrics::Metrics;
-use crate::plan::{self, PlanLimits, SpecFormat};
-use crate::store::{JobInfo, Store, StoreError, StoredSpec};
+use crate::plan::{self, Domain, PlanLimits, SpecFormat};
+use crate::store::{
+    truncated, JobInfo, MemoryReport, Store, StoreError, StoredSpec, MAX_ERROR_BYTES,
+    MAX_WORKER_CHARS,
+};
 
 /// Longest long-poll a claim may ask for.
 pub const MAX_CLAIM_WAIT_MS: u64 = 30_000;
@@ -41,6 +48,22 @@ pub const MAX_CHANGES_WAIT_MS: u64 = 30_000;
 /// Most jobs one page of `GET /v1/campaigns/{id}/jobs` lists, and how many without `limit`.
 pub const MAX_JOBS_PAGE: u64 = 1_000;
 pub const DEFAULT_JOBS_PAGE: u64 = 100;
+
+/// Most campaigns one page of `GET /v1/campaigns` lists, and how many without `limit`.
+pub const MAX_CAMPAIGNS_PAGE: u64 = 1_000;
+pub const DEFAULT_CAMPAIGNS_PAGE: u64 = 100;
+
+/// Submissions planned at once; more wait up to [`PLAN_QUEUE_WAIT`] for their turn, then 503.
+pub const PLANS_AT_ONCE: usize = 2;
+const PLAN_QUEUE_WAIT: Duration = Duration::from_secs(20);
+
+/// Parsed campaigns kept for reads and result checks, and refused submissions remembered.
+const DOMAINS_KEPT: usize = 32;
+const REFUSALS_KEPT: usize = 256;
+
+/// A read's assembly, kept per campaign with the number of done jobs it was built from: an
+/// error too, so a fault is not recomputed by every read.
+type AssemblyCache<T> = Mutex<HashMap<i64, (u64, Result<Arc<T>, AppError>)>>;
 
 /// Most files a submission may carry, and the longest logical path or source name (characters,
 /// as JSON Schema's `maxLength` counts them).
@@ -57,9 +80,20 @@ pub struct App<S> {
     /// Woken when jobs may have become claimable (submit, retry, re-queue).
     pub wakeup: Notify,
     /// Assembled outputs by campaign, with the number of done jobs they were built from.
-    pub assembled: Mutex<HashMap<i64, (u64, Arc<plan::Assembled>)>>,
+    pub assembled: AssemblyCache<plan::Assembled>,
     /// The summary so far by campaign, with the number of done jobs it was built from.
-    so_far: Mutex<HashMap<i64, (u64, Arc<SummarySoFar>)>>,
+    so_far: AssemblyCache<SummarySoFar>,
+    /// One assembly at a time per campaign: reads that arrive meanwhile wait for it and take
+    /// its answer instead of assembling again.
+    assembling: Mutex<HashMap<i64, Arc<tokio::sync::Mutex<()>>>>,
+    /// Parsed submissions by campaign (the most recent [`DOMAINS_KEPT`]).
+    domains: Mutex<VecDeque<(i64, Arc<Domain>)>>,
+    /// Parsing a stored spec whose domain was not kept: one at a time.
+    parsing: tokio::sync::Mutex<()>,
+    /// Plannings under way.
+    planning: Semaphore,
+    /// Submissions refused at planning, by digest: the same body is answered at once.
+    refused: Mutex<VecDeque<(String, AppError)>>,
     /// Bumped by every change a watcher may want to see (submit, claim, complete, fail, cancel,
     /// retry, lease expiry): `GET /v1/changes` waits on it.
     changes: tokio::sync::watch::Sender<u64>,
@@ -73,7 +107,27 @@ const LEASED_KEPT: usize = 100_000;
 
 type Shared<S> = State<Arc<App<S>>>;
 
-pub fn router<S: Store>(app: Arc<App<S>>, max_body_bytes: usize) -> Router {
+/// How the router bounds requests (see `guard`).
+#[derive(Debug, Clone)]
+pub struct RouterLimits {
+    pub body: BodyLimits,
+    pub in_flight: InFlightLimit,
+    /// `Some(port)` where a role is open: only requests from this machine's pages (`guard`).
+    pub open_mode_port: Option<u16>,
+}
+
+impl RouterLimits {
+    pub fn new(max_body_bytes: usize) -> RouterLimits {
+        RouterLimits {
+            body: BodyLimits::new(max_body_bytes),
+            in_flight: InFlightLimit::new(crate::guard::DEFAULT_MAX_IN_FLIGHT),
+            open_mode_port: None,
+        }
+    }
+}
+
+pub fn router<S: Store>(app: Arc<App<S>>, limits: RouterLimits) -> Router {
+    let max_body_bytes = limits.body.max_bytes;
     // Authorisation runs as a route layer, before any extractor: a request without the role's
     // token is 401/403 whatever its path parameters or body.
     let submit = Router::new()
@@ -119,8 +173,9 @@ pub fn router<S: Store>(app: Arc<App<S>>, max_body_bytes: usize) -> Router {
             Arc::clone(&app),
             require::<S, EITHER>,
         ));
-    Router::new()
-        .route("/healthz", get(|| async { "ok\n" }))
+    // Everything but `/healthz` counts against the in-flight limit and reads its body within
+    // the body's bounds; `/healthz` answers whatever else the coordinator is busy with.
+    let bounded = Router::new()
         .route("/metrics", get(metrics::<S>))
         .route(
             "/v1/openapi.json",
@@ -134,8 +189,25 @@ pub fn router<S: Store>(app: Arc<App<S>>, max_body_bytes: usize) -> Router {
         .fallback(|| async {
             AppError::NotFound("no such path (the API is described at /v1/openapi.json)".into())
         })
-        .layer(middleware::from_fn(crate::error::problem_json_everywhere))
         .layer(axum::extract::DefaultBodyLimit::max(max_body_bytes))
+        .layer(middleware::from_fn_with_state(
+            limits.body,
+            crate::guard::read_body_within,
+        ))
+        .layer(middleware::from_fn_with_state(
+            limits.in_flight.clone(),
+            crate::guard::limit_in_flight,
+        ));
+    let mut all = Router::new()
+        .route("/healthz", get(|| async { "ok\n" }))
+        .merge(bounded);
+    if let Some(port) = limits.open_mode_port {
+        all = all.layer(middleware::from_fn_with_state(
+            OwnPort(port),
+            crate::guard::open_mode_only_from_this_machine,
+        ));
+    }
+    all.layer(middleware::from_fn(crate::error::problem_json_everywhere))
         .with_state(app)
 }
 
@@ -286,6 +358,16 @@ fn submission(
     Ok(bundle)
 }
 
+/// Sets its flag when dropped: the submit handler's future is dropped when the client goes
+/// away, and planning, which polls the flag, stops.
+struct CancelOnDrop(Arc<AtomicBool>);
+
+impl Drop for CancelOnDrop {
+    fn drop(&mut self) {
+        self.0.store(true, Ordering::Relaxed);
+    }
+}
+
 async fn submit<S: Store>(
     State(app): Shared<S>,
     headers: HeaderMap,
@@ -294,16 +376,57 @@ async fn submit<S: Store>(
 ) -> Result<Response, AppError> {
     let query = query.map_err(|e| AppError::BadRequest(format!("query string: {e}")))?;
     let stored = submission(&headers, query.0, &body)?;
-    // Planning a large campaign is CPU work: keep it off the async threads.
+    drop(body);
+    // The same body refused before gets the same answer at once, without planning it again.
+    let digest = crate::store::digest(&stored);
+    if let Some(refusal) = app.refusal(&digest) {
+        Metrics::inc(&app.metrics.plans_refused, 1);
+        return Err(refusal);
+    }
+    let permit = tokio::time::timeout(PLAN_QUEUE_WAIT, app.planning.acquire())
+        .await
+        .map_err(|_| {
+            AppError::Unavailable(format!(
+                "{PLANS_AT_ONCE} submissions are being planned and none finished within {} s; \
+                 retry later",
+                PLAN_QUEUE_WAIT.as_secs()
+            ))
+        })?
+        .map_err(|_| AppError::Internal("the planning queue is closed".into()))?;
+    // Planning a large campaign is CPU work: off the async threads, within its budget, and
+    // stopped when the client goes away (this future is then dropped, and the guard with it).
+    let cancelled = Arc::new(AtomicBool::new(false));
+    let _cancel = CancelOnDrop(Arc::clone(&cancelled));
+    let budget = PlanBudget::new(app.limits.plan_time, Arc::clone(&cancelled));
     let for_planning = stored.clone();
     let limits = app.limits;
-    let planned = tokio::task::spawn_blocking(move || plan::plan(&for_planning, &limits))
+    let planned = tokio::task::spawn_blocking(move || plan::plan(&for_planning, &limits, &budget))
         .await
-        .map_err(|e| AppError::Internal(format!("planning task: {e}")))??;
+        .map_err(|e| AppError::Internal(format!("planning task: {e}")))?;
+    drop(permit);
+    let planned = match planned {
+        Ok(p) => p,
+        Err(e) => {
+            if cancelled.load(Ordering::Relaxed) {
+                Metrics::inc(&app.metrics.plans_cancelled, 1);
+            } else {
+                Metrics::inc(&app.metrics.plans_refused, 1);
+                if matches!(e, AppError::Invalid { .. } | AppError::Malformed { .. }) {
+                    app.remember_refusal(digest, e.clone());
+                }
+            }
+            return Err(e);
+        }
+    };
     let created = app
         .store
         .submit(&planned.name, &stored, planned.jobs)
         .await?;
+    let domain = match planned.campaign {
+        Some(c) => Domain::Campaign(c),
+        None => Domain::Trivial,
+    };
+    app.keep_domain(created.id, Arc::new(domain));
     app.wakeup.notify_waiters();
     app.changed();
     let status = if created.resumed {
@@ -314,8 +437,39 @@ async fn submit<S: Store>(
     Ok((status, Json(created)).into_response())
 }
 
-async fn list<S: Store>(State(app): Shared<S>) -> Result<Response, AppError> {
-    Ok(Json(app.store.list().await?).into_response())
+/// `?offset=&limit=` of the campaign list.
+#[derive(Debug, serde::Deserialize)]
+struct ListQuery {
+    #[serde(default)]
+    offset: u64,
+    limit: Option<u64>,
+}
+
+/// One page of the campaigns, oldest first; `X-Total-Count` says how many there are.
+async fn list<S: Store>(
+    State(app): Shared<S>,
+    query: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
+) -> Result<Response, AppError> {
+    let Query(query) = query.map_err(|e| AppError::BadRequest(format!("query string: {e}")))?;
+    let limit = query.limit.unwrap_or(DEFAULT_CAMPAIGNS_PAGE);
+    if !(1..=MAX_CAMPAIGNS_PAGE).contains(&limit) {
+        return Err(AppError::invalid(
+            "limit",
+            format!("limit = {limit} is outside the allowed range 1..={MAX_CAMPAIGNS_PAGE}"),
+        ));
+    }
+    if query.offset > i64::MAX as u64 {
+        return Err(AppError::invalid(
+            "offset",
+            format!("offset is outside the allowed range 0..={}", i64::MAX),
+        ));
+    }
+    let (page, total) = app.store.list(query.offset, limit).await?;
+    let mut response = Json(page).into_response();
+    response
+        .headers_mut()
+        .insert("x-total-count", axum::http::HeaderValue::from(total));
+    Ok(response)
 }
 
 async fn status<S: Store>(
@@ -347,24 +501,67 @@ async fn spec<S: Store>(State(app): Shared<S>, Path(id): Path<i64>) -> Result<Re
     Ok(Json(app.store.spec(id).await?).into_response())
 }
 
-/// The campaign's outputs, assembled again only when more jobs are done than last time.
-async fn assembled<S: Store>(app: &App<S>, id: i64) -> Result<Arc<plan::Assembled>, AppError> {
-    let done_count = app.store.status(id).await?.jobs.done;
-    if let Some((n, a)) = app.assembled_cache().get(&id) {
-        if *n == done_count {
-            return Ok(Arc::clone(a));
-        }
+/// What a campaign is, parsed once: kept from its submission, or parsed again from the store
+/// (one at a time, within the planning budget) when the cache lost it.
+async fn domain<S: Store>(app: &App<S>, id: i64) -> Result<Arc<Domain>, AppError> {
+    if let Some(d) = app.kept_domain(id) {
+        return Ok(d);
+    }
+    let _one = app.parsing.lock().await;
+    if let Some(d) = app.kept_domain(id) {
+        return Ok(d);
     }
     let spec = app.store.spec(id).await?;
+    let budget = PlanBudget::new(app.limits.plan_time, Arc::new(AtomicBool::new(false)));
+    let d = Arc::new(
+        tokio::task::spawn_blocking(move || plan::domain_of(&spec, &budget))
+            .await
+            .map_err(|e| AppError::Internal(format!("parsing task: {e}")))??,
+    );
+    app.keep_domain(id, Arc::clone(&d));
+    Ok(d)
+}
+
+/// `cache`'s entry for campaign `id` at its current number of done jobs, computed by `make`
+/// when there is none: one computation at a time per campaign, and its error kept too.
+async fn cached<S: Store, T: Send + Sync + 'static>(
+    app: &App<S>,
+    id: i64,
+    cache: &AssemblyCache<T>,
+    make: fn(&Domain, &[crate::store::DoneJob]) -> Result<T, AppError>,
+) -> Result<Arc<T>, AppError> {
+    let look = |done: u64| {
+        lock(cache)
+            .get(&id)
+            .filter(|(n, _)| *n == done)
+            .map(|(_, r)| r.clone())
+    };
+    let done_count = app.store.status(id).await?.jobs.done;
+    if let Some(r) = look(done_count) {
+        return r;
+    }
+    let turn = Arc::clone(lock(&app.assembling).entry(id).or_default());
+    let _turn = turn.lock().await;
+    if let Some(r) = look(done_count) {
+        return r;
+    }
+    let domain = domain(app, id).await?;
     let done = app.store.done_jobs(id).await?;
     let n = done.len() as u64;
-    let a = Arc::new(
-        tokio::task::spawn_blocking(move || plan::assemble(&spec, &done))
-            .await
-            .map_err(|e| AppError::Internal(format!("assembly task: {e}")))??,
-    );
-    app.assembled_cache().insert(id, (n, Arc::clone(&a)));
-    Ok(a)
+    let made = tokio::task::spawn_blocking(move || make(&domain, &done).map(Arc::new))
+        .await
+        .map_err(|e| AppError::Internal(format!("assembly task: {e}")))?;
+    lock(cache).insert(id, (n, made.clone()));
+    made
+}
+
+fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
+    m.lock().unwrap_or_else(std::sync::PoisonError::into_inner)
+}
+
+/// The campaign's outputs, assembled again only when more jobs are done than last time.
+async fn assembled<S: Store>(app: &App<S>, id: i64) -> Result<Arc<plan::Assembled>, AppError> {
+    cached(app, id, &app.assembled, plan::assemble).await
 }
 
 impl<S> App<S> {
@@ -377,6 +574,11 @@ impl<S> App<S> {
             wakeup: Notify::new(),
             assembled: Mutex::new(HashMap::new()),
             so_far: Mutex::new(HashMap::new()),
+            assembling: Mutex::new(HashMap::new()),
+            domains: Mutex::new(VecDeque::new()),
+            parsing: tokio::sync::Mutex::new(()),
+            planning: Semaphore::new(PLANS_AT_ONCE),
+            refused: Mutex::new(VecDeque::new()),
             changes: tokio::sync::watch::Sender::new(0),
             leased: Mutex::new(HashMap::new()),
         }
@@ -388,23 +590,38 @@ impl<S> App<S> {
     }
 
     fn leased_jobs(&self) -> std::sync::MutexGuard<'_, HashMap<i64, Arc<JobInfo>>> {
-        self.leased
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
+        lock(&self.leased)
     }
 
-    fn so_far_cache(&self) -> std::sync::MutexGuard<'_, HashMap<i64, (u64, Arc<SummarySoFar>)>> {
-        self.so_far
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    fn kept_domain(&self, id: i64) -> Option<Arc<Domain>> {
+        lock(&self.domains)
+            .iter()
+            .find(|(i, _)| *i == id)
+            .map(|(_, d)| Arc::clone(d))
     }
 
-    fn assembled_cache(
-        &self,
-    ) -> std::sync::MutexGuard<'_, HashMap<i64, (u64, Arc<plan::Assembled>)>> {
-        self.assembled
-            .lock()
-            .unwrap_or_else(std::sync::PoisonError::into_inner)
+    fn keep_domain(&self, id: i64, domain: Arc<Domain>) {
+        let mut kept = lock(&self.domains);
+        kept.retain(|(i, _)| *i != id);
+        if kept.len() >= DOMAINS_KEPT {
+            kept.pop_front();
+        }
+        kept.push_back((id, domain));
+    }
+
+    fn refusal(&self, digest: &str) -> Option<AppError> {
+        lock(&self.refused)
+            .iter()
+            .find(|(d, _)| d == digest)
+            .map(|(_, e)| e.clone())
+    }
+
+    fn remember_refusal(&self, digest: String, error: AppError) {
+        let mut refused = lock(&self.refused);
+        if refused.len() >= REFUSALS_KEPT {
+            refused.pop_front();
+        }
+        refused.push_back((digest, error));
     }
 }
 
@@ -539,27 +756,7 @@ async fn summary_so_far<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
-    let done_count = app.store.status(id).await?.jobs.done;
-    let cached = app
-        .so_far_cache()
-        .get(&id)
-        .filter(|(n, _)| *n == done_count)
-        .map(|(_, s)| Arc::clone(s));
-    let so_far = match cached {
-        Some(s) => s,
-        None => {
-            let spec = app.store.spec(id).await?;
-            let done = app.store.done_jobs(id).await?;
-            let n = done.len() as u64;
-            let s = Arc::new(
-                tokio::task::spawn_blocking(move || plan::summary_so_far(&spec, &done))
-                    .await
-                    .map_err(|e| AppError::Internal(format!("summary task: {e}")))??,
-            );
-            app.so_far_cache().insert(id, (n, Arc::clone(&s)));
-            s
-        }
-    };
+    let so_far = cached(&app, id, &app.so_far, plan::summary_so_far).await?;
     Ok(Json(&*so_far).into_response())
 }
 
@@ -613,7 +810,15 @@ async fn role<S: Store>(State(app): Shared<S>, headers: HeaderMap) -> Result<Res
 }
 
 async fn claim<S: Store>(State(app): Shared<S>, body: Bytes) -> Result<Response, AppError> {
-    let request: ClaimRequest = json_body(&body)?;
+    let mut request: ClaimRequest = json_body(&body)?;
+    if request.worker.chars().count() > MAX_WORKER_CHARS {
+        request.worker = request
+            .worker
+            .chars()
+            .take(MAX_WORKER_CHARS)
+            .collect::<String>()
+            + "…";
+    }
     if request.wait_ms > MAX_CLAIM_WAIT_MS {
         return Err(AppError::invalid(
             "wait_ms",
@@ -676,7 +881,11 @@ async fn heartbeat<S: Store>(
     body: Bytes,
 ) -> Result<Response, AppError> {
     let request: HeartbeatRequest = json_body(&body)?;
-    let outcome = app.store.heartbeat(id, &request.lease_token).await;
+    let memory = MemoryReport {
+        rss_bytes: request.rss_bytes,
+        limit_bytes: request.memory_limit_bytes,
+    };
+    let outcome = app.store.heartbeat(id, &request.lease_token, memory).await;
     lease_answer(&app, outcome)
 }
 
@@ -698,15 +907,20 @@ async fn complete<S: Store>(
         Some(job) => job,
         None => Arc::new(app.store.job(id).await?),
     };
-    plan::check_result(&job.kind, &job.key, &job.payload, &request.result)?;
+    let domain = domain(&app, job.campaign_id).await?;
+    let checked = plan::check_result(&domain, &job.kind, &job.key, &job.payload, &request.result);
+    drop(request.result);
+    let result = match checked {
+        Ok(r) => r,
+        Err(e) => {
+            Metrics::inc(&app.metrics.results_refused, 1);
+            tracing::warn!(job_id = id, error = %e, "completion refused");
+            return Err(e);
+        }
+    };
     let outcome = app
         .store
-        .complete(
-            id,
-            &request.lease_token,
-            request.result.to_string(),
-            request.duration_s,
-        )
+        .complete(id, &request.lease_token, result, request.duration_s)
         .await;
     match outcome {
         Ok(LeaseOutcome::Accepted) => {
@@ -727,14 +941,10 @@ async fn fail<S: Store>(
     body: Bytes,
 ) -> Result<Response, AppError> {
     let request: FailRequest = json_body(&body)?;
+    let error = truncated(&request.error, MAX_ERROR_BYTES);
     let outcome = app
         .store
-        .fail(
-            id,
-            &request.lease_token,
-            &request.error,
-            request.disposition,
-        )
+        .fail(id, &request.lease_token, &error, request.disposition)
         .await;
     if outcome.is_ok() {
         app.leased_jobs().remove(&id);

@@ -9,7 +9,7 @@
 //! nothing. A spec naming only built-in inputs needs no files.
 
 use serde::Deserialize as _;
-use shared::campaign::{Campaign, CampaignError, JobResult, JobSpec, SummarySoFar};
+use shared::campaign::{Campaign, CampaignError, JobResult, JobSpec, PlanBudget, SummarySoFar};
 use shared::files::Bundle;
 
 use crate::error::AppError;
@@ -19,7 +19,7 @@ use crate::store::{DoneJob, NewJob, StoredSpec};
 /// The job kind of a phevlab campaign job.
 pub const CAMPAIGN_KIND: &str = "campaign";
 
-fn to_app_error(e: CampaignError) -> AppError {
+pub(crate) fn to_app_error(e: CampaignError) -> AppError {
     match e {
         CampaignError::Invalid { ref field, .. } => AppError::Invalid {
             field: Some(field.clone()),
@@ -36,15 +36,39 @@ fn to_app_error(e: CampaignError) -> AppError {
     }
 }
 
-/// The campaign of a submission, built from its text and its files only.
-pub fn campaign(spec: &StoredSpec) -> Result<Campaign, AppError> {
+/// The campaign of a submission, built from its text and its files only, within `budget`.
+pub fn campaign(spec: &StoredSpec, budget: &PlanBudget) -> Result<Campaign, AppError> {
     let files = Bundle::new(spec.files.clone());
-    Campaign::from_yaml_in(&spec.spec, &spec.source, &files).map_err(to_app_error)
+    Campaign::from_yaml_budgeted(&spec.spec, &spec.source, &files, budget).map_err(to_app_error)
 }
 
-pub fn plan(spec: &StoredSpec, limits: &PlanLimits) -> Result<Planned, AppError> {
-    let campaign = campaign(spec)?;
-    let planned = campaign.plan();
+/// The grid's fields a job's memory and work grow with, and their values, for messages.
+fn grid_fields(campaign: &Campaign) -> String {
+    let g = campaign.scenario.grid();
+    format!(
+        "grid.ds_m = {} m, grid.soc: {} nodes, grid.speed: {} nodes, grid.accel: {} values, \
+         grid.engine_power.points = {}",
+        g.ds_m,
+        g.grid.soc.n,
+        g.grid.speed_mps.len(),
+        g.grid.accel_mps2.len(),
+        g.grid.engine_power_w.len()
+    )
+}
+
+pub fn plan(
+    spec: &StoredSpec,
+    limits: &PlanLimits,
+    budget: &PlanBudget,
+) -> Result<Planned, AppError> {
+    let campaign = campaign(spec, budget)?;
+    let planned = campaign
+        .plan_budgeted(
+            &std::collections::HashSet::new(),
+            campaign.file.max_job_percent,
+            budget,
+        )
+        .map_err(to_app_error)?;
     if planned.len() > CAMPAIGN_JOBS_MAX {
         return Err(AppError::invalid(
             "charging",
@@ -54,23 +78,48 @@ pub fn plan(spec: &StoredSpec, limits: &PlanLimits) -> Result<Planned, AppError>
             ),
         ));
     }
-    let grid = &campaign.scenario.grid().grid;
-    let states = (grid.soc.n as u64).saturating_mul(grid.speed_mps.len() as u64);
-    let work = planned.iter().fold(0u64, |sum, job| {
-        sum.saturating_add(
-            (job.backward_stages.saturating_add(job.forward_stages)).saturating_mul(states),
-        )
-    });
+    let mut work = 0u64;
+    let mut largest: Option<(u64, &shared::campaign::JobSpec)> = None;
+    for job in &planned {
+        let needs = campaign.resources(job);
+        work = work.saturating_add(needs.work);
+        if largest.is_none_or(|(bytes, _)| needs.memory_bytes > bytes) {
+            largest = Some((needs.memory_bytes, job));
+        }
+    }
     if work > limits.max_work {
         return Err(AppError::invalid(
             "grid",
             format!(
-                "the campaign plans {work} stage-states (DP stages × SoC × speed nodes); this \
-                 coordinator allows at most {} per campaign (a coarser grid, a larger ds_m, fewer \
-                 days, or ask the operator for a larger --max-work)",
-                limits.max_work
+                "the campaign plans {work:.3e} kernel evaluations (every state × control pair of \
+                 every backward stage, and the forward passes, weighted as measured: about {:.1} \
+                 CPU-hours); this coordinator allows at most {:.3e} per campaign (--max-work). It \
+                 grows with {} and with the days and variations: coarsen the grid or plan less, \
+                 or ask the operator for a larger --max-work",
+                work as f64 * NS_PER_EVALUATION / 3.6e12,
+                limits.max_work as f64,
+                grid_fields(&campaign)
             ),
         ));
+    }
+    if let Some((bytes, job)) = largest {
+        if bytes > limits.max_job_bytes {
+            let mib = |b: u64| b.div_ceil(1 << 20);
+            return Err(AppError::invalid(
+                "grid",
+                format!(
+                    "its largest job ({} regions, {} backward stages) needs {} MiB; this \
+                     coordinator allows {} MiB per job (--max-job-mib). A job's memory grows with \
+                     the states of a stage and the stages of its longest pass ({}); coarsen the \
+                     grid or plan shorter weeks",
+                    job.regions.len(),
+                    job.backward_stages,
+                    mib(bytes),
+                    mib(limits.max_job_bytes),
+                    grid_fields(&campaign)
+                ),
+            ));
+        }
     }
     let jobs = planned
         .into_iter()
@@ -88,62 +137,53 @@ pub fn plan(spec: &StoredSpec, limits: &PlanLimits) -> Result<Planned, AppError>
         name: campaign.file.name.clone(),
         jobs,
         work,
+        campaign: Some(std::sync::Arc::new(campaign)),
     })
 }
 
-/// A campaign job's result must be a `JobResult` for this job: its key, one region result per
-/// region in the payload's order with the same keys, every number finite.
-pub fn check_result(key: &str, payload: &str, result: &serde_json::Value) -> Result<(), AppError> {
+/// Nanoseconds one kernel evaluation takes on one core of the 2-core machine the weights were
+/// measured on (0.4-1.3 ns over eleven grids): for the hours a refusal names.
+pub const NS_PER_EVALUATION: f64 = 1.0;
+
+/// A campaign job's result must answer this job (`Campaign::check_result`: its key, its
+/// regions in order, one leg per route with the route's length, SoC within the grid, energies
+/// and times finite and physically possible); what is stored is the result re-encoded from its
+/// type, so nothing a worker added travels on.
+pub fn check_result(
+    campaign: &Campaign,
+    key: &str,
+    payload: &str,
+    result: &serde_json::Value,
+) -> Result<String, AppError> {
     let bad = AppError::BadRequest;
     let job: JobSpec = serde_json::from_str(payload)
         .map_err(|e| AppError::Internal(format!("stored payload of {key}: {e}")))?;
     let r = JobResult::deserialize(result).map_err(|e| bad(e.to_string()))?;
-    if r.key != job.key {
-        return Err(bad(format!(
-            "key `{}` is not this job's `{}`",
-            r.key, job.key
-        )));
-    }
-    if r.regions.len() != job.regions.len() {
-        return Err(bad(format!(
-            "{} region results for the job's {} regions",
-            r.regions.len(),
-            job.regions.len()
-        )));
-    }
-    for (i, (got, want)) in r.regions.iter().zip(&job.regions).enumerate() {
-        if got.key != want.key || got.start != want.start || got.end != want.end {
-            return Err(bad(format!(
-                "regions[{i}] answers region {} ({}..{}), the job asked for {} ({}..{})",
-                got.key, got.start, got.end, want.key, want.start, want.end
-            )));
-        }
-        let numbers = [
-            got.energy_j,
-            got.fuel_g,
-            got.battery_kwh,
-            got.soc_end,
-            got.travel_time_s,
-            got.distance_m,
-            got.cost,
-            got.backward_value,
-            got.cd_distance_m,
-        ];
-        if numbers.iter().any(|v| !v.is_finite()) {
-            return Err(bad(format!("regions[{i}] has a number that is not finite")));
-        }
-    }
-    Ok(())
+    campaign.check_result(&job, &r).map_err(bad)?;
+    serde_json::to_string(&r).map_err(|e| AppError::Internal(format!("result of {key}: {e}")))
 }
 
-/// The finished jobs' specs and results, decoded from their stored JSON.
-fn job_results(done: &[DoneJob]) -> Result<Vec<(JobSpec, JobResult)>, AppError> {
+/// The finished jobs' specs and results, decoded from their stored JSON and checked again
+/// against the campaign (a database written by an older coordinator may hold what this one
+/// would refuse): assembly then never meets a result that does not fit its job, and a fault
+/// names the job.
+fn job_results(
+    campaign: &Campaign,
+    done: &[DoneJob],
+) -> Result<Vec<(JobSpec, JobResult)>, AppError> {
     done.iter()
         .map(|d| {
-            let job: JobSpec = serde_json::from_str(&d.payload)
-                .map_err(|e| AppError::Internal(format!("stored job {}: {e}", d.key)))?;
-            let result: JobResult = serde_json::from_str(&d.result)
-                .map_err(|e| AppError::Internal(format!("stored result {}: {e}", d.key)))?;
+            let stored = |m: String| {
+                AppError::Internal(format!(
+                    "the stored result of job {} (seq {}) does not fit its job: {m}",
+                    d.key, d.seq
+                ))
+            };
+            let job: JobSpec =
+                serde_json::from_str(&d.payload).map_err(|e| stored(format!("payload: {e}")))?;
+            let result: JobResult =
+                serde_json::from_str(&d.result).map_err(|e| stored(e.to_string()))?;
+            campaign.check_result(&job, &result).map_err(stored)?;
             Ok((job, result))
         })
         .collect()
@@ -151,13 +191,12 @@ fn job_results(done: &[DoneJob]) -> Result<Vec<(JobSpec, JobResult)>, AppError> 
 
 /// The summary's cells whose weeks the finished jobs cover (the dashboard's table while a
 /// campaign runs; each cell equals its cell in `summary.json`).
-pub fn summary_so_far(spec: &StoredSpec, done: &[DoneJob]) -> Result<SummarySoFar, AppError> {
-    Ok(campaign(spec)?.summary_so_far(&job_results(done)?))
+pub fn summary_so_far(campaign: &Campaign, done: &[DoneJob]) -> Result<SummarySoFar, AppError> {
+    Ok(campaign.summary_so_far(&job_results(campaign, done)?))
 }
 
-pub fn assemble(spec: &StoredSpec, done: &[DoneJob]) -> Result<Assembled, AppError> {
-    let campaign = campaign(spec)?;
-    let pairs = job_results(done)?;
+pub fn assemble(campaign: &Campaign, done: &[DoneJob]) -> Result<Assembled, AppError> {
+    let pairs = job_results(campaign, done)?;
     let outputs = campaign.assemble(&pairs).map_err(to_app_error)?;
     // The files exactly as the in-process run writes them, assembled in memory.
     let files = outputs.files().map_err(to_app_error);

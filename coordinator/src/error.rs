@@ -14,7 +14,7 @@ use crate::store::StoreError;
 /// The media type of every error body.
 pub const PROBLEM_JSON: &str = "application/problem+json";
 
-#[derive(Debug, thiserror::Error)]
+#[derive(Debug, Clone, thiserror::Error)]
 pub enum AppError {
     /// The body is not YAML/JSON at all (400), with the position of the fault.
     #[error("{message}")]
@@ -38,6 +38,16 @@ pub enum AppError {
     Unauthorized,
     #[error("this token may not {0}")]
     Forbidden(&'static str),
+    /// A header this coordinator does not accept here (open mode's Host, Origin, media type).
+    #[error("{field}: {message}")]
+    ForbiddenHeader { field: String, message: String },
+    /// A request body that stopped arriving (408).
+    #[error("{0}")]
+    RequestTimeout(String),
+    /// The coordinator is at a limit that frees itself (requests in flight, plannings, the
+    /// database unreachable): 503, try again.
+    #[error("{0}")]
+    Unavailable(String),
     #[error("{0}")]
     NotFound(String),
     /// A stale lease or a state that forbids the request (409).
@@ -65,7 +75,9 @@ impl AppError {
             Self::Malformed { .. } | Self::BadRequest(_) => StatusCode::BAD_REQUEST,
             Self::Invalid { .. } => StatusCode::UNPROCESSABLE_ENTITY,
             Self::Unauthorized => StatusCode::UNAUTHORIZED,
-            Self::Forbidden(_) => StatusCode::FORBIDDEN,
+            Self::Forbidden(_) | Self::ForbiddenHeader { .. } => StatusCode::FORBIDDEN,
+            Self::RequestTimeout(_) => StatusCode::REQUEST_TIMEOUT,
+            Self::Unavailable(_) => StatusCode::SERVICE_UNAVAILABLE,
             Self::NotFound(_) => StatusCode::NOT_FOUND,
             Self::Conflict(_) => StatusCode::CONFLICT,
             Self::TooLarge(_) => StatusCode::PAYLOAD_TOO_LARGE,
@@ -114,6 +126,11 @@ fn problem_response(status: StatusCode, body: &ApiErrorBody) -> Response {
             .headers_mut()
             .insert(header::WWW_AUTHENTICATE, HeaderValue::from_static("Bearer"));
     }
+    if status == StatusCode::SERVICE_UNAVAILABLE {
+        response
+            .headers_mut()
+            .insert(header::RETRY_AFTER, HeaderValue::from_static("1"));
+    }
     response
 }
 
@@ -129,6 +146,7 @@ impl IntoResponse for AppError {
         };
         let field = match &self {
             Self::Invalid { field, .. } => field.clone(),
+            Self::ForbiddenHeader { field, .. } => Some(field.clone()),
             _ => None,
         };
         let mut body = problem(status, self.to_string(), field);

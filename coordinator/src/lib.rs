@@ -8,7 +8,9 @@ pub mod auth;
 mod dashboard;
 mod domain;
 pub mod error;
+pub mod guard;
 pub mod metrics;
+pub mod net;
 mod openapi;
 pub mod plan;
 pub mod store;
@@ -42,8 +44,13 @@ pub struct Config {
     pub policy: LeasePolicy,
     /// Request bodies over this are refused with 413.
     pub max_body_bytes: usize,
-    /// What a submission may plan (`trivial` test jobs, the total-work budget).
+    /// What a submission may plan (`trivial` test jobs, the work, per-job memory and
+    /// planning-time budgets).
     pub limits: PlanLimits,
+    /// Bounds of the connections (`net`).
+    pub connections: net::ConnLimits,
+    /// Requests handled at once (`guard::limit_in_flight`).
+    pub max_in_flight: usize,
 }
 
 impl Config {
@@ -55,6 +62,8 @@ impl Config {
             policy: LeasePolicy::default(),
             max_body_bytes: DEFAULT_MAX_BODY_BYTES,
             limits: PlanLimits::default(),
+            connections: net::ConnLimits::default(),
+            max_in_flight: guard::DEFAULT_MAX_IN_FLIGHT,
         }
     }
 
@@ -77,6 +86,8 @@ impl Config {
 pub struct Running {
     pub addr: SocketAddr,
     pub task: tokio::task::JoinHandle<anyhow::Result<()>>,
+    /// The connection limit in force (the configured one, lowered to the descriptor limit).
+    pub max_connections: usize,
 }
 
 /// Opens the database, binds the address and serves until `shutdown` resolves (in a task).
@@ -100,16 +111,25 @@ pub async fn start(
         Arc::clone(&app),
         Duration::from_millis((config.policy.lease_ms / 4).clamp(50, 1000)),
     ));
-    let router = api::router(app, config.max_body_bytes);
+    let connections = config.connections.fitted_to_descriptors();
+    let stats = Arc::clone(&app.metrics.connections);
+    let mut limits = api::RouterLimits::new(config.max_body_bytes);
+    limits.in_flight = guard::InFlightLimit::new(config.max_in_flight.max(1));
+    // With a role open, only this machine's own pages and programs are answered.
+    limits.open_mode_port = (!config.tokens.all_set()).then_some(addr.port());
+    let router = api::router(app, limits);
     let task = tokio::spawn(async move {
-        let served = axum::serve(listener, router)
-            .with_graceful_shutdown(shutdown)
+        let served = net::serve(listener, router, connections, stats, shutdown)
             .await
             .context("serving HTTP");
         reaper.abort();
         served
     });
-    Ok(Running { addr, task })
+    Ok(Running {
+        addr,
+        task,
+        max_connections: connections.max_connections,
+    })
 }
 
 /// Expires leases on a timer; wakes waiting claims when jobs went back to the queue.

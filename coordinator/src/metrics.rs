@@ -4,8 +4,9 @@
 
 use std::fmt::Write as _;
 use std::sync::atomic::{AtomicU64, Ordering};
-use std::sync::Mutex;
+use std::sync::{Arc, Mutex};
 
+use crate::net::ConnStats;
 use crate::store::QueueGauges;
 
 /// Upper bounds (s) of the job-duration histogram's buckets.
@@ -21,6 +22,13 @@ pub struct Metrics {
     pub stale_lease_refusals: AtomicU64,
     pub failures_reported: AtomicU64,
     pub lease_expiries: AtomicU64,
+    /// Completions refused because their result does not answer the job (400).
+    pub results_refused: AtomicU64,
+    /// Submissions refused or cancelled while planning (a limit, the budget, a client gone).
+    pub plans_refused: AtomicU64,
+    pub plans_cancelled: AtomicU64,
+    /// The accept loop's counters.
+    pub connections: Arc<ConnStats>,
     durations: Mutex<Histogram>,
 }
 
@@ -74,9 +82,22 @@ impl Metrics {
             ("phevlab_stale_lease_refusals_total", "Heartbeats, completions and failures refused for a lease token that is not current.", &self.stale_lease_refusals),
             ("phevlab_failures_reported_total", "Failures and releases reported by workers.", &self.failures_reported),
             ("phevlab_lease_expiries_total", "Leases that ran out and were re-queued or failed.", &self.lease_expiries),
+            ("phevlab_results_refused_total", "Completions refused because the result does not answer its job.", &self.results_refused),
+            ("phevlab_plans_refused_total", "Submissions refused while planning (a limit or the planning budget).", &self.plans_refused),
+            ("phevlab_plans_cancelled_total", "Plannings stopped because the submitter went away.", &self.plans_cancelled),
+            ("phevlab_connections_accepted_total", "Connections accepted.", &self.connections.accepted),
+            ("phevlab_connections_evicted_total", "Idle connections closed to make room for a new one.", &self.connections.evicted),
+            ("phevlab_connections_refused_total", "Connections answered 503 because every open one was busy.", &self.connections.refused),
+            ("phevlab_connections_idle_closed_total", "Connections closed for idling past the idle timeout.", &self.connections.idle_closed),
+            ("phevlab_accept_errors_total", "Errors of the accept loop (descriptors exhausted, resets).", &self.connections.accept_errors),
         ] {
             let _ = writeln!(out, "# HELP {name} {help}\n# TYPE {name} counter\n{name} {}", counter.load(Ordering::Relaxed));
         }
+        let _ = writeln!(
+            out,
+            "# HELP phevlab_connections_open Client connections open.\n# TYPE phevlab_connections_open gauge\nphevlab_connections_open {}",
+            self.connections.open.load(Ordering::Relaxed)
+        );
         let h = self
             .durations
             .lock()

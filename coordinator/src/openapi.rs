@@ -41,7 +41,18 @@ fn op(
         o["responses"]["422"] =
             problem("a value out of range or of the wrong type: {detail, field}");
     }
+    if o["responses"].get("403").is_none() {
+        o["responses"]["403"] = problem(
+            "open mode (a role without a token): a Host that is not a loopback name, another \
+             site's Origin, or a POST of a media type a form can send; `field` names the header",
+        );
+    }
+    o["responses"]["408"] = problem("the request body stopped arriving (too slow, or a pause)");
     o["responses"]["500"] = problem("a fault of the server (logged)");
+    o["responses"]["503"] = problem(
+        "the coordinator is at its limit of requests in flight (or of plannings): retry after \
+         the Retry-After seconds",
+    );
     o
 }
 
@@ -114,6 +125,10 @@ pub fn document() -> Value {
             ("413", "body over the size limit"),
             ("415", "unsupported content type"),
             (
+                "503",
+                "every planning slot is busy and none freed within 20 s: retry later",
+            ),
+            (
                 "422",
                 "unknown field, a value out of range, a file not sent, over a limit: {detail, field}",
             ),
@@ -130,17 +145,31 @@ pub fn document() -> Value {
         "application/json": { "schema": { "type": "object" } }
     }});
     add("/v1/campaigns", "post", submit, &[]);
-    add(
-        "/v1/campaigns",
-        "get",
-        op(
-            "list campaigns with their states",
-            r,
-            None,
-            &[("200", "[CampaignStatus]")],
-        ),
-        &[],
+    let mut list = op(
+        "one page of the campaigns with their states, oldest first (each with at most 3 \
+         failures, their errors clipped to 300 characters); X-Total-Count says how many there \
+         are in all",
+        r,
+        None,
+        &[
+            ("200", "[CampaignStatus]"),
+            ("400", "a query parameter that is not a whole number"),
+            ("422", "an offset or limit out of range: {detail, field}"),
+        ],
     );
+    list["parameters"] = json!([
+        query_param(
+            "offset",
+            "campaigns to skip",
+            json!({ "type": "integer", "minimum": 0, "maximum": i64::MAX })
+        ),
+        query_param(
+            "limit",
+            "campaigns to list (default 100)",
+            json!({ "type": "integer", "minimum": 1, "maximum": 1000 })
+        ),
+    ]);
+    add("/v1/campaigns", "get", list, &[]);
     add(
         "/v1/campaigns/{id}",
         "get",
@@ -425,7 +454,7 @@ pub fn document() -> Value {
         "/v1/jobs/{id}/heartbeat",
         "post",
         op(
-            "extend the lease: HeartbeatRequest {lease_token}",
+            "extend the lease: HeartbeatRequest {lease_token, rss_bytes?, memory_limit_bytes?}",
             w,
             Some("HeartbeatRequest"),
             &[
@@ -458,7 +487,7 @@ pub fn document() -> Value {
         ),
         &["id"],
     );
-    add("/v1/jobs/{id}/fail", "post", op("report a failure: FailRequest {lease_token, error, disposition: retry|permanent|release}", w, Some("FailRequest"), &[("200", "{outcome}"), ("409", "the token is not current"), ("404", "unknown job")]), &["id"]);
+    add("/v1/jobs/{id}/fail", "post", op("report a failure: FailRequest {lease_token, error (stored truncated to 8 KiB), disposition: retry|retry_elsewhere|permanent|release}", w, Some("FailRequest"), &[("200", "{outcome}"), ("409", "the token is not current"), ("404", "unknown job")]), &["id"]);
     json!({
         "openapi": "3.1.0",
         "info": { "title": "phevlab coordinator", "version": env!("CARGO_PKG_VERSION") },
@@ -489,7 +518,11 @@ pub fn document() -> Value {
                 },
                 "HeartbeatRequest": {
                     "type": "object", "additionalProperties": false, "required": ["lease_token"],
-                    "properties": { "lease_token": { "type": "string" } }
+                    "properties": {
+                        "lease_token": { "type": "string" },
+                        "rss_bytes": { "type": "integer", "minimum": 0, "description": "the worker's resident memory" },
+                        "memory_limit_bytes": { "type": "integer", "minimum": 0, "description": "the memory the worker allows a job" }
+                    }
                 },
                 "CompleteRequest": {
                     "type": "object", "additionalProperties": false,
@@ -506,7 +539,7 @@ pub fn document() -> Value {
                     "properties": {
                         "lease_token": { "type": "string" },
                         "error": { "type": "string" },
-                        "disposition": { "enum": ["retry", "permanent", "release"] }
+                        "disposition": { "enum": ["retry", "retry_elsewhere", "permanent", "release"] }
                     }
                 },
                 "CampaignBundle": {

@@ -6,8 +6,13 @@
 //! Two kinds of spec: a phevlab campaign (the campaign domain of `shared::campaign`), and the
 //! `trivial:` spec, whose jobs do no physics (the queue's load test and fault tests use it).
 
+use std::sync::Arc;
+use std::time::Duration;
+
 use serde::de::IgnoredAny;
 use serde::Deserialize;
+
+use shared::campaign::{Campaign, PlanBudget};
 
 pub use shared::protocol::queue::SpecFormat;
 use shared::protocol::queue::{TrivialJob, TrivialResult};
@@ -30,35 +35,61 @@ pub const CAMPAIGN_JOBS_MAX: usize = 100_000;
 pub struct PlanLimits {
     /// Accept `trivial:` specs (the queue's load and fault tests); off in production.
     pub test_jobs: bool,
-    /// Most work one campaign may plan: DP stages (backward and forward) × states (SoC × speed
-    /// nodes).
+    /// Most work one campaign may plan, in kernel evaluations (`shared::campaign::JobResources`:
+    /// every state × control pair of every backward stage, and the forward passes, weighted by
+    /// measured cost).
     pub max_work: u64,
+    /// Most memory one job may need (`JobResources::memory_bytes`), bytes.
+    pub max_job_bytes: u64,
+    /// How long planning one submission may take before it is refused.
+    pub plan_time: Duration,
 }
 
-/// The default total-work budget: about 160 times the thesis's whole study on its own grid
-/// (`campaigns/thesis.yaml`: 3,548,543 backward and forward stages × 57 × 31 nodes = 6.3·10⁹).
-pub const DEFAULT_MAX_WORK: u64 = 1_000_000_000_000;
+/// The default total-work budget, kernel evaluations: about 14 CPU-hours at the reference
+/// machine's 1 ns an evaluation, some 40 times the thesis's whole study on its own grid.
+pub const DEFAULT_MAX_WORK: u64 = 50_000_000_000_000;
+
+/// The default per-job memory budget, bytes (the thesis grid's whole-week job needs about 1.3 GB
+/// by the estimate, an upper bound).
+pub const DEFAULT_MAX_JOB_BYTES: u64 = 4 << 30;
+
+/// The default planning time budget.
+pub const DEFAULT_PLAN_TIME: Duration = Duration::from_secs(30);
 
 impl Default for PlanLimits {
     fn default() -> Self {
         Self {
             test_jobs: false,
             max_work: DEFAULT_MAX_WORK,
+            max_job_bytes: DEFAULT_MAX_JOB_BYTES,
+            plan_time: DEFAULT_PLAN_TIME,
         }
     }
 }
 
+/// What a submission is, parsed once: the coordinator keeps it per campaign (reads, result
+/// checks and assembly never parse a spec again).
+#[derive(Debug)]
+pub enum Domain {
+    /// A `trivial:` spec (jobs that sleep and square a number).
+    Trivial,
+    Campaign(Arc<Campaign>),
+}
+
 /// A planned campaign.
-#[derive(Debug, Clone, PartialEq)]
+#[derive(Debug)]
 pub struct Planned {
     pub name: String,
     pub jobs: Vec<NewJob>,
-    /// Stages × states planned (0 for trivial specs).
+    /// Kernel evaluations planned (0 for trivial specs).
     pub work: u64,
+    /// The parsed campaign (none for trivial specs).
+    pub campaign: Option<Arc<Campaign>>,
 }
 
-/// `trivial: {name, jobs, work_ms, fail}`: `jobs` jobs numbered from 0, each sleeping `work_ms`
-/// and answering its number squared; the numbers in `fail` fail permanently with a reason.
+/// `trivial: {name, jobs, work_ms, fail, panic}`: `jobs` jobs numbered from 0, each sleeping
+/// `work_ms` and answering its number squared; the numbers in `fail` fail permanently with a
+/// reason, those in `panic` panic in the worker.
 #[derive(Debug, Clone, PartialEq, Deserialize)]
 #[serde(deny_unknown_fields)]
 struct TrivialFile {
@@ -74,6 +105,8 @@ struct TrivialSpec {
     work_ms: u64,
     #[serde(default)]
     fail: Vec<u64>,
+    #[serde(default)]
+    panic: Vec<u64>,
 }
 
 /// Which kind of spec a document is: only the key matters here, every other field is left to
@@ -127,8 +160,13 @@ fn yaml_position(message: &str) -> Option<(u64, u64)> {
     ))
 }
 
-/// Expands a submission into its jobs; the files it names come from the submission alone.
-pub fn plan(spec: &StoredSpec, limits: &PlanLimits) -> Result<Planned, AppError> {
+/// Expands a submission into its jobs within `budget`; the files it names come from the
+/// submission alone.
+pub fn plan(
+    spec: &StoredSpec,
+    limits: &PlanLimits,
+    budget: &PlanBudget,
+) -> Result<Planned, AppError> {
     if check_syntax(&spec.spec, spec.format)? {
         if !limits.test_jobs {
             return Err(AppError::invalid(
@@ -139,7 +177,17 @@ pub fn plan(spec: &StoredSpec, limits: &PlanLimits) -> Result<Planned, AppError>
         }
         return plan_trivial(spec);
     }
-    crate::domain::plan(spec, limits)
+    crate::domain::plan(spec, limits, budget)
+}
+
+/// What a stored submission is (parsed again within `budget`: a campaign the cache lost).
+pub fn domain_of(spec: &StoredSpec, budget: &PlanBudget) -> Result<Domain, AppError> {
+    if check_syntax(&spec.spec, spec.format)? {
+        return Ok(Domain::Trivial);
+    }
+    Ok(Domain::Campaign(Arc::new(crate::domain::campaign(
+        spec, budget,
+    )?)))
 }
 
 fn parse_trivial(spec: &StoredSpec) -> Result<TrivialSpec, AppError> {
@@ -174,11 +222,13 @@ fn plan_trivial(stored: &StoredSpec) -> Result<Planned, AppError> {
             ),
         ));
     }
-    if spec.fail.len() > 10_000 {
-        return Err(AppError::invalid(
-            "trivial.fail",
-            format!("{} entries; at most 10000", spec.fail.len()),
-        ));
+    for (field, list) in [("trivial.fail", &spec.fail), ("trivial.panic", &spec.panic)] {
+        if list.len() > 10_000 {
+            return Err(AppError::invalid(
+                field,
+                format!("{} entries; at most 10000", list.len()),
+            ));
+        }
     }
     let jobs = (0..spec.jobs)
         .map(|index| NewJob {
@@ -188,6 +238,7 @@ fn plan_trivial(stored: &StoredSpec) -> Result<Planned, AppError> {
                 index,
                 work_ms: spec.work_ms,
                 fail: spec.fail.contains(&index),
+                panic: spec.panic.contains(&index),
             })
             .unwrap_or_default(),
             work: 1,
@@ -197,6 +248,7 @@ fn plan_trivial(stored: &StoredSpec) -> Result<Planned, AppError> {
         name: spec.name,
         jobs,
         work: 0,
+        campaign: None,
     })
 }
 
@@ -215,39 +267,41 @@ pub struct Assembled {
 }
 
 /// Assembles what the finished jobs of a submission give.
-pub fn assemble(spec: &StoredSpec, done: &[DoneJob]) -> Result<Assembled, AppError> {
-    if check_syntax(&spec.spec, spec.format)? {
-        return assemble_trivial(done);
+pub fn assemble(domain: &Domain, done: &[DoneJob]) -> Result<Assembled, AppError> {
+    match domain {
+        Domain::Trivial => assemble_trivial(done),
+        Domain::Campaign(c) => crate::domain::assemble(c, done),
     }
-    crate::domain::assemble(spec, done)
 }
 
 /// The summary's cells known so far from the finished jobs (a trivial spec has none).
 pub fn summary_so_far(
-    spec: &StoredSpec,
+    domain: &Domain,
     done: &[DoneJob],
 ) -> Result<shared::protocol::campaign::SummarySoFar, AppError> {
-    if check_syntax(&spec.spec, spec.format)? {
-        return Ok(shared::protocol::campaign::SummarySoFar {
+    match domain {
+        Domain::Trivial => Ok(shared::protocol::campaign::SummarySoFar {
             complete: true,
             cells: Vec::new(),
             pending: Vec::new(),
-        });
+        }),
+        Domain::Campaign(c) => crate::domain::summary_so_far(c, done),
     }
-    crate::domain::summary_so_far(spec, done)
 }
 
 /// Checks a completion's result against its job before anything is stored: the result must
-/// be what the job's kind returns, for this very job (400 otherwise).
+/// be what the job's kind returns, for this very job (400 otherwise). Returns the JSON to
+/// store: the result re-encoded from its type.
 pub fn check_result(
+    domain: &Domain,
     kind: &str,
     key: &str,
     payload: &str,
     result: &serde_json::Value,
-) -> Result<(), AppError> {
+) -> Result<String, AppError> {
     let bad = |m: String| AppError::BadRequest(format!("result of a `{kind}` job: {m}"));
-    match kind {
-        TRIVIAL_KIND => {
+    match (kind, domain) {
+        (TRIVIAL_KIND, _) => {
             let job: TrivialJob = serde_json::from_str(payload)
                 .map_err(|e| AppError::Internal(format!("stored payload of {key}: {e}")))?;
             let r = TrivialResult::deserialize(result).map_err(|e| bad(e.to_string()))?;
@@ -260,16 +314,16 @@ pub fn check_result(
                     job.index.wrapping_mul(job.index)
                 )));
             }
-            Ok(())
+            serde_json::to_string(&r).map_err(|e| AppError::Internal(e.to_string()))
         }
-        crate::domain::CAMPAIGN_KIND => {
-            crate::domain::check_result(key, payload, result).map_err(|m| match m {
+        (crate::domain::CAMPAIGN_KIND, Domain::Campaign(campaign)) => {
+            crate::domain::check_result(campaign, key, payload, result).map_err(|m| match m {
                 AppError::BadRequest(m) => bad(m),
                 other => other,
             })
         }
-        other => Err(AppError::Internal(format!(
-            "job {key} has unknown kind `{other}`"
+        (other, _) => Err(AppError::Internal(format!(
+            "job {key} has kind `{other}`, which its campaign does not plan"
         ))),
     }
 }
@@ -325,6 +379,7 @@ mod tests {
         let err = plan(
             &stored("trivial:\n  name: [unclosed\n  jobs: 3\n", SpecFormat::Yaml),
             &testing(),
+            &PlanBudget::unlimited(),
         )
         .unwrap_err();
         let AppError::Malformed { line, column, .. } = err else {
@@ -341,6 +396,7 @@ mod tests {
                 SpecFormat::Yaml,
             ),
             &testing(),
+            &PlanBudget::unlimited(),
         )
         .unwrap_err();
         assert!(
@@ -350,6 +406,7 @@ mod tests {
         let err = plan(
             &stored("trivial:\n  name: x\n  jobs: 0\n", SpecFormat::Yaml),
             &testing(),
+            &PlanBudget::unlimited(),
         )
         .unwrap_err();
         assert!(
@@ -364,10 +421,10 @@ mod tests {
             r#"{"trivial": {"name": "t", "jobs": 4, "fail": [2]}}"#,
             SpecFormat::Json,
         );
-        let planned = plan(&spec, &testing()).unwrap();
+        let planned = plan(&spec, &testing(), &PlanBudget::unlimited()).unwrap();
         assert_eq!(planned.jobs.len(), 4);
         assert!(planned.jobs[2].payload.contains("\"fail\":true"));
-        let err = plan(&spec, &PlanLimits::default()).unwrap_err();
+        let err = plan(&spec, &PlanLimits::default(), &PlanBudget::unlimited()).unwrap_err();
         assert!(
             matches!(&err, AppError::Invalid { field: Some(f), .. } if f == "trivial"),
             "{err:?}"
@@ -385,7 +442,12 @@ mod tests {
             "18446744073709551616",
         ] {
             let text = format!("name: x\ngamma: {value}\nweek: {{routes: representative, days: 1}}\ncharging: {{seed: 1, extended: {{frequencies: [1, 1], variations: 1}}}}\n");
-            let err = plan(&stored(&text, SpecFormat::Yaml), &PlanLimits::default()).unwrap_err();
+            let err = plan(
+                &stored(&text, SpecFormat::Yaml),
+                &PlanLimits::default(),
+                &PlanBudget::unlimited(),
+            )
+            .unwrap_err();
             assert!(
                 matches!(&err, AppError::Invalid { .. }),
                 "gamma: {value}: expected 422, got {err:?}"
@@ -398,6 +460,7 @@ mod tests {
     fn a_garbage_result_is_refused_for_its_kind() {
         let payload = r#"{"index": 3, "work_ms": 0, "fail": false}"#;
         assert!(check_result(
+            &Domain::Trivial,
             TRIVIAL_KIND,
             "k",
             payload,
@@ -409,7 +472,7 @@ mod tests {
             serde_json::json!({"index": 3, "value": 10}),
             serde_json::json!(null),
         ] {
-            let err = check_result(TRIVIAL_KIND, "k", payload, &bad).unwrap_err();
+            let err = check_result(&Domain::Trivial, TRIVIAL_KIND, "k", payload, &bad).unwrap_err();
             assert!(matches!(err, AppError::BadRequest(_)), "{bad}: {err:?}");
         }
     }

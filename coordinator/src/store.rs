@@ -75,6 +75,9 @@ pub struct LeasePolicy {
     /// Back-off after the n-th failed delivery: base · 2^(n-1), at most `backoff_max_ms`.
     pub backoff_base_ms: u64,
     pub backoff_max_ms: u64,
+    /// A job that failed the same way (the same error, digits aside, or a lease that ran out)
+    /// on this many different workers is failed for good: it would fail on the next one too.
+    pub same_failure_workers: u32,
 }
 
 impl Default for LeasePolicy {
@@ -84,8 +87,65 @@ impl Default for LeasePolicy {
             max_attempts: 3,
             backoff_base_ms: 1_000,
             backoff_max_ms: 60_000,
+            same_failure_workers: 2,
         }
     }
+}
+
+/// Longest worker name stored, characters.
+pub const MAX_WORKER_CHARS: usize = 200;
+
+/// Longest error text stored per failure, bytes (longer ones keep their start and end).
+pub const MAX_ERROR_BYTES: usize = 8 << 10;
+
+/// Failures a campaign's status lists (with their errors), and in each row of the list.
+pub const STATUS_FAILURES: u32 = 20;
+pub const LIST_FAILURES: u32 = 3;
+/// Characters of each error in a list row.
+pub const LIST_ERROR_CHARS: u32 = 300;
+
+/// `text` within `max` bytes (on a character boundary): longer text keeps its start and end
+/// around a marker that says how long it was.
+pub fn truncated(text: &str, max: usize) -> String {
+    if text.len() <= max {
+        return text.to_owned();
+    }
+    let marker = format!(" … [truncated: {} bytes in all] … ", text.len());
+    let keep = max.saturating_sub(marker.len());
+    let head_len = floor_char(text, keep * 3 / 4);
+    let tail_start = ceil_char(text, text.len() - (keep - head_len));
+    format!("{}{marker}{}", &text[..head_len], &text[tail_start..])
+}
+
+fn floor_char(text: &str, mut i: usize) -> usize {
+    while !text.is_char_boundary(i) {
+        i -= 1;
+    }
+    i
+}
+
+fn ceil_char(text: &str, mut i: usize) -> usize {
+    while i < text.len() && !text.is_char_boundary(i) {
+        i += 1;
+    }
+    i
+}
+
+/// What two failures have in common when they failed the same way: the error without its
+/// digits (sizes, times, worker numbers), at most 200 characters.
+pub fn failure_signature(error: &str) -> String {
+    error
+        .chars()
+        .filter(|c| !c.is_ascii_digit())
+        .take(200)
+        .collect()
+}
+
+/// A worker's memory as its heartbeat reports it.
+#[derive(Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct MemoryReport {
+    pub rss_bytes: Option<u64>,
+    pub limit_bytes: Option<u64>,
 }
 
 impl LeasePolicy {
@@ -141,7 +201,13 @@ pub trait Store: Send + Sync + 'static {
         jobs: Vec<NewJob>,
     ) -> impl Future<Output = Result<CampaignCreated, StoreError>> + Send;
 
-    fn list(&self) -> impl Future<Output = Result<Vec<CampaignStatus>, StoreError>> + Send;
+    /// One page of the campaigns (oldest first), each with at most [`LIST_FAILURES`] failures
+    /// and their errors clipped, and how many campaigns there are in all.
+    fn list(
+        &self,
+        offset: u64,
+        limit: u64,
+    ) -> impl Future<Output = Result<(Vec<CampaignStatus>, u64), StoreError>> + Send;
 
     fn status(
         &self,
@@ -183,6 +249,7 @@ pub trait Store: Send + Sync + 'static {
         &self,
         job_id: i64,
         lease_token: &str,
+        memory: MemoryReport,
     ) -> impl Future<Output = Result<LeaseOutcome, StoreError>> + Send;
 
     fn complete(
@@ -244,6 +311,20 @@ mod tests {
         };
         let got: Vec<u64> = (1..=5).map(|a| p.backoff_ms(a)).collect();
         assert_eq!(got, [1_000, 2_000, 4_000, 5_000, 5_000]);
+    }
+
+    #[test]
+    fn long_text_keeps_its_start_and_end_within_the_limit_on_character_boundaries() {
+        let text = "é".repeat(10_000);
+        let t = truncated(&text, 1_000);
+        assert!(t.len() <= 1_000, "{}", t.len());
+        assert!(t.starts_with('é') && t.ends_with('é'));
+        assert!(t.contains("[truncated: 20000 bytes in all]"), "{t}");
+        assert_eq!(truncated("short", 1_000), "short");
+        assert_eq!(
+            failure_signature("needs 5000 MiB, budget 3000 MiB"),
+            failure_signature("needs 5001 MiB, budget 2048 MiB")
+        );
     }
 
     #[test]

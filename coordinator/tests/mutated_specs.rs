@@ -9,6 +9,7 @@ use rand_chacha::rand_core::{RngCore as _, SeedableRng as _};
 
 use coordinator::error::AppError;
 use coordinator::plan::{plan, PlanLimits};
+use shared::campaign::PlanBudget;
 use shared::protocol::queue::{CampaignBundle, SpecFormat};
 
 const SEEDS: [&str; 3] = [
@@ -139,7 +140,12 @@ fn mutated_specs_are_refused_as_client_errors_or_planned_never_a_panic_or_a_5xx(
             files: Default::default(),
         };
         let started = Instant::now();
-        let outcome = std::panic::catch_unwind(|| plan(&bundle, &limits));
+        // The coordinator's own budget stops any plan that would run long (422).
+        let budget = PlanBudget::new(
+            Duration::from_secs(5),
+            std::sync::Arc::new(std::sync::atomic::AtomicBool::new(false)),
+        );
+        let outcome = std::panic::catch_unwind(|| plan(&bundle, &limits, &budget));
         let took = started.elapsed();
         slowest = slowest.max(took);
         let outcome = outcome.unwrap_or_else(|_| panic!("case {case} panicked on:\n{text}"));

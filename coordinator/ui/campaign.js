@@ -310,7 +310,7 @@ function failedSection(id, role, onChange) {
         click: async () => {
           retry.disabled = true;
           try {
-            const answer = await call("POST", `/v1/campaigns/${id}/retry`);
+            const answer = await call("POST", `/v1/campaigns/${id}/retry`, "{}", "application/json");
             put(message, h("p", { class: "ok" }, `${answer.requeued} failed job(s) queued again.`));
             await onChange();
           } catch (e) {

@@ -89,13 +89,39 @@ pub const MAX_ATTEMPTS: Count = Count {
     max: 100,
     unit: "deliveries",
 };
-/// Largest request body the coordinator accepts.
-/// The coordinator's total-work budget per campaign, stage-states.
+/// The coordinator's total-work budget per campaign, kernel evaluations.
 pub const MAX_WORK: Count = Count {
     min: 1,
     max: 1 << 62,
-    unit: "stage-states",
+    unit: "kernel evaluations",
 };
+/// A per-job memory budget (coordinator or worker), MiB.
+pub const JOB_MIB: Count = Count {
+    min: 16,
+    max: 1 << 24,
+    unit: "MiB",
+};
+/// The coordinator's planning budget per submission, s.
+pub const PLAN_S: Range = Range::closed(0.1, 3600.0, "s");
+/// Client connections the coordinator keeps open at once.
+pub const CONNECTIONS: Count = Count {
+    min: 4,
+    max: 1 << 20,
+    unit: "connections",
+};
+/// Requests the coordinator handles at once.
+pub const IN_FLIGHT: Count = Count {
+    min: 1,
+    max: 1 << 20,
+    unit: "requests",
+};
+/// Workers a job must fail on the same way before it is failed for good.
+pub const SAME_FAILURE_WORKERS: Count = Count {
+    min: 1,
+    max: 100,
+    unit: "workers",
+};
+/// Largest request body the coordinator accepts.
 pub const MAX_BODY_BYTES: Count = Count {
     min: 1024,
     max: 1 << 30,

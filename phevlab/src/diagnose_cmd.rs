@@ -204,7 +204,7 @@ fn score_cases(
 fn score_reports(vehicle: &Vehicle, cases: &[CaseOut], dir: &Path) -> anyhow::Result<()> {
     score_cases(vehicle, cases, |c, _| {
         let path = dir.join(format!("{}.report.json", case_stem(c)));
-        let text = std::fs::read_to_string(&path)
+        let text = shared::files::read_regular_file(&path)
             .with_context(|| format!("reading {}", path.display()))?;
         serde_json::from_str(&text)
             .with_context(|| format!("{} is not a diagnosis report", path.display()))

@@ -40,7 +40,8 @@ pub fn run(cmd: RouteCommand) -> anyhow::Result<()> {
     match cmd {
         RouteCommand::ImportSumo(a) => {
             let read = |p: &PathBuf| {
-                std::fs::read_to_string(p).with_context(|| format!("reading {}", p.display()))
+                shared::files::read_regular_file_max(p, shared::files::MAX_SUMO_BYTES)
+                    .with_context(|| format!("reading {}", p.display()))
             };
             let (net, fcd) = (read(&a.net)?, read(&a.fcd)?);
             let (file, route) = shared::route::sumo::import(

@@ -80,6 +80,16 @@ pub fn run(args: RunArgs) -> anyhow::Result<()> {
             "largest job: {:.1} % of the work ({largest} of {total} backward-stage equivalents)",
             100.0 * largest as f64 / total.max(1) as f64
         );
+        // What a coordinator checks against its --max-work and --max-job-mib.
+        let needs: Vec<_> = jobs.iter().map(|j| campaign.resources(j)).collect();
+        let evaluations: u64 = needs.iter().map(|n| n.work).sum();
+        let memory = needs.iter().map(|n| n.memory_bytes).max().unwrap_or(0);
+        eprintln!(
+            "budgets: {evaluations:.3e} kernel evaluations (a coordinator's --max-work; default {:.0e}), largest job {} MiB (--max-job-mib; default {})",
+            coordinator::plan::DEFAULT_MAX_WORK as f64,
+            memory.div_ceil(1 << 20),
+            coordinator::plan::DEFAULT_MAX_JOB_BYTES >> 20
+        );
         let cost = calibrate(&campaign)?;
         eprintln!(
             "calibrated on {} stages spread along this campaign's course with {} threads: {:.3} ms a backward stage, {:.3} ms a forward stage (passes run at once; load average {})",
@@ -340,7 +350,7 @@ fn read_cache(campaign: &Campaign, dir: &Path) -> anyhow::Result<Vec<RegionResul
             if !path.is_file() {
                 continue;
             }
-            let text = std::fs::read_to_string(&path)
+            let text = shared::files::read_regular_file(&path)
                 .with_context(|| format!("reading {}", path.display()))?;
             let r: RegionResult = serde_json::from_str(&text)
                 .with_context(|| format!("reading {}", path.display()))?;

@@ -36,10 +36,29 @@ pub struct ServeArgs {
     /// Request bodies over this many bytes are refused with 413.
     #[arg(long, default_value_t = coordinator::DEFAULT_MAX_BODY_BYTES, allow_negative_numbers = true, value_parser = |s: &str| crate::args::MAX_BODY_BYTES.parse(s))]
     pub max_body_bytes: usize,
-    /// Most work one campaign may plan, in DP stage-states (stages × SoC × speed nodes); larger
-    /// submissions are refused with 422.
+    /// Most work one campaign may plan, in kernel evaluations (every state × control pair of
+    /// every backward stage, and the forward passes, weighted as measured: about 1 ns each on
+    /// one core); larger submissions are refused with 422 naming the grid.
     #[arg(long, default_value_t = coordinator::plan::DEFAULT_MAX_WORK, allow_negative_numbers = true, value_parser = |s: &str| crate::args::MAX_WORK.parse(s).map(|n| n as u64))]
     pub max_work: u64,
+    /// Most memory one job may need, MiB (its estimate at planning: the tables it keeps and
+    /// caches); a campaign with a larger job is refused with 422 naming the grid.
+    #[arg(long, default_value_t = coordinator::plan::DEFAULT_MAX_JOB_BYTES >> 20, allow_negative_numbers = true, value_parser = |s: &str| crate::args::JOB_MIB.parse(s).map(|n| n as u64))]
+    pub max_job_mib: u64,
+    /// Most seconds planning one submission may take; beyond, it is stopped and refused (422).
+    #[arg(long, default_value_t = coordinator::plan::DEFAULT_PLAN_TIME.as_secs_f64(), allow_negative_numbers = true, value_parser = |s: &str| crate::args::PLAN_S.parse(s))]
+    pub max_plan_s: f64,
+    /// Client connections kept open at once (lowered to what the descriptor limit allows);
+    /// beyond, the one idle longest is closed.
+    #[arg(long, default_value_t = coordinator::net::DEFAULT_MAX_CONNECTIONS, allow_negative_numbers = true, value_parser = |s: &str| crate::args::CONNECTIONS.parse(s))]
+    pub max_connections: usize,
+    /// Requests handled at once; beyond, 503 with Retry-After (`/healthz` is never refused).
+    #[arg(long, default_value_t = coordinator::guard::DEFAULT_MAX_IN_FLIGHT, allow_negative_numbers = true, value_parser = |s: &str| crate::args::IN_FLIGHT.parse(s))]
+    pub max_in_flight: usize,
+    /// A job that fails the same way (it panicked, or needs more memory than a worker has) on
+    /// this many workers is failed for good.
+    #[arg(long, default_value_t = 2, allow_negative_numbers = true, value_parser = |s: &str| crate::args::SAME_FAILURE_WORKERS.parse(s).map(|n| n as u32))]
+    pub same_failure_workers: u32,
     /// Accept `trivial:` test specs (jobs that sleep and square a number: the queue's load and
     /// fault tests). Off unless asked for.
     #[arg(long)]
@@ -66,6 +85,7 @@ pub fn policy(lease_s: f64, max_attempts: u32, backoff_s: f64) -> anyhow::Result
         max_attempts,
         backoff_base_ms: seconds_to_ms("backoff-s", backoff_s, 0.0..=600.0)?,
         backoff_max_ms: 60_000,
+        same_failure_workers: 2,
     })
 }
 
@@ -114,11 +134,16 @@ pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
     let mut config = Config::new(args.db, args.listen);
     config.tokens = Tokens::from_env();
     config.policy = policy(args.lease_s, args.max_attempts, args.backoff_s)?;
+    config.policy.same_failure_workers = args.same_failure_workers;
     config.max_body_bytes = args.max_body_bytes;
     config.limits = coordinator::PlanLimits {
         test_jobs: args.test_jobs,
         max_work: args.max_work,
+        max_job_bytes: args.max_job_mib << 20,
+        plan_time: Duration::from_secs_f64(args.max_plan_s),
     };
+    config.connections.max_connections = args.max_connections;
+    config.max_in_flight = args.max_in_flight;
     runtime()?.block_on(async move {
         let running = coordinator::start(config.clone(), termination()).await?;
         let open = if config.tokens.all_set() {
@@ -131,7 +156,11 @@ pub fn run_serve(args: ServeArgs) -> anyhow::Result<()> {
         let banner = format!(
             "phevlab coordinator listening on http://{addr}{open}\n\
              dashboard: http://{addr}/ui/ (sign in with the submit token, or PHEVLAB_READ_TOKEN \
-             to watch only)\n",
+             to watch only)\n\
+             limits: {} connections, {} requests in flight, {} s to send a request's head\n",
+            running.max_connections,
+            config.max_in_flight,
+            config.connections.header_read_timeout.as_secs(),
             addr = running.addr
         );
         use std::io::Write as _;
@@ -148,9 +177,17 @@ pub struct WorkArgs {
     /// The coordinator's URL, e.g. http://127.0.0.1:8080.
     #[arg(long)]
     pub coordinator: String,
-    /// Worker token (default: PHEVLAB_WORKER_TOKEN from the environment).
+    /// A file holding the worker token (default: PHEVLAB_WORKER_TOKEN from the environment).
+    /// Never on the command line, where every local user's `ps` shows it.
     #[arg(long)]
+    pub token_file: Option<PathBuf>,
+    /// Refused: a token on the command line is visible to every local user.
+    #[arg(long, hide = true)]
     pub token: Option<String>,
+    /// Most memory one job may need, MiB; a larger job goes back to the queue for a worker with
+    /// more (default: 80 % of the memory this machine has free, within its cgroup and ulimit).
+    #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| crate::args::JOB_MIB.parse(s).map(|n| n as u64))]
+    pub max_job_mib: Option<u64>,
     /// Threads of this worker's solver pool (default: every core of this machine, for one worker
     /// per machine; give fewer when several workers share one).
     #[arg(long, allow_negative_numbers = true, value_parser = |s: &str| crate::args::THREADS.parse(s))]
@@ -172,12 +209,15 @@ pub fn run_work(args: WorkArgs) -> anyhow::Result<()> {
         anyhow::bail!("--threads {threads} is outside the allowed range 1..=1024");
     }
     let mut config = worker::WorkerConfig::new(&args.coordinator);
-    config.token = args.token.or_else(|| {
-        std::env::var("PHEVLAB_WORKER_TOKEN")
-            .ok()
-            .filter(|t| !t.is_empty())
-    });
+    config.token = token(
+        args.token.as_deref(),
+        args.token_file.as_deref(),
+        "PHEVLAB_WORKER_TOKEN",
+    )?;
     config.threads = threads;
+    if let Some(mib) = args.max_job_mib {
+        config.max_job_bytes = mib << 20;
+    }
     config.idle_exit = args
         .idle_exit_s
         .map(|s| seconds_to_ms("idle-exit-s", s, 0.0..=86_400.0).map(Duration::from_millis))
@@ -206,20 +246,51 @@ pub struct SubmitArgs {
     /// The coordinator's URL, e.g. http://127.0.0.1:8080.
     #[arg(long)]
     pub coordinator: String,
-    /// Submit token (default: PHEVLAB_SUBMIT_TOKEN from the environment).
+    /// A file holding the submit token (default: PHEVLAB_SUBMIT_TOKEN from the environment).
     #[arg(long)]
+    pub token_file: Option<PathBuf>,
+    /// Refused: a token on the command line is visible to every local user.
+    #[arg(long, hide = true)]
     pub token: Option<String>,
+}
+
+/// Largest token file read, bytes.
+const MAX_TOKEN_FILE_BYTES: u64 = 4096;
+
+/// A token from `--token-file` (its first line, trimmed) or else the environment variable
+/// `env`; one given on the command line is refused, since `ps` shows it to every local user.
+pub fn token(
+    on_command_line: Option<&str>,
+    file: Option<&std::path::Path>,
+    env: &str,
+) -> anyhow::Result<Option<String>> {
+    if on_command_line.is_some() {
+        anyhow::bail!(
+            "--token: a token on the command line is visible to every local user (`ps`); put it \
+             in {env} or in a file read with --token-file"
+        );
+    }
+    if let Some(path) = file {
+        let text = shared::files::read_regular_file_max(path, MAX_TOKEN_FILE_BYTES)
+            .with_context(|| format!("--token-file {}", path.display()))?;
+        let token = text.lines().next().unwrap_or("").trim().to_owned();
+        if token.is_empty() {
+            anyhow::bail!("--token-file {}: the file is empty", path.display());
+        }
+        return Ok(Some(token));
+    }
+    Ok(std::env::var(env).ok().filter(|t| !t.is_empty()))
 }
 
 /// `phevlab submit`: the spec and every file it names, posted as one bundle; prints the
 /// campaign's id and URL.
 pub fn run_submit(args: SubmitArgs) -> anyhow::Result<()> {
+    let token = token(
+        args.token.as_deref(),
+        args.token_file.as_deref(),
+        "PHEVLAB_SUBMIT_TOKEN",
+    )?;
     let (_, bundle) = shared::campaign::Campaign::bundle_file(&args.campaign)?;
-    let token = args.token.or_else(|| {
-        std::env::var("PHEVLAB_SUBMIT_TOKEN")
-            .ok()
-            .filter(|t| !t.is_empty())
-    });
     let client = worker::client::Client::new(&args.coordinator, token)?;
     let created = runtime()?
         .block_on(client.submit_bundle(&bundle))

@@ -212,7 +212,7 @@ fn replay(
     out: Option<OutputFile>,
 ) -> anyhow::Result<()> {
     use shared::replay::{replay_plan, Plan};
-    let text = std::fs::read_to_string(plan_path)
+    let text = shared::files::read_regular_file(plan_path)
         .with_context(|| format!("reading plan {}", plan_path.display()))?;
     let name = plan_path.display().to_string();
     let plan = if plan_path.extension().is_some_and(|e| e == "json") {

@@ -121,7 +121,7 @@ pub struct MotorMap {
 impl AdvisorFile {
     pub fn from_file(path: &Path) -> Result<AdvisorFile, AdvisorError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| AdvisorError::Io {
+        let text = crate::files::read_regular_file(path).map_err(|source| AdvisorError::Io {
             file: file.clone(),
             source,
         })?;

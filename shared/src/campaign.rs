@@ -52,13 +52,16 @@
 //! stages, the key schema), never names or positions, so two campaigns that share work share
 //! keys.
 
+mod budget;
 mod charging;
+mod check;
 mod exec;
 mod figures;
 mod local;
 mod metrics;
 mod outputs;
 mod plan;
+mod resources;
 mod week;
 mod week_builtin;
 
@@ -70,11 +73,15 @@ pub use crate::protocol::campaign::{
     CampaignFile, JobResult, JobSpec, LegResult, Mode, PendingCell, RegionResult, RegionRow,
     RegionSpec, SampleRow, Stats, Summary, SummaryCell, SummarySoFar, VariationRow, WorkSummary,
 };
+pub use budget::{
+    PlanBudget, MAX_CHARGES_DRAWN, MAX_COURSE_STAGES, MAX_REGIONS, MAX_WEEK_POINTS, MAX_WEEK_TRIPS,
+};
 pub use charging::{ChargeVariation, VariationKind};
-pub use exec::execute;
+pub use exec::{execute, KEEP_ALL_TABLES_BYTES};
 pub use local::DEFAULT_JOBS_AT_ONCE;
 pub use metrics::quantiles;
 pub use outputs::Outputs;
+pub use resources::JobResources;
 pub use week::{Week, WeekRoute};
 
 use crate::dp::problem::GridSpec;
@@ -202,14 +209,25 @@ impl Campaign {
         file: &str,
         files: &dyn FileSource,
     ) -> Result<Campaign, CampaignError> {
+        Campaign::from_yaml_budgeted(text, file, files, &PlanBudget::unlimited())
+    }
+
+    /// [`Campaign::from_yaml_in`] within a planning budget (the coordinator's `--max-plan-s`,
+    /// cancelled when the submitter goes away).
+    pub fn from_yaml_budgeted(
+        text: &str,
+        file: &str,
+        files: &dyn FileSource,
+        budget: &PlanBudget,
+    ) -> Result<Campaign, CampaignError> {
         let parsed: CampaignFile =
             serde_saphyr::from_str(text).map_err(|e| CampaignError::Parse {
                 file: file.to_owned(),
                 message: e.to_string(),
             })?;
         let base = crate::files::parent(file);
-        let week = Week::load(&parsed.week, file, files, base)?;
-        Campaign::with_week_in(parsed, week, file, files, base)
+        let week = Week::load_budgeted(&parsed.week, file, files, base, budget)?;
+        Campaign::with_week_budgeted(parsed, week, file, files, base, budget)
     }
 
     pub fn from_parsed(
@@ -242,6 +260,18 @@ impl Campaign {
         file: &str,
         files: &dyn FileSource,
         base: &str,
+    ) -> Result<Campaign, CampaignError> {
+        Campaign::with_week_budgeted(f, week, file, files, base, &PlanBudget::unlimited())
+    }
+
+    /// [`Campaign::with_week_in`] within a planning budget.
+    pub fn with_week_budgeted(
+        f: CampaignFile,
+        week: Week,
+        file: &str,
+        files: &dyn FileSource,
+        base: &str,
+        budget: &PlanBudget,
     ) -> Result<Campaign, CampaignError> {
         let invalid = |field: &str, message: String| CampaignError::Invalid {
             file: file.to_owned(),
@@ -307,12 +337,24 @@ impl Campaign {
                 "name at least one of route_by_route, grouped".into(),
             ));
         }
-        let (course, joins) =
-            week.course(scenario.grid().ds_m)
-                .map_err(|e| CampaignError::Infeasible {
-                    what: format!("week {}", week.name),
-                    reason: e.to_string(),
-                })?;
+        // The course's size is known from the routes' lengths: checked before it is cut.
+        let ds_m = scenario.grid().ds_m;
+        let stages = week.cut_routes.iter().map(|r| r.length_m).sum::<f64>() / ds_m;
+        if !(stages <= MAX_COURSE_STAGES as f64) {
+            return Err(invalid(
+                "grid.ds_m",
+                format!(
+                    "the week's routes cut every {ds_m} m make {stages:.0} stages; a campaign may \
+                     have at most {MAX_COURSE_STAGES} (a larger ds_m or a shorter week)"
+                ),
+            ));
+        }
+        budget.check(file, "week", "cutting the week into stages")?;
+        let (course, joins) = week.course(ds_m).map_err(|e| CampaignError::Infeasible {
+            what: format!("week {}", week.name),
+            reason: e.to_string(),
+        })?;
+        budget.check(file, "charging", "drawing the charging variations")?;
         let variations = charging::variations(&f.charging, &week, file)?;
         let sample = if f.outputs.sample {
             charging::sample(&week)
@@ -326,6 +368,7 @@ impl Campaign {
             ));
         }
         let settings_key = plan::settings_key(&scenario, f.soc_full_percent / 100.0, f.refine);
+        budget.check(file, "week", "keying the week's routes")?;
         let route_keys = (0..week.routes.len())
             .map(|r| plan::course_key(&course.slice(joins[r], joins[r + 1])))
             .collect();

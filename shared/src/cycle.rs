@@ -134,7 +134,7 @@ impl Cycle {
     /// Reads and validates a cycle CSV; the cycle is named after the file stem.
     pub fn from_csv(path: &Path) -> Result<Cycle, CycleError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| CycleError::Io {
+        let text = crate::files::read_regular_file(path).map_err(|source| CycleError::Io {
             file: file.clone(),
             source,
         })?;

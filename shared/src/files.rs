@@ -21,6 +21,12 @@ use std::sync::Mutex;
 /// The largest file a spec may name, bytes (a measured map or a long SUMO route is well under).
 pub const MAX_FILE_BYTES: u64 = 16 << 20;
 
+/// The largest recording `diagnose` reads, bytes (a day of 10 Hz logging is about 130 MB).
+pub const MAX_RECORDING_BYTES: u64 = 512 << 20;
+
+/// The largest SUMO network or FCD export `route import-sumo` reads, bytes.
+pub const MAX_SUMO_BYTES: u64 = 2 << 30;
+
 /// Reads the files a spec names, by logical path.
 pub trait FileSource: Sync {
     /// The text of the file at `path` (a logical path: see [`join`]).
@@ -109,31 +115,99 @@ impl FileSource for Disk {
 
 /// Reads a regular file of at most [`MAX_FILE_BYTES`] as UTF-8 text.
 pub fn read_regular_file(path: &Path) -> io::Result<String> {
-    let file = std::fs::File::open(path)?;
-    let meta = file.metadata()?;
-    if !meta.is_file() {
-        return Err(io::Error::new(
-            io::ErrorKind::InvalidInput,
-            "not a regular file (devices, FIFOs and folders are not read)",
-        ));
-    }
-    if meta.len() > MAX_FILE_BYTES {
-        return Err(too_large(meta.len()));
-    }
-    // The size can change under us (a growing log): never read past the limit.
-    let mut bytes = Vec::new();
-    file.take(MAX_FILE_BYTES + 1).read_to_end(&mut bytes)?;
-    if bytes.len() as u64 > MAX_FILE_BYTES {
-        return Err(too_large(bytes.len() as u64));
-    }
+    read_regular_file_max(path, MAX_FILE_BYTES)
+}
+
+/// The one guarded reader of every file a user names (specs, vehicles, routes, cycles, grids,
+/// recordings, plans, SUMO exports): regular files only, decided before anything can block (a
+/// FIFO, a device such as `/dev/zero`, a socket, `/proc` streams that never end, a folder, or a
+/// symlink to any of these is refused without opening it for reading), and at most `max_bytes`
+/// read, however the file grows while it is read. Errors say which of these it was.
+pub fn read_regular_file_max(path: &Path, max_bytes: u64) -> io::Result<String> {
+    let bytes = read_regular_bytes(path, max_bytes)?;
     String::from_utf8(bytes)
         .map_err(|e| io::Error::new(io::ErrorKind::InvalidData, format!("not UTF-8 text: {e}")))
 }
 
-fn too_large(bytes: u64) -> io::Error {
+/// [`read_regular_file_max`] without the UTF-8 check.
+pub fn read_regular_bytes(path: &Path, max_bytes: u64) -> io::Result<Vec<u8>> {
+    // `stat` follows symlinks and never blocks: a FIFO or a device is refused before `open`,
+    // which would wait for a writer on a FIFO.
+    let meta = std::fs::metadata(path)?;
+    if !meta.is_file() {
+        return Err(not_regular(&meta));
+    }
+    if meta.len() > max_bytes {
+        return Err(too_large(meta.len(), max_bytes));
+    }
+    // Opened without blocking in case the path was swapped for a FIFO since the `stat`; the
+    // open file is checked again, so what is read is the regular file that was checked.
+    let file = open_nonblocking(path)?;
+    let meta = file.metadata()?;
+    if !meta.is_file() {
+        return Err(not_regular(&meta));
+    }
+    // The size can change under us (a growing log): never read past the limit.
+    let mut bytes = Vec::new();
+    file.take(max_bytes + 1).read_to_end(&mut bytes)?;
+    if bytes.len() as u64 > max_bytes {
+        return Err(too_large(bytes.len() as u64, max_bytes));
+    }
+    Ok(bytes)
+}
+
+#[cfg(unix)]
+fn open_nonblocking(path: &Path) -> io::Result<std::fs::File> {
+    use std::os::unix::fs::OpenOptionsExt as _;
+    std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+}
+
+#[cfg(not(unix))]
+fn open_nonblocking(path: &Path) -> io::Result<std::fs::File> {
+    std::fs::File::open(path)
+}
+
+fn not_regular(meta: &std::fs::Metadata) -> io::Error {
+    let what = if meta.is_dir() {
+        "a folder"
+    } else {
+        kind_of_special(meta)
+    };
+    io::Error::new(
+        io::ErrorKind::InvalidInput,
+        format!("not a regular file ({what}; devices, FIFOs, sockets and folders are not read)"),
+    )
+}
+
+#[cfg(unix)]
+fn kind_of_special(meta: &std::fs::Metadata) -> &'static str {
+    use std::os::unix::fs::FileTypeExt as _;
+    let t = meta.file_type();
+    if t.is_fifo() {
+        "a FIFO"
+    } else if t.is_char_device() {
+        "a character device"
+    } else if t.is_block_device() {
+        "a block device"
+    } else if t.is_socket() {
+        "a socket"
+    } else {
+        "a special file"
+    }
+}
+
+#[cfg(not(unix))]
+fn kind_of_special(_meta: &std::fs::Metadata) -> &'static str {
+    "a special file"
+}
+
+fn too_large(bytes: u64, max_bytes: u64) -> io::Error {
     io::Error::new(
         io::ErrorKind::FileTooLarge,
-        format!("{bytes} bytes is over the limit of {MAX_FILE_BYTES} bytes"),
+        format!("{bytes} bytes is over the limit of {max_bytes} bytes"),
     )
 }
 

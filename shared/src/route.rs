@@ -148,7 +148,7 @@ impl Route {
             .and_then(|e| e.to_str())
             .map(str::to_ascii_lowercase);
         let read = || {
-            std::fs::read_to_string(path).map_err(|source| RouteError::Io {
+            crate::files::read_regular_file(path).map_err(|source| RouteError::Io {
                 file: file.clone(),
                 source,
             })
@@ -416,7 +416,7 @@ impl Route {
     /// part's listed end stop when it has one, else a stop sign with no dwell. Grade stays each
     /// part's own (a flat part stays flat), a change at a join being a step. An empty `parts`
     /// gives an empty route of length 0 with no limits (which no file could describe).
-    pub fn concat(name: &str, parts: &[Route]) -> Route {
+    pub fn concat<R: std::borrow::Borrow<Route>>(name: &str, parts: &[R]) -> Route {
         let mut out = Route {
             name: name.to_owned(),
             length_m: 0.0,
@@ -424,8 +424,9 @@ impl Route {
             stops: Vec::new(),
             grade: Vec::new(),
         };
-        let any_grade = parts.iter().any(|p| !p.grade.is_empty());
+        let any_grade = parts.iter().any(|p| !p.borrow().grade.is_empty());
         for (k, part) in parts.iter().enumerate() {
+            let part: &Route = part.borrow();
             let offset = out.length_m;
             for seg in &part.speed_limits {
                 let start_m = offset + seg.start_m;

@@ -545,7 +545,8 @@ fn a_worker_in_an_empty_folder_runs_a_campaign_whose_files_were_deleted_after_su
     let submitted = bin()
         .args(["submit"])
         .arg(mine.join("campaign.yaml"))
-        .args(["--coordinator", &url, "--token", USER])
+        .args(["--coordinator", &url])
+        .env("PHEVLAB_SUBMIT_TOKEN", USER)
         .output()
         .unwrap();
     let said = String::from_utf8_lossy(&submitted.stdout).into_owned();
@@ -565,7 +566,8 @@ fn a_worker_in_an_empty_folder_runs_a_campaign_whose_files_were_deleted_after_su
     let worker = Proc(
         std::process::Command::new(env!("CARGO_BIN_EXE_phevlab"))
             .current_dir(&empty)
-            .args(["work", "--coordinator", &url, "--token", WORKER])
+            .args(["work", "--coordinator", &url])
+            .env("PHEVLAB_WORKER_TOKEN", WORKER)
             .stdout(std::process::Stdio::null())
             .stderr(std::process::Stdio::null())
             .spawn()

@@ -3,6 +3,7 @@
 //! `SKIP:` line in the default output (and fail instead under `CI=true`, which has the data).
 
 mod advisor_maps;
+mod bounds;
 mod campaign;
 mod cli;
 mod dashboard;

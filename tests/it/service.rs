@@ -94,10 +94,23 @@ pub(crate) fn serve_with(
     (Proc(child), url)
 }
 
+/// Starts `phevlab work` against `url`; a `--token T` among `extra` is passed as
+/// `PHEVLAB_WORKER_TOKEN` (the command line refuses tokens: `ps` would show them).
 pub(crate) fn work(url: &str, extra: &[&str]) -> Proc {
-    let child = bin()
-        .args(["work", "--coordinator", url])
-        .args(extra)
+    let mut c = bin();
+    c.args(["work", "--coordinator", url]);
+    let mut args = extra.iter();
+    while let Some(&a) = args.next() {
+        if a == "--token" {
+            c.env(
+                "PHEVLAB_WORKER_TOKEN",
+                args.next().expect("a token after --token"),
+            );
+        } else {
+            c.arg(a);
+        }
+    }
+    let child = c
         .stdout(Stdio::null())
         .stderr(Stdio::null())
         .spawn()
@@ -301,7 +314,7 @@ fn a_late_completion_from_an_expired_lease_is_refused_and_a_repeat_is_a_no_op() 
     };
     let late = rt.block_on(client.complete(first.job_id, &result(&first.lease_token, 0)));
     assert_eq!(late.unwrap_err().status(), Some(409));
-    let hb = rt.block_on(client.heartbeat(first.job_id, &first.lease_token));
+    let hb = rt.block_on(client.heartbeat(first.job_id, &first.lease_token, (None, None)));
     assert_eq!(hb.unwrap_err().status(), Some(409));
     let ok = rt
         .block_on(client.complete(second.job_id, &result(&second.lease_token, 0)))
@@ -786,7 +799,8 @@ fn sigterm_releases_the_running_job_and_cancel_and_retry_do_what_they_say() {
         reqwest::Method::POST,
         &format!("{url}/v1/campaigns/{}/retry", partial.id),
         None,
-        "text/plain",
+        // Open mode takes no POST a page of another site could send (text/plain is one).
+        "application/json",
         String::new(),
     );
     assert_eq!(
@@ -980,7 +994,7 @@ fn the_read_token_watches_and_the_jobs_say_who_holds_what_and_why_it_failed() {
         "{job}"
     );
     std::thread::sleep(Duration::from_millis(20));
-    rt.block_on(client.heartbeat(leased.job_id, &leased.lease_token))
+    rt.block_on(client.heartbeat(leased.job_id, &leased.lease_token, (None, None)))
         .unwrap();
     let beat = get(
         &format!("/v1/campaigns/{id}/jobs?state=running"),

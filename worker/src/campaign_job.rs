@@ -38,12 +38,31 @@ fn campaign_for(spec: &SpecText) -> Result<Arc<Campaign>, JobError> {
     Ok(campaign)
 }
 
-pub fn run(job: &LeasedJob, spec: Option<&SpecText>) -> Result<serde_json::Value, JobError> {
+/// Runs a campaign job, unless its estimated memory is over `max_job_bytes`: then it is handed
+/// back for a worker with more, with both numbers.
+pub fn run(
+    job: &LeasedJob,
+    spec: Option<&SpecText>,
+    max_job_bytes: u64,
+) -> Result<serde_json::Value, JobError> {
     let spec =
         spec.ok_or_else(|| JobError::Transient("the campaign spec was not fetched".into()))?;
     let campaign = campaign_for(spec)?;
     let job_spec: JobSpec = serde_json::from_value(job.payload.clone())
         .map_err(|e| JobError::Permanent(format!("job payload: {e}")))?;
+    campaign
+        .check_job(&job_spec)
+        .map_err(|e| JobError::Permanent(e.to_string()))?;
+    let needs = campaign.resources(&job_spec).memory_bytes;
+    if needs > max_job_bytes {
+        use crate::memory::mib;
+        return Err(JobError::Elsewhere(format!(
+            "needs {} MiB, budget {} MiB: this worker allows a job {} MiB (--max-job-mib, by              default 80 % of the memory it found free); a worker with more memory may run it",
+            mib(needs),
+            mib(max_job_bytes),
+            mib(max_job_bytes)
+        )));
+    }
     // Every campaign error is deterministic: the same job fails the same way on every worker.
     let result = execute(&campaign, &job_spec)
         .map_err(|e: CampaignError| JobError::Permanent(e.to_string()))?;

@@ -1,7 +1,8 @@
 //! The coordinator's HTTP client, for workers (`/v1/jobs/...`) and for users (`/v1/campaigns...`).
-//! A network fault is `Unreachable` and a 5xx is `Server` (both worth retrying with back-off, each
-//! within its own bound: see the worker's `RetryPolicy`); any other refusal is `Refused` with the
-//! status and the server's message.
+//! A network fault is `Unreachable` and a 5xx is `Server` (both worth retrying with jittered
+//! back-off within one bound: see the worker's `RetryPolicy`); any other refusal is `Refused`
+//! with the status and the server's message. Idle pooled connections are dropped before the
+//! coordinator's own idle timeout (60 s) would close them under a request.
 
 use std::time::Duration;
 
@@ -184,13 +185,17 @@ impl Client {
         Self::json(response).await.map(Some)
     }
 
+    /// Renews a lease; `memory` is (resident bytes, the worker's per-job limit) where known.
     pub async fn heartbeat(
         &self,
         job_id: i64,
         lease_token: &str,
+        memory: (Option<u64>, Option<u64>),
     ) -> Result<LeaseOutcome, ClientError> {
         let body = HeartbeatRequest {
             lease_token: lease_token.to_owned(),
+            rss_bytes: memory.0,
+            memory_limit_bytes: memory.1,
         };
         let answer: LeaseAnswer = self
             .post_json(&format!("/v1/jobs/{job_id}/heartbeat"), &body)

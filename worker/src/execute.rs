@@ -15,17 +15,26 @@ pub enum JobError {
     /// Something outside the job went wrong (the spec could not be fetched); try again later.
     #[error("{0}")]
     Transient(String),
+    /// The job broke this worker (it panicked) or needs more than this worker has (memory):
+    /// another worker may run it.
+    #[error("{0}")]
+    Elsewhere(String),
 }
 
 /// What a job kind needs besides its payload: its campaign as submitted (the spec and every
 /// file it names), fetched once per campaign.
 pub type SpecText = Arc<shared::protocol::queue::CampaignBundle>;
 
-/// The job kinds this worker runs.
-pub fn execute(job: &LeasedJob, spec: Option<&SpecText>) -> Result<serde_json::Value, JobError> {
+/// The job kinds this worker runs; a job whose estimated memory is over `max_job_bytes` is
+/// refused before it starts.
+pub fn execute(
+    job: &LeasedJob,
+    spec: Option<&SpecText>,
+    max_job_bytes: u64,
+) -> Result<serde_json::Value, JobError> {
     match job.kind.as_str() {
         "trivial" => trivial(&job.payload),
-        "campaign" => crate::campaign_job::run(job, spec),
+        "campaign" => crate::campaign_job::run(job, spec, max_job_bytes),
         other => Err(JobError::Permanent(format!(
             "job kind `{other}` is unknown to this worker (it runs `trivial` and `campaign`)"
         ))),
@@ -48,6 +57,9 @@ fn trivial(payload: &serde_json::Value) -> Result<serde_json::Value, JobError> {
             "trivial job {} is configured to fail",
             job.index
         )));
+    }
+    if job.panic {
+        panic!("trivial job {} panics, as its spec asks", job.index);
     }
     let result = TrivialResult {
         index: job.index,
@@ -81,6 +93,7 @@ mod tests {
                 serde_json::json!({"index": 12, "work_ms": 0, "fail": false}),
             ),
             None,
+            u64::MAX,
         );
         assert_eq!(ok.unwrap(), serde_json::json!({"index": 12, "value": 144}));
         let bad = execute(
@@ -89,6 +102,7 @@ mod tests {
                 serde_json::json!({"index": 3, "work_ms": 0, "fail": true}),
             ),
             None,
+            u64::MAX,
         );
         assert!(matches!(bad, Err(JobError::Permanent(m)) if m.contains("configured to fail")));
     }
@@ -96,15 +110,15 @@ mod tests {
     #[test]
     fn an_unknown_kind_or_payload_is_a_permanent_failure() {
         assert!(matches!(
-            execute(&job("nope", serde_json::json!({})), None),
+            execute(&job("nope", serde_json::json!({})), None, u64::MAX),
             Err(JobError::Permanent(_))
         ));
         assert!(matches!(
-            execute(&job("trivial", serde_json::json!({"x": 1})), None),
+            execute(&job("trivial", serde_json::json!({"x": 1})), None, u64::MAX),
             Err(JobError::Permanent(_))
         ));
         assert!(matches!(
-            execute(&job("campaign", serde_json::json!({})), None),
+            execute(&job("campaign", serde_json::json!({})), None, u64::MAX),
             Err(JobError::Transient(_))
         ));
     }

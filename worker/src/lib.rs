@@ -1,8 +1,15 @@
 //! phevlab's worker: a stateless pull loop. It claims a job (long-poll), runs it on its own rayon
 //! pool while heartbeating the lease, and writes the result back with the lease token; network
-//! faults are retried with back-off; a stop request (SIGTERM) lets the running job finish within a
-//! grace period, or else releases it to the queue. Nothing it keeps (the campaign specs it has
-//! fetched) affects a result.
+//! faults and server errors are retried with jittered back-off within one time bound
+//! ([`RetryPolicy`]); a stop request (SIGTERM) lets the running job finish within a grace period,
+//! or else releases it to the queue. Nothing it keeps (the campaign specs it has fetched)
+//! affects a result.
+//!
+//! A job fails, never the worker: a job that panics is caught and reported with its panic
+//! message, and a job that needs more memory than the worker allows (`--max-job-mib`, by
+//! default what the machine has free) is reported with both numbers before it starts; either
+//! goes back to the queue for another worker (`RetryElsewhere`), and the coordinator fails it for
+//! good once it failed the same way on several workers.
 
 pub mod campaign_job;
 pub mod client;
@@ -16,6 +23,8 @@ use anyhow::Context as _;
 use tokio::sync::{oneshot, watch};
 
 use shared::protocol::queue::{CompleteRequest, FailDisposition, LeaseOutcome, LeasedJob};
+
+pub mod memory;
 
 use crate::client::{Client, ClientError};
 use crate::execute::{JobError, SpecText};
@@ -43,6 +52,9 @@ pub struct WorkerConfig {
     /// How long claiming keeps trying an unreachable or failing coordinator before the worker
     /// exits with the error.
     pub claim_retry: RetryPolicy,
+    /// Most memory one job may need (its estimate, `Campaign::resources`), bytes; a larger job
+    /// is handed back for a bigger worker.
+    pub max_job_bytes: u64,
 }
 
 impl WorkerConfig {
@@ -56,10 +68,8 @@ impl WorkerConfig {
             claim_wait: Duration::from_secs(10),
             idle_exit: None,
             grace: Duration::from_secs(10),
-            claim_retry: RetryPolicy {
-                unreachable_for: Duration::from_secs(3600),
-                server_tries: 20,
-            },
+            claim_retry: RetryPolicy::CLAIM,
+            max_job_bytes: memory::default_job_budget(),
         }
     }
 }
@@ -91,28 +101,49 @@ async fn stopped(stop: &mut watch::Receiver<bool>) {
     }
 }
 
-/// Back-off between retries of a call that met a network fault: 100 ms doubling to 5 s.
+/// Back-off before retry `try_number` (0 first): full jitter over an exponential window from
+/// 200 ms doubling to 10 s, so workers that lost the coordinator together do not return
+/// together.
 fn backoff(try_number: u32) -> Duration {
-    Duration::from_millis(100u64.saturating_mul(1 << try_number.min(6)).min(5_000))
+    let window_ms = 200u64.saturating_mul(1 << try_number.min(6)).min(10_000);
+    Duration::from_millis(window_ms / 2 + jitter(window_ms / 2 + 1))
 }
 
-/// How long a call keeps retrying, for each kind of transient error. A coordinator that cannot
-/// be reached (restarting, a network outage) is waited for up to `unreachable_for`; one that
-/// answers with a server error is asked `server_tries` times. Past either bound the call gives
-/// up with the last error: a job then fails (attempt used, back-off on the coordinator) with the
-/// reason, so one bad campaign never holds a worker for longer than these bounds.
+/// A number in `0..bound` from the clock's low bits and a per-process counter: enough to
+/// spread retries, not to be unpredictable.
+fn jitter(bound: u64) -> u64 {
+    use std::sync::atomic::{AtomicU64, Ordering};
+    static STATE: AtomicU64 = AtomicU64::new(0x9E37_79B9_7F4A_7C15);
+    let nanos = std::time::SystemTime::now()
+        .duration_since(std::time::UNIX_EPOCH)
+        .map_or(0, |d| d.subsec_nanos() as u64);
+    let mut x =
+        STATE.fetch_add(nanos | 1, Ordering::Relaxed) ^ (u64::from(std::process::id()) << 32);
+    // splitmix64's finaliser
+    x = (x ^ (x >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    x = (x ^ (x >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    (x ^ (x >> 31)) % bound.max(1)
+}
+
+/// How long a call keeps retrying a transient error: a coordinator that cannot be reached
+/// (restarting, a network outage) and one that answers with a server error (a full disk, a
+/// database that is away) are the same to a worker — the coordinator's side is unwell — and
+/// are waited for up to `give_up_after`, with jittered back-off. Past it the call gives up with
+/// the last error: a job then fails (attempt used, back-off on the coordinator) with the
+/// reason, and a claim ends the worker.
 #[derive(Debug, Clone, Copy)]
 pub struct RetryPolicy {
-    pub unreachable_for: Duration,
-    pub server_tries: u32,
+    pub give_up_after: Duration,
 }
 
 impl RetryPolicy {
-    /// Job calls (spec, complete, fail): an outage of up to 15 minutes costs no work; a server
-    /// error six times in a row (about 3 s of back-off) is given up.
+    /// Job calls (spec, complete, fail): an outage of up to 15 minutes costs no work.
     pub const CALL: RetryPolicy = RetryPolicy {
-        unreachable_for: Duration::from_secs(900),
-        server_tries: 6,
+        give_up_after: Duration::from_secs(900),
+    };
+    /// Claims: an idle worker waits an hour for its coordinator to come back.
+    pub const CLAIM: RetryPolicy = RetryPolicy {
+        give_up_after: Duration::from_secs(3600),
     };
 }
 
@@ -129,7 +160,6 @@ where
     Fut: std::future::Future<Output = Result<T, ClientError>>,
 {
     let mut try_number = 0;
-    let mut server_errors = 0;
     let started = Instant::now();
     loop {
         let result = tokio::select! {
@@ -139,14 +169,8 @@ where
         match result {
             Ok(v) => return Ok(Some(v)),
             Err(e) if e.is_transient() => {
-                if matches!(e, ClientError::Server { .. }) {
-                    server_errors += 1;
-                    if server_errors >= policy.server_tries {
-                        tracing::warn!(error = %e, "{what}: giving up after {server_errors} server errors");
-                        return Err(e);
-                    }
-                } else if started.elapsed() >= policy.unreachable_for {
-                    tracing::warn!(error = %e, "{what}: giving up after {:?}", policy.unreachable_for);
+                if started.elapsed() >= policy.give_up_after {
+                    tracing::warn!(error = %e, "{what}: giving up after {:?}", policy.give_up_after);
                     return Err(e);
                 }
                 tracing::warn!(error = %e, "{what}: retrying");
@@ -284,11 +308,19 @@ async fn process(
         job_id,
         token.clone(),
         Duration::from_millis((job.lease_ms / 3).max(50)),
+        config.max_job_bytes,
     ));
     let (tx, mut rx) = oneshot::channel();
     let started = Instant::now();
+    let budget = config.max_job_bytes;
     pool.spawn(move || {
-        let _ = tx.send(execute::execute(&job, spec.as_ref()));
+        // A panic anywhere in the job (rayon re-raises its tasks' panics here) fails the job
+        // with its message; the pool's thread and the worker go on.
+        let ran = std::panic::catch_unwind(std::panic::AssertUnwindSafe(|| {
+            execute::execute(&job, spec.as_ref(), budget)
+        }));
+        let _ =
+            tx.send(ran.unwrap_or_else(|panic| Err(JobError::Elsewhere(panic_message(&*panic)))));
     });
     let outcome = tokio::select! {
         r = &mut rx => Some(r),
@@ -341,6 +373,7 @@ async fn process(
             let disposition = match e {
                 JobError::Permanent(_) => FailDisposition::Permanent,
                 JobError::Transient(_) => FailDisposition::Retry,
+                JobError::Elsewhere(_) => FailDisposition::RetryElsewhere,
             };
             report_failure(
                 client,
@@ -354,12 +387,13 @@ async fn process(
             stats.failed += 1;
         }
         Some(Err(_)) => {
+            // The pool dropped the job without an answer (it cannot, short of a bug in rayon).
             report_failure(
                 client,
                 job_id,
                 &token,
-                "the job panicked in the worker",
-                FailDisposition::Retry,
+                "the job ended in the worker without an answer",
+                FailDisposition::RetryElsewhere,
                 &mut never,
             )
             .await;
@@ -386,11 +420,29 @@ async fn report_failure(
     }
 }
 
-/// Extends the lease every `every` until aborted; stops when the lease is no longer current.
-async fn heartbeat_forever(client: Client, job_id: i64, token: String, every: Duration) {
+/// The text of a panic's payload (a `&str` or a `String`, as `panic!` makes them).
+fn panic_message(panic: &(dyn std::any::Any + Send)) -> String {
+    let text = panic
+        .downcast_ref::<&str>()
+        .map(|s| (*s).to_owned())
+        .or_else(|| panic.downcast_ref::<String>().cloned())
+        .unwrap_or_else(|| "a panic without a message".to_owned());
+    format!("the job panicked in the worker: {text}")
+}
+
+/// Extends the lease every `every` until aborted, reporting the process's memory with it;
+/// stops when the lease is no longer current.
+async fn heartbeat_forever(
+    client: Client,
+    job_id: i64,
+    token: String,
+    every: Duration,
+    memory_limit_bytes: u64,
+) {
     loop {
         tokio::time::sleep(every).await;
-        match client.heartbeat(job_id, &token).await {
+        let memory = (memory::resident_bytes(), Some(memory_limit_bytes));
+        match client.heartbeat(job_id, &token, memory).await {
             Ok(_) => {}
             Err(e) if e.is_transient() => tracing::warn!(job_id, error = %e, "heartbeat"),
             Err(e) => {

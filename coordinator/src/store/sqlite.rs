@@ -21,8 +21,8 @@ use shared::protocol::queue::{
 };
 
 use super::{
-    fresh_token, now_ms, DoneJob, JobInfo, LeasePolicy, NewJob, QueueGauges, Store, StoreError,
-    StoredSpec,
+    failure_signature, fresh_token, now_ms, DoneJob, JobInfo, LeasePolicy, MemoryReport, NewJob,
+    QueueGauges, Store, StoreError, StoredSpec,
 };
 
 /// Most commands folded into one write transaction.
@@ -89,6 +89,7 @@ enum WriteOp {
     Heartbeat {
         job_id: i64,
         token: String,
+        memory: MemoryReport,
         reply: Reply<LeaseOutcome>,
     },
     Complete {
@@ -267,8 +268,9 @@ async fn apply(
         WriteOp::Heartbeat {
             job_id,
             token,
+            memory,
             reply,
-        } => split(reply, heartbeat(conn, job_id, &token, policy).await),
+        } => split(reply, heartbeat(conn, job_id, &token, memory, policy).await),
         WriteOp::Complete {
             job_id,
             token,
@@ -544,16 +546,20 @@ async fn heartbeat(
     conn: &mut SqliteConnection,
     job_id: i64,
     token: &str,
+    memory: MemoryReport,
     policy: &LeasePolicy,
 ) -> Result<LeaseOutcome, StoreError> {
     let done = sqlx::query(
-        "UPDATE jobs SET lease_expires_ms = ?3, heartbeat_ms = ?4 \
+        "UPDATE jobs SET lease_expires_ms = ?3, heartbeat_ms = ?4, \
+         rss_bytes = COALESCE(?5, rss_bytes), memory_limit_bytes = COALESCE(?6, memory_limit_bytes) \
          WHERE id = ?1 AND state = 'running' AND lease_token = ?2 AND lease_expires_ms >= ?4",
     )
     .bind(job_id)
     .bind(token)
     .bind(now_ms() + to_i64(policy.lease_ms))
     .bind(now_ms())
+    .bind(memory.rss_bytes.map(to_i64))
+    .bind(memory.limit_bytes.map(to_i64))
     .execute(&mut *conn)
     .await?;
     if done.rows_affected() == 1 {
@@ -598,7 +604,7 @@ async fn fail(
     policy: &LeasePolicy,
 ) -> Result<LeaseOutcome, StoreError> {
     let row = sqlx::query(
-        "SELECT attempt, max_attempts FROM jobs \
+        "SELECT attempt, max_attempts, worker FROM jobs \
          WHERE id = ?1 AND state = 'running' AND lease_token = ?2 AND lease_expires_ms >= ?3",
     )
     .bind(job_id)
@@ -611,52 +617,196 @@ async fn fail(
     };
     let attempt: i64 = row.try_get("attempt")?;
     let max_attempts: i64 = row.try_get("max_attempts")?;
+    let worker: Option<String> = row.try_get("worker")?;
     let now = now_ms();
-    let query = match disposition {
-        FailDisposition::Release => sqlx::query(
+    if disposition == FailDisposition::Release {
+        sqlx::query(
             "UPDATE jobs SET state = 'queued', attempt = attempt - 1, available_ms = ?2, \
              lease_token = NULL, lease_expires_ms = NULL, worker = NULL WHERE id = ?1",
         )
         .bind(job_id)
-        .bind(now),
-        FailDisposition::Retry if attempt < max_attempts => sqlx::query(
+        .bind(now)
+        .execute(&mut *conn)
+        .await?;
+        return Ok(LeaseOutcome::Accepted);
+    }
+    let same = record_failure(conn, job_id, attempt, worker.as_deref(), error, now).await?;
+    // Only a fault the job caused counts towards failing it on several workers: a worker that
+    // could not fetch the spec says nothing about the job.
+    let elsewhere = disposition == FailDisposition::RetryElsewhere;
+    let give_up = disposition == FailDisposition::Permanent
+        || attempt >= max_attempts
+        || (elsewhere && same.len() >= policy.same_failure_workers.max(1) as usize);
+    if give_up {
+        let error = if elsewhere && same.len() > 1 {
+            format!(
+                "failed the same way on {} workers ({}): {error}",
+                same.len(),
+                same.join(", ")
+            )
+        } else {
+            error.to_owned()
+        };
+        sqlx::query(
+            "UPDATE jobs SET state = 'failed', error = ?2, lease_expires_ms = NULL, failed_ms = ?3 \
+             WHERE id = ?1",
+        )
+        .bind(job_id)
+        .bind(super::truncated(&error, super::MAX_ERROR_BYTES))
+        .bind(now)
+        .execute(&mut *conn)
+        .await?;
+    } else {
+        sqlx::query(
             "UPDATE jobs SET state = 'queued', error = ?2, available_ms = ?3, \
              lease_token = NULL, lease_expires_ms = NULL, worker = NULL WHERE id = ?1",
         )
         .bind(job_id)
         .bind(error)
-        .bind(now + to_i64(policy.backoff_ms(u32::try_from(attempt).unwrap_or(u32::MAX)))),
-        FailDisposition::Retry | FailDisposition::Permanent => sqlx::query(
-            "UPDATE jobs SET state = 'failed', error = ?2, lease_expires_ms = NULL, failed_ms = ?3 \
-             WHERE id = ?1",
-        )
-        .bind(job_id)
-        .bind(error)
-        .bind(now),
-    };
-    query.execute(&mut *conn).await?;
+        .bind(now + to_i64(policy.backoff_ms(u32::try_from(attempt).unwrap_or(u32::MAX))))
+        .execute(&mut *conn)
+        .await?;
+    }
     Ok(LeaseOutcome::Accepted)
 }
 
-async fn reap(conn: &mut SqliteConnection, policy: &LeasePolicy) -> Result<u64, StoreError> {
-    let done = sqlx::query(
-        "UPDATE jobs SET \
-           state = CASE WHEN attempt >= max_attempts THEN 'failed' ELSE 'queued' END, \
-           error = CASE WHEN attempt >= max_attempts \
-                   THEN 'lease expired on attempt ' || attempt || ' of ' || max_attempts \
-                        || COALESCE(' (earlier error: ' || error || ')', '') \
-                   ELSE error END, \
-           failed_ms = CASE WHEN attempt >= max_attempts THEN ?1 ELSE failed_ms END, \
-           available_ms = ?1 + min(?2 * (1 << min(attempt - 1, 20)), ?3), \
-           lease_token = NULL, lease_expires_ms = NULL, worker = NULL \
-         WHERE state = 'running' AND lease_expires_ms < ?1",
+/// Keeps one failed delivery; returns the workers that have failed this job the same way
+/// (this one included), by name.
+async fn record_failure(
+    conn: &mut SqliteConnection,
+    job_id: i64,
+    attempt: i64,
+    worker: Option<&str>,
+    error: &str,
+    now: i64,
+) -> Result<Vec<String>, StoreError> {
+    let signature = failure_signature(error);
+    sqlx::query(
+        "INSERT INTO job_failures (job_id, attempt, worker, signature, error, at_ms) \
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6)",
     )
-    .bind(now_ms())
-    .bind(to_i64(policy.backoff_base_ms))
-    .bind(to_i64(policy.backoff_max_ms))
+    .bind(job_id)
+    .bind(attempt)
+    .bind(worker)
+    .bind(&signature)
+    .bind(error)
+    .bind(now)
     .execute(&mut *conn)
     .await?;
-    Ok(done.rows_affected())
+    let workers: Vec<String> = sqlx::query_scalar(
+        "SELECT DISTINCT COALESCE(worker, '(unknown worker)') FROM job_failures \
+         WHERE job_id = ?1 AND signature = ?2 ORDER BY 1",
+    )
+    .bind(job_id)
+    .bind(&signature)
+    .fetch_all(&mut *conn)
+    .await?;
+    Ok(workers)
+}
+
+/// Whether a worker's last report puts it within 10 % of its memory limit.
+fn near_memory_limit(rss: Option<i64>, limit: Option<i64>) -> bool {
+    matches!((rss, limit), (Some(r), Some(l)) if l > 0 && r.saturating_mul(10) >= l.saturating_mul(9))
+}
+
+/// Why a lease ran out, as far as the coordinator knows: the worker stopped renewing it (it
+/// crashed, was killed, or was cut off), with the memory it last reported.
+fn expiry_reason(worker: Option<&str>, rss: Option<i64>, limit: Option<i64>) -> String {
+    let who = worker.unwrap_or("the worker");
+    let mib = |b: i64| b.max(0) / (1 << 20);
+    let memory = match (rss, limit) {
+        (Some(r), Some(l)) if near_memory_limit(rss, limit) => format!(
+            "; its last heartbeat reported {} MiB resident of a {} MiB limit, so it was most \
+             likely killed for memory",
+            mib(r),
+            mib(l)
+        ),
+        (Some(r), Some(l)) => format!(
+            "; its last heartbeat reported {} MiB resident of a {} MiB limit",
+            mib(r),
+            mib(l)
+        ),
+        (Some(r), None) => format!("; its last heartbeat reported {} MiB resident", mib(r)),
+        _ => String::new(),
+    };
+    format!(
+        "lease expired: {who} stopped renewing it while running the job (it crashed, was \
+         killed or was cut off from the coordinator){memory}"
+    )
+}
+
+async fn reap(conn: &mut SqliteConnection, policy: &LeasePolicy) -> Result<u64, StoreError> {
+    let now = now_ms();
+    let expired = sqlx::query(
+        "SELECT id, attempt, max_attempts, worker, error, rss_bytes, memory_limit_bytes \
+         FROM jobs WHERE state = 'running' AND lease_expires_ms < ?1",
+    )
+    .bind(now)
+    .fetch_all(&mut *conn)
+    .await?;
+    for row in &expired {
+        let id: i64 = row.try_get("id")?;
+        let attempt: i64 = row.try_get("attempt")?;
+        let max_attempts: i64 = row.try_get("max_attempts")?;
+        let worker: Option<String> = row.try_get("worker")?;
+        let earlier: Option<String> = row.try_get("error")?;
+        let (rss, limit) = (
+            row.try_get("rss_bytes")?,
+            row.try_get("memory_limit_bytes")?,
+        );
+        let reason = expiry_reason(worker.as_deref(), rss, limit);
+        // The signature leaves the worker's name and numbers out. A lease lost near the
+        // worker's memory limit counts towards failing the job for good on several workers (it
+        // takes each of them down); a plain one only spends an attempt (a network can do that).
+        let near_limit = near_memory_limit(rss, limit);
+        let signature = if near_limit {
+            "lease expired near the worker's memory limit"
+        } else {
+            "lease expired: the worker stopped renewing it"
+        };
+        let same = record_failure(conn, id, attempt, worker.as_deref(), signature, now).await?;
+        let workers_lost = near_limit && same.len() >= policy.same_failure_workers.max(1) as usize;
+        if attempt >= max_attempts || workers_lost {
+            let why = if workers_lost && same.len() > 1 {
+                format!(
+                    "the lease ran out on {} workers ({}), each while running this job: it \
+                     takes its worker down; last: {reason}",
+                    same.len(),
+                    same.join(", ")
+                )
+            } else {
+                format!("{reason} (attempt {attempt} of {max_attempts})")
+            };
+            let error = match earlier {
+                Some(e) => format!("{why} (earlier error: {e})"),
+                None => why,
+            };
+            sqlx::query(
+                "UPDATE jobs SET state = 'failed', error = ?2, failed_ms = ?3, \
+                 lease_token = NULL, lease_expires_ms = NULL WHERE id = ?1",
+            )
+            .bind(id)
+            .bind(super::truncated(&error, super::MAX_ERROR_BYTES))
+            .bind(now)
+            .execute(&mut *conn)
+            .await?;
+        } else {
+            sqlx::query(
+                "UPDATE jobs SET state = 'queued', error = ?2, \
+                 available_ms = ?3 + min(?4 * (1 << min(attempt - 1, 20)), ?5), \
+                 lease_token = NULL, lease_expires_ms = NULL, worker = NULL, \
+                 rss_bytes = NULL, memory_limit_bytes = NULL WHERE id = ?1",
+            )
+            .bind(id)
+            .bind(&reason)
+            .bind(now)
+            .bind(to_i64(policy.backoff_base_ms))
+            .bind(to_i64(policy.backoff_max_ms))
+            .execute(&mut *conn)
+            .await?;
+        }
+    }
+    Ok(expired.len() as u64)
 }
 
 /// Job counts of one campaign by state (cancelled jobs are not counted).
@@ -710,6 +860,111 @@ impl SqliteStore {
                 .fetch_optional(&self.readers)
                 .await?;
         found.map(|_| ()).ok_or(StoreError::NoCampaign(campaign_id))
+    }
+
+    /// A campaign's status with at most `failures` failures, each error at most `error_chars`
+    /// characters.
+    async fn status_limited(
+        &self,
+        campaign_id: i64,
+        failures: u32,
+        error_chars: u32,
+    ) -> Result<CampaignStatus, StoreError> {
+        let row = sqlx::query(
+            "SELECT name, cancelled, created_ms, cancelled_ms FROM campaigns \
+             WHERE id = ?1 AND ready = 1",
+        )
+        .bind(campaign_id)
+        .fetch_optional(&self.readers)
+        .await?
+        .ok_or(StoreError::NoCampaign(campaign_id))?;
+        let name: String = row.try_get("name")?;
+        let cancelled: bool = row.try_get::<i64, _>("cancelled")? != 0;
+        let created_ms: i64 = row.try_get("created_ms")?;
+        let cancelled_ms: Option<i64> = row.try_get("cancelled_ms")?;
+        let jobs = counts(&self.readers, campaign_id).await?;
+        let timing = sqlx::query(
+            "SELECT COALESCE(SUM(duration_s), 0.0) AS job_time_s, MAX(done_ms) AS last_done_ms, \
+             COALESCE(SUM(work), 0) AS work_done \
+             FROM jobs WHERE campaign_id = ?1 AND state = 'done'",
+        )
+        .bind(campaign_id)
+        .fetch_one(&self.readers)
+        .await?;
+        let job_time_s: f64 = timing.try_get("job_time_s")?;
+        let last_done_ms: Option<i64> = timing.try_get("last_done_ms")?;
+        let sizes = sqlx::query(
+            "SELECT COALESCE(SUM(work), 0) AS total, \
+             COALESCE(SUM(CASE WHEN state IN ('queued', 'running') THEN work ELSE 0 END), 0) AS left, \
+             MAX(failed_ms) AS last_failed_ms \
+             FROM jobs WHERE campaign_id = ?1 AND state != 'cancelled'",
+        )
+        .bind(campaign_id)
+        .fetch_one(&self.readers)
+        .await?;
+        let work_total: i64 = sizes.try_get("total")?;
+        let last_failed_ms: Option<i64> = sizes.try_get("last_failed_ms")?;
+        let work_left = u64::try_from(sizes.try_get::<i64, _>("left")?).unwrap_or(0);
+        let work = WorkCounts {
+            done: u64::try_from(timing.try_get::<i64, _>("work_done")?).unwrap_or(0),
+            total: u64::try_from(work_total).unwrap_or(0),
+        };
+        let failures = sqlx::query(
+            "SELECT id, key, attempt, substr(COALESCE(error, ''), 1, ?3) AS error FROM jobs \
+             WHERE campaign_id = ?1 AND state = 'failed' ORDER BY id LIMIT ?2",
+        )
+        .bind(campaign_id)
+        .bind(i64::from(failures))
+        .bind(i64::from(error_chars))
+        .fetch_all(&self.readers)
+        .await?
+        .into_iter()
+        .map(|r| {
+            Ok(JobFailure {
+                job_id: r.try_get("id")?,
+                key: r.try_get("key")?,
+                attempts: u32::try_from(r.try_get::<i64, _>("attempt")?).unwrap_or(0),
+                error: r.try_get("error")?,
+            })
+        })
+        .collect::<Result<Vec<_>, sqlx::Error>>()?;
+        let state = campaign_state(cancelled, &jobs);
+        let unfinished = jobs.queued + jobs.running;
+        // It ended when it was cancelled, or when its last job was done or failed.
+        let finished_ms = if cancelled {
+            Some(cancelled_ms.unwrap_or(created_ms).max(created_ms))
+        } else if unfinished == 0 {
+            Some(
+                last_done_ms
+                    .max(last_failed_ms)
+                    .unwrap_or(created_ms)
+                    .max(created_ms),
+            )
+        } else {
+            None
+        };
+        let end_ms = finished_ms.unwrap_or_else(now_ms);
+        // Work left at the rate the finished jobs were solved, over the running workers (a job's
+        // work is its stage count, so a campaign whose first jobs are its largest is not
+        // predicted to end early as a count of jobs would).
+        let eta_s =
+            (unfinished > 0 && work.done > 0 && job_time_s > 0.0 && !cancelled).then(|| {
+                let s_per_stage = job_time_s / work.done as f64;
+                work_left as f64 * s_per_stage / jobs.running.max(1) as f64
+            });
+        Ok(CampaignStatus {
+            id: campaign_id,
+            name,
+            state,
+            jobs,
+            eta_s,
+            work,
+            elapsed_s: (end_ms - created_ms).max(0) as f64 / 1000.0,
+            submitted_ms: created_ms,
+            finished_ms,
+            job_time_s,
+            failures,
+        })
     }
 }
 
@@ -772,114 +1027,39 @@ impl Store for SqliteStore {
         })
     }
 
-    async fn list(&self) -> Result<Vec<CampaignStatus>, StoreError> {
-        let ids: Vec<i64> =
-            sqlx::query_scalar("SELECT id FROM campaigns WHERE ready = 1 ORDER BY id")
-                .fetch_all(&self.readers)
-                .await?;
+    async fn list(
+        &self,
+        offset: u64,
+        limit: u64,
+    ) -> Result<(Vec<CampaignStatus>, u64), StoreError> {
+        let total: i64 = sqlx::query_scalar("SELECT COUNT(*) FROM campaigns WHERE ready = 1")
+            .fetch_one(&self.readers)
+            .await?;
+        let ids: Vec<i64> = sqlx::query_scalar(
+            "SELECT id FROM campaigns WHERE ready = 1 ORDER BY id LIMIT ?1 OFFSET ?2",
+        )
+        .bind(to_i64(limit))
+        .bind(to_i64(offset))
+        .fetch_all(&self.readers)
+        .await?;
         let mut out = Vec::with_capacity(ids.len());
         for id in ids {
-            out.push(self.status(id).await?);
+            out.push(
+                self.status_limited(id, super::LIST_FAILURES, super::LIST_ERROR_CHARS)
+                    .await?,
+            );
         }
-        Ok(out)
+        Ok((out, u64::try_from(total).unwrap_or(0)))
     }
 
     async fn status(&self, campaign_id: i64) -> Result<CampaignStatus, StoreError> {
-        let row = sqlx::query(
-            "SELECT name, cancelled, created_ms, cancelled_ms FROM campaigns \
-             WHERE id = ?1 AND ready = 1",
+        self.status_limited(
+            campaign_id,
+            super::STATUS_FAILURES,
+            super::MAX_ERROR_BYTES as u32,
         )
-        .bind(campaign_id)
-        .fetch_optional(&self.readers)
-        .await?
-        .ok_or(StoreError::NoCampaign(campaign_id))?;
-        let name: String = row.try_get("name")?;
-        let cancelled: bool = row.try_get::<i64, _>("cancelled")? != 0;
-        let created_ms: i64 = row.try_get("created_ms")?;
-        let cancelled_ms: Option<i64> = row.try_get("cancelled_ms")?;
-        let jobs = counts(&self.readers, campaign_id).await?;
-        let timing = sqlx::query(
-            "SELECT COALESCE(SUM(duration_s), 0.0) AS job_time_s, MAX(done_ms) AS last_done_ms, \
-             COALESCE(SUM(work), 0) AS work_done \
-             FROM jobs WHERE campaign_id = ?1 AND state = 'done'",
-        )
-        .bind(campaign_id)
-        .fetch_one(&self.readers)
-        .await?;
-        let job_time_s: f64 = timing.try_get("job_time_s")?;
-        let last_done_ms: Option<i64> = timing.try_get("last_done_ms")?;
-        let sizes = sqlx::query(
-            "SELECT COALESCE(SUM(work), 0) AS total, \
-             COALESCE(SUM(CASE WHEN state IN ('queued', 'running') THEN work ELSE 0 END), 0) AS left, \
-             MAX(failed_ms) AS last_failed_ms \
-             FROM jobs WHERE campaign_id = ?1 AND state != 'cancelled'",
-        )
-        .bind(campaign_id)
-        .fetch_one(&self.readers)
-        .await?;
-        let work_total: i64 = sizes.try_get("total")?;
-        let last_failed_ms: Option<i64> = sizes.try_get("last_failed_ms")?;
-        let work_left = u64::try_from(sizes.try_get::<i64, _>("left")?).unwrap_or(0);
-        let work = WorkCounts {
-            done: u64::try_from(timing.try_get::<i64, _>("work_done")?).unwrap_or(0),
-            total: u64::try_from(work_total).unwrap_or(0),
-        };
-        let failures = sqlx::query(
-            "SELECT id, key, attempt, COALESCE(error, '') AS error FROM jobs \
-             WHERE campaign_id = ?1 AND state = 'failed' ORDER BY id LIMIT 100",
-        )
-        .bind(campaign_id)
-        .fetch_all(&self.readers)
-        .await?
-        .into_iter()
-        .map(|r| {
-            Ok(JobFailure {
-                job_id: r.try_get("id")?,
-                key: r.try_get("key")?,
-                attempts: u32::try_from(r.try_get::<i64, _>("attempt")?).unwrap_or(0),
-                error: r.try_get("error")?,
-            })
-        })
-        .collect::<Result<Vec<_>, sqlx::Error>>()?;
-        let state = campaign_state(cancelled, &jobs);
-        let unfinished = jobs.queued + jobs.running;
-        // It ended when it was cancelled, or when its last job was done or failed.
-        let finished_ms = if cancelled {
-            Some(cancelled_ms.unwrap_or(created_ms).max(created_ms))
-        } else if unfinished == 0 {
-            Some(
-                last_done_ms
-                    .max(last_failed_ms)
-                    .unwrap_or(created_ms)
-                    .max(created_ms),
-            )
-        } else {
-            None
-        };
-        let end_ms = finished_ms.unwrap_or_else(now_ms);
-        // Work left at the rate the finished jobs were solved, over the running workers (a job's
-        // work is its stage count, so a campaign whose first jobs are its largest is not
-        // predicted to end early as a count of jobs would).
-        let eta_s =
-            (unfinished > 0 && work.done > 0 && job_time_s > 0.0 && !cancelled).then(|| {
-                let s_per_stage = job_time_s / work.done as f64;
-                work_left as f64 * s_per_stage / jobs.running.max(1) as f64
-            });
-        Ok(CampaignStatus {
-            id: campaign_id,
-            name,
-            state,
-            jobs,
-            eta_s,
-            work,
-            elapsed_s: (end_ms - created_ms).max(0) as f64 / 1000.0,
-            submitted_ms: created_ms,
-            finished_ms,
-            job_time_s,
-            failures,
-        })
+        .await
     }
-
     async fn jobs(
         &self,
         campaign_id: i64,
@@ -988,11 +1168,17 @@ impl Store for SqliteStore {
         self.send(|reply| WriteOp::Claim { worker, reply }).await
     }
 
-    async fn heartbeat(&self, job_id: i64, lease_token: &str) -> Result<LeaseOutcome, StoreError> {
+    async fn heartbeat(
+        &self,
+        job_id: i64,
+        lease_token: &str,
+        memory: MemoryReport,
+    ) -> Result<LeaseOutcome, StoreError> {
         let token = lease_token.to_owned();
         self.send(|reply| WriteOp::Heartbeat {
             job_id,
             token,
+            memory,
             reply,
         })
         .await

@@ -105,6 +105,8 @@ impl Draw {
             v.swap(i, j);
         }
         v.truncate(k);
+        // Only the k chosen are kept: a variation must not hold the capacity of every item.
+        v.shrink_to_fit();
         v
     }
 }
@@ -281,6 +283,18 @@ pub fn variations(
                 ));
             }
         }
+        let drawn: u64 = (r.frequencies[0]..=r.frequencies[1])
+            .map(|n_ch| n_ch as u64 * r.variations_per_frequency as u64)
+            .sum();
+        if drawn > super::MAX_CHARGES_DRAWN {
+            return Err(super::budget::too_many(
+                file,
+                "charging.realistic.variations_per_frequency",
+                drawn,
+                super::MAX_CHARGES_DRAWN,
+                "charges drawn over the variations",
+            ));
+        }
         for n_ch in r.frequencies[0]..=r.frequencies[1] {
             for index in 0..r.variations_per_frequency {
                 let mut draw = Draw::new(spec.seed, VariationKind::Realistic, n_ch, index);
@@ -330,6 +344,16 @@ pub fn variations(
                     "{} is outside the allowed range [{n_freq}, 100000] (at least one per frequency)",
                     x.variations
                 ),
+            ));
+        }
+        let drawn = x.variations as u64 * x.frequencies[1] as u64;
+        if drawn > super::MAX_CHARGES_DRAWN {
+            return Err(super::budget::too_many(
+                file,
+                "charging.extended.variations",
+                format!("up to {drawn}"),
+                super::MAX_CHARGES_DRAWN,
+                "charges drawn over the variations",
             ));
         }
         let ends: Vec<usize> = (0..n_routes).collect();

@@ -3,8 +3,9 @@
 //! Guarantees: pure and deterministic (same campaign content and job, same result bit for bit);
 //! rayon is used inside (speed rows of the solver, the forward passes of a job), never across
 //! jobs here. Memory: a grouped job keeps every table of its backward pass (n_states·8 bytes a
-//! stage, about 14 KB on the thesis grid: 0.55 GB for a whole 393 km week); a route-by-route job
-//! keeps one route's tables at a time.
+//! stage, about 14 KB on the thesis grid: 0.55 GB for a whole 393 km week) up to
+//! [`KEEP_ALL_TABLES_BYTES`], checkpoints beyond; a route-by-route job keeps one route's tables
+//! at a time. `super::resources` estimates what a job needs before it runs.
 
 use std::time::Instant;
 
@@ -24,7 +25,7 @@ pub const CD_MARGIN: f64 = 0.005;
 /// Runs one job of `campaign.plan()`.
 pub fn execute(campaign: &Campaign, job: &JobSpec) -> Result<JobResult, CampaignError> {
     let started = Instant::now();
-    check_job(campaign, job)?;
+    campaign.check_job(job)?;
     let (regions, backward_stages, forward_stages) = match job.mode {
         Mode::Grouped => grouped(campaign, &job.regions)?,
         Mode::RouteByRoute => route_by_route(campaign, &job.regions)?,
@@ -38,31 +39,6 @@ pub fn execute(campaign: &Campaign, job: &JobSpec) -> Result<JobResult, Campaign
             wall_s: started.elapsed().as_secs_f64(),
         },
     })
-}
-
-fn check_job(campaign: &Campaign, job: &JobSpec) -> Result<(), CampaignError> {
-    let n = campaign.week.routes.len();
-    for r in &job.regions {
-        if !(r.start < r.end && r.end <= n) {
-            return Err(CampaignError::Results(format!(
-                "job {}: region {}..{} lies outside the week's {n} routes",
-                job.key, r.start, r.end
-            )));
-        }
-        if r.key != campaign.region_key(job.mode, r.start, r.end, r.trace) {
-            return Err(CampaignError::Results(format!(
-                "job {}: region {}..{} has a key of other content (a job of another campaign?)",
-                job.key, r.start, r.end
-            )));
-        }
-    }
-    if job.mode == Mode::Grouped && job.regions.windows(2).any(|w| w[0].end != w[1].end) {
-        return Err(CampaignError::Results(format!(
-            "job {}: a grouped job's regions share one end",
-            job.key
-        )));
-    }
-    Ok(())
 }
 
 fn labels(campaign: &Campaign, start: usize, end: usize) -> String {
@@ -88,6 +64,16 @@ fn solve_error(campaign: &Campaign, start: usize, end: usize, e: SolveError) -> 
         },
         other => CampaignError::Solve(format!("{}: {other}", labels(campaign, start, end))),
     }
+}
+
+/// Cost-to-go tables a job keeps for its forward passes, bytes: every table while they fit
+/// (a whole week on the thesis grid is 0.57 GB), checkpoints beyond. A constant, not the
+/// machine's memory, so that a job's result and its stage counts are the same on every worker.
+pub const KEEP_ALL_TABLES_BYTES: usize = 1 << 30;
+
+/// How a backward pass over `p` stores its tables ([`KEEP_ALL_TABLES_BYTES`]).
+pub(super) fn storage_for(p: &Problem) -> Storage {
+    Storage::within(p, KEEP_ALL_TABLES_BYTES)
 }
 
 /// The problem over routes `start..end`, ending at SoC ≥ SoC_T at rest.
@@ -230,7 +216,7 @@ fn grouped(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved, Campai
     let ctg = backward(
         &p,
         Terminal::SocAtLeast(campaign.scenario.cost().soc_terminal),
-        Storage::All,
+        storage_for(&p),
     )
     .map_err(|e| solve_error(campaign, first, end, e))?;
     let base = campaign.joins[first];
@@ -290,7 +276,7 @@ fn route_by_route(campaign: &Campaign, regions: &[RegionSpec]) -> Result<Solved,
         let ctg = backward(
             &p,
             Terminal::SocAtLeast(campaign.scenario.cost().soc_terminal),
-            Storage::All,
+            storage_for(&p),
         )
         .map_err(|e| solve_error(campaign, route, route + 1, e))?;
         backward_stages += ctg.stats.stages as u64;

@@ -10,7 +10,7 @@ use std::collections::{BTreeMap, BTreeSet};
 
 use sha2::{Digest, Sha256};
 
-use super::{Campaign, ChargeVariation, JobSpec, Mode, RegionSpec};
+use super::{Campaign, CampaignError, ChargeVariation, JobSpec, Mode, PlanBudget, RegionSpec};
 use crate::dp::{Course, Scenario};
 
 /// Bumped whenever what a key's content means changes (solver semantics, result fields).
@@ -80,14 +80,33 @@ impl Campaign {
 
     /// The distinct regions of a mode, and whether each needs its trace (the sample's do).
     pub fn regions_needed(&self) -> BTreeMap<(usize, usize), bool> {
+        self.regions_needed_budgeted(&PlanBudget::unlimited())
+            .expect("an unlimited budget never runs out")
+    }
+
+    /// [`Campaign::regions_needed`] within a planning budget and [`super::MAX_REGIONS`].
+    pub fn regions_needed_budgeted(
+        &self,
+        budget: &PlanBudget,
+    ) -> Result<BTreeMap<(usize, usize), bool>, CampaignError> {
         let mut need: BTreeMap<(usize, usize), bool> = BTreeMap::new();
         for v in self.all_variations() {
+            budget.check(&self.source, "charging", "listing the variations' regions")?;
             let traced = v.kind == super::VariationKind::Sample;
             for region in v.regions() {
                 *need.entry(region).or_default() |= traced;
             }
+            if need.len() > super::MAX_REGIONS {
+                return Err(super::budget::too_many(
+                    &self.source,
+                    "charging",
+                    format!("more than {}", super::MAX_REGIONS),
+                    super::MAX_REGIONS,
+                    "distinct regions between charges",
+                ));
+            }
         }
-        need
+        Ok(need)
     }
 
     /// The distinct work: one grouped job per region end, one route-by-route job for all chains,
@@ -110,17 +129,29 @@ impl Campaign {
         known: &std::collections::HashSet<String>,
         max_job_percent: Option<f64>,
     ) -> Vec<JobSpec> {
-        let whole = self.whole_jobs(known);
+        self.plan_budgeted(known, max_job_percent, &PlanBudget::unlimited())
+            .expect("an unlimited budget never runs out")
+    }
+
+    /// [`Campaign::plan_split`] within a planning budget (the coordinator's).
+    pub fn plan_budgeted(
+        &self,
+        known: &std::collections::HashSet<String>,
+        max_job_percent: Option<f64>,
+        budget: &PlanBudget,
+    ) -> Result<Vec<JobSpec>, CampaignError> {
+        let whole = self.whole_jobs(known, budget)?;
         let mut jobs = match max_job_percent {
             None => whole,
             Some(percent) => {
                 let total: u64 = whole.iter().map(JobSpec::work).sum();
                 // Rounded down, and never below one stage, so the cap is a whole number of work.
                 let cap = ((total as f64 * percent / 100.0) as u64).max(1);
-                whole
-                    .into_iter()
-                    .flat_map(|job| self.split(job, cap))
-                    .collect()
+                let mut parts = Vec::new();
+                for job in whole {
+                    parts.extend(self.split(job, cap, budget)?);
+                }
+                parts
             }
         };
         jobs.sort_by(|a, b| {
@@ -128,12 +159,16 @@ impl Campaign {
                 .cmp(&a.backward_stages)
                 .then_with(|| a.key.cmp(&b.key))
         });
-        jobs
+        Ok(jobs)
     }
 
     /// One grouped job per region end, one route-by-route job for every chain.
-    fn whole_jobs(&self, known: &std::collections::HashSet<String>) -> Vec<JobSpec> {
-        let need = self.regions_needed();
+    fn whole_jobs(
+        &self,
+        known: &std::collections::HashSet<String>,
+        budget: &PlanBudget,
+    ) -> Result<Vec<JobSpec>, CampaignError> {
+        let need = self.regions_needed_budgeted(budget)?;
         let spec = |mode: Mode, (s, e): (usize, usize), trace: bool| RegionSpec {
             start: s,
             end: e,
@@ -144,6 +179,7 @@ impl Campaign {
         if self.modes().contains(&Mode::Grouped) {
             let mut by_end: BTreeMap<usize, Vec<RegionSpec>> = BTreeMap::new();
             for (&(s, e), &trace) in &need {
+                budget.check(&self.source, "charging", "keying the grouped regions")?;
                 let region = spec(Mode::Grouped, (s, e), trace);
                 if !known.contains(&region.key) {
                     by_end.entry(e).or_default().push(region);
@@ -156,16 +192,23 @@ impl Campaign {
             );
         }
         if self.modes().contains(&Mode::RouteByRoute) {
-            let regions: Vec<RegionSpec> = need
-                .iter()
-                .map(|(&r, &trace)| spec(Mode::RouteByRoute, r, trace))
-                .filter(|r| !known.contains(&r.key))
-                .collect();
+            let mut regions: Vec<RegionSpec> = Vec::new();
+            for (&r, &trace) in &need {
+                budget.check(
+                    &self.source,
+                    "charging",
+                    "keying the route-by-route regions",
+                )?;
+                let region = spec(Mode::RouteByRoute, r, trace);
+                if !known.contains(&region.key) {
+                    regions.push(region);
+                }
+            }
             if !regions.is_empty() {
                 jobs.push(self.job(Mode::RouteByRoute, regions));
             }
         }
-        jobs
+        Ok(jobs)
     }
 
     /// `job` cut into jobs of at most `cap` work where that is possible without changing a
@@ -176,9 +219,14 @@ impl Campaign {
     /// consecutive starts that keep every part within `cap`, the one with the least total work
     /// (the least recomputation) is taken. A single region (or chain) larger than `cap` stays
     /// whole: one backward pass over it is the floor of any exact split.
-    fn split(&self, job: JobSpec, cap: u64) -> Vec<JobSpec> {
+    fn split(
+        &self,
+        job: JobSpec,
+        cap: u64,
+        budget: &PlanBudget,
+    ) -> Result<Vec<JobSpec>, CampaignError> {
         if job.work() <= cap {
-            return vec![job];
+            return Ok(vec![job]);
         }
         // Units that must stay together: a grouped region, or a route-by-route chain (its
         // regions share one start and one forward pass).
@@ -200,6 +248,11 @@ impl Campaign {
         // unit is always allowed), and where its first part ends.
         let mut least = vec![(0u64, n); n + 1];
         for i in (0..n).rev() {
+            budget.check(
+                &self.source,
+                "max_job_percent",
+                "cutting jobs to max_job_percent",
+            )?;
             least[i] = (u64::MAX, i + 1);
             for j in i + 1..=n {
                 let w = work(i, j);
@@ -221,7 +274,7 @@ impl Campaign {
             parts.push(self.job(mode, regions));
             i = j;
         }
-        parts
+        Ok(parts)
     }
 
     /// Backward and forward stages of a job over `regions` (sorted by start, then end), band

@@ -4,8 +4,12 @@
 //! Invariant: a [`Week`] has at least one day, every day at least one route, every route passed
 //! route validation, and the week's course has a stop at every join.
 
+use std::collections::HashMap;
+use std::sync::Arc;
+
 use crate::files::FileSource;
 
+use super::budget::{self, PlanBudget};
 use super::CampaignError;
 use crate::dp::{Course, SolveError};
 use crate::protocol::campaign::{LocationKind, WeekFile, WeekManifest};
@@ -24,7 +28,8 @@ pub struct WeekRoute {
     pub day: usize,
     pub to: String,
     pub to_kind: LocationKind,
-    pub route: Route,
+    /// Shared by every trip of the week that drives the same route file (parsed once).
+    pub route: Arc<Route>,
 }
 
 #[derive(Debug, Clone)]
@@ -43,11 +48,10 @@ pub struct Week {
     pub routes: Vec<WeekRoute>,
     /// The whole manifest's routes: their concatenation fixes the stage length, so that the
     /// first days of a week are cut exactly as in the whole week (and share results with it).
-    pub cut_routes: Vec<Route>,
+    pub cut_routes: Vec<Arc<Route>>,
 }
 
 impl Week {
-    /// The week of a campaign's `week` section.
     /// The week of a campaign's `week` section; a manifest and its route files are read from
     /// `files`, relative to the logical folder `base` of the campaign file.
     pub fn load(
@@ -55,6 +59,17 @@ impl Week {
         file: &str,
         files: &dyn FileSource,
         base: &str,
+    ) -> Result<Week, CampaignError> {
+        Week::load_budgeted(spec, file, files, base, &PlanBudget::unlimited())
+    }
+
+    /// [`Week::load`] within a planning budget.
+    pub fn load_budgeted(
+        spec: &WeekFile,
+        file: &str,
+        files: &dyn FileSource,
+        base: &str,
+        budget: &PlanBudget,
     ) -> Result<Week, CampaignError> {
         let invalid = |field: &str, message: String| CampaignError::Invalid {
             file: file.to_owned(),
@@ -74,10 +89,11 @@ impl Week {
                         )
                     })
             };
-            Week::from_manifest(
+            Week::from_manifest_budgeted(
                 &read("week.yaml")?,
                 "campaigns/week/week.yaml (built in)",
                 &read,
+                budget,
             )?
         } else {
             let path = crate::files::join(base, &spec.routes);
@@ -92,7 +108,7 @@ impl Week {
                     .read(&p)
                     .map_err(|source| CampaignError::Io { file: p, source })
             };
-            Week::from_manifest(&text, &path, &read)?
+            Week::from_manifest_budgeted(&text, &path, &read, budget)?
         };
         match spec.days {
             None => Ok(week),
@@ -113,6 +129,18 @@ impl Week {
         file: &str,
         read: &dyn Fn(&str) -> Result<String, CampaignError>,
     ) -> Result<Week, CampaignError> {
+        Week::from_manifest_budgeted(text, file, read, &PlanBudget::unlimited())
+    }
+
+    /// [`Week::from_manifest`] within a planning budget. Each route file is read and parsed
+    /// once however many trips drive it, and the trips, and the segments they bring to the
+    /// week, are counted against their limits before the week holds them.
+    pub fn from_manifest_budgeted(
+        text: &str,
+        file: &str,
+        read: &dyn Fn(&str) -> Result<String, CampaignError>,
+        budget: &PlanBudget,
+    ) -> Result<Week, CampaignError> {
         let m: WeekManifest = serde_saphyr::from_str(text).map_err(|e| CampaignError::Parse {
             file: file.to_owned(),
             message: e.to_string(),
@@ -128,6 +156,18 @@ impl Week {
                 "a week needs at least one day".into(),
             ));
         }
+        let trips: usize = m.days.iter().map(|d| d.trips.len()).sum();
+        if trips > budget::MAX_WEEK_TRIPS {
+            return Err(budget::too_many(
+                file,
+                "days",
+                trips,
+                budget::MAX_WEEK_TRIPS,
+                "trips in the week",
+            ));
+        }
+        let mut parsed: HashMap<&str, Arc<Route>> = HashMap::new();
+        let mut points = 0usize;
         let mut days = Vec::new();
         let mut routes = Vec::new();
         for (d, day) in m.days.iter().enumerate() {
@@ -144,9 +184,31 @@ impl Week {
                 count: day.trips.len(),
             });
             for (t, trip) in day.trips.iter().enumerate() {
-                let text = read(&trip.route)?;
-                let route = Route::from_yaml_str(&text, &trip.route)
-                    .map_err(|e| invalid(format!("days[{d}].trips[{t}].route"), e.to_string()))?;
+                let field = format!("days[{d}].trips[{t}].route");
+                budget.check(file, &field, "reading the week's routes")?;
+                let route = match parsed.get(trip.route.as_str()) {
+                    Some(r) => Arc::clone(r),
+                    None => {
+                        let text = read(&trip.route)?;
+                        let r = Route::from_yaml_str(&text, &trip.route)
+                            .map_err(|e| invalid(field.clone(), e.to_string()))?;
+                        let r = Arc::new(r);
+                        parsed.insert(&trip.route, Arc::clone(&r));
+                        r
+                    }
+                };
+                points = points.saturating_add(
+                    route.speed_limits.len() + route.stops.len() + route.grade.len(),
+                );
+                if points > budget::MAX_WEEK_POINTS {
+                    return Err(budget::too_many(
+                        file,
+                        &field,
+                        format!("{points} (and more)"),
+                        budget::MAX_WEEK_POINTS,
+                        "speed-limit segments, stops and grade points over the week's trips",
+                    ));
+                }
                 routes.push(WeekRoute {
                     label: trip.label.clone(),
                     day: d,
@@ -156,7 +218,7 @@ impl Week {
                 });
             }
         }
-        let cut_routes = routes.iter().map(|r| r.route.clone()).collect();
+        let cut_routes = routes.iter().map(|r| Arc::clone(&r.route)).collect();
         Ok(Week {
             name: m.name,
             days,
@@ -183,6 +245,16 @@ impl Week {
     /// ([`Week::cut_routes`]), sliced to the routes driven.
     pub fn course(&self, ds_m: f64) -> Result<(Course, Vec<usize>), SolveError> {
         let parts = &self.cut_routes;
+        let length_m: f64 = parts.iter().map(|r| r.length_m).sum();
+        let stages = length_m / ds_m;
+        if !(stages <= budget::MAX_COURSE_STAGES as f64) {
+            return Err(SolveError::Grid(format!(
+                "the week's {:.0} km cut every {ds_m} m (grid.ds_m) is {stages:.0} stages; at \
+                 most {} (a larger ds_m or a shorter week)",
+                length_m / 1e3,
+                budget::MAX_COURSE_STAGES
+            )));
+        }
         let route = Route::concat(&self.name, parts);
         let course = Course::from_route(&route, ds_m)?;
         let mut joins = Vec::with_capacity(parts.len() + 1);

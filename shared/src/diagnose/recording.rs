@@ -159,10 +159,11 @@ impl Recording {
     /// Reads a recording file (see [`Recording::from_csv_str`]).
     pub fn from_file(path: &Path, resample: bool) -> Result<Recording, RecordingError> {
         let file = path.display().to_string();
-        let text = std::fs::read_to_string(path).map_err(|source| RecordingError::Io {
-            file: file.clone(),
-            source,
-        })?;
+        let text = crate::files::read_regular_file_max(path, crate::files::MAX_RECORDING_BYTES)
+            .map_err(|source| RecordingError::Io {
+                file: file.clone(),
+                source,
+            })?;
         let name = path
             .file_name()
             .map_or_else(|| file.clone(), |n| n.to_string_lossy().into_owned());

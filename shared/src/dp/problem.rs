@@ -391,7 +391,7 @@ impl GridSpec {
     }
 
     pub fn from_file(path: &std::path::Path) -> Result<GridSpec, SolveError> {
-        let text = std::fs::read_to_string(path)
+        let text = crate::files::read_regular_file(path)
             .map_err(|e| SolveError::Grid(format!("{}: cannot read: {e}", path.display())))?;
         GridSpec::from_yaml_str(&text, &path.display().to_string())
     }

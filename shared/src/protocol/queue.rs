@@ -223,6 +223,13 @@ pub struct LeasedJob {
 #[serde(deny_unknown_fields)]
 pub struct HeartbeatRequest {
     pub lease_token: String,
+    /// The worker process's resident memory now, bytes: kept with the job, so a lease that runs
+    /// out says whether the worker was near its memory limit.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub rss_bytes: Option<u64>,
+    /// The memory the worker allows a job (its `--max-job-mib`), bytes.
+    #[serde(default, skip_serializing_if = "Option::is_none")]
+    pub memory_limit_bytes: Option<u64>,
 }
 
 /// `POST /v1/jobs/{id}/complete`.
@@ -241,16 +248,21 @@ pub struct CompleteRequest {
 pub struct FailRequest {
     pub lease_token: String,
     pub error: String,
-    /// `Retry`: a transient fault, re-queue with back-off while attempts remain. `Permanent`: the
-    /// job is deterministic and will fail again (an infeasible route), fail it now. `Release`:
-    /// the worker is stopping and hands the job back without spending an attempt.
+    /// `Retry`: a transient fault outside the job (the spec could not be fetched), re-queue
+    /// with back-off while attempts remain. `RetryElsewhere`: the job broke this worker (it
+    /// panicked, or needs more memory than this worker has): re-queue for another worker, and
+    /// fail it for good once it failed the same way on the coordinator's
+    /// `same_failure_workers` workers. `Permanent`: the job is deterministic and will fail
+    /// again (an infeasible route), fail it now. `Release`: the worker is stopping and hands
+    /// the job back without spending an attempt.
     pub disposition: FailDisposition,
 }
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
-#[serde(rename_all = "lowercase")]
+#[serde(rename_all = "snake_case")]
 pub enum FailDisposition {
     Retry,
+    RetryElsewhere,
     Permanent,
     Release,
 }
@@ -339,13 +351,15 @@ fn default_source() -> String {
 }
 
 /// The payload of a `trivial` job (the queue's load and fault tests): sleep `work_ms`, answer
-/// `index²`, or fail permanently when `fail`.
+/// `index²`, fail permanently when `fail`, or panic in the worker when `panic`.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
 pub struct TrivialJob {
     pub index: u64,
     pub work_ms: u64,
     pub fail: bool,
+    #[serde(default, skip_serializing_if = "std::ops::Not::not")]
+    pub panic: bool,
 }
 
 /// The result of a `trivial` job.
