@@ -1020,3 +1020,59 @@ fn refine_outside_its_range_is_refused_with_the_range() {
         "[1, 20]",
     );
 }
+
+#[test]
+fn every_honest_result_passes_the_result_check_and_each_kind_of_lie_fails_it() {
+    // Both modes, the sample's traced regions among them.
+    let c = small_campaign(1200.0, "[route_by_route, grouped]", "outputs: {sample: true}\n");
+    let all = run_all(&c);
+    assert!(all.iter().any(|(j, _)| j.regions.iter().any(|r| r.trace)));
+    for (job, result) in &all {
+        c.check_result(job, result)
+            .unwrap_or_else(|e| panic!("job {}: {e}", job.key));
+    }
+    let (job, honest) = all
+        .iter()
+        .find(|(j, _)| j.regions.iter().any(|r| r.trace))
+        .expect("a traced job");
+    let traced = job.regions.iter().position(|r| r.trace).expect("traced");
+    let lie = |f: &dyn Fn(&mut JobResult)| {
+        let mut r = honest.clone();
+        f(&mut r);
+        c.check_result(job, &r).expect_err("a lie passed")
+    };
+    let said = [
+        lie(&|r| r.regions[0].soc_end = 55.0),
+        lie(&|r| r.regions[0].distance_m = -1.0),
+        lie(&|r| r.regions[0].fuel_g = -1e300),
+        lie(&|r| r.regions[0].cost = f64::NAN),
+        lie(&|r| r.regions[0].legs[0].route += 1),
+        lie(&|r| {
+            let legs = r.regions[0].legs.clone();
+            r.regions[0].legs = legs.iter().cycle().take(legs.len() * 50).cloned().collect();
+        }),
+        lie(&|r| r.regions[0].legs[0].fuel_g += 1.0),
+        lie(&|r| r.regions[traced].trace.truncate(3)),
+        lie(&|r| r.regions[traced].trace[1].soc = 2.0),
+        lie(&|r| r.regions[0].cd_distance_m = r.regions[0].distance_m + 1.0),
+        lie(&|r| r.regions[0].key = "x".into()),
+        lie(&|r| r.key = "0".repeat(64)),
+        lie(&|r| r.stats.wall_s = -1.0),
+    ];
+    for message in said {
+        assert!(!message.is_empty());
+    }
+    let mut empty = job.clone();
+    empty.regions.clear();
+    assert!(c.check_job(&empty).is_err(), "a job without regions");
+}
+
+#[test]
+fn a_job_estimates_its_memory_and_work_and_keeps_every_table_below_the_limit() {
+    let c = small_campaign(1200.0, "[route_by_route, grouped]", "");
+    for job in c.plan() {
+        let needs = c.resources(&job);
+        assert!(needs.work > 0 && needs.memory_bytes > 64 << 20, "{needs:?}");
+        assert!(needs.memory_bytes < 1 << 30, "{needs:?}");
+    }
+}
