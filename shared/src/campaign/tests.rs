@@ -1024,7 +1024,11 @@ fn refine_outside_its_range_is_refused_with_the_range() {
 #[test]
 fn every_honest_result_passes_the_result_check_and_each_kind_of_lie_fails_it() {
     // Both modes, the sample's traced regions among them.
-    let c = small_campaign(1200.0, "[route_by_route, grouped]", "outputs: {sample: true}\n");
+    let c = small_campaign(
+        1200.0,
+        "[route_by_route, grouped]",
+        "outputs: {sample: true}\n",
+    );
     let all = run_all(&c);
     assert!(all.iter().any(|(j, _)| j.regions.iter().any(|r| r.trace)));
     for (job, result) in &all {
