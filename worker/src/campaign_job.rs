@@ -57,9 +57,9 @@ pub fn run(
     if needs > max_job_bytes {
         use crate::memory::mib;
         return Err(JobError::Elsewhere(format!(
-            "needs {} MiB, budget {} MiB: this worker allows a job {} MiB (--max-job-mib, by              default 80 % of the memory it found free); a worker with more memory may run it",
+            "needs {} MiB, budget {} MiB (this worker's --max-job-mib, by default 80 % of the \
+             memory it found free); a worker with more memory may run it",
             mib(needs),
-            mib(max_job_bytes),
             mib(max_job_bytes)
         )));
     }
