@@ -46,7 +46,7 @@ pub struct PlanLimits {
 }
 
 /// The default total-work budget, kernel evaluations: about 14 CPU-hours at the reference
-/// machine's 1 ns an evaluation, some 40 times the thesis's whole study on its own grid.
+/// machine's 1 ns an evaluation, some 30 times the thesis's whole study on its own grid.
 pub const DEFAULT_MAX_WORK: u64 = 50_000_000_000_000;
 
 /// The default per-job memory budget, bytes (the thesis grid's whole-week job needs about 1.3 GB
