@@ -21,10 +21,10 @@ use axum::{Json, Router};
 use serde::de::DeserializeOwned;
 use tokio::sync::{Notify, Semaphore};
 
-use shared::campaign::PlanBudget;
+use phevlab_campaign::PlanBudget;
 
-use shared::protocol::campaign::SummarySoFar;
-use shared::protocol::queue::{
+use phevlab_protocol::campaign::SummarySoFar;
+use phevlab_protocol::queue::{
     Changes, ClaimRequest, CompleteRequest, FailDisposition, FailRequest, HeartbeatRequest,
     JobState, LeaseAnswer, LeaseOutcome, RetryAnswer, RoleAnswer, BUNDLE_MEDIA_TYPE,
 };

@@ -5,7 +5,7 @@
 //! `Config::check_exposure` allows on loopback only; reading is open only when submitting is (a
 //! read token alone adds a second way in, never an open one).
 
-use shared::protocol::queue::AccessRole;
+use phevlab_protocol::queue::AccessRole;
 use subtle::ConstantTimeEq;
 
 use crate::error::AppError;

@@ -4,13 +4,13 @@
 //! `Outputs::write` as the in-process run, so the files served are the files `phevlab run` writes.
 //!
 //! A campaign's named files (`vehicle`, `week.routes`, the routes and maps those name) come from
-//! the files sent with it (`shared::files::Bundle`), by logical path relative to its `source`'s
+//! the files sent with it (`phevlab_model::files::Bundle`), by logical path relative to its `source`'s
 //! folder: nothing here opens a path a client wrote, and a file edited after submission changes
 //! nothing. A spec naming only built-in inputs needs no files.
 
+use phevlab_campaign::{Campaign, CampaignError, JobResult, JobSpec, PlanBudget, SummarySoFar};
+use phevlab_model::files::Bundle;
 use serde::Deserialize as _;
-use shared::campaign::{Campaign, CampaignError, JobResult, JobSpec, PlanBudget, SummarySoFar};
-use shared::files::Bundle;
 
 use crate::error::AppError;
 use crate::plan::{Assembled, PlanLimits, Planned, CAMPAIGN_JOBS_MAX};
@@ -79,7 +79,7 @@ pub fn plan(
         ));
     }
     let mut work = 0u64;
-    let mut largest: Option<(u64, &shared::campaign::JobSpec)> = None;
+    let mut largest: Option<(u64, &phevlab_campaign::JobSpec)> = None;
     for job in &planned {
         let needs = campaign.resources(job);
         work = work.saturating_add(needs.work);

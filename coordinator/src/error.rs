@@ -7,7 +7,7 @@
 use axum::http::{header, HeaderValue, StatusCode};
 use axum::response::{IntoResponse, Response};
 
-use shared::protocol::queue::ApiErrorBody;
+use phevlab_protocol::queue::ApiErrorBody;
 
 use crate::store::StoreError;
 
@@ -55,7 +55,7 @@ pub enum AppError {
     Conflict(String),
     #[error("{0}")]
     TooLarge(String),
-    #[error("unsupported content type `{0}`: send application/yaml, application/json or {bundle}", bundle = shared::protocol::queue::BUNDLE_MEDIA_TYPE)]
+    #[error("unsupported content type `{0}`: send application/yaml, application/json or {bundle}", bundle = phevlab_protocol::queue::BUNDLE_MEDIA_TYPE)]
     UnsupportedMediaType(String),
     #[error("internal error: {0}")]
     Internal(String),

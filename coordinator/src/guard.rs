@@ -274,7 +274,7 @@ pub fn check_open_request(
                     "this coordinator runs without tokens, so a write must be sent as \
                      application/json, {} or application/yaml (a type another site's page \
                      cannot send without asking); got `{}`",
-                    shared::protocol::queue::BUNDLE_MEDIA_TYPE,
+                    phevlab_protocol::queue::BUNDLE_MEDIA_TYPE,
                     if mime.is_empty() { "none" } else { &mime }
                 ),
             ));

@@ -140,7 +140,7 @@ pub fn document() -> Value {
         "schema": { "type": "string", "minLength": 1, "maxLength": 1024 }
     }]);
     submit["requestBody"] = json!({ "required": true, "content": {
-        shared::protocol::queue::BUNDLE_MEDIA_TYPE: { "schema": { "$ref": "#/components/schemas/CampaignBundle" } },
+        phevlab_protocol::queue::BUNDLE_MEDIA_TYPE: { "schema": { "$ref": "#/components/schemas/CampaignBundle" } },
         "application/yaml": { "schema": { "type": "string" } },
         "application/json": { "schema": { "type": "object" } }
     }});

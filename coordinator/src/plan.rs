@@ -12,10 +12,10 @@ use std::time::Duration;
 use serde::de::IgnoredAny;
 use serde::Deserialize;
 
-use shared::campaign::{Campaign, PlanBudget};
+use phevlab_campaign::{Campaign, PlanBudget};
 
-pub use shared::protocol::queue::SpecFormat;
-use shared::protocol::queue::{TrivialJob, TrivialResult};
+pub use phevlab_protocol::queue::SpecFormat;
+use phevlab_protocol::queue::{TrivialJob, TrivialResult};
 
 use crate::error::AppError;
 use crate::store::{DoneJob, NewJob, StoredSpec};
@@ -35,7 +35,7 @@ pub const CAMPAIGN_JOBS_MAX: usize = 100_000;
 pub struct PlanLimits {
     /// Accept `trivial:` specs (the queue's load and fault tests); off in production.
     pub test_jobs: bool,
-    /// Most work one campaign may plan, in kernel evaluations (`shared::campaign::JobResources`:
+    /// Most work one campaign may plan, in kernel evaluations (`phevlab_campaign::JobResources`:
     /// every state × control pair of every backward stage, and the forward passes, weighted by
     /// measured cost).
     pub max_work: u64,
@@ -278,9 +278,9 @@ pub fn assemble(domain: &Domain, done: &[DoneJob]) -> Result<Assembled, AppError
 pub fn summary_so_far(
     domain: &Domain,
     done: &[DoneJob],
-) -> Result<shared::protocol::campaign::SummarySoFar, AppError> {
+) -> Result<phevlab_protocol::campaign::SummarySoFar, AppError> {
     match domain {
-        Domain::Trivial => Ok(shared::protocol::campaign::SummarySoFar {
+        Domain::Trivial => Ok(phevlab_protocol::campaign::SummarySoFar {
             complete: true,
             cells: Vec::new(),
             pending: Vec::new(),

@@ -8,7 +8,7 @@ pub mod sqlite;
 
 use std::future::Future;
 
-use shared::protocol::queue::{
+use phevlab_protocol::queue::{
     CampaignCreated, CampaignStatus, FailDisposition, JobState, JobsPage, LeaseOutcome, LeasedJob,
 };
 
@@ -34,7 +34,7 @@ pub struct DoneJob {
 }
 
 /// A campaign as stored: the spec, its format and every file it names.
-pub type StoredSpec = shared::protocol::queue::CampaignBundle;
+pub type StoredSpec = phevlab_protocol::queue::CampaignBundle;
 
 /// The identity of a submission: SHA-256 over its format, source, spec and files (each
 /// length-prefixed, so no two different submissions encode alike).

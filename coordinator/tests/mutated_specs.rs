@@ -9,8 +9,8 @@ use rand_chacha::rand_core::{RngCore as _, SeedableRng as _};
 
 use coordinator::error::AppError;
 use coordinator::plan::{plan, PlanLimits};
-use shared::campaign::PlanBudget;
-use shared::protocol::queue::{CampaignBundle, SpecFormat};
+use phevlab_campaign::PlanBudget;
+use phevlab_protocol::queue::{CampaignBundle, SpecFormat};
 
 const SEEDS: [&str; 3] = [
     include_str!("../../campaigns/quick.yaml"),

@@ -20,6 +20,7 @@ mod serve;
 mod simulate;
 mod solve;
 mod study;
+mod sumo;
 mod validate;
 mod vehicle_cmd;
 

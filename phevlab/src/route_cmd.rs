@@ -44,7 +44,7 @@ pub fn run(cmd: RouteCommand) -> anyhow::Result<()> {
                     .with_context(|| format!("reading {}", p.display()))
             };
             let (net, fcd) = (read(&a.net)?, read(&a.fcd)?);
-            let (file, route) = shared::route::sumo::import(
+            let (file, route) = crate::sumo::import(
                 &a.name,
                 &net,
                 &a.net.display().to_string(),

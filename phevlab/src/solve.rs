@@ -5,7 +5,6 @@ use std::time::Instant;
 
 use anyhow::Context;
 use shared::dp::{self, refine, Storage};
-use shared::protocol::solve_summary::SolveSummary;
 
 use crate::args::{self, load_problem, CommonArgs};
 use crate::output::{check_folder, Format, OutputFile};
@@ -151,7 +150,7 @@ pub fn run(args: SolveArgs) -> anyhow::Result<()> {
     } else {
         None
     };
-    let summary = SolveSummary::new(
+    let summary = shared::dp::refine::solve_summary(
         &problem,
         &solution,
         check.as_ref().map(|c| (args.check_gap, c)),

@@ -1,11 +1,11 @@
 //! Errors on their way to Python: a library error becomes a [`Failure`] where it happens (inside
 //! the GIL-free part of a call, so it holds only plain data), then an instance of the matching
 //! class of `phevlab.errors` with the message the command line prints, the field path and the
-//! allowed range (`shared::fault` sorts them; nothing here reads a message).
+//! allowed range (`crate::fault` sorts them; nothing here reads a message).
 
+use crate::fault::{self, FaultKind};
 use pyo3::prelude::*;
 use pyo3::types::PyDict;
-use shared::fault::{self, FaultKind};
 
 /// An error ready to be raised: the `phevlab.errors` class and its attributes.
 #[derive(Debug)]

@@ -10,6 +10,7 @@ use pyo3::prelude::*;
 mod campaign;
 mod diagnose;
 mod errors;
+mod fault;
 mod physics;
 mod vehicle;
 

@@ -13,7 +13,6 @@ use pyo3::types::PyDict;
 use shared::cycle::Cycle;
 use shared::dp::problem::GridSpec;
 use shared::dp::{refine, studies, CostOptions, Problem, Scenario, Storage};
-use shared::protocol::solve_summary::SolveSummary;
 use shared::sim::{self, DriverStyle, SimConfig, Strategy, Trace};
 use shared::vehicle::Vehicle;
 
@@ -291,7 +290,7 @@ pub fn solve<'py>(
             } else {
                 None
             };
-            let summary = SolveSummary::new(
+            let summary = shared::dp::refine::solve_summary(
                 &problem,
                 &solution,
                 check.as_ref().map(|c| (check_gap, c)),

@@ -75,7 +75,7 @@ def test_simulate_on_a_route_with_settings_equals_the_cli(cli):
 
 def test_an_array_of_speeds_is_the_same_cycle_as_its_csv(cli, tmp_path):
     udds = phevlab.simulate("udds", soc0=0.6)
-    lines = (ROOT / "shared/data/cycles/udds.csv").read_text().splitlines()[1:]
+    lines = (ROOT / "crates/phevlab-model/data/cycles/udds.csv").read_text().splitlines()[1:]
     speeds = np.array([float(line.split(",")[1]) for line in lines])
     path = tmp_path / "mine.csv"
     path.write_text("time_s,speed_mps\n" + "".join(f"{i},{float(v)!r}\n" for i, v in enumerate(speeds)))

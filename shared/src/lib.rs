@@ -1,25 +1,20 @@
-//! phevlab's domain library: the PHEV vehicle model (thesis ch. 2), its forward simulator and
-//! baseline controller, drive cycles and routes, and the optimal-control solver (ch. 3).
+//! phevlab's domain library in one place: the vehicle model and simulator (thesis ch. 2), the
+//! optimal control (ch. 3), the charging campaigns (ch. 4-5), the diagnosis, and the formats
+//! between them, each a crate of its own under `crates/` (their floors are Cargo's: no crate
+//! depends on one above it), re-exported here under the module names the command line, the
+//! Python binding and the integration tests use. The service crates (`coordinator`, `worker`)
+//! depend on the layer crates they need directly, not on this one.
 //!
-//! It does no IO beyond reading and writing the files it is handed, never touches the network or
-//! a database, and returns errors rather than panicking on bad input.
+//! Floors, lowest first: `phevlab-protocol` (protocol, units) → `phevlab-model` (files, grid,
+//! limits, search, vehicle, cycle, route, sim) → `phevlab-dp` (dp, replay) and
+//! `phevlab-diagnose` (diagnose; not on dp) → `phevlab-campaign` (campaign; on dp and
+//! `phevlab-plot`, the SVG helpers and PNG rendering).
 
-pub mod advisor;
-pub mod campaign;
-pub mod cycle;
-pub mod diagnose;
-pub mod dp;
-pub mod fault;
-pub mod files;
-pub mod grid;
-pub mod limits;
-pub mod protocol;
-pub mod replay;
-pub mod route;
-pub mod search;
-pub mod sim;
-pub mod svg;
-#[cfg(test)]
-mod test_support;
-pub mod units;
-pub mod vehicle;
+pub use phevlab_campaign as campaign;
+pub use phevlab_diagnose as diagnose;
+pub use phevlab_dp as dp;
+pub use phevlab_dp::replay;
+pub use phevlab_model::{cycle, files, grid, limits, route, search, sim, vehicle};
+pub use phevlab_plot as svg;
+pub use phevlab_protocol as protocol;
+pub use phevlab_protocol::units;

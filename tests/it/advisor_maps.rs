@@ -8,7 +8,7 @@
 
 use std::path::Path;
 
-use shared::advisor::{AdvisorFile, EngineMap, MotorMap};
+use crate::advisor::{AdvisorFile, EngineMap, MotorMap};
 use shared::vehicle::motor::Motor;
 use shared::vehicle::Vehicle;
 

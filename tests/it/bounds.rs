@@ -533,7 +533,13 @@ fn a_panicking_job_and_a_job_too_big_for_its_workers_fail_with_their_reason_and_
 {
     let tmp = temp_dir("bounds-panic");
     let dir = tmp.path();
-    let (_server, url) = serve_limited(&dir.join("q.sqlite"), "true", &["--test-jobs"]);
+    // Attempts enough that only the same-failure rule can end a job within the test: a worker
+    // may take back a job it refused, but the other one gets it within the back-off.
+    let (_server, url) = serve_limited(
+        &dir.join("q.sqlite"),
+        "true",
+        &["--test-jobs", "--max-attempts", "20", "--backoff-s", "0.2"],
+    );
     let rt = rt();
     let client = Client::new(&url, Some(USER.into())).unwrap();
     let mut w1 = work(

@@ -2,6 +2,7 @@
 //! library end to end. Tests that compare against `../shared/data` skip where it is absent, with a
 //! `SKIP:` line in the default output (and fail instead under `CI=true`, which has the data).
 
+mod advisor;
 mod advisor_maps;
 mod bounds;
 mod campaign;
@@ -9,6 +10,12 @@ mod cli;
 mod dashboard;
 mod diagnose;
 mod dp_export;
+// The Python binding's error classification (`python/src/fault.rs`): its crate links no test
+// harness (that would need libpython), so its unit tests run here; the binding uses what the tests
+// do not, hence no dead-code lint for this copy.
+#[allow(dead_code)]
+#[path = "../../python/src/fault.rs"]
+mod fault;
 mod hostile;
 mod service;
 mod simulate;

@@ -288,8 +288,9 @@ fn the_built_in_cycles_are_the_reference_schedules_byte_for_byte() {
         return;
     };
     for name in ["udds", "hwfet", "us06"] {
-        let shipped = std::fs::read(repo_root().join(format!("shared/data/cycles/{name}.csv")))
-            .expect("shipped cycle");
+        let shipped =
+            std::fs::read(repo_root().join(format!("crates/phevlab-model/data/cycles/{name}.csv")))
+                .expect("shipped cycle");
         let reference =
             std::fs::read(data.join(format!("cycles/{name}.csv"))).expect("reference cycle");
         assert!(

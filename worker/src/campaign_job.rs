@@ -1,13 +1,13 @@
 //! The `campaign` job kind: one unit of a phevlab campaign's distinct work (`JobSpec`), run by
-//! `shared::campaign::execute` against its campaign, rebuilt from the submission the coordinator
+//! `phevlab_campaign::execute` against its campaign, rebuilt from the submission the coordinator
 //! serves (the spec and the files it names: the worker reads nothing from its own disk). Parsed
 //! campaigns are cached by that content (a miss only costs the parse), so correctness never
 //! depends on the cache.
 
 use std::sync::{Arc, Mutex};
 
-use shared::campaign::{execute, Campaign, CampaignError, JobSpec};
-use shared::protocol::queue::LeasedJob;
+use phevlab_campaign::{execute, Campaign, CampaignError, JobSpec};
+use phevlab_protocol::queue::LeasedJob;
 
 use crate::execute::{JobError, SpecText};
 
@@ -27,7 +27,7 @@ fn campaign_for(spec: &SpecText) -> Result<Arc<Campaign>, JobError> {
         Campaign::from_yaml_in(
             &spec.spec,
             &spec.source,
-            &shared::files::Bundle::new(spec.files.clone()),
+            &phevlab_model::files::Bundle::new(spec.files.clone()),
         )
         .map_err(|e| JobError::Permanent(format!("campaign spec: {e}")))?,
     );

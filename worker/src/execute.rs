@@ -4,7 +4,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use shared::protocol::queue::{LeasedJob, TrivialJob, TrivialResult};
+use phevlab_protocol::queue::{LeasedJob, TrivialJob, TrivialResult};
 
 /// Why a job did not produce a result.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -23,7 +23,7 @@ pub enum JobError {
 
 /// What a job kind needs besides its payload: its campaign as submitted (the spec and every
 /// file it names), fetched once per campaign.
-pub type SpecText = Arc<shared::protocol::queue::CampaignBundle>;
+pub type SpecText = Arc<phevlab_protocol::queue::CampaignBundle>;
 
 /// The job kinds this worker runs; a job whose estimated memory is over `max_job_bytes` is
 /// refused before it starts.

@@ -12,8 +12,9 @@
 //! good once it failed the same way on several workers.
 
 pub mod campaign_job;
-pub mod client;
 pub mod execute;
+/// The coordinator's HTTP client (`phevlab-client`), shared with the command line and Python.
+pub use phevlab_client as client;
 
 use std::collections::HashMap;
 use std::sync::Arc;
@@ -22,7 +23,7 @@ use std::time::{Duration, Instant};
 use anyhow::Context as _;
 use tokio::sync::{oneshot, watch};
 
-use shared::protocol::queue::{CompleteRequest, FailDisposition, LeaseOutcome, LeasedJob};
+use phevlab_protocol::queue::{CompleteRequest, FailDisposition, LeaseOutcome, LeasedJob};
 
 pub mod memory;
 

@@ -15,7 +15,7 @@ use sqlx::sqlite::{
 use sqlx::{Connection, Row};
 use tokio::sync::{mpsc, oneshot};
 
-use shared::protocol::queue::{
+use phevlab_protocol::queue::{
     CampaignCreated, CampaignState, CampaignStatus, FailDisposition, JobCounts, JobFailure, JobRow,
     JobState, JobsPage, LeaseOutcome, LeasedJob, WorkCounts,
 };
