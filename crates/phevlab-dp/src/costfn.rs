@@ -15,8 +15,8 @@
 //!
 //! SoC coordinates here are fractional grid indices x = (SoC − SoC_min)/ΔSoC.
 
+use super::circuit::{arc_battery, NodeCircuit};
 use super::problem::Problem;
-use super::solver::{arc_battery, NodeCircuit};
 use super::table::SNAP;
 use crate::vehicle::battery::Battery;
 
@@ -189,7 +189,7 @@ pub(crate) struct BoundaryArc {
 
 /// The least SoC from which one of `arcs` lands exactly on the next slice's boundary
 /// `soc_boundary`, with that arc's stage cost: SoC = B + I(SoC)·dt/C_nom, with the battery rule
-/// of `solver::arc_battery` (regeneration the battery may not take is cut), solved by one
+/// of `circuit::arc_battery` (regeneration the battery may not take is cut), solved by one
 /// fixed-point step from I at B (a second step changes it by under 1e-9 SoC).
 /// Returns (SoC, stage cost of the arc), or None.
 pub(crate) fn arcs_boundary(

@@ -22,8 +22,9 @@ use std::collections::HashMap;
 use std::fmt::Write as _;
 use std::path::Path;
 
+use super::backward::stage_model;
+use super::circuit::SocNodes;
 use super::problem::Problem;
-use super::solver::{stage_model, SocNodes};
 use super::table::{accel_of_slot, Condition};
 
 /// The exact rule of the solver, as `problem.json` states it.

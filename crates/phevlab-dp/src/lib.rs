@@ -10,8 +10,12 @@
 //! Boundary: pure computation on in-memory inputs; no IO except `export`, which writes the files
 //! it is handed.
 
+mod backward;
+mod circuit;
 mod costfn;
 pub mod export;
+mod forward;
+mod kernel;
 pub mod model;
 pub mod naive;
 pub mod problem;

@@ -8,14 +8,13 @@
 use std::collections::HashMap;
 use std::time::Instant;
 
+use super::backward::{stage_model, BackwardStats, CostToGo, Storage, Terminal};
+use super::circuit::{arc_battery, NodeCircuit, SocNodes};
 use super::costfn::{
     arcs_boundary, finish_boundary, fold_boundary, interp_table, slice_knot, split_table,
     table_len, terminal_table, BoundaryArc,
 };
 use super::problem::Problem;
-use super::solver::{
-    arc_battery, stage_model, BackwardStats, CostToGo, NodeCircuit, SocNodes, Storage, Terminal,
-};
 use super::table::accel_of_slot;
 use super::table::locate_speed;
 use super::SolveError;

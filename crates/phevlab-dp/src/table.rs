@@ -25,14 +25,14 @@ pub(crate) struct Entry {
     pub dt_over_c: f64,
     /// ∂(stage cost)/∂P_batt = γ·dt/(ṁ_norm·LHV): what cutting regeneration costs.
     pub cost_per_w: f64,
-    /// Bounds on the current this arc draws at any SoC node (`solver::current_bounds`),
+    /// Bounds on the current this arc draws at any SoC node (`circuit::current_bounds`),
     /// computed once per table; NaN where the power exceeds what some node can deliver.
     pub current_lo_a: f64,
     pub current_hi_a: f64,
 }
 
 impl Entry {
-    /// `solver::current_bounds` of this arc's battery power.
+    /// `circuit::current_bounds` of this arc's battery power.
     #[inline]
     pub fn current_bounds(&self) -> Option<(f64, f64)> {
         (!self.current_lo_a.is_nan()).then_some((self.current_lo_a, self.current_hi_a))
@@ -124,7 +124,7 @@ impl StageTable {
         let n_a = grid.accel_mps2.len();
         let n_q = n_a + 1;
         let c_nom = problem.vehicle.battery.capacity_c;
-        let ranges = super::solver::circuit_ranges(problem);
+        let ranges = super::circuit::circuit_ranges(problem);
         let v_top = grid.speed_mps.last();
         let n_speed_ok = speeds.iter().take_while(|&&v| v <= limit + 1e-9).count();
         let mut q_order: Vec<usize> = (0..n_q).collect();
@@ -167,7 +167,7 @@ impl StageTable {
                                         .and_then(|m| model.transition_from(m, power).ok());
                                     if let Some(tr) = tr {
                                         let (current_lo_a, current_hi_a) =
-                                            super::solver::current_bounds(ranges, tr.p_batt_w)
+                                            super::circuit::current_bounds(ranges, tr.p_batt_w)
                                                 .unwrap_or((f64::NAN, f64::NAN));
                                         t.entries.push(Entry {
                                             current_lo_a,

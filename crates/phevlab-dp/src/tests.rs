@@ -149,7 +149,8 @@ fn skipping_arcs_that_cannot_improve_a_node_changes_no_table_bit() {
             for &k in &Kernel::available() {
                 let pruned = backward_with(&p, terminal.clone(), Storage::All, k).unwrap();
                 let full =
-                    solver::backward_unpruned(&p, terminal.clone(), Storage::All, k).unwrap();
+                    super::backward::backward_unpruned(&p, terminal.clone(), Storage::All, k)
+                        .unwrap();
                 assert_same_bits(&p, &pruned, &full, &format!("γ {gamma}, {}", k.name()));
                 assert!(
                     pruned.stats.inner_evaluations == full.stats.inner_evaluations,
@@ -176,7 +177,7 @@ fn aligned_grid(soc: (f64, f64, f64), accels: Vec<f64>, powers: Vec<f64>) -> DpG
 /// Every control sequence of a tiny problem, simulated with the exact continuous dynamics; the
 /// least cost among those that meet every constraint.
 fn exhaustive_optimum(p: &Problem, soc0: f64) -> (f64, Vec<(f64, f64)>) {
-    let model = solver::stage_model(p);
+    let model = super::backward::stage_model(p);
     let battery = &p.vehicle.battery;
     let n = p.course.n_stages();
     let mut best = (f64::INFINITY, Vec::new());
