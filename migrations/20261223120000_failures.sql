@@ -16,3 +16,8 @@ CREATE TABLE job_failures (
 CREATE INDEX job_failures_job ON job_failures (job_id, signature);
 ALTER TABLE jobs ADD COLUMN rss_bytes INTEGER;
 ALTER TABLE jobs ADD COLUMN memory_limit_bytes INTEGER;
+-- The kind of spec a campaign was planned as (issue 26: `JobKind`), so the coordinator never
+-- guesses it again from the spec's text.
+ALTER TABLE campaigns ADD COLUMN kind TEXT NOT NULL DEFAULT 'campaign';
+UPDATE campaigns SET kind = 'trivial'
+    WHERE id IN (SELECT campaign_id FROM jobs WHERE kind = 'trivial');

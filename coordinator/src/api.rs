@@ -32,8 +32,9 @@ use phevlab_protocol::queue::{
 use crate::auth::{Role, Tokens};
 use crate::error::AppError;
 use crate::guard::{BodyLimits, InFlightLimit, OwnPort};
+use crate::kind::{JobDomain, PlanLimits};
 use crate::metrics::Metrics;
-use crate::plan::{self, Domain, PlanLimits, SpecFormat};
+use crate::plan::{self, SpecFormat};
 use crate::store::{
     truncated, JobInfo, MemoryReport, Store, StoreError, StoredSpec, MAX_ERROR_BYTES,
     MAX_WORKER_CHARS,
@@ -87,7 +88,7 @@ pub struct App<S> {
     /// its answer instead of assembling again.
     assembling: Mutex<HashMap<i64, Arc<tokio::sync::Mutex<()>>>>,
     /// Parsed submissions by campaign (the most recent [`DOMAINS_KEPT`]).
-    domains: Mutex<VecDeque<(i64, Arc<Domain>)>>,
+    domains: Mutex<VecDeque<(i64, Arc<dyn JobDomain>)>>,
     /// Parsing a stored spec whose domain was not kept: one at a time.
     parsing: tokio::sync::Mutex<()>,
     /// Plannings under way.
@@ -420,13 +421,9 @@ async fn submit<S: Store>(
     };
     let created = app
         .store
-        .submit(&planned.name, &stored, planned.jobs)
+        .submit(&planned.name, &stored, planned.kind, planned.jobs)
         .await?;
-    let domain = match planned.campaign {
-        Some(c) => Domain::Campaign(c),
-        None => Domain::Trivial,
-    };
-    app.keep_domain(created.id, Arc::new(domain));
+    app.keep_domain(created.id, planned.domain);
     app.wakeup.notify_waiters();
     app.changed();
     let status = if created.resumed {
@@ -503,7 +500,7 @@ async fn spec<S: Store>(State(app): Shared<S>, Path(id): Path<i64>) -> Result<Re
 
 /// What a campaign is, parsed once: kept from its submission, or parsed again from the store
 /// (one at a time, within the planning budget) when the cache lost it.
-async fn domain<S: Store>(app: &App<S>, id: i64) -> Result<Arc<Domain>, AppError> {
+async fn domain<S: Store>(app: &App<S>, id: i64) -> Result<Arc<dyn JobDomain>, AppError> {
     if let Some(d) = app.kept_domain(id) {
         return Ok(d);
     }
@@ -511,13 +508,12 @@ async fn domain<S: Store>(app: &App<S>, id: i64) -> Result<Arc<Domain>, AppError
     if let Some(d) = app.kept_domain(id) {
         return Ok(d);
     }
+    let kind = app.store.kind(id).await?;
     let spec = app.store.spec(id).await?;
     let budget = PlanBudget::new(app.limits.plan_time, Arc::new(AtomicBool::new(false)));
-    let d = Arc::new(
-        tokio::task::spawn_blocking(move || plan::domain_of(&spec, &budget))
-            .await
-            .map_err(|e| AppError::Internal(format!("parsing task: {e}")))??,
-    );
+    let d = tokio::task::spawn_blocking(move || plan::domain_of(kind, &spec, &budget))
+        .await
+        .map_err(|e| AppError::Internal(format!("parsing task: {e}")))??;
     app.keep_domain(id, Arc::clone(&d));
     Ok(d)
 }
@@ -528,7 +524,7 @@ async fn cached<S: Store, T: Send + Sync + 'static>(
     app: &App<S>,
     id: i64,
     cache: &AssemblyCache<T>,
-    make: fn(&Domain, &[crate::store::DoneJob]) -> Result<T, AppError>,
+    make: fn(&dyn JobDomain, &[crate::store::DoneJob]) -> Result<T, AppError>,
 ) -> Result<Arc<T>, AppError> {
     let look = |done: u64| {
         lock(cache)
@@ -548,7 +544,7 @@ async fn cached<S: Store, T: Send + Sync + 'static>(
     let domain = domain(app, id).await?;
     let done = app.store.done_jobs(id).await?;
     let n = done.len() as u64;
-    let made = tokio::task::spawn_blocking(move || make(&domain, &done).map(Arc::new))
+    let made = tokio::task::spawn_blocking(move || make(&*domain, &done).map(Arc::new))
         .await
         .map_err(|e| AppError::Internal(format!("assembly task: {e}")))?;
     lock(cache).insert(id, (n, made.clone()));
@@ -561,7 +557,7 @@ fn lock<T>(m: &Mutex<T>) -> std::sync::MutexGuard<'_, T> {
 
 /// The campaign's outputs, assembled again only when more jobs are done than last time.
 async fn assembled<S: Store>(app: &App<S>, id: i64) -> Result<Arc<plan::Assembled>, AppError> {
-    cached(app, id, &app.assembled, plan::assemble).await
+    cached(app, id, &app.assembled, |d, done| d.assemble(done)).await
 }
 
 impl<S> App<S> {
@@ -593,14 +589,14 @@ impl<S> App<S> {
         lock(&self.leased)
     }
 
-    fn kept_domain(&self, id: i64) -> Option<Arc<Domain>> {
+    fn kept_domain(&self, id: i64) -> Option<Arc<dyn JobDomain>> {
         lock(&self.domains)
             .iter()
             .find(|(i, _)| *i == id)
             .map(|(_, d)| Arc::clone(d))
     }
 
-    fn keep_domain(&self, id: i64, domain: Arc<Domain>) {
+    fn keep_domain(&self, id: i64, domain: Arc<dyn JobDomain>) {
         let mut kept = lock(&self.domains);
         kept.retain(|(i, _)| *i != id);
         if kept.len() >= DOMAINS_KEPT {
@@ -756,7 +752,7 @@ async fn summary_so_far<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
-    let so_far = cached(&app, id, &app.so_far, plan::summary_so_far).await?;
+    let so_far = cached(&app, id, &app.so_far, |d, done| d.summary_so_far(done)).await?;
     Ok(Json(&*so_far).into_response())
 }
 
@@ -837,7 +833,7 @@ async fn claim<S: Store>(State(app): Shared<S>, body: Bytes) -> Result<Response,
             Metrics::inc(&app.metrics.claims, 1);
             let info = JobInfo {
                 campaign_id: job.campaign_id,
-                kind: job.kind.clone(),
+                kind: job.kind,
                 key: job.key.clone(),
                 payload: job.payload.to_string(),
             };
@@ -908,7 +904,16 @@ async fn complete<S: Store>(
         None => Arc::new(app.store.job(id).await?),
     };
     let domain = domain(&app, job.campaign_id).await?;
-    let checked = plan::check_result(&domain, &job.kind, &job.key, &job.payload, &request.result);
+    let checked = if domain.kind() == job.kind {
+        domain.check_result(&job.key, &job.payload, &request.result)
+    } else {
+        Err(AppError::Internal(format!(
+            "job {} is a `{}` job of a `{}` campaign",
+            job.key,
+            job.kind.as_str(),
+            domain.kind().as_str()
+        )))
+    };
     drop(request.result);
     let result = match checked {
         Ok(r) => r,

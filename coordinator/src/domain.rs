@@ -12,12 +12,45 @@ use phevlab_campaign::{Campaign, CampaignError, JobResult, JobSpec, PlanBudget, 
 use phevlab_model::files::Bundle;
 use serde::Deserialize as _;
 
+use std::sync::Arc;
+
+use phevlab_protocol::queue::JobKind;
+
 use crate::error::AppError;
-use crate::plan::{Assembled, PlanLimits, Planned, CAMPAIGN_JOBS_MAX};
+use crate::kind::{Assembled, JobDomain, PlanLimits, Planned, CAMPAIGN_JOBS_MAX};
 use crate::store::{DoneJob, NewJob, StoredSpec};
 
-/// The job kind of a phevlab campaign job.
-pub const CAMPAIGN_KIND: &str = "campaign";
+/// A phevlab campaign as the coordinator keeps it: parsed once, at submission.
+#[derive(Debug)]
+pub struct CampaignDomain(pub Arc<Campaign>);
+
+impl JobDomain for CampaignDomain {
+    fn kind(&self) -> JobKind {
+        JobKind::Campaign
+    }
+
+    fn check_result(
+        &self,
+        key: &str,
+        payload: &str,
+        result: &serde_json::Value,
+    ) -> Result<String, AppError> {
+        check_result(&self.0, key, payload, result).map_err(|m| match m {
+            AppError::BadRequest(m) => {
+                AppError::BadRequest(format!("result of a `campaign` job: {m}"))
+            }
+            other => other,
+        })
+    }
+
+    fn assemble(&self, done: &[DoneJob]) -> Result<Assembled, AppError> {
+        assemble(&self.0, done)
+    }
+
+    fn summary_so_far(&self, done: &[DoneJob]) -> Result<SummarySoFar, AppError> {
+        summary_so_far(&self.0, done)
+    }
+}
 
 pub(crate) fn to_app_error(e: CampaignError) -> AppError {
     match e {
@@ -125,7 +158,7 @@ pub fn plan(
         .into_iter()
         .map(|job| {
             Ok(NewJob {
-                kind: CAMPAIGN_KIND.to_owned(),
+                kind: JobKind::Campaign,
                 key: job.key.clone(),
                 work: job.work(),
                 payload: serde_json::to_string(&job)
@@ -135,9 +168,10 @@ pub fn plan(
         .collect::<Result<Vec<_>, AppError>>()?;
     Ok(Planned {
         name: campaign.file.name.clone(),
+        kind: JobKind::Campaign,
         jobs,
         work,
-        campaign: Some(std::sync::Arc::new(campaign)),
+        domain: Arc::new(CampaignDomain(Arc::new(campaign))),
     })
 }
 
@@ -149,7 +183,7 @@ pub const NS_PER_EVALUATION: f64 = 1.0;
 /// regions in order, one leg per route with the route's length, SoC within the grid, energies
 /// and times finite and physically possible); what is stored is the result re-encoded from its
 /// type, so nothing a worker added travels on.
-pub fn check_result(
+fn check_result(
     campaign: &Campaign,
     key: &str,
     payload: &str,
@@ -191,11 +225,11 @@ fn job_results(
 
 /// The summary's cells whose weeks the finished jobs cover (the dashboard's table while a
 /// campaign runs; each cell equals its cell in `summary.json`).
-pub fn summary_so_far(campaign: &Campaign, done: &[DoneJob]) -> Result<SummarySoFar, AppError> {
+fn summary_so_far(campaign: &Campaign, done: &[DoneJob]) -> Result<SummarySoFar, AppError> {
     Ok(campaign.summary_so_far(&job_results(campaign, done)?))
 }
 
-pub fn assemble(campaign: &Campaign, done: &[DoneJob]) -> Result<Assembled, AppError> {
+fn assemble(campaign: &Campaign, done: &[DoneJob]) -> Result<Assembled, AppError> {
     let pairs = job_results(campaign, done)?;
     let outputs = campaign.assemble(&pairs).map_err(to_app_error)?;
     // The files exactly as the in-process run writes them, assembled in memory.

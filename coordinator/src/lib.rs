@@ -9,11 +9,13 @@ mod dashboard;
 mod domain;
 pub mod error;
 pub mod guard;
+pub mod kind;
 pub mod metrics;
 pub mod net;
 mod openapi;
 pub mod plan;
 pub mod store;
+mod trivial;
 
 use std::net::SocketAddr;
 use std::path::PathBuf;
@@ -22,8 +24,7 @@ use std::time::Duration;
 
 use anyhow::Context as _;
 
-pub use domain::CAMPAIGN_KIND;
-pub use plan::{PlanLimits, TRIVIAL_KIND};
+pub use kind::PlanLimits;
 
 use crate::api::App;
 use crate::auth::Tokens;

@@ -9,13 +9,14 @@ pub mod sqlite;
 use std::future::Future;
 
 use phevlab_protocol::queue::{
-    CampaignCreated, CampaignStatus, FailDisposition, JobState, JobsPage, LeaseOutcome, LeasedJob,
+    CampaignCreated, CampaignStatus, FailDisposition, JobKind, JobState, JobsPage, LeaseOutcome,
+    LeasedJob,
 };
 
 /// One job of a planned campaign, as it enters the queue.
 #[derive(Debug, Clone, PartialEq)]
 pub struct NewJob {
-    pub kind: String,
+    pub kind: JobKind,
     pub key: String,
     /// JSON text.
     pub payload: String,
@@ -59,7 +60,7 @@ pub fn digest(spec: &StoredSpec) -> String {
 #[derive(Debug, Clone, PartialEq)]
 pub struct JobInfo {
     pub campaign_id: i64,
-    pub kind: String,
+    pub kind: JobKind,
     pub key: String,
     /// JSON text.
     pub payload: String,
@@ -198,6 +199,7 @@ pub trait Store: Send + Sync + 'static {
         &self,
         name: &str,
         spec: &StoredSpec,
+        kind: JobKind,
         jobs: Vec<NewJob>,
     ) -> impl Future<Output = Result<CampaignCreated, StoreError>> + Send;
 
@@ -226,6 +228,9 @@ pub trait Store: Send + Sync + 'static {
     /// The spec as posted, with its files.
     fn spec(&self, campaign_id: i64)
         -> impl Future<Output = Result<StoredSpec, StoreError>> + Send;
+
+    /// The kind its spec was planned as.
+    fn kind(&self, campaign_id: i64) -> impl Future<Output = Result<JobKind, StoreError>> + Send;
 
     /// A job's kind, key and payload.
     fn job(&self, job_id: i64) -> impl Future<Output = Result<JobInfo, StoreError>> + Send;

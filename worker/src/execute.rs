@@ -4,7 +4,7 @@
 use std::sync::Arc;
 use std::time::Duration;
 
-use phevlab_protocol::queue::{LeasedJob, TrivialJob, TrivialResult};
+use phevlab_protocol::queue::{JobKind, LeasedJob, TrivialJob, TrivialResult};
 
 /// Why a job did not produce a result.
 #[derive(Debug, Clone, PartialEq, Eq, thiserror::Error)]
@@ -25,25 +25,73 @@ pub enum JobError {
 /// file it names), fetched once per campaign.
 pub type SpecText = Arc<phevlab_protocol::queue::CampaignBundle>;
 
-/// The job kinds this worker runs; a job whose estimated memory is over `max_job_bytes` is
-/// refused before it starts.
+/// One kind of job as this worker runs it (`JobKind`: one runner per kind, chosen by
+/// [`runner`]; nothing matches on the kind's name).
+pub trait JobRunner: Sync {
+    /// Whether a job of this kind needs its campaign's spec (fetched once per campaign).
+    fn needs_spec(&self) -> bool;
+
+    /// The job's result; a job whose estimated memory is over `max_job_bytes` is refused
+    /// before it starts.
+    fn run(
+        &self,
+        job: &LeasedJob,
+        spec: Option<&SpecText>,
+        max_job_bytes: u64,
+    ) -> Result<serde_json::Value, JobError>;
+}
+
+/// The `trivial` kind: sleep, answer the index squared.
+struct TrivialRunner;
+
+impl JobRunner for TrivialRunner {
+    fn needs_spec(&self) -> bool {
+        false
+    }
+
+    fn run(
+        &self,
+        job: &LeasedJob,
+        _spec: Option<&SpecText>,
+        _max_job_bytes: u64,
+    ) -> Result<serde_json::Value, JobError> {
+        trivial(&job.payload)
+    }
+}
+
+/// The `campaign` kind (`campaign_job`).
+struct CampaignRunner;
+
+impl JobRunner for CampaignRunner {
+    fn needs_spec(&self) -> bool {
+        true
+    }
+
+    fn run(
+        &self,
+        job: &LeasedJob,
+        spec: Option<&SpecText>,
+        max_job_bytes: u64,
+    ) -> Result<serde_json::Value, JobError> {
+        crate::campaign_job::run(job, spec, max_job_bytes)
+    }
+}
+
+/// The runner of a kind.
+pub fn runner(kind: JobKind) -> &'static dyn JobRunner {
+    match kind {
+        JobKind::Trivial => &TrivialRunner,
+        JobKind::Campaign => &CampaignRunner,
+    }
+}
+
+/// Runs `job` with its kind's runner.
 pub fn execute(
     job: &LeasedJob,
     spec: Option<&SpecText>,
     max_job_bytes: u64,
 ) -> Result<serde_json::Value, JobError> {
-    match job.kind.as_str() {
-        "trivial" => trivial(&job.payload),
-        "campaign" => crate::campaign_job::run(job, spec, max_job_bytes),
-        other => Err(JobError::Permanent(format!(
-            "job kind `{other}` is unknown to this worker (it runs `trivial` and `campaign`)"
-        ))),
-    }
-}
-
-/// Whether a kind needs its campaign's spec.
-pub fn needs_spec(kind: &str) -> bool {
-    kind == "campaign"
+    runner(job.kind).run(job, spec, max_job_bytes)
 }
 
 fn trivial(payload: &serde_json::Value) -> Result<serde_json::Value, JobError> {
@@ -72,11 +120,11 @@ fn trivial(payload: &serde_json::Value) -> Result<serde_json::Value, JobError> {
 mod tests {
     use super::*;
 
-    fn job(kind: &str, payload: serde_json::Value) -> LeasedJob {
+    fn job(kind: JobKind, payload: serde_json::Value) -> LeasedJob {
         LeasedJob {
             job_id: 1,
             campaign_id: 1,
-            kind: kind.to_owned(),
+            kind,
             key: "k".to_owned(),
             payload,
             attempt: 1,
@@ -89,7 +137,7 @@ mod tests {
     fn a_trivial_job_answers_its_square_or_fails_permanently_when_told() {
         let ok = execute(
             &job(
-                "trivial",
+                JobKind::Trivial,
                 serde_json::json!({"index": 12, "work_ms": 0, "fail": false}),
             ),
             None,
@@ -98,7 +146,7 @@ mod tests {
         assert_eq!(ok.unwrap(), serde_json::json!({"index": 12, "value": 144}));
         let bad = execute(
             &job(
-                "trivial",
+                JobKind::Trivial,
                 serde_json::json!({"index": 3, "work_ms": 0, "fail": true}),
             ),
             None,
@@ -108,17 +156,21 @@ mod tests {
     }
 
     #[test]
-    fn an_unknown_kind_or_payload_is_a_permanent_failure() {
+    fn a_bad_payload_is_a_permanent_failure_and_a_missing_spec_a_transient_one() {
         assert!(matches!(
-            execute(&job("nope", serde_json::json!({})), None, u64::MAX),
+            execute(
+                &job(JobKind::Trivial, serde_json::json!({"x": 1})),
+                None,
+                u64::MAX
+            ),
             Err(JobError::Permanent(_))
         ));
         assert!(matches!(
-            execute(&job("trivial", serde_json::json!({"x": 1})), None, u64::MAX),
-            Err(JobError::Permanent(_))
-        ));
-        assert!(matches!(
-            execute(&job("campaign", serde_json::json!({})), None, u64::MAX),
+            execute(
+                &job(JobKind::Campaign, serde_json::json!({})),
+                None,
+                u64::MAX
+            ),
             Err(JobError::Transient(_))
         ));
     }

@@ -245,7 +245,7 @@ async fn spec_for(
     job: &LeasedJob,
     stop: &mut watch::Receiver<bool>,
 ) -> Result<Option<SpecText>, ClientError> {
-    if !execute::needs_spec(&job.kind) {
+    if !execute::runner(job.kind).needs_spec() {
         return Ok(None);
     }
     if let Some(s) = specs.get(&job.campaign_id) {
@@ -290,7 +290,7 @@ async fn process(
             return Ok(());
         }
     };
-    if execute::needs_spec(&job.kind) && spec.is_none() {
+    if execute::runner(job.kind).needs_spec() && spec.is_none() {
         // Stopped while fetching the spec.
         report_failure(
             client,

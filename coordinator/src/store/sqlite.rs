@@ -16,8 +16,8 @@ use sqlx::{Connection, Row};
 use tokio::sync::{mpsc, oneshot};
 
 use phevlab_protocol::queue::{
-    CampaignCreated, CampaignState, CampaignStatus, FailDisposition, JobCounts, JobFailure, JobRow,
-    JobState, JobsPage, LeaseOutcome, LeasedJob, WorkCounts,
+    CampaignCreated, CampaignState, CampaignStatus, FailDisposition, JobCounts, JobFailure,
+    JobKind, JobRow, JobState, JobsPage, LeaseOutcome, LeasedJob, WorkCounts,
 };
 
 use super::{
@@ -54,6 +54,7 @@ enum WriteOp {
     SubmitBegin {
         name: String,
         spec: StoredSpec,
+        kind: JobKind,
         digest: String,
         reply: Reply<Begun>,
     },
@@ -242,9 +243,10 @@ async fn apply(
         WriteOp::SubmitBegin {
             name,
             spec,
+            kind,
             digest,
             reply,
-        } => split(reply, submit_begin(conn, &name, &spec, &digest).await),
+        } => split(reply, submit_begin(conn, &name, &spec, kind, &digest).await),
         WriteOp::InsertJobs {
             campaign_id,
             first_seq,
@@ -295,6 +297,15 @@ async fn apply(
     }
 }
 
+/// A stored kind as the enum (a name this build does not know is a decode error).
+fn job_kind(name: &str) -> Result<JobKind, StoreError> {
+    JobKind::parse(name).ok_or_else(|| {
+        StoreError::Database(sqlx::Error::Decode(
+            format!("job kind `{name}` is unknown to this coordinator").into(),
+        ))
+    })
+}
+
 fn to_i64(v: u64) -> i64 {
     i64::try_from(v).unwrap_or(i64::MAX)
 }
@@ -325,6 +336,7 @@ async fn submit_begin(
     conn: &mut SqliteConnection,
     name: &str,
     spec: &StoredSpec,
+    kind: JobKind,
     digest: &str,
 ) -> Result<Begun, StoreError> {
     let existing = sqlx::query(
@@ -353,7 +365,8 @@ async fn submit_begin(
     let files = serde_json::to_string(&spec.files)
         .map_err(|e| StoreError::Database(sqlx::Error::Encode(Box::new(e))))?;
     let id: i64 = sqlx::query_scalar(
-        "INSERT INTO campaigns (name, spec, source, created_ms, format, files, digest, ready)          VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, 0) RETURNING id",
+        "INSERT INTO campaigns (name, spec, source, created_ms, format, files, digest, ready, kind) \
+         VALUES (?1, ?2, ?3, ?4, ?5, ?6, ?7, 0, ?8) RETURNING id",
     )
     .bind(name)
     .bind(&spec.spec)
@@ -362,6 +375,7 @@ async fn submit_begin(
     .bind(spec.format.as_str())
     .bind(files)
     .bind(digest)
+    .bind(kind.as_str())
     .fetch_one(&mut *conn)
     .await?;
     Ok(Begun::New(id))
@@ -382,7 +396,7 @@ async fn insert_jobs(
         )
         .bind(campaign_id)
         .bind(i64::try_from(first_seq + i).unwrap_or(i64::MAX))
-        .bind(&job.kind)
+        .bind(job.kind.as_str())
         .bind(&job.key)
         .bind(&job.payload)
         .bind(i64::from(policy.max_attempts))
@@ -503,7 +517,7 @@ async fn claim(
     Ok(Some(LeasedJob {
         job_id: row.try_get("id")?,
         campaign_id: row.try_get("campaign_id")?,
-        kind: row.try_get("kind")?,
+        kind: job_kind(&row.try_get::<String, _>("kind")?)?,
         key: row.try_get("key")?,
         payload: serde_json::from_str(&payload)
             .map_err(|e| StoreError::Database(sqlx::Error::Decode(Box::new(e))))?,
@@ -973,6 +987,7 @@ impl Store for SqliteStore {
         &self,
         name: &str,
         spec: &StoredSpec,
+        kind: JobKind,
         jobs: Vec<NewJob>,
     ) -> Result<CampaignCreated, StoreError> {
         let digest = super::digest(spec);
@@ -981,6 +996,7 @@ impl Store for SqliteStore {
             .send(|reply| WriteOp::SubmitBegin {
                 name: owned_name,
                 spec: owned_spec,
+                kind,
                 digest,
                 reply,
             })
@@ -1139,6 +1155,15 @@ impl Store for SqliteStore {
         })
     }
 
+    async fn kind(&self, campaign_id: i64) -> Result<JobKind, StoreError> {
+        let kind: Option<String> =
+            sqlx::query_scalar("SELECT kind FROM campaigns WHERE id = ?1 AND ready = 1")
+                .bind(campaign_id)
+                .fetch_optional(&self.readers)
+                .await?;
+        job_kind(&kind.ok_or(StoreError::NoCampaign(campaign_id))?)
+    }
+
     async fn job(&self, job_id: i64) -> Result<JobInfo, StoreError> {
         let row = sqlx::query("SELECT campaign_id, kind, key, payload FROM jobs WHERE id = ?1")
             .bind(job_id)
@@ -1147,7 +1172,7 @@ impl Store for SqliteStore {
             .ok_or(StoreError::NoJob(job_id))?;
         Ok(JobInfo {
             campaign_id: row.try_get("campaign_id")?,
-            kind: row.try_get("kind")?,
+            kind: job_kind(&row.try_get::<String, _>("kind")?)?,
             key: row.try_get("key")?,
             payload: row.try_get("payload")?,
         })

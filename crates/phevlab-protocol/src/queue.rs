@@ -202,12 +202,40 @@ pub struct ClaimRequest {
     pub wait_ms: u64,
 }
 
+/// What a job is, and so which code plans, runs, checks and assembles it: one value per kind
+/// of spec the coordinator takes, fixed when the spec is planned and stored with the campaign
+/// and its jobs. Nothing downstream matches on text.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Serialize, Deserialize)]
+#[serde(rename_all = "lowercase")]
+pub enum JobKind {
+    /// A `trivial:` spec's job: sleep, answer the index squared (the queue's load and fault tests).
+    Trivial,
+    /// One unit of a phevlab campaign's distinct work (`phevlab_campaign::JobSpec`).
+    Campaign,
+}
+
+impl JobKind {
+    pub const ALL: [JobKind; 2] = [JobKind::Trivial, JobKind::Campaign];
+
+    /// The name on the wire and in the database.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            JobKind::Trivial => "trivial",
+            JobKind::Campaign => "campaign",
+        }
+    }
+
+    pub fn parse(name: &str) -> Option<JobKind> {
+        JobKind::ALL.into_iter().find(|k| k.as_str() == name)
+    }
+}
+
 /// A job leased to one worker: the fresh `lease_token` fences every later call about it.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 pub struct LeasedJob {
     pub job_id: i64,
     pub campaign_id: i64,
-    pub kind: String,
+    pub kind: JobKind,
     /// Content key: equal keys mean equal work (and equal results).
     pub key: String,
     pub payload: serde_json::Value,
