@@ -228,15 +228,16 @@ fn sim(e: &SimError) -> Fault {
 fn solve(e: &SolveError) -> Fault {
     match e {
         SolveError::InitialSoc { floor, top, .. } => Fault::invalid("soc0", window(*floor, *top)),
-        SolveError::Grid(m) => Fault::invalid("grid", allowed_range(m)),
-        SolveError::Route(m) => Fault::invalid("route", allowed_range(m)),
-        SolveError::Settings(m) => Fault {
-            kind: FaultKind::InvalidInput,
-            field: None,
-            range: allowed_range(m),
-        },
+        // The field and range the solver states, never read back from its message.
+        SolveError::Grid(r) => Fault::invalid(format!("grid.{}", r.field), range_of(r)),
+        SolveError::Route(r) => Fault::invalid("route", range_of(r)),
+        SolveError::Settings(r) => Fault::invalid(r.field.clone(), range_of(r)),
         SolveError::Infeasible(_) => Fault::of(FaultKind::Infeasible),
     }
+}
+
+fn range_of(r: &shared::dp::Refusal) -> Option<String> {
+    r.allowed.map(|a| a.to_string())
 }
 
 fn cycle(e: &CycleError) -> Fault {

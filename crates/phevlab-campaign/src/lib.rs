@@ -292,9 +292,13 @@ impl Campaign {
             Some(g) => {
                 let text = serde_json::to_string(g).expect("a grid file serialises");
                 GridSpec::from_yaml_str(&text, "grid").map_err(|e| {
-                    // The solver's message reads "grid: grid: <what>"; the field path says it.
-                    let m = e.to_string();
-                    invalid("grid", m.replacen("grid: grid: ", "", 1))
+                    // The solver's message reads "grid: grid: <what>"; the field path says it,
+                    // down to the grid's own field where the solver names one.
+                    let field = match e.refusal() {
+                        Some(r) if r.field != "grid" => format!("grid.{}", r.field),
+                        _ => "grid".to_owned(),
+                    };
+                    invalid(&field, e.to_string().replacen("grid: grid: ", "", 1))
                 })?
             }
         };

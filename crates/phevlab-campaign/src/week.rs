@@ -248,12 +248,15 @@ impl Week {
         let length_m: f64 = parts.iter().map(|r| r.length_m).sum();
         let stages = length_m / ds_m;
         if !(stages <= budget::MAX_COURSE_STAGES as f64) {
-            return Err(SolveError::Grid(format!(
-                "the week's {:.0} km cut every {ds_m} m (grid.ds_m) is {stages:.0} stages; at \
-                 most {} (a larger ds_m or a shorter week)",
-                length_m / 1e3,
-                budget::MAX_COURSE_STAGES
-            )));
+            return Err(SolveError::grid(
+                "ds_m",
+                format!(
+                    "the week's {:.0} km cut every {ds_m} m (grid.ds_m) is {stages:.0} stages; \
+                     at most {} (a larger ds_m or a shorter week)",
+                    length_m / 1e3,
+                    budget::MAX_COURSE_STAGES
+                ),
+            ));
         }
         let route = Route::concat(&self.name, parts);
         let course = Course::from_route(&route, ds_m)?;
@@ -274,10 +277,10 @@ impl Week {
         };
         for (r, w) in joins.windows(2).enumerate() {
             if w[1] < w[0] + 2 {
-                return Err(SolveError::Route(format!(
-                    "{}: shorter than two stages",
-                    self.routes[r].label
-                )));
+                return Err(SolveError::route(
+                    "route",
+                    format!("{}: shorter than two stages", self.routes[r].label),
+                ));
             }
         }
         Ok((course, joins))

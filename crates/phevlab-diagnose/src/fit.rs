@@ -10,7 +10,7 @@ use levenberg_marquardt::{LeastSquaresProblem, LevenbergMarquardt};
 use nalgebra::{storage::Owned, DMatrix, DVector, Dyn};
 
 use super::library::{self, Candidate};
-use super::model::{self, Channels, Prepared, Terms};
+use super::model::{self, Channel, Channels, Prepared, Terms};
 use super::recording::Recording;
 use super::sensor::Observation;
 use crate::vehicle::Vehicle;
@@ -34,7 +34,7 @@ const MAX_START_GRID: usize = 600;
 /// Windows of the cumulative comparison (fuel mass, charge), s.
 pub const CUMULATIVE_WINDOW_S: f64 = 300.0;
 /// The rate channels compared as windowed totals too: current (charge) and fuel (mass).
-pub const CUMULATIVE_CHANNELS: [usize; 2] = [0, 3];
+pub const CUMULATIVE_CHANNELS: [Channel; 2] = [Channel::Current, Channel::Fuel];
 
 /// Recordings made ready for replay, with their sensor models and, in a regime test, the
 /// regime each sample is in.
@@ -91,7 +91,7 @@ impl<'a> Set<'a> {
     }
     /// Whether sample k of recording i's channel c takes part in comparisons.
     #[inline]
-    pub fn valid(&self, i: usize, c: usize, k: usize) -> bool {
+    pub fn valid(&self, i: usize, c: Channel, k: usize) -> bool {
         self.obs[i].valid(c, k)
     }
     /// Replays recording i under `terms` into `out`, through its sensor models.
@@ -142,7 +142,7 @@ pub struct ChannelStats {
 pub fn stats(set: &Set, out: &[Channels]) -> ChannelStats {
     let mut s = ChannelStats::default();
     for (i, ((rec, _), ch)) in set.recs.iter().zip(out).enumerate() {
-        for c in 0..5 {
+        for c in Channel::ALL {
             let (m, d) = (ch.get(c), model::recorded(rec, c));
             let mut prev = f64::NAN;
             let mut count = 0;
@@ -153,14 +153,14 @@ pub fn stats(set: &Set, out: &[Channels]) -> ChannelStats {
                 }
                 count += 1;
                 let r = d[k] - m[k];
-                s.ssr[c] += r * r;
-                s.sum[c] += r;
+                s.ssr[c.index()] += r * r;
+                s.sum[c.index()] += r;
                 if prev.is_finite() {
-                    s.lag1[c] += r * prev;
+                    s.lag1[c.index()] += r * prev;
                 }
                 prev = r;
             }
-            s.n[c] += count;
+            s.n[c.index()] += count;
         }
     }
     s
@@ -181,7 +181,7 @@ pub fn cumulative(set: &Set, out: &[Channels]) -> [f64; 5] {
                     total += (d[k] - m[k]) * rec.dt_s;
                 }
                 if (k + 1) % window == 0 || k + 1 == m.len() {
-                    s[c] += total * total;
+                    s[c.index()] += total * total;
                     total = 0.0;
                 }
             }
@@ -191,20 +191,22 @@ pub fn cumulative(set: &Set, out: &[Channels]) -> [f64; 5] {
 }
 
 impl ChannelStats {
-    pub fn rmse(&self, c: usize) -> f64 {
+    pub fn rmse(&self, c: Channel) -> f64 {
+        let c = c.index();
         (self.ssr[c] / self.n[c].max(1) as f64).sqrt()
     }
     /// Lag-1 autocorrelation of the residual (about zero, not the mean), clamped to [0, 0.999].
-    pub fn rho(&self, c: usize) -> f64 {
+    pub fn rho(&self, c: Channel) -> f64 {
+        let c = c.index();
         if self.ssr[c] <= 0.0 {
             return 0.0;
         }
         (self.lag1[c] / self.ssr[c]).clamp(0.0, 0.999)
     }
     /// Effective number of independent samples of an AR(1) residual, n·(1−ρ)/(1+ρ).
-    pub fn n_eff(&self, c: usize) -> f64 {
+    pub fn n_eff(&self, c: Channel) -> f64 {
         let r = self.rho(c);
-        (self.n[c] as f64 * (1.0 - r) / (1.0 + r)).max(1.0)
+        (self.n[c.index()] as f64 * (1.0 - r) / (1.0 + r)).max(1.0)
     }
     /// Σ_c SSR_c/σ_c².
     pub fn weighted(&self, sigma: &[f64; 5]) -> f64 {
@@ -216,7 +218,7 @@ impl ChannelStats {
 /// (slow model errors cancel there), with the sensor-resolution floor.
 pub fn noise_scale(set: &Set, out: &[Channels]) -> [f64; 5] {
     let mut sigma = SIGMA_FLOOR;
-    for (c, s) in sigma.iter_mut().enumerate() {
+    for (c, s) in Channel::ALL.into_iter().zip(sigma.iter_mut()) {
         let mut d: Vec<f64> = Vec::new();
         for (i, ((rec, _), ch)) in set.recs.iter().zip(out).enumerate() {
             let (m, x) = (ch.get(c), model::recorded(rec, c));
@@ -382,7 +384,7 @@ fn residual_vector(
     let mut ch = Channels::default();
     for (i, (rec, _)) in set.recs.iter().enumerate() {
         set.replay_into(vehicle, i, terms, &mut ch);
-        for (c, s) in sigma.iter().enumerate() {
+        for (c, s) in Channel::ALL.into_iter().zip(sigma) {
             let (m, d) = (ch.get(c), model::recorded(rec, c));
             out.extend(m.iter().zip(d).enumerate().map(|(k, (m, d))| {
                 if set.valid(i, c, k) {
@@ -598,7 +600,7 @@ fn start_levels(spec: &Spec, i: usize, cal: &Set, vehicle: &Vehicle) -> Vec<f64>
 
 /// Effective number of independent samples of channel `c`'s residual (Geyer's initial positive
 /// sequence of autocorrelations, per recording, up to 200 lags).
-pub fn n_eff(set: &Set, out: &[Channels], c: usize) -> f64 {
+pub fn n_eff(set: &Set, out: &[Channels], c: Channel) -> f64 {
     let mut total = 0.0;
     for (i, ((rec, _), ch)) in set.recs.iter().zip(out).enumerate() {
         let (m, d) = (ch.get(c), model::recorded(rec, c));
@@ -672,7 +674,7 @@ fn intervals(
     }
     let ssr: f64 = r0.iter().map(|v| v * v).sum();
     let s2 = ssr / (m.saturating_sub(p)).max(1) as f64;
-    let n_eff: f64 = (0..5).map(|c| after.n_eff(c)).sum::<f64>();
+    let n_eff: f64 = Channel::ALL.map(|c| after.n_eff(c)).iter().sum::<f64>();
     let n: f64 = (0..5).map(|c| after.n[c] as f64).sum::<f64>();
     let inflation = (n / n_eff.max(1.0)).max(1.0);
     let jtj = j.transpose() * &j;
@@ -782,7 +784,7 @@ pub fn effect_rms(vehicle: &Vehicle, set: &Set, a: &Terms, b: &Terms) -> [f64; 5
 /// RMS difference of each channel between two replays of the same recordings.
 fn rms_difference(a: &[Channels], b: &[Channels]) -> [f64; 5] {
     let mut rms = [0.0; 5];
-    for (c, e) in rms.iter_mut().enumerate() {
+    for (c, e) in Channel::ALL.into_iter().zip(rms.iter_mut()) {
         let (mut ss, mut n) = (0.0, 0usize);
         for (x, y) in a.iter().zip(b) {
             for (p, q) in x.get(c).iter().zip(y.get(c)) {
@@ -825,21 +827,23 @@ pub fn held_out(
         .map(|r| (r.1.n as f64 / per_window).ceil() as usize)
         .sum();
     for c in CUMULATIVE_CHANNELS {
-        if after.n[c] > 0 {
-            let kappa = (after.n[c] as f64 / n_eff(val, &after_out, c)).max(1.0);
-            total_noise[c] = sigma[c] * dt * (per_window * kappa).sqrt();
+        let i = c.index();
+        if after.n[i] > 0 {
+            let kappa = (after.n[i] as f64 / n_eff(val, &after_out, c)).max(1.0);
+            total_noise[i] = sigma[i] * dt * (per_window * kappa).sqrt();
         }
     }
-    for (c, s) in sigma.iter().enumerate() {
-        if before.n[c] == 0
-            || (before.ssr[c] - after.ssr[c]).abs() <= 1e-12 * before.ssr[c].max(1e-300)
+    for (c, s) in Channel::ALL.into_iter().zip(sigma) {
+        if before.n[c.index()] == 0
+            || (before.ssr[c.index()] - after.ssr[c.index()]).abs()
+                <= 1e-12 * before.ssr[c.index()].max(1e-300)
         {
             continue;
         }
-        let kappa = (after.n[c] as f64 / n_eff(val, &after_out, c)).max(1.0);
-        lr += (before.ssr[c] - after.ssr[c]) / (s * s * kappa);
-        if before.ssr[c] > 0.0 {
-            gain = gain.max(1.0 - after.ssr[c] / before.ssr[c]);
+        let kappa = (after.n[c.index()] as f64 / n_eff(val, &after_out, c)).max(1.0);
+        lr += (before.ssr[c.index()] - after.ssr[c.index()]) / (s * s * kappa);
+        if before.ssr[c.index()] > 0.0 {
+            gain = gain.max(1.0 - after.ssr[c.index()] / before.ssr[c.index()]);
         }
     }
     let (threshold, min_gain) = acceptance(dof, strict);

@@ -39,7 +39,7 @@ mod tests;
 use std::collections::BTreeMap;
 
 use fit::Set;
-use model::{Channels, OpenLoop, Terms};
+use model::{Channel, Channels, OpenLoop, Terms};
 use recording::Recording;
 use select::Tried;
 
@@ -75,17 +75,14 @@ pub enum DiagnoseError {
     },
 }
 
-/// Index of the speed channel in [`model::CHANNELS`].
-const SPEED_CHANNEL: usize = 4;
-
 /// The channel each candidate acts on first (for its windows).
-pub fn primary_channel(id: &str) -> usize {
+pub fn primary_channel(id: &str) -> Channel {
     match id {
-        "fuel_map_scale" | "engine_warmup" => 3,
-        "capacity_fade" => 2,
-        "resistance_scale" | "resistance_temperature" | "ocv_offset" => 1,
-        "road_grade" | "mass_error" | "road_load_error" => 4,
-        _ => 0,
+        "fuel_map_scale" | "engine_warmup" => Channel::Fuel,
+        "capacity_fade" => Channel::Soc,
+        "resistance_scale" | "resistance_temperature" | "ocv_offset" => Channel::Voltage,
+        "road_grade" | "mass_error" | "road_load_error" => Channel::Speed,
+        _ => Channel::Current,
     }
 }
 
@@ -187,7 +184,7 @@ fn term_windows(
     sets: &[&Set],
     without: &Terms,
     with: &Terms,
-    ch: usize,
+    ch: Channel,
     sigma: &[f64; 5],
 ) -> BTreeMap<String, Vec<[f64; 2]>> {
     let mut windows = BTreeMap::new();
@@ -202,12 +199,15 @@ fn term_windows(
                 .zip(b.get(ch))
                 .map(|(x, y)| x - y)
                 .collect();
-            if ch == SPEED_CHANNEL {
+            if ch == Channel::Speed {
                 // The speed channel integrates forces between re-anchors; the term acts where
                 // it changes one step's speed change (the noise scale is per step too).
                 d = model::speed_steps(&d, &p.speed_anchor);
             }
-            let flag: Vec<bool> = d.iter().map(|x| x.abs() > 0.5 * sigma[ch]).collect();
+            let flag: Vec<bool> = d
+                .iter()
+                .map(|x| x.abs() > 0.5 * sigma[ch.index()])
+                .collect();
             windows.insert(r.name.clone(), compare::windows_of(&r.time_s, &flag));
         }
     }
@@ -220,11 +220,17 @@ fn cumulative_map(h: &fit::HeldOut) -> BTreeMap<String, [f64; 2]> {
     fit::CUMULATIVE_CHANNELS
         .iter()
         .filter(|&&c| {
+            let c = c.index();
             (h.cumulative_before[c] - h.cumulative_after[c]).abs()
                 > 1e-12 * h.cumulative_before[c].max(1e-300)
         })
         .map(|&c| {
-            let name = if c == 3 { "fuel_g" } else { "charge_as" };
+            let name = if c == Channel::Fuel {
+                "fuel_g"
+            } else {
+                "charge_as"
+            };
+            let c = c.index();
             (
                 name.to_owned(),
                 [
@@ -237,14 +243,13 @@ fn cumulative_map(h: &fit::HeldOut) -> BTreeMap<String, [f64; 2]> {
 }
 
 fn rmse_map(before: &fit::ChannelStats, after: &fit::ChannelStats) -> BTreeMap<String, [f64; 2]> {
-    (0..5)
-        .filter(|&c| (before.ssr[c] - after.ssr[c]).abs() > 1e-12 * before.ssr[c].max(1e-300))
-        .map(|c| {
-            (
-                model::CHANNELS[c].to_owned(),
-                [before.rmse(c), after.rmse(c)],
-            )
+    Channel::ALL
+        .into_iter()
+        .filter(|c| {
+            let c = c.index();
+            (before.ssr[c] - after.ssr[c]).abs() > 1e-12 * before.ssr[c].max(1e-300)
         })
+        .map(|c| (c.name().to_owned(), [before.rmse(c), after.rmse(c)]))
         .collect()
 }
 
@@ -429,7 +434,7 @@ pub fn run(
             held_out_threshold: t.held_out.threshold,
             held_out_gain: t.held_out.gain,
             windows,
-            channel: model::CHANNELS[ch].to_owned(),
+            channel: ch.name().to_owned(),
             cumulative_validation: cumulative_map(&t.held_out),
             regime_checks: t.regime.clone(),
         });
@@ -503,8 +508,9 @@ pub fn run(
         .collect();
 
     // Residual hints on what the accepted model leaves.
-    let hints: Vec<_> = (0..5)
-        .map(|c| sparse::hint(&cal, &ca, &val, &va, c, &sigma))
+    let hints: Vec<_> = Channel::ALL
+        .iter()
+        .map(|&c| sparse::hint(&cal, &ca, &val, &va, c, &sigma))
         .collect();
     let (verdict, verdict_reason) = if !effects.is_empty() {
         (
@@ -560,7 +566,7 @@ pub fn run(
             let ch = primary_channel(c.id);
             (
                 term_windows(vehicle, &[&cal, &val], &base, &t.fit.terms, ch, &sigma),
-                model::CHANNELS[ch].to_owned(),
+                ch.name().to_owned(),
             )
         }
         _ => (BTreeMap::new(), String::new()),
@@ -631,7 +637,7 @@ pub fn run(
             if let Some(w) = rejected_windows.get(&r.name) {
                 push(&rejected_channel, w.clone());
             }
-            for (c, h) in hints.iter().enumerate() {
+            for (c, h) in Channel::ALL.into_iter().zip(hints.iter()) {
                 if h.significant {
                     let resid: Vec<f64> = model::recorded(r, c)
                         .iter()
@@ -639,8 +645,8 @@ pub fn run(
                         .map(|(d, m)| d - m)
                         .collect();
                     push(
-                        model::CHANNELS[c],
-                        compare::departures(&r.time_s, &resid, 3.0 * sigma[c]).1,
+                        c.name(),
+                        compare::departures(&r.time_s, &resid, 3.0 * sigma[c.index()]).1,
                     );
                 }
             }
@@ -751,10 +757,10 @@ pub fn run(
                 after: compare::metrics(data[c], &ol(&open_after[i], c)),
             });
         }
-        for (c, name) in model::CHANNELS.iter().enumerate() {
+        for c in Channel::ALL {
             signals.push(SignalMetrics {
                 recording: r.name.clone(),
-                signal: (*name).to_owned(),
+                signal: c.name().to_owned(),
                 replay: "component".into(),
                 before: compare::metrics(model::recorded(r, c), comp_b[i].get(c)),
                 after: compare::metrics(model::recorded(r, c), comp_a[i].get(c)),
@@ -775,10 +781,10 @@ pub fn run(
         residual_hints: hints,
         table,
         signals,
-        noise_scale: model::CHANNELS
+        noise_scale: Channel::ALL
             .iter()
             .zip(sigma)
-            .map(|(c, s)| ((*c).to_owned(), s))
+            .map(|(c, s)| (c.name().to_owned(), s))
             .collect(),
         elapsed_s: t0.elapsed().as_secs_f64(),
         sensors: sensor_models,

@@ -343,29 +343,64 @@ pub struct Channels {
     pub discharge_limited: Vec<bool>,
 }
 
-/// The five fitted channels.
-pub const CHANNELS: [&str; 5] = ["current", "voltage", "soc", "fuel", "speed"];
+/// One of the five channels the model is compared on. Per-channel values (noise levels, sums
+/// of squares, sensor models) are `[T; Channel::COUNT]` arrays indexed by [`Channel::index`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub enum Channel {
+    Current,
+    Voltage,
+    Soc,
+    Fuel,
+    Speed,
+}
+
+impl Channel {
+    pub const COUNT: usize = 5;
+    pub const ALL: [Channel; Channel::COUNT] = [
+        Channel::Current,
+        Channel::Voltage,
+        Channel::Soc,
+        Channel::Fuel,
+        Channel::Speed,
+    ];
+
+    /// Its position in per-channel arrays.
+    pub const fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Its name in reports and figures.
+    pub const fn name(self) -> &'static str {
+        match self {
+            Channel::Current => "current",
+            Channel::Voltage => "voltage",
+            Channel::Soc => "soc",
+            Channel::Fuel => "fuel",
+            Channel::Speed => "speed",
+        }
+    }
+}
 
 impl Channels {
-    pub fn get(&self, c: usize) -> &[f64] {
+    pub fn get(&self, c: Channel) -> &[f64] {
         match c {
-            0 => &self.current_a,
-            1 => &self.voltage_v,
-            2 => &self.soc,
-            3 => &self.fuel_gps,
-            _ => &self.speed_mps,
+            Channel::Current => &self.current_a,
+            Channel::Voltage => &self.voltage_v,
+            Channel::Soc => &self.soc,
+            Channel::Fuel => &self.fuel_gps,
+            Channel::Speed => &self.speed_mps,
         }
     }
 }
 
 /// The recorded counterpart of channel `c`.
-pub fn recorded(rec: &Recording, c: usize) -> &[f64] {
+pub fn recorded(rec: &Recording, c: Channel) -> &[f64] {
     match c {
-        0 => &rec.current_a,
-        1 => &rec.voltage_v,
-        2 => &rec.soc,
-        3 => &rec.fuel_gps,
-        _ => &rec.speed_mps,
+        Channel::Current => &rec.current_a,
+        Channel::Voltage => &rec.voltage_v,
+        Channel::Soc => &rec.soc,
+        Channel::Fuel => &rec.fuel_gps,
+        Channel::Speed => &rec.speed_mps,
     }
 }
 

@@ -20,6 +20,7 @@
 //! Guarantee: a test only ever removes a name; it never adds one or changes a fit.
 
 use super::fit::{self, Set, Spec};
+use super::model::Channel;
 use super::model::{self, Channels, Terms};
 use crate::protocol::diagnosis::RegimeCheck;
 use crate::vehicle::Vehicle;
@@ -85,10 +86,10 @@ impl Split {
 
 /// What the channel `c` of `x` adds per sample: its increments on an integrating channel (0
 /// across a re-anchored or re-profiled window's start), its values otherwise.
-pub fn per_sample(x: &[f64], c: usize, p: &model::Prepared) -> Vec<f64> {
+pub fn per_sample(x: &[f64], c: Channel, p: &model::Prepared) -> Vec<f64> {
     match c {
-        2 => {}
-        4 => return model::speed_steps(x, &p.speed_anchor),
+        Channel::Soc => {}
+        Channel::Speed => return model::speed_steps(x, &p.speed_anchor),
         _ => return x.to_vec(),
     }
     let window = ((model::SOC_WINDOW_S / p.dt_s).round() as usize).max(2);
@@ -104,7 +105,7 @@ pub fn per_sample(x: &[f64], c: usize, p: &model::Prepared) -> Vec<f64> {
 }
 
 /// Per side: the residual's sum of squares on channel c over the side's samples.
-fn side_stat(set: &Set, out: &[Channels], masks: &[Vec<bool>], c: usize) -> [f64; 2] {
+fn side_stat(set: &Set, out: &[Channels], masks: &[Vec<bool>], c: Channel) -> [f64; 2] {
     let mut s = [0.0; 2];
     for (i, ((rec, _), ch)) in set.recs.iter().zip(out).enumerate() {
         for (k, (d, m)) in model::recorded(rec, c).iter().zip(ch.get(c)).enumerate() {
@@ -124,7 +125,7 @@ fn side_effects(
     b: &[Channels],
     e: Option<&[Channels]>,
     masks: &[Vec<bool>],
-    c: usize,
+    c: Channel,
 ) -> ([f64; 2], [f64; 2]) {
     let (mut ss, mut n, mut proj) = ([0.0; 2], [0usize; 2], [0.0; 2]);
     for (i, (_, p)) in set.recs.iter().enumerate() {
@@ -180,7 +181,7 @@ pub fn test(
     spec: &Spec,
     x: &[f64],
     fitted: &Terms,
-    c: usize,
+    c: Channel,
     sigma: &[f64; 5],
 ) -> Outcome {
     let mut out = Outcome::default();
@@ -237,7 +238,7 @@ pub fn test(
                     format!(
                         "it claims to act {} but makes the held-out {} residual there {:.0} % worse",
                         sides[s],
-                        model::CHANNELS[c],
+                        c.name(),
                         -side_cut[s] * 100.0
                     )
                 });
@@ -261,7 +262,7 @@ pub fn test(
             // there on its own (where it does, the split refines it: it does not contradict it).
             // An integrating channel's residual on a side carries what the other side added, so
             // there a side's cut proves nothing.
-            let integrating = c == 2 || c == 4;
+            let integrating = c == Channel::Soc || c == Channel::Speed;
             let weak = (0..2)
                 .filter(|&s| {
                     agreement[s] < MIN_AGREEMENT && (integrating || side_cut[s] < CLEAR_SIDE_CUT)

@@ -598,8 +598,9 @@ pub fn residuals_csv(d: &Diagnosis) -> String {
             } else {
                 0.0
             };
-            let res: Vec<f64> = (0..5)
-                .map(|c| super::model::recorded(r, c)[k] - ch.get(c)[k])
+            let res: Vec<f64> = super::model::Channel::ALL
+                .iter()
+                .map(|&c| super::model::recorded(r, c)[k] - ch.get(c)[k])
                 .collect();
             let _ = writeln!(
                 s,

@@ -8,6 +8,7 @@
 //! did not take the held-out totals of the rate it acts on (fuel mass, charge) away from the
 //! recording, and passed its regime tests.
 
+use super::model::Channel;
 use rayon::prelude::*;
 
 use super::fit::{self, Fit, HeldOut, Set, Spec};
@@ -111,12 +112,12 @@ pub fn doubt(t: &Tried, sigma: &[f64; 5]) -> Option<String> {
     let s = &t.fit.spec;
     let last = s.candidates.last()?;
     let ch = super::primary_channel(last.id);
-    if t.held_out.effect_rms[ch] < sigma[ch] {
+    if t.held_out.effect_rms[ch.index()] < sigma[ch.index()] {
         return Some(format!(
             "it moves the held-out {} by {:.3} RMS, less than that channel's noise {:.3}",
-            super::model::CHANNELS[ch],
-            t.held_out.effect_rms[ch],
-            sigma[ch]
+            ch.name(),
+            t.held_out.effect_rms[ch.index()],
+            sigma[ch.index()]
         ));
     }
     if fit::CUMULATIVE_CHANNELS.contains(&ch) {
@@ -124,12 +125,12 @@ pub fn doubt(t: &Tried, sigma: &[f64; 5]) -> Option<String> {
         let h = &t.held_out;
         let per = |ssq: f64| (ssq / h.windows as f64).sqrt();
         let (b, a, n) = (
-            per(h.cumulative_before[ch]),
-            per(h.cumulative_after[ch]),
-            h.total_noise[ch],
+            per(h.cumulative_before[ch.index()]),
+            per(h.cumulative_after[ch.index()]),
+            h.total_noise[ch.index()],
         );
         if a > (1.0 + MAX_TOTALS_LOSS) * b.max(n) + n {
-            let (what, unit) = if ch == 3 {
+            let (what, unit) = if ch == Channel::Fuel {
                 ("fuel", "g")
             } else {
                 ("charge", "A·s")
@@ -256,7 +257,7 @@ fn timing_test(
     let main = effect(&f.terms);
     let size = (main.iter().map(|v| v * v).sum::<f64>() / main.len().max(1) as f64).sqrt();
     // Only a marginal effect is one a timing residue could make.
-    if size <= 0.0 || size >= MARGINAL_EFFECT * sigma[ch] {
+    if size <= 0.0 || size >= MARGINAL_EFFECT * sigma[ch.index()] {
         return None;
     }
     let single = Spec::new(&[c], vehicle, &shifted.first()?.0);
@@ -283,14 +284,11 @@ fn timing_test(
     (worst > MAX_TIMING_SENSITIVITY).then(|| {
         format!(
             "its estimate rests on the sensor models' timing: refitted with every fitted delay moved by a tenth of a tick, its effect on the held-out {} moves by {:.0} % of itself (a 1 Hz log cannot tell timing within a tick)",
-            super::model::CHANNELS[ch],
+            ch.name(),
             worst * 100.0
         )
     })
 }
-
-/// The speed channel (index into [`super::model::CHANNELS`]).
-const SPEED: usize = 4;
 
 /// Whether the last candidate of `t`, where it acts on the speed channel, still passes the
 /// held-out test on that channel when the channel's timing is free: the model it extends and
@@ -315,7 +313,7 @@ fn timing_alternative(
     let f = &t.fit;
     let k = f.spec.candidates.len() - 1;
     let c = f.spec.candidates[k];
-    if super::primary_channel(c.id) != SPEED {
+    if super::primary_channel(c.id) != Channel::Speed {
         return None;
     }
     let (a, b) = f.spec.ranges[k];
@@ -336,12 +334,15 @@ fn timing_alternative(
     let val_after = free(vehicle, val, &g.terms);
     let after_out = fit::replay(vehicle, &val_after, &g.terms);
     let after = fit::stats(&val_after, &after_out);
-    if before.ssr[SPEED] <= 0.0 || after.n[SPEED] == 0 {
+    if before.ssr[Channel::Speed.index()] <= 0.0 || after.n[Channel::Speed.index()] == 0 {
         return None;
     }
-    let kappa = (after.n[SPEED] as f64 / fit::n_eff(&val_after, &after_out, SPEED)).max(1.0);
-    let lr = (before.ssr[SPEED] - after.ssr[SPEED]) / (sigma[SPEED] * sigma[SPEED] * kappa);
-    let gain = 1.0 - after.ssr[SPEED] / before.ssr[SPEED];
+    let kappa = (after.n[Channel::Speed.index()] as f64
+        / fit::n_eff(&val_after, &after_out, Channel::Speed))
+    .max(1.0);
+    let lr = (before.ssr[Channel::Speed.index()] - after.ssr[Channel::Speed.index()])
+        / (sigma[Channel::Speed.index()] * sigma[Channel::Speed.index()] * kappa);
+    let gain = 1.0 - after.ssr[Channel::Speed.index()] / before.ssr[Channel::Speed.index()];
     let (threshold, min_gain) = fit::acceptance(dof, strict);
     (lr <= threshold || gain < min_gain).then(|| {
         format!(
@@ -455,8 +456,8 @@ pub fn select(vehicle: &Vehicle, cal: &Set, val: &Set, shifted: &[(Set, Set)]) -
             x0[a..b].copy_from_slice(&f.spec.nominal(vehicle)[a..b]);
             let without = f.spec.terms(&base, &x0);
             let ch = super::primary_channel(c.id);
-            let partner_rms = fit::effect_rms(vehicle, val, &without, &f.terms)[ch];
-            (partner_rms >= sigma[ch]).then_some(Tried {
+            let partner_rms = fit::effect_rms(vehicle, val, &without, &f.terms)[ch.index()];
+            (partner_rms >= sigma[ch.index()]).then_some(Tried {
                 fit: f,
                 held_out: h,
                 note: String::new(),
@@ -565,13 +566,15 @@ fn refit_with_terms(
 ) -> Option<(Tried, RefitObs)> {
     let spec = &t.fit.spec;
     let on_speed: Vec<usize> = (0..spec.candidates.len())
-        .filter(|&k| super::primary_channel(spec.candidates[k].id) == SPEED)
+        .filter(|&k| super::primary_channel(spec.candidates[k].id) == Channel::Speed)
         .collect();
     if on_speed.is_empty() {
         return None;
     }
-    let timed =
-        |o: &Observation| o.channels[SPEED].delay_s != 0.0 || o.channels[SPEED].drift != 0.0;
+    let timed = |o: &Observation| {
+        o.channels[Channel::Speed.index()].delay_s != 0.0
+            || o.channels[Channel::Speed.index()].drift != 0.0
+    };
     if !cal.obs.iter().chain(&val.obs).any(timed) {
         return None;
     }

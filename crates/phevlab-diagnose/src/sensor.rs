@@ -19,7 +19,7 @@
 //! identity model leaves a replay bit for bit; a model is kept only where it cuts the channel's
 //! residual by [`MIN_SENSOR_CUT`]; fitting never sees a library term.
 
-use super::model::{self, Channels, Prepared, Terms};
+use super::model::{self, Channel, Channels, Prepared, Terms};
 use super::recording::Recording;
 use crate::protocol::diagnosis::SensorModel;
 use crate::vehicle::Vehicle;
@@ -46,12 +46,14 @@ pub const MIN_SPEED_TIMING_CUT: f64 = 0.2;
 pub const MIN_RETIMING_CUT: f64 = 0.4;
 /// The longest hold (ticks between a channel's updates) looked for.
 const MAX_HOLD_TICKS: usize = 10;
-/// The channels compared on their levels (indices into [`model::CHANNELS`]); the speed is
+/// The channels compared on their levels; the speed is
 /// compared on its one-step changes.
-const OUTPUT_CHANNELS: [usize; 4] = [0, 1, 2, 3];
-const SOC: usize = 2;
-const FUEL: usize = 3;
-const SPEED: usize = 4;
+const OUTPUT_CHANNELS: [Channel; 4] = [
+    Channel::Current,
+    Channel::Voltage,
+    Channel::Soc,
+    Channel::Fuel,
+];
 
 /// One channel's sensor model on one recording.
 #[derive(Debug, Clone, PartialEq, Default)]
@@ -121,23 +123,24 @@ impl Observation {
     /// The model's outputs as the recording's sensors would log them.
     pub fn apply(&self, rec: &Recording, out: &mut Channels) {
         for c in OUTPUT_CHANNELS {
-            let s = &self.channels[c];
+            let s = &self.channels[c.index()];
             if s.is_identity() {
                 continue;
             }
             let x = match c {
-                0 => &mut out.current_a,
-                1 => &mut out.voltage_v,
-                2 => &mut out.soc,
-                _ => &mut out.fuel_gps,
+                Channel::Current => &mut out.current_a,
+                Channel::Voltage => &mut out.voltage_v,
+                Channel::Soc => &mut out.soc,
+                Channel::Fuel => &mut out.fuel_gps,
+                Channel::Speed => continue,
             };
             s.observe(x, rec.dt_s);
-            if c == SOC {
+            if c == Channel::Soc {
                 // A delay moves the windows' means: their offsets are profiled again.
                 model::profile_soc_offsets(&rec.soc, &mut out.soc, rec.dt_s);
             }
         }
-        let s = &self.channels[SPEED];
+        let s = &self.channels[Channel::Speed.index()];
         if !s.is_identity() && self.speed_anchor.len() == out.speed_mps.len() {
             let mut inc = model::speed_steps(&out.speed_mps, &self.speed_anchor);
             s.observe(&mut inc, rec.dt_s);
@@ -151,27 +154,31 @@ impl Observation {
 
     /// Whether sample k of channel c takes part in comparisons (not a lost frame's repeat).
     #[inline]
-    pub fn valid(&self, c: usize, k: usize) -> bool {
-        !self.channels[c].stale.get(k).copied().unwrap_or(false)
+    pub fn valid(&self, c: Channel, k: usize) -> bool {
+        !self.channels[c.index()]
+            .stale
+            .get(k)
+            .copied()
+            .unwrap_or(false)
     }
 
     /// The models in the report's form (only those that are not the identity).
     pub fn report(&self, recording: &str) -> Vec<SensorModel> {
         let mut v = Vec::new();
-        for (c, s) in self.channels.iter().enumerate() {
+        for (c, s) in Channel::ALL.into_iter().zip(&self.channels) {
             let stale = s.stale.iter().filter(|x| **x).count();
             if s.is_identity() && stale == 0 {
                 continue;
             }
             v.push(SensorModel {
                 recording: recording.to_owned(),
-                channel: model::CHANNELS[c].to_owned(),
+                channel: c.name().to_owned(),
                 delay_s: s.delay_s,
                 drift_ppm: s.drift * 1e6,
                 lag_s: s.lag_s,
                 hold_ticks: s.hold_ticks.max(1),
                 lost_frames: stale,
-                partial_ticks: if c == 0 || c == FUEL {
+                partial_ticks: if c == Channel::Current || c == Channel::Fuel {
                     self.partial_ticks
                 } else {
                     0
@@ -538,7 +545,7 @@ fn speed_timing(
             let use_k = |k: usize| ok[k];
             let id = profiled_ssr(&data, &model_inc, &use_k);
             let (d, e, c) = align(&data, &model_inc, rec.dt_s, 0.0, Compare::Levels, &use_k);
-            let s = &mut ob.channels[SPEED];
+            let s = &mut ob.channels[Channel::Speed.index()];
             if id > 0.0 && c < (1.0 - min_cut) * id {
                 s.delay_s = d;
                 s.drift = e;
@@ -561,9 +568,9 @@ fn series(
     rec: &Recording,
     out: &Channels,
     anchors: &[bool],
-    c: usize,
+    c: Channel,
 ) -> (Vec<f64>, Vec<f64>, Vec<bool>, Compare) {
-    if c != SPEED {
+    if c != Channel::Speed {
         return (
             model::recorded(rec, c).to_vec(),
             out.get(c).to_vec(),
@@ -693,10 +700,10 @@ pub fn fit(vehicle: &Vehicle, cal: &[Recording], val: &[Recording]) -> Fitted {
         for ((r, o), ob) in recs.iter().zip(outs.iter()).zip(obs.iter_mut()) {
             let partial = model::partial_engine_ticks(vehicle, r);
             ob.partial_ticks = partial.iter().filter(|p| **p).count();
-            for c in [0, 1, 3] {
+            for c in [Channel::Current, Channel::Voltage, Channel::Fuel] {
                 let (data, m) = (model::recorded(r, c), o.get(c));
                 let (hold, updates) = hold_of(data, m);
-                let s = &mut ob.channels[c];
+                let s = &mut ob.channels[c.index()];
                 if hold > 1 {
                     // A held channel repeats by design: its repeats are not lost frames.
                     s.hold_ticks = hold;
@@ -704,7 +711,7 @@ pub fn fit(vehicle: &Vehicle, cal: &[Recording], val: &[Recording]) -> Fitted {
                 } else {
                     s.stale = stale_frames(data, m, noise_of(data, m));
                 }
-                if c != 1 && ob.partial_ticks > 0 {
+                if c != Channel::Voltage && ob.partial_ticks > 0 {
                     if s.stale.is_empty() {
                         s.stale = vec![false; r.len()];
                     }
@@ -717,11 +724,11 @@ pub fn fit(vehicle: &Vehicle, cal: &[Recording], val: &[Recording]) -> Fitted {
     }
     let fuel_gate = |r: &Recording| -> Vec<bool> { r.fuel_gps.iter().map(|f| *f == 0.0).collect() };
     // A channel's best delay and drift at a lag (None: the identity's cost), on one recording.
-    let cost = |r: &Recording, o: &Channels, ob: &Observation, c: usize, lag: Option<f64>| {
+    let cost = |r: &Recording, o: &Channels, ob: &Observation, c: Channel, lag: Option<f64>| {
         let (data, m, ok, compare) = series(r, o, &ob.speed_anchor, c);
-        let s = &ob.channels[c];
+        let s = &ob.channels[c.index()];
         let gate = match (c, lag) {
-            (FUEL, Some(l)) if l > 0.0 => fuel_gate(r),
+            (Channel::Fuel, Some(l)) if l > 0.0 => fuel_gate(r),
             _ => Vec::new(),
         };
         let use_k = |k: usize| {
@@ -762,8 +769,12 @@ pub fn fit(vehicle: &Vehicle, cal: &[Recording], val: &[Recording]) -> Fitted {
     // 4. Per compared channel (the speed on its one-step changes, against the recorded speed as
     // logged): the lag (one for all calibration recordings, each at its best delay), then the
     // delay and drift of each recording with that lag.
-    for c in [0, 1, 2, 3, SPEED] {
-        let levels: &[f64] = if c == FUEL { &LAG_LEVELS_S } else { &[0.0] };
+    for c in Channel::ALL {
+        let levels: &[f64] = if c == Channel::Fuel {
+            &LAG_LEVELS_S
+        } else {
+            &[0.0]
+        };
         let total = |lag: Option<f64>| -> f64 {
             cal.iter()
                 .zip(&cal_out)
@@ -786,7 +797,7 @@ pub fn fit(vehicle: &Vehicle, cal: &[Recording], val: &[Recording]) -> Fitted {
             // The speed's timing must explain a share of its changes that a mass or road-load
             // error's change of their shape cannot (in a log with no timing error, one of those
             // lets a delay cut up to about 15 %).
-            let min_cut = if c == SPEED {
+            let min_cut = if c == Channel::Speed {
                 MIN_SPEED_TIMING_CUT
             } else {
                 MIN_SENSOR_CUT
@@ -795,12 +806,12 @@ pub fn fit(vehicle: &Vehicle, cal: &[Recording], val: &[Recording]) -> Fitted {
                 let id = cost(r, o, ob, c, None).2;
                 let (d, e, fitted) = cost(r, o, ob, c, Some(lag));
                 if id > 0.0 && fitted < (1.0 - min_cut) * id {
-                    let s = &mut ob.channels[c];
+                    let s = &mut ob.channels[c.index()];
                     s.delay_s = d;
                     s.drift = e;
                     s.lag_s = lag;
                     s.cut = 1.0 - fitted / id;
-                    if c == FUEL && lag > 0.0 {
+                    if c == Channel::Fuel && lag > 0.0 {
                         s.gate = fuel_gate(r);
                     }
                 }

@@ -20,13 +20,13 @@ use std::collections::BTreeMap;
 use nalgebra::{DMatrix, DVector};
 
 use super::fit::{self, Set};
-use super::model::{self, Channels};
+use super::model::{self, Channel, Channels};
 use crate::protocol::diagnosis::ResidualHint;
 
 /// The features of channel `c`, in column order.
-pub fn feature_names(c: usize) -> &'static [&'static str] {
+pub fn feature_names(c: Channel) -> &'static [&'static str] {
     match c {
-        0 => &[
+        Channel::Current => &[
             "1",
             "v",
             "v²",
@@ -38,8 +38,8 @@ pub fn feature_names(c: usize) -> &'static [&'static str] {
             "charging",
             "P_model·charging",
         ],
-        2 => &["∫dt", "∫I dt", "∫I·charging dt", "∫I·engine_on dt", "∫v dt"],
-        4 => &[
+        Channel::Soc => &["∫dt", "∫I dt", "∫I·charging dt", "∫I·engine_on dt", "∫v dt"],
+        Channel::Speed => &[
             "∫dt",
             "∫v dt",
             "∫v² dt",
@@ -68,7 +68,7 @@ fn columns(
     rec: &super::recording::Recording,
     p: &model::Prepared,
     out: &Channels,
-    c: usize,
+    c: Channel,
 ) -> Vec<Vec<f64>> {
     let n = p.n;
     let accel = |k: usize| {
@@ -82,7 +82,7 @@ fn columns(
     let charging = |k: usize| f64::from(u8::from(rec.current_a[k] < 0.0));
     let temp = |k: usize| rec.temp_c.as_ref().map_or(25.0, |t| t[k]);
     let rate: Vec<Box<dyn Fn(usize) -> f64 + '_>> = match c {
-        0 => vec![
+        Channel::Current => vec![
             Box::new(|_| 1.0),
             Box::new(|k| rec.speed_mps[k]),
             Box::new(|k| rec.speed_mps[k] * rec.speed_mps[k]),
@@ -94,14 +94,14 @@ fn columns(
             Box::new(charging),
             Box::new(move |k| out.battery_power_w[k] * charging(k)),
         ],
-        2 => vec![
+        Channel::Soc => vec![
             Box::new(|_| 1.0),
             Box::new(|k| rec.current_a[k]),
             Box::new(move |k| rec.current_a[k] * charging(k)),
             Box::new(move |k| rec.current_a[k] * on(k)),
             Box::new(|k| rec.speed_mps[k]),
         ],
-        4 => vec![
+        Channel::Speed => vec![
             Box::new(|_| 1.0),
             Box::new(|k| rec.speed_mps[k]),
             Box::new(|k| rec.speed_mps[k] * rec.speed_mps[k]),
@@ -125,7 +125,7 @@ fn columns(
     };
     let raw: Vec<Vec<f64>> = rate.iter().map(|f| (0..n).map(f).collect()).collect();
     match c {
-        2 => raw
+        Channel::Soc => raw
             .into_iter()
             .map(|x| {
                 // ∫ over each SoC window (as the model integrates the current), centred as the
@@ -135,7 +135,7 @@ fn columns(
                 y
             })
             .collect(),
-        4 => raw
+        Channel::Speed => raw
             .into_iter()
             .map(|x| from_anchors(&x, p.dt_s, &p.speed_anchor))
             .collect(),
@@ -176,7 +176,7 @@ fn from_anchors(x: &[f64], dt_s: f64, anchors: &[bool]) -> Vec<f64> {
         .collect()
 }
 
-fn design(set: &Set, out: &[Channels], c: usize) -> (DMatrix<f64>, DVector<f64>) {
+fn design(set: &Set, out: &[Channels], c: Channel) -> (DMatrix<f64>, DVector<f64>) {
     let n = set.samples();
     let names = feature_names(c);
     let mut x = DMatrix::zeros(n, names.len());
@@ -286,7 +286,7 @@ pub fn hint(
     cal_out: &[Channels],
     val: &Set,
     val_out: &[Channels],
-    c: usize,
+    c: Channel,
     sigma: &[f64; 5],
 ) -> ResidualHint {
     let (x, y) = design(cal, cal_out, c);
@@ -301,7 +301,7 @@ pub fn hint(
     let l1: f64 = resid.windows(2).map(|w| w[0] * w[1]).sum();
     let rho = (l1 / s).clamp(0.0, 0.999);
     let kappa = (1.0 + rho) / (1.0 - rho);
-    let lr = (before - after) / (sigma[c] * sigma[c] * kappa);
+    let lr = (before - after) / (sigma[c.index()] * sigma[c.index()] * kappa);
     let dof = beta.iter().filter(|b| **b != 0.0).count();
     let threshold = fit::chi2_threshold(dof.max(1));
     let names = feature_names(c);
@@ -314,7 +314,7 @@ pub fn hint(
     // How far the hint moves its channel on held-out data.
     let moved = (pred.iter().map(|v| v * v).sum::<f64>() / pred.len().max(1) as f64).sqrt();
     ResidualHint {
-        signal: model::CHANNELS[c].to_owned(),
+        signal: c.name().to_owned(),
         terms,
         held_out_lr: lr,
         held_out_threshold: threshold,
@@ -326,6 +326,6 @@ pub fn hint(
         significant: lr > threshold
             && before > 0.0
             && after < (1.0 - MIN_HINT_GAIN) * before
-            && moved >= sigma[c],
+            && moved >= sigma[c.index()],
     }
 }

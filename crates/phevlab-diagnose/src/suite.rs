@@ -81,7 +81,7 @@ pub fn oracle_reduction(vehicle: &Vehicle, out: &CaseOut) -> Vec<(String, f64)> 
         .iter()
         .filter_map(|h| {
             let c = super::primary_channel(h);
-            (before.ssr[c] > 0.0).then(|| (h.clone(), 1.0 - after.rmse(c) / before.rmse(c)))
+            (before.ssr[c.index()] > 0.0).then(|| (h.clone(), 1.0 - after.rmse(c) / before.rmse(c)))
         })
         .collect()
 }
@@ -132,7 +132,7 @@ pub fn score_report(out: &CaseOut, r: &DiagnosisReport) -> CaseScore {
     let mut reduction = Vec::new();
     let mut strongest = Vec::new();
     for h in &m.hidden {
-        let ch = super::model::CHANNELS[super::primary_channel(h)];
+        let ch = super::primary_channel(h).name();
         if let Some((b, a)) = held_out_rms(ch) {
             reduction.push((h.clone(), 1.0 - a / b));
         }
@@ -160,7 +160,7 @@ pub fn score_report(out: &CaseOut, r: &DiagnosisReport) -> CaseScore {
     let mut ious = Vec::new();
     let mut ious_fixed = Vec::new();
     for e in r.effects.iter().filter(|e| m.hidden.contains(&e.name)) {
-        let ch = super::model::CHANNELS[super::primary_channel(&e.name)];
+        let ch = super::primary_channel(&e.name).name();
         let half = 0.5 * r.noise_scale.get(ch).copied().unwrap_or(0.0);
         for (rec, truth) in m.truth_windows.get(&e.name).into_iter().flatten() {
             let Some(w) = e.windows.get(rec) else {

@@ -222,7 +222,7 @@ pub(crate) fn terminal_start(
         Terminal::SocAtLeast(s) => Ok(terminal_table(problem, *s)),
         Terminal::CostToGo(j) => {
             if j.len() != table_len(problem) {
-                return Err(SolveError::Settings(format!(
+                return Err(SolveError::settings("settings", format!(
                     "terminal cost-to-go has {} values; this grid's tables have {} (n_speed·n_soc values, then n_speed boundaries)",
                     j.len(),
                     table_len(problem)

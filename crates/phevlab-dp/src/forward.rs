@@ -228,16 +228,20 @@ pub fn forward_from(
     let n = problem.course.n_stages();
     let (soc0, v0) = state;
     if k0 >= n || k0 + prefix.len() > n {
-        return Err(SolveError::Settings(format!(
-            "rollout from stage {k0} with {} imposed controls exceeds the {n} stages",
-            prefix.len()
-        )));
+        return Err(SolveError::settings(
+            "settings",
+            format!(
+                "rollout from stage {k0} with {} imposed controls exceeds the {n} stages",
+                prefix.len()
+            ),
+        ));
     }
     let model = stage_model(problem);
     let Some(j0) = ctg.table(k0) else {
-        return Err(SolveError::Settings(format!(
-            "stage {k0}'s cost-to-go is not stored (use Storage::All for rollouts)"
-        )));
+        return Err(SolveError::settings(
+            "settings",
+            format!("stage {k0}'s cost-to-go is not stored (use Storage::All for rollouts)"),
+        ));
     };
     let backward_value = interp_table(problem, j0, soc0, v0);
     if backward_value == f64::INFINITY && prefix.is_empty() {

@@ -38,9 +38,10 @@ pub fn backward_window(
     let grid = &problem.grid;
     let n = k_end;
     if at_end.len() != table_len(problem) || k_start >= k_end || k_end > problem.course.n_stages() {
-        return Err(SolveError::Settings(format!(
-            "naive window {k_start}..{k_end}: bad window or table size"
-        )));
+        return Err(SolveError::settings(
+            "settings",
+            format!("naive window {k_start}..{k_end}: bad window or table size"),
+        ));
     }
     let (n_soc, n_v) = (grid.soc.n, grid.speed_mps.len());
     let soc_terminal = problem.cost.soc_terminal;

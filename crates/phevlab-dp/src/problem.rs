@@ -28,27 +28,38 @@ impl SocAxis {
             || max > 1.0
             || max <= min
         {
-            return Err(SolveError::Grid(format!(
+            return Err(SolveError::grid(
+                "soc",
+                format!(
                 "soc: need 0 ≤ min < max ≤ 1 and step > 0, got min {min}, max {max}, step {step}"
-            )));
+            ),
+            ));
         }
         let n_f = (max - min) / step;
         if n_f >= 10_000.0 {
-            return Err(SolveError::Grid(format!(
-                "soc: {n_f:.0} steps of {step}; allowed [2, 10000] points"
-            )));
+            return Err(SolveError::Grid(
+                crate::Refusal::new(
+                    "soc",
+                    format!("soc: {n_f:.0} steps of {step}; allowed [2, 10000] points"),
+                )
+                .within(SOC_POINTS),
+            ));
         }
         let n = n_f.round() as usize + 1;
         if (n_f - n_f.round()).abs() > 1e-6 {
-            return Err(SolveError::Grid(format!(
-                "soc: (max − min) = {:.6} is not a whole number of steps of {step:.6}",
-                max - min
-            )));
+            return Err(SolveError::grid(
+                "soc",
+                format!(
+                    "soc: (max − min) = {:.6} is not a whole number of steps of {step:.6}",
+                    max - min
+                ),
+            ));
         }
         if !(2..=10_000).contains(&n) {
-            return Err(SolveError::Grid(format!(
-                "soc: {n} points; allowed [2, 10000]"
-            )));
+            return Err(SolveError::Grid(
+                crate::Refusal::new("soc", format!("soc: {n} points; allowed [2, 10000]"))
+                    .within(SOC_POINTS),
+            ));
         }
         Ok(SocAxis { min, step, n })
     }
@@ -96,10 +107,13 @@ impl DpGrid {
         let speeds = steps("speed", speed.0, speed.1, speed.2)?;
         let accels = steps("accel", accel.0, accel.1, accel.2)?;
         if engine.1 < 1 || engine.0.is_nan() || engine.0 < 0.0 {
-            return Err(SolveError::Grid(format!(
-                "engine_power: need max ≥ 0 and ≥ 1 point, got {} W in {} points",
-                engine.0, engine.1
-            )));
+            return Err(SolveError::grid(
+                "engine_power",
+                format!(
+                    "engine_power: need max ≥ 0 and ≥ 1 point, got {} W in {} points",
+                    engine.0, engine.1
+                ),
+            ));
         }
         let powers = if engine.1 == 1 {
             vec![0.0]
@@ -117,24 +131,28 @@ impl DpGrid {
         accel_mps2: Vec<f64>,
         engine_power_w: Vec<f64>,
     ) -> Result<DpGrid, SolveError> {
-        let speed_mps =
-            Axis::new("dp speed grid", speed_mps).map_err(|e| SolveError::Grid(e.to_string()))?;
+        let speed_mps = Axis::new("dp speed grid", speed_mps)
+            .map_err(|e| SolveError::grid("speed", e.to_string()))?;
         if speed_mps.first() != 0.0 {
-            return Err(SolveError::Grid(format!(
-                "speed: the first node must be 0 m/s (stops), got {}",
-                speed_mps.first()
-            )));
+            return Err(SolveError::grid(
+                "speed",
+                format!(
+                    "speed: the first node must be 0 m/s (stops), got {}",
+                    speed_mps.first()
+                ),
+            ));
         }
         if speed_mps.len() > 1000 {
-            return Err(SolveError::Grid("speed: more than 1000 nodes".into()));
+            return Err(SolveError::grid("speed", "speed: more than 1000 nodes"));
         }
         if accel_mps2.is_empty()
             || accel_mps2.len() > 1000
             || accel_mps2.windows(2).any(|w| w[1] <= w[0])
             || accel_mps2.iter().any(|a| !a.is_finite())
         {
-            return Err(SolveError::Grid(
-                "accel: need 1 to 1000 finite, strictly increasing values".into(),
+            return Err(SolveError::grid(
+                "accel",
+                "accel: need 1 to 1000 finite, strictly increasing values",
             ));
         }
         if engine_power_w.is_empty()
@@ -143,7 +161,7 @@ impl DpGrid {
             || engine_power_w.windows(2).any(|w| w[1] <= w[0])
             || engine_power_w.iter().any(|p| !p.is_finite())
         {
-            return Err(SolveError::Grid("engine_power: need 1 to 255 finite, strictly increasing values starting at 0 W (EV mode)".into()));
+            return Err(SolveError::grid("engine_power", "engine_power: need 1 to 255 finite, strictly increasing values starting at 0 W (EV mode)"));
         }
         Ok(DpGrid {
             soc,
@@ -161,6 +179,12 @@ impl DpGrid {
     }
 }
 
+/// Points of the SoC axis.
+const SOC_POINTS: crate::limits::Range = crate::limits::Range::closed(2.0, 10_000.0, "points");
+
+/// The stage length ds of a grid file, m.
+const DS_M: crate::limits::Range = crate::limits::Range::open_below(0.0, 1000.0, "m");
+
 /// Most points of a speed, acceleration or engine-power axis.
 pub const MAX_AXIS_POINTS: usize = 1000;
 
@@ -169,27 +193,33 @@ pub const MAX_STAGES: usize = 1_000_000;
 
 fn steps(what: &str, min: f64, max: f64, step: f64) -> Result<Vec<f64>, SolveError> {
     if !(min.is_finite() && max.is_finite() && step.is_finite()) || step <= 0.0 || max < min {
-        return Err(SolveError::Grid(format!(
-            "{what}: need min ≤ max and step > 0, got min {min}, max {max}, step {step}"
-        )));
+        return Err(SolveError::grid(
+            what,
+            format!("{what}: need min ≤ max and step > 0, got min {min}, max {max}, step {step}"),
+        ));
     }
     let n_f = (max - min) / step;
     if n_f >= MAX_AXIS_POINTS as f64 {
-        return Err(SolveError::Grid(format!(
-            "{what}: {n_f:.0} steps of {step}; at most {MAX_AXIS_POINTS} points"
-        )));
+        return Err(SolveError::grid(
+            what,
+            format!("{what}: {n_f:.0} steps of {step}; at most {MAX_AXIS_POINTS} points"),
+        ));
     }
     if (n_f - n_f.round()).abs() > 1e-6 {
-        return Err(SolveError::Grid(format!(
-            "{what}: (max − min) = {:.6} is not a whole number of steps of {step:.6}",
-            max - min
-        )));
+        return Err(SolveError::grid(
+            what,
+            format!(
+                "{what}: (max − min) = {:.6} is not a whole number of steps of {step:.6}",
+                max - min
+            ),
+        ));
     }
     let n = n_f.round() as usize + 1;
     if n > MAX_AXIS_POINTS {
-        return Err(SolveError::Grid(format!(
-            "{what}: {n} points; at most {MAX_AXIS_POINTS}"
-        )));
+        return Err(SolveError::grid(
+            what,
+            format!("{what}: {n} points; at most {MAX_AXIS_POINTS}"),
+        ));
     }
     // Round to 12 digits so that −3 + 15·0.2 is exactly 0.
     Ok((0..n)
@@ -213,14 +243,14 @@ impl Course {
     /// last node is the route's end. Stops go to the nearest node.
     pub fn from_route(route: &Route, ds_m: f64) -> Result<Course, SolveError> {
         if !(ds_m > 0.0 && ds_m.is_finite()) {
-            return Err(SolveError::Route(format!(
-                "{}: ds must be a positive length, got {ds_m} m",
-                route.name
-            )));
+            return Err(SolveError::route(
+                "route",
+                format!("{}: ds must be a positive length, got {ds_m} m", route.name),
+            ));
         }
         let n_f = (route.length_m / ds_m).round();
         if !(n_f <= MAX_STAGES as f64) {
-            return Err(SolveError::Grid(format!(
+            return Err(SolveError::grid("grid", format!(
                 "{}: {:.0} m at ds = {ds_m} m is {n_f:.0} stages; at most {MAX_STAGES} (use a larger ds)",
                 route.name, route.length_m
             )));
@@ -238,11 +268,14 @@ impl Course {
             .enumerate()
             .find(|(_, v)| !(v.is_finite() && **v >= 0.0))
         {
-            return Err(SolveError::Route(format!(
-                "{}: speed limit {v} m/s at {:.1} m; must be finite and ≥ 0",
-                route.name,
-                k as f64 * ds
-            )));
+            return Err(SolveError::route(
+                "route",
+                format!(
+                    "{}: speed limit {v} m/s at {:.1} m; must be finite and ≥ 0",
+                    route.name,
+                    k as f64 * ds
+                ),
+            ));
         }
         limit_mps[0] = 0.0;
         limit_mps[n] = 0.0;
@@ -250,10 +283,13 @@ impl Course {
         for stop in &route.stops {
             let k = (stop.position_m / ds).round() as usize;
             if k > n {
-                return Err(SolveError::Route(format!(
-                    "{}: stop at {} m lies beyond the route's end ({} m)",
-                    route.name, stop.position_m, route.length_m
-                )));
+                return Err(SolveError::route(
+                    "route",
+                    format!(
+                        "{}: stop at {} m lies beyond the route's end ({} m)",
+                        route.name, stop.position_m, route.length_m
+                    ),
+                ));
             }
             stop_nodes.push(k);
             limit_mps[k] = 0.0;
@@ -263,7 +299,7 @@ impl Course {
         stop_nodes.dedup();
         for w in stop_nodes.windows(2) {
             if w[1] - w[0] < 2 {
-                return Err(SolveError::Route(format!(
+                return Err(SolveError::route("route", format!(
                     "{}: stops at {:.1} m and {:.1} m are closer than two stages ({:.1} m): the van cannot start and stop again between them",
                     route.name,
                     w[0] as f64 * ds,
@@ -275,11 +311,14 @@ impl Course {
         // Nodes next to a stop must allow some speed, or the stop cannot be left or reached.
         for (k, &limit) in limit_mps.iter().enumerate().take(n).skip(1) {
             if limit == 0.0 && !stop_nodes.contains(&k) {
-                return Err(SolveError::Route(format!(
-                    "{}: speed limit 0 at {:.1} m outside a stop: the van could never pass",
-                    route.name,
-                    k as f64 * ds
-                )));
+                return Err(SolveError::route(
+                    "route",
+                    format!(
+                        "{}: speed limit 0 at {:.1} m outside a stop: the van could never pass",
+                        route.name,
+                        k as f64 * ds
+                    ),
+                ));
             }
         }
         Ok(Course {
@@ -391,18 +430,22 @@ impl GridSpec {
     }
 
     pub fn from_file(path: &std::path::Path) -> Result<GridSpec, SolveError> {
-        let text = crate::files::read_regular_file(path)
-            .map_err(|e| SolveError::Grid(format!("{}: cannot read: {e}", path.display())))?;
+        let text = crate::files::read_regular_file(path).map_err(|e| {
+            SolveError::grid("grid", format!("{}: cannot read: {e}", path.display()))
+        })?;
         GridSpec::from_yaml_str(&text, &path.display().to_string())
     }
 
     pub fn from_yaml_str(text: &str, file: &str) -> Result<GridSpec, SolveError> {
         use crate::protocol::grid_file::{AxisFile, GridFile};
         let f: GridFile = serde_saphyr::from_str(text).map_err(|e| {
-            SolveError::Grid(format!("{file}: {}", crate::protocol::yaml_error(&e, file)))
+            SolveError::grid(
+                "grid",
+                format!("{file}: {}", crate::protocol::yaml_error(&e, file)),
+            )
         })?;
         let in_file = |e: SolveError| match e {
-            SolveError::Grid(m) => SolveError::Grid(format!("{file}: {m}")),
+            SolveError::Grid(m) => SolveError::Grid(m.in_file(file)),
             other => other,
         };
         // Checked in the file's unit (percent) first, so the message speaks it.
@@ -412,7 +455,7 @@ impl GridSpec {
             && p.max_percent <= 100.0
             && p.step_percent > 0.0)
         {
-            return Err(SolveError::Grid(format!(
+            return Err(SolveError::grid("soc", format!(
                 "{file}: soc: need 0 ≤ min_percent < max_percent ≤ 100 % and step_percent > 0 %, got min_percent {}, max_percent {}, step_percent {}",
                 p.min_percent, p.max_percent, p.step_percent
             )));
@@ -437,16 +480,17 @@ impl GridSpec {
         };
         for (what, n) in [("speed.values", speed.len()), ("accel.values", accel.len())] {
             if n > MAX_AXIS_POINTS {
-                return Err(SolveError::Grid(format!(
-                    "{file}: {what}: {n} points; at most {MAX_AXIS_POINTS}"
-                )));
+                return Err(SolveError::grid(
+                    "grid",
+                    format!("{file}: {what}: {n} points; at most {MAX_AXIS_POINTS}"),
+                ));
             }
         }
         let power_ok = (1..=MAX_AXIS_POINTS).contains(&f.engine_power.points)
             && f.engine_power.max_kw >= 0.0
             && f.engine_power.max_kw <= 10_000.0;
         if !power_ok {
-            return Err(SolveError::Grid(format!(
+            return Err(SolveError::grid("engine_power", format!(
                 "{file}: engine_power: need max_kw in [0, 10000] kW and points in [1, {MAX_AXIS_POINTS}], got max_kw {}, points {}",
                 f.engine_power.max_kw, f.engine_power.points
             )));
@@ -460,10 +504,13 @@ impl GridSpec {
                 .collect()
         };
         if !(f.ds_m > 0.0 && f.ds_m.is_finite() && f.ds_m <= 1000.0) {
-            return Err(SolveError::Grid(format!(
-                "{file}: ds_m must be in (0, 1000], got {}",
-                f.ds_m
-            )));
+            return Err(SolveError::Grid(
+                crate::Refusal::new(
+                    "ds_m",
+                    format!("{file}: ds_m must be in (0, 1000], got {}", f.ds_m),
+                )
+                .within(DS_M),
+            ));
         }
         Ok(GridSpec {
             grid: DpGrid::new(soc, speed, accel, powers).map_err(in_file)?,

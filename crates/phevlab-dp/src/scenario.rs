@@ -175,7 +175,7 @@ impl Problem {
 
 impl From<OutOfRange> for SolveError {
     fn from(e: OutOfRange) -> SolveError {
-        SolveError::Settings(e.to_string())
+        SolveError::Settings(crate::Refusal::new(e.field, e.to_string()).within(e.allowed))
     }
 }
 
