@@ -3,6 +3,24 @@
 //! Invariant: a [`Vehicle`] has passed validation — every scalar finite and in range, every map
 //! finite on a strictly increasing grid, fuel rising with torque, V_oc rising with SoC — so the
 //! models never check their inputs in hot loops. Construction is the only place that can fail.
+//!
+//! # The default vehicle: what is published, what is assumed
+//!
+//! (Moved here from ARCHITECTURE.md, which keeps the map; this is the detail beside the code.)
+//!
+//!
+//! Published and used as is: test mass 2,599 kg (5,730 lb, thesis), EPA target road load A/B/C,
+//! axle ratio 3.59 and the rolling radius 0.354 m implied by N/V 43.3, 3.6 L, idle 1,100 rpm, redline
+//! 5,792 rpm, 16 kWh / 47.7 Ah, V_BATT,min 259.2 V, SoC_min 25.83 %, LHV 42,761 J/g, fuel gain 1.155,
+//! P_AUX 600 W. Everything else is marked `assumption: true` in the YAML with its reasoning: tooth
+//! counts (n_S 30, n_R 66, n_R̄ 60, n_T 60, n_B 24: MGA stays under 15,000 rpm on the operating line,
+//! MGB reaches 50 m/s), motor ratings (MGA 67 kW / 160 N·m, MGB 85 kW / 315 N·m), inertias, the
+//! Willans engine map (raw peak brake efficiency about 41 %), the motor loss coefficients, the
+//! transmission loss coefficients, V_oc(SoC) (96 cells, C_nom·∫V_oc dSoC = 16.0 kWh) and R_0(SoC), and
+//! the CD-CS calibration. The assumed loss coefficients were calibrated so that charge-sustaining
+//! FTP, HWFET and US06 fuel economy at 5,250 lb fall within ±10 % of EPA's unadjusted results
+//! (`phevlab validate`), and the maps' shapes are checked against measured ADVISOR maps
+//! (`tests/it/advisor_maps.rs`). A user replaces any map by a CSV (`{csv: file.csv}`).
 
 pub mod battery;
 pub mod body;
