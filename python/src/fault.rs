@@ -244,6 +244,7 @@ fn cycle(e: &CycleError) -> Fault {
     match e {
         CycleError::Io { .. } | CycleError::MissingDir { .. } => Fault::of(FaultKind::File),
         CycleError::Header { .. }
+        | CycleError::Csv { .. }
         | CycleError::FieldCount { .. }
         | CycleError::NotANumber { .. } => Fault::of(FaultKind::Parse),
         CycleError::OutOfRange {

@@ -57,6 +57,13 @@ pub enum CycleError {
         file: String,
         source: std::io::Error,
     },
+    /// Text the CSV reader cannot read (an unclosed quote, invalid UTF-8).
+    #[error("{file}: line {line}: not CSV: {reason}")]
+    Csv {
+        file: String,
+        line: usize,
+        reason: String,
+    },
     #[error("{file}: line 1: header must contain a time column (`cycSecs` or `time_s`) and a speed column (`cycMps` or `speed_mps`), found `{found}`")]
     Header { file: String, found: String },
     #[error(
@@ -145,27 +152,48 @@ impl Cycle {
         Cycle::from_csv_str(&text, &file, &name)
     }
 
-    /// Parses CSV text; `file` names the source in errors.
+    /// Parses CSV text (read by the `csv` crate: quoting, surrounding spaces, a byte-order mark
+    /// and blank lines handled); `file` names the source in errors, with the line numbers of the
+    /// text.
     pub fn from_csv_str(text: &str, file: &str, name: &str) -> Result<Cycle, CycleError> {
-        let mut lines = text
-            .lines()
-            .enumerate()
-            .filter(|(_, l)| !l.trim().is_empty());
-        let (_, header) = lines.next().ok_or_else(|| CycleError::TooShort {
+        let mut reader = csv::ReaderBuilder::new()
+            .has_headers(false)
+            .flexible(true)
+            .trim(csv::Trim::All)
+            .from_reader(text.as_bytes());
+        let mut records = reader.records().filter_map(|r| match r {
+            // A line of only spaces reads as one empty field: a blank line.
+            Ok(rec) if rec.iter().all(str::is_empty) => None,
+            Ok(rec) => {
+                let line = rec.position().map_or(0, |p| p.line() as usize);
+                Some(Ok((line, rec)))
+            }
+            Err(e) => Some(Err(e)),
+        });
+        let csv_error = |e: csv::Error| CycleError::Csv {
             file: file.to_owned(),
-            found: 0,
-        })?;
-        let columns: Vec<&str> = header
-            .split(',')
-            .map(|c| c.trim().trim_start_matches('\u{feff}'))
+            line: e.position().map_or(0, |p| p.line() as usize),
+            reason: e.to_string(),
+        };
+        let (_, header) = records
+            .next()
+            .transpose()
+            .map_err(csv_error)?
+            .ok_or_else(|| CycleError::TooShort {
+                file: file.to_owned(),
+                found: 0,
+            })?;
+        let columns: Vec<String> = header
+            .iter()
+            .map(|c| c.trim_start_matches('\u{feff}').to_owned())
             .collect();
-        let find = |names: &[&str]| columns.iter().position(|c| names.contains(c));
+        let find = |names: &[&str]| columns.iter().position(|c| names.contains(&c.as_str()));
         let (Some(time_col), Some(speed_col)) =
             (find(&["cycSecs", "time_s"]), find(&["cycMps", "speed_mps"]))
         else {
             return Err(CycleError::Header {
                 file: file.to_owned(),
-                found: header.to_owned(),
+                found: columns.join(","),
             });
         };
         let grade_col = find(&["cycGrade", "grade_rad"]);
@@ -177,9 +205,8 @@ impl Cycle {
             grade_rad: Vec::new(),
             key_off_pauses: Vec::new(),
         };
-        for (index, line) in lines {
-            let line_no = index + 1;
-            let fields: Vec<&str> = line.split(',').map(str::trim).collect();
+        for record in records {
+            let (line_no, fields) = record.map_err(csv_error)?;
             if fields.len() < needed {
                 return Err(CycleError::FieldCount {
                     file: file.to_owned(),
@@ -189,19 +216,18 @@ impl Cycle {
                 });
             }
             let number = |col: usize| -> Result<f64, CycleError> {
-                fields[col]
-                    .parse::<f64>()
-                    .map_err(|_| CycleError::NotANumber {
-                        file: file.to_owned(),
-                        line: line_no,
-                        column: columns[col].to_owned(),
-                        text: fields[col].to_owned(),
-                    })
+                let text = fields.get(col).unwrap_or("");
+                text.parse::<f64>().map_err(|_| CycleError::NotANumber {
+                    file: file.to_owned(),
+                    line: line_no,
+                    column: columns[col].clone(),
+                    text: text.to_owned(),
+                })
             };
             let range_error = |col: usize, value: f64, allowed: &str| CycleError::OutOfRange {
                 file: file.to_owned(),
                 line: line_no,
-                column: columns[col].to_owned(),
+                column: columns[col].clone(),
                 value,
                 allowed: allowed.to_owned(),
             };
@@ -448,6 +474,20 @@ mod tests {
         assert_eq!(epa.grade_rad, vec![0.0, 0.01, 0.0]);
         assert_eq!(plain.grade_rad, vec![0.0; 3]);
         assert!((epa.distance_m() - 3.0).abs() < 1e-12);
+    }
+
+    #[test]
+    fn quoted_fields_a_byte_order_mark_and_blank_lines_read_as_the_plain_file() {
+        let plain = parse("time_s,speed_mps\n0,0\n1,1.5\n2,3\n").unwrap();
+        let quoted =
+            parse("\u{feff}\"time_s\",\"speed_mps\"\n\n0,\"0\"\n   \n1, 1.5 \r\n2,3\n").unwrap();
+        assert_eq!(quoted.speed_mps, plain.speed_mps);
+        assert_eq!(quoted.time_s, plain.time_s);
+        // Line numbers are the text's, blank lines counted.
+        check_error(
+            "time_s,speed_mps\n\n0,0\n1,x\n",
+            &["test.csv", "line 4", "speed_mps `x` is not a number"],
+        );
     }
 
     #[test]
