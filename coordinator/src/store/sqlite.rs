@@ -1289,3 +1289,6 @@ impl Store for SqliteStore {
         Ok(g)
     }
 }
+
+#[cfg(test)]
+mod tests;
