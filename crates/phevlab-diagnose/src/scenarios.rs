@@ -646,22 +646,38 @@ struct DriveOut {
     road_load_sums: [f64; 5],
 }
 
+/// What every drive of one case shares: the truth vehicle (`model`) and the one its controller
+/// was calibrated for, the hidden effects and their names, the sensors' noise level, whether the
+/// machines' channels are logged, and the recordings' sample step.
+#[derive(Debug, Clone, Copy)]
+struct DriveSettings<'a> {
+    model: &'a Vehicle,
+    controller: &'a Vehicle,
+    fx: &'a Effects,
+    hidden: &'a [&'static str],
+    level: f64,
+    log_machines: bool,
+    dt_s: f64,
+}
+
 /// Closed-loop truth run of one drive: the CD-CS controller on the truth plant, logged with
 /// noise and concealment.
-#[expect(clippy::too_many_arguments, reason = "one run's settings")]
 fn run_drive(
-    model: &Vehicle,
-    controller: &Vehicle,
-    fx: &Effects,
+    settings: &DriveSettings<'_>,
     drive: &Drive,
     soc0: f64,
-    level: f64,
     rng: &mut Rng,
-    log_machines: bool,
-    hidden: &[&'static str],
-    drive_dt_s: f64,
     logger: &mut Logger,
 ) -> DriveOut {
+    let DriveSettings {
+        model,
+        controller,
+        fx,
+        hidden,
+        level,
+        log_machines,
+        dt_s: drive_dt_s,
+    } = *settings;
     let plant = TruthPlant::new(model, fx.clone());
     let tables = EmsTables::new(controller);
     let mut ems = CdCsController::new(controller, &tables, Strategy::CdCs, soc0);
@@ -1112,44 +1128,28 @@ pub fn generate_case(
         let s1 = start(&mut rng);
         (pool[a].clone(), pool[b].clone(), s0, s1)
     };
-    let log_machines = spec.thesis || rng.uniform() < 0.5;
+    let settings = DriveSettings {
+        model: &model,
+        controller: &controller,
+        fx: &fx,
+        hidden: &spec.hidden,
+        level: spec.noise_level,
+        log_machines: spec.thesis || rng.uniform() < 0.5,
+        dt_s: spec.dt_s,
+    };
     let DriveOut {
         rec: mut c_rec,
         active: c_act,
         magnitude: c_mag,
         fuel_scale_sums,
         road_load_sums,
-    } = run_drive(
-        &model,
-        &controller,
-        &fx,
-        &cal,
-        soc_cal,
-        spec.noise_level,
-        &mut rng,
-        log_machines,
-        &spec.hidden,
-        spec.dt_s,
-        &mut logger,
-    );
+    } = run_drive(&settings, &cal, soc_cal, &mut rng, &mut logger);
     let DriveOut {
         rec: mut v_rec,
         active: v_act,
         magnitude: v_mag,
         ..
-    } = run_drive(
-        &model,
-        &controller,
-        &fx,
-        &val,
-        soc_val,
-        spec.noise_level,
-        &mut rng,
-        log_machines,
-        &spec.hidden,
-        spec.dt_s,
-        &mut logger,
-    );
+    } = run_drive(&settings, &val, soc_val, &mut rng, &mut logger);
     let stem = spec.case_name().replace(['+', '@'], "-");
     c_rec.name = format!("{stem}-cal-{}.csv", c_rec.name);
     v_rec.name = format!("{stem}-val-{}.csv", v_rec.name);
