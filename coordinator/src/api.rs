@@ -178,10 +178,7 @@ pub fn router<S: Store>(app: Arc<App<S>>, limits: RouterLimits) -> Router {
     // the body's bounds; `/healthz` answers whatever else the coordinator is busy with.
     let bounded = Router::new()
         .route("/metrics", get(metrics::<S>))
-        .route(
-            "/v1/openapi.json",
-            get(|| async { Json(crate::openapi::document()) }),
-        )
+        .route("/v1/openapi.json", get(openapi))
         .merge(submit)
         .merge(read)
         .merge(worker)
@@ -199,9 +196,7 @@ pub fn router<S: Store>(app: Arc<App<S>>, limits: RouterLimits) -> Router {
             limits.in_flight.clone(),
             crate::guard::limit_in_flight,
         ));
-    let mut all = Router::new()
-        .route("/healthz", get(|| async { "ok\n" }))
-        .merge(bounded);
+    let mut all = Router::new().route("/healthz", get(healthz)).merge(bounded);
     if let Some(port) = limits.open_mode_port {
         all = all.layer(middleware::from_fn_with_state(
             OwnPort(port),
@@ -210,6 +205,18 @@ pub fn router<S: Store>(app: Arc<App<S>>, limits: RouterLimits) -> Router {
     }
     all.layer(middleware::from_fn(crate::error::problem_json_everywhere))
         .with_state(app)
+}
+
+#[utoipa::path(get, path = "/healthz", summary = "liveness (never refused for load)",
+    responses((status = 200, description = "ok")))]
+pub(crate) async fn healthz() -> &'static str {
+    "ok\n"
+}
+
+#[utoipa::path(get, path = "/v1/openapi.json", summary = "this document",
+    responses((status = 200, description = "OpenAPI 3.1")))]
+pub(crate) async fn openapi() -> Response {
+    Json(crate::openapi::document()).into_response()
 }
 
 const SUBMIT: u8 = 0;
@@ -259,7 +266,11 @@ fn json_body<T: DeserializeOwned>(body: &Bytes) -> Result<T, AppError> {
     })
 }
 
-async fn metrics<S: Store>(
+#[utoipa::path(get, path = "/metrics", summary = "Prometheus metrics: queue depth, leases, refusals, connections, job durations",
+    responses((status = 200, description = "text exposition 0.0.4"),
+        (status = 401, description = "a metrics token is configured and none was sent"),
+        (status = 403, description = "the token sent is not the metrics token")))]
+pub(crate) async fn metrics<S: Store>(
     State(app): Shared<S>,
     headers: HeaderMap,
 ) -> Result<Response, AppError> {
@@ -276,7 +287,7 @@ async fn metrics<S: Store>(
 
 /// `?source=<file name>`: the name the spec is known by in messages (a bundle carries its own).
 #[derive(Debug, serde::Deserialize)]
-struct SubmitQuery {
+pub(crate) struct SubmitQuery {
     source: Option<String>,
 }
 
@@ -369,7 +380,22 @@ impl Drop for CancelOnDrop {
     }
 }
 
-async fn submit<S: Store>(
+#[utoipa::path(post, path = "/v1/campaigns", tag = "submit",
+    summary = "submit a campaign: a bundle (the spec and every file it names, as `phevlab submit` sends it), or a bare YAML/JSON spec that names only built-in inputs",
+    params(("source" = Option<String>, Query, description = "the name a bare spec is known by in messages (a bundle carries its own)")),
+    request_body(content(
+        (phevlab_protocol::queue::CampaignBundle = "application/vnd.phevlab.campaign+json"),
+        (String = "application/yaml"),
+        (Object = "application/json"))),
+    responses((status = 201, description = "created: CampaignCreated {id, name, resumed, jobs}"),
+        (status = 200, description = "the identical submission exists: resumed, its finished jobs kept"),
+        (status = 400, description = "malformed YAML/JSON, or a bad query string: {detail, line, column}"),
+        (status = 409, description = "the identical submission is being stored right now"),
+        (status = 413, description = "body over the size limit"),
+        (status = 415, description = "unsupported content type"),
+        (status = 422, description = "unknown field, a value out of range, a file not sent, over a limit or a budget: {detail, field}"),
+        (status = 503, description = "every planning slot is busy and none freed in time: retry later")))]
+pub(crate) async fn submit<S: Store>(
     State(app): Shared<S>,
     headers: HeaderMap,
     query: Result<Query<SubmitQuery>, axum::extract::rejection::QueryRejection>,
@@ -436,14 +462,21 @@ async fn submit<S: Store>(
 
 /// `?offset=&limit=` of the campaign list.
 #[derive(Debug, serde::Deserialize)]
-struct ListQuery {
+pub(crate) struct ListQuery {
     #[serde(default)]
     offset: u64,
     limit: Option<u64>,
 }
 
 /// One page of the campaigns, oldest first; `X-Total-Count` says how many there are.
-async fn list<S: Store>(
+#[utoipa::path(get, path = "/v1/campaigns", tag = "read",
+    summary = "one page of the campaigns with their states, oldest first (each with a few failures, errors clipped); X-Total-Count says how many there are",
+    params(("offset" = Option<u64>, Query, description = "campaigns to skip"),
+        ("limit" = Option<u64>, Query, description = "campaigns to list")),
+    responses((status = 200, description = "[CampaignStatus]"),
+        (status = 400, description = "a query parameter that is not a whole number"),
+        (status = 422, description = "an offset or limit out of range: {detail, field}")))]
+pub(crate) async fn list<S: Store>(
     State(app): Shared<S>,
     query: Result<Query<ListQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Response, AppError> {
@@ -469,14 +502,22 @@ async fn list<S: Store>(
     Ok(response)
 }
 
-async fn status<S: Store>(
+#[utoipa::path(get, path = "/v1/campaigns/{id}", tag = "read",
+    summary = "state, job counts, work done, ETA, submitted and finished times, failures",
+    params(("id" = i64, Path)),
+    responses((status = 200, description = "CampaignStatus"), (status = 404, description = "unknown campaign")))]
+pub(crate) async fn status<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
     Ok(Json(app.store.status(id).await?).into_response())
 }
 
-async fn cancel<S: Store>(
+#[utoipa::path(delete, path = "/v1/campaigns/{id}", tag = "submit",
+    summary = "cancel: unfinished jobs are cancelled, their leases stop being current",
+    params(("id" = i64, Path)),
+    responses((status = 200, description = "CampaignStatus"), (status = 404, description = "unknown campaign")))]
+pub(crate) async fn cancel<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
@@ -485,7 +526,15 @@ async fn cancel<S: Store>(
     Ok(Json(app.store.status(id).await?).into_response())
 }
 
-async fn retry<S: Store>(State(app): Shared<S>, Path(id): Path<i64>) -> Result<Response, AppError> {
+#[utoipa::path(post, path = "/v1/campaigns/{id}/retry", tag = "submit",
+    summary = "re-queue only the failed jobs",
+    params(("id" = i64, Path)),
+    responses((status = 200, description = "{requeued}"), (status = 404, description = "unknown campaign"),
+        (status = 409, description = "the campaign is cancelled")))]
+pub(crate) async fn retry<S: Store>(
+    State(app): Shared<S>,
+    Path(id): Path<i64>,
+) -> Result<Response, AppError> {
     let requeued = app.store.retry_failed(id).await?;
     app.wakeup.notify_waiters();
     app.changed();
@@ -494,7 +543,14 @@ async fn retry<S: Store>(State(app): Shared<S>, Path(id): Path<i64>) -> Result<R
 
 /// The submission as posted (spec, format, source and files): users and workers (which need it
 /// to run a campaign's jobs) may read it. JSON only: nothing a client wrote goes into a header.
-async fn spec<S: Store>(State(app): Shared<S>, Path(id): Path<i64>) -> Result<Response, AppError> {
+#[utoipa::path(get, path = "/v1/campaigns/{id}/spec", tag = "worker",
+    summary = "the submission as posted, JSON CampaignBundle {spec, format, source, files} (worker role, or a reading token)",
+    params(("id" = i64, Path)),
+    responses((status = 200, description = "CampaignBundle"), (status = 404, description = "unknown campaign")))]
+pub(crate) async fn spec<S: Store>(
+    State(app): Shared<S>,
+    Path(id): Path<i64>,
+) -> Result<Response, AppError> {
     Ok(Json(app.store.spec(id).await?).into_response())
 }
 
@@ -621,14 +677,24 @@ impl<S> App<S> {
     }
 }
 
-async fn summary<S: Store>(
+#[utoipa::path(get, path = "/v1/campaigns/{id}/summary", tag = "read",
+    summary = "summary.json: per frequency and mode min, quartiles, median, max, mean",
+    params(("id" = i64, Path)),
+    responses((status = 200, description = "summary.json"), (status = 404, description = "unknown campaign"),
+        (status = 409, description = "jobs still unfinished")))]
+pub(crate) async fn summary<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
     Ok(Json(assembled(&app, id).await?.summary.clone()).into_response())
 }
 
-async fn variation<S: Store>(
+#[utoipa::path(get, path = "/v1/campaigns/{id}/variations/{n}", tag = "read",
+    summary = "one variation with its per-region table",
+    params(("id" = i64, Path), ("n" = u64, Path)),
+    responses((status = 200, description = "variation"), (status = 404, description = "unknown campaign or variation"),
+        (status = 409, description = "jobs still unfinished")))]
+pub(crate) async fn variation<S: Store>(
     State(app): Shared<S>,
     Path((id, n)): Path<(i64, u64)>,
 ) -> Result<Response, AppError> {
@@ -643,7 +709,12 @@ async fn variation<S: Store>(
     Ok(Json(found.clone()).into_response())
 }
 
-async fn results_csv<S: Store>(
+#[utoipa::path(get, path = "/v1/campaigns/{id}/results.csv", tag = "read",
+    summary = "every result row as CSV",
+    params(("id" = i64, Path)),
+    responses((status = 200, description = "text/csv"), (status = 404, description = "unknown campaign"),
+        (status = 409, description = "jobs still unfinished")))]
+pub(crate) async fn results_csv<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
@@ -651,7 +722,12 @@ async fn results_csv<S: Store>(
     Ok(([(header::CONTENT_TYPE, "text/csv")], csv).into_response())
 }
 
-async fn figure<S: Store>(
+#[utoipa::path(get, path = "/v1/campaigns/{id}/figures/{name}", tag = "read",
+    summary = "a figure as SVG",
+    params(("id" = i64, Path), ("name" = String, Path)),
+    responses((status = 200, description = "image/svg+xml"), (status = 404, description = "unknown campaign or figure"),
+        (status = 409, description = "jobs still unfinished")))]
+pub(crate) async fn figure<S: Store>(
     State(app): Shared<S>,
     Path((id, name)): Path<(i64, String)>,
 ) -> Result<Response, AppError> {
@@ -666,7 +742,12 @@ async fn figure<S: Store>(
     Ok(([(header::CONTENT_TYPE, "image/svg+xml")], svg.clone()).into_response())
 }
 
-async fn file_list<S: Store>(
+#[utoipa::path(get, path = "/v1/campaigns/{id}/files", tag = "read",
+    summary = "names of every output file (as `phevlab run --out` writes them)",
+    params(("id" = i64, Path)),
+    responses((status = 200, description = "[name]"), (status = 404, description = "unknown campaign"),
+        (status = 409, description = "jobs still unfinished")))]
+pub(crate) async fn file_list<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
@@ -675,7 +756,12 @@ async fn file_list<S: Store>(
     Ok(Json(names).into_response())
 }
 
-async fn file<S: Store>(
+#[utoipa::path(get, path = "/v1/campaigns/{id}/files/{path}", tag = "read",
+    summary = "one output file",
+    params(("id" = i64, Path), ("path" = String, Path)),
+    responses((status = 200, description = "the file"), (status = 404, description = "unknown campaign or file"),
+        (status = 409, description = "jobs still unfinished")))]
+pub(crate) async fn file<S: Store>(
     State(app): Shared<S>,
     Path((id, path)): Path<(i64, String)>,
 ) -> Result<Response, AppError> {
@@ -696,7 +782,7 @@ async fn file<S: Store>(
 
 /// `?state=&offset=&limit=` of the jobs listing.
 #[derive(Debug, serde::Deserialize)]
-struct JobsQuery {
+pub(crate) struct JobsQuery {
     state: Option<String>,
     #[serde(default)]
     offset: u64,
@@ -705,7 +791,16 @@ struct JobsQuery {
 
 /// One page of a campaign's jobs (plan order), optionally of one state: which worker holds
 /// each lease and its last heartbeat, each job's error.
-async fn jobs<S: Store>(
+#[utoipa::path(get, path = "/v1/campaigns/{id}/jobs", tag = "read",
+    summary = "one page of the campaign's jobs in plan order, of one state or all: worker holding the lease, claim and last heartbeat times, attempts, error",
+    params(("id" = i64, Path),
+        ("state" = Option<phevlab_protocol::queue::JobState>, Query, description = "only jobs in this state"),
+        ("offset" = Option<u64>, Query, description = "jobs to skip"),
+        ("limit" = Option<u64>, Query, description = "jobs to list")),
+    responses((status = 200, description = "JobsPage {total, offset, jobs}"), (status = 404, description = "unknown campaign"),
+        (status = 400, description = "a path or query parameter that is not a whole number"),
+        (status = 422, description = "a state, offset or limit out of range: {detail, field}")))]
+pub(crate) async fn jobs<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
     query: Result<Query<JobsQuery>, axum::extract::rejection::QueryRejection>,
@@ -748,7 +843,11 @@ async fn jobs<S: Store>(
 
 /// The summary's cells known so far (`Campaign::summary_so_far`), built again only when more
 /// jobs are done than last time.
-async fn summary_so_far<S: Store>(
+#[utoipa::path(get, path = "/v1/campaigns/{id}/summary-so-far", tag = "read",
+    summary = "the summary's cells whose weeks are all solved, and the cells still waiting: {complete, cells, pending}",
+    params(("id" = i64, Path)),
+    responses((status = 200, description = "SummarySoFar"), (status = 404, description = "unknown campaign")))]
+pub(crate) async fn summary_so_far<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
 ) -> Result<Response, AppError> {
@@ -758,7 +857,7 @@ async fn summary_so_far<S: Store>(
 
 /// `?after=&wait_ms=` of `GET /v1/changes`.
 #[derive(Debug, serde::Deserialize)]
-struct ChangesQuery {
+pub(crate) struct ChangesQuery {
     after: Option<u64>,
     #[serde(default)]
     wait_ms: u64,
@@ -766,7 +865,14 @@ struct ChangesQuery {
 
 /// The change counter, once it passes `after` (at once without `after`), or when `wait_ms`
 /// runs out: a watcher long-polls this and refreshes what it shows when the number moves.
-async fn changes<S: Store>(
+#[utoipa::path(get, path = "/v1/changes", tag = "read",
+    summary = "the change counter: at once without `after`, else once it passes `after` or `wait_ms` runs out (a long poll)",
+    params(("after" = Option<u64>, Query, description = "wait until the counter is above this"),
+        ("wait_ms" = Option<u64>, Query, description = "longest wait, ms (default 0)")),
+    responses((status = 200, description = "Changes {version}"),
+        (status = 400, description = "a query parameter that is not a whole number"),
+        (status = 422, description = "after or wait_ms out of range: {detail, field}")))]
+pub(crate) async fn changes<S: Store>(
     State(app): Shared<S>,
     query: Result<Query<ChangesQuery>, axum::extract::rejection::QueryRejection>,
 ) -> Result<Response, AppError> {
@@ -797,7 +903,13 @@ async fn changes<S: Store>(
 }
 
 /// The role of the token sent (the route layer has let a reading token through).
-async fn role<S: Store>(State(app): Shared<S>, headers: HeaderMap) -> Result<Response, AppError> {
+#[utoipa::path(get, path = "/v1/role", tag = "read",
+    summary = "what the token sent may do: {role: submit|read}",
+    responses((status = 200, description = "RoleAnswer")))]
+pub(crate) async fn role<S: Store>(
+    State(app): Shared<S>,
+    headers: HeaderMap,
+) -> Result<Response, AppError> {
     let value = headers
         .get(header::AUTHORIZATION)
         .and_then(|v| v.to_str().ok());
@@ -805,7 +917,15 @@ async fn role<S: Store>(State(app): Shared<S>, headers: HeaderMap) -> Result<Res
     Ok(Json(RoleAnswer { role }).into_response())
 }
 
-async fn claim<S: Store>(State(app): Shared<S>, body: Bytes) -> Result<Response, AppError> {
+#[utoipa::path(post, path = "/v1/jobs/claim", tag = "worker",
+    summary = "long-poll for a job",
+    request_body = phevlab_protocol::queue::ClaimRequest,
+    responses((status = 200, description = "LeasedJob with a fresh lease_token"),
+        (status = 204, description = "no job before wait_ms ran out")))]
+pub(crate) async fn claim<S: Store>(
+    State(app): Shared<S>,
+    body: Bytes,
+) -> Result<Response, AppError> {
     let mut request: ClaimRequest = json_body(&body)?;
     if request.worker.chars().count() > MAX_WORKER_CHARS {
         request.worker = request
@@ -871,7 +991,13 @@ fn lease_answer(
     Ok(Json(LeaseAnswer { outcome }).into_response())
 }
 
-async fn heartbeat<S: Store>(
+#[utoipa::path(post, path = "/v1/jobs/{id}/heartbeat", tag = "worker",
+    summary = "extend the lease, with the worker's memory",
+    params(("id" = i64, Path)),
+    request_body = phevlab_protocol::queue::HeartbeatRequest,
+    responses((status = 200, description = "{outcome: accepted}"), (status = 409, description = "the token is not current"),
+        (status = 404, description = "unknown job")))]
+pub(crate) async fn heartbeat<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
     body: Bytes,
@@ -885,7 +1011,15 @@ async fn heartbeat<S: Store>(
     lease_answer(&app, outcome)
 }
 
-async fn complete<S: Store>(
+#[utoipa::path(post, path = "/v1/jobs/{id}/complete", tag = "worker",
+    summary = "store the result",
+    params(("id" = i64, Path)),
+    request_body = phevlab_protocol::queue::CompleteRequest,
+    responses((status = 200, description = "{outcome: accepted|duplicate}"),
+        (status = 400, description = "the result does not answer this job (or the body does not parse)"),
+        (status = 409, description = "the token is not current (late completion of an expired lease)"),
+        (status = 404, description = "unknown job")))]
+pub(crate) async fn complete<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
     body: Bytes,
@@ -940,7 +1074,13 @@ async fn complete<S: Store>(
     lease_answer(&app, outcome)
 }
 
-async fn fail<S: Store>(
+#[utoipa::path(post, path = "/v1/jobs/{id}/fail", tag = "worker",
+    summary = "report a failure (the error is stored truncated)",
+    params(("id" = i64, Path)),
+    request_body = phevlab_protocol::queue::FailRequest,
+    responses((status = 200, description = "{outcome}"), (status = 409, description = "the token is not current"),
+        (status = 404, description = "unknown job")))]
+pub(crate) async fn fail<S: Store>(
     State(app): Shared<S>,
     Path(id): Path<i64>,
     body: Bytes,

@@ -50,12 +50,12 @@ const JS: &str = "text/javascript; charset=utf-8";
 
 pub fn router<S: Store>() -> Router<Arc<App<S>>> {
     Router::new()
-        .route("/", get(|| async { Redirect::to("/ui/") }))
-        .route("/ui", get(|| async { Redirect::to("/ui/") }))
+        .route("/", get(root))
+        .route("/ui", get(ui))
         .route("/ui/", get(shell))
-        .route("/ui/submit", get(shell))
+        .route("/ui/submit", get(submit_shell))
         .route("/ui/campaigns/{id}", get(campaign_shell))
-        .route("/ui/campaigns/{id}/sample", get(campaign_shell))
+        .route("/ui/campaigns/{id}/sample", get(sample_shell))
         .route("/ui/campaigns/{id}/variations/{n}", get(variation_shell))
         .route("/ui/assets/{name}", get(asset))
 }
@@ -77,19 +77,56 @@ fn guarded(media_type: &'static str, body: &'static str) -> Response {
     response
 }
 
-async fn shell() -> Response {
+#[utoipa::path(get, path = "/", summary = "redirects to the dashboard",
+    responses((status = 303, description = "to /ui/"), (status = 200, description = "the dashboard, where redirects are followed")))]
+pub(crate) async fn root() -> Redirect {
+    Redirect::to("/ui/")
+}
+
+#[utoipa::path(get, path = "/ui", summary = "redirects to the dashboard",
+    responses((status = 303, description = "to /ui/"), (status = 200, description = "the dashboard, where redirects are followed")))]
+pub(crate) async fn ui() -> Redirect {
+    Redirect::to("/ui/")
+}
+
+/// The page shells: text/html without data; each page's script asks the API with the user's
+/// token. One operation a path in the document (`shell_paths`).
+#[utoipa::path(get, path = "/ui/", summary = "a dashboard page: the page shell (text/html, no data; the page's script asks the API with the user's token)",
+    responses((status = 200, description = "text/html")))]
+pub(crate) async fn shell() -> Response {
     guarded("text/html; charset=utf-8", SHELL)
 }
 
 /// The shell of a campaign's page; the id must be a whole number (400 otherwise), its
 /// existence is the API's business.
-async fn campaign_shell(Path(_id): Path<i64>) -> Response {
+#[utoipa::path(get, path = "/ui/submit", summary = "a dashboard page: the page shell (text/html, no data; the page's script asks the API with the user's token)",
+    responses((status = 200, description = "text/html")))]
+pub(crate) async fn submit_shell() -> Response {
+    shell().await
+}
+
+#[utoipa::path(get, path = "/ui/campaigns/{id}/sample", summary = "a dashboard page: the page shell (text/html, no data; the page's script asks the API with the user's token)",
+    params(("id" = i64, Path)),
+    responses((status = 200, description = "text/html")))]
+pub(crate) async fn sample_shell(id: Path<i64>) -> Response {
+    campaign_shell(id).await
+}
+
+#[utoipa::path(get, path = "/ui/campaigns/{id}", summary = "a dashboard page: the page shell (text/html, no data; the page's script asks the API with the user's token)",
+    params(("id" = i64, Path)),
+    responses((status = 200, description = "text/html")))]
+pub(crate) async fn campaign_shell(Path(_id): Path<i64>) -> Response {
     shell().await
 }
 
 /// The shell of a variation's page: a whole number id and a variation number in 0..=i64::MAX
 /// (as the API's), 400 otherwise.
-async fn variation_shell(Path((_id, n)): Path<(i64, i64)>) -> Result<Response, AppError> {
+#[utoipa::path(get, path = "/ui/campaigns/{id}/variations/{n}", summary = "a dashboard page: the page shell (text/html, no data; the page's script asks the API with the user's token)",
+    params(("id" = i64, Path), ("n" = u64, Path)),
+    responses((status = 200, description = "text/html")))]
+pub(crate) async fn variation_shell(
+    Path((_id, n)): Path<(i64, i64)>,
+) -> Result<Response, AppError> {
     if n < 0 {
         return Err(AppError::BadRequest(format!(
             "variation {n}: variations are numbered from 0"
@@ -98,7 +135,10 @@ async fn variation_shell(Path((_id, n)): Path<(i64, i64)>) -> Result<Response, A
     Ok(shell().await)
 }
 
-async fn asset(Path(name): Path<String>) -> Result<Response, AppError> {
+#[utoipa::path(get, path = "/ui/assets/{name}", summary = "a dashboard asset compiled into the binary (script, stylesheet, icon)",
+    params(("name" = String, Path)),
+    responses((status = 200, description = "the asset"), (status = 404, description = "no such asset")))]
+pub(crate) async fn asset(Path(name): Path<String>) -> Result<Response, AppError> {
     ASSETS
         .iter()
         .find(|(n, _, _)| *n == name)

@@ -97,6 +97,7 @@ pub struct JobFailure {
 /// A job's state in the queue.
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum JobState {
     Queued,
     Running,
@@ -194,6 +195,7 @@ pub struct RoleAnswer {
 /// `POST /v1/jobs/claim`: long-poll for a job.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ClaimRequest {
     /// A name for logs and `/metrics` (host:pid).
     pub worker: String,
@@ -249,6 +251,7 @@ pub struct LeasedJob {
 /// `POST /v1/jobs/{id}/heartbeat`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct HeartbeatRequest {
     pub lease_token: String,
     /// The worker process's resident memory now, bytes: kept with the job, so a lease that runs
@@ -263,16 +266,21 @@ pub struct HeartbeatRequest {
 /// `POST /v1/jobs/{id}/complete`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct CompleteRequest {
     pub lease_token: String,
+    /// What the job's kind returns (checked against the job: 400 otherwise).
+    #[cfg_attr(feature = "openapi", schema(value_type = Object))]
     pub result: serde_json::Value,
     /// The worker's own measurement of the job's compute time.
+    #[cfg_attr(feature = "openapi", schema(minimum = 0.0))]
     pub duration_s: f64,
 }
 
 /// `POST /v1/jobs/{id}/fail`.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct FailRequest {
     pub lease_token: String,
     pub error: String,
@@ -288,6 +296,7 @@ pub struct FailRequest {
 
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "snake_case")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum FailDisposition {
     Retry,
     RetryElsewhere,
@@ -309,6 +318,7 @@ pub enum LeaseOutcome {
 /// standard members, and where the fault points (`field` path and `allowed` range for a 422,
 /// `line`/`column` for a body that does not parse). `error` repeats `detail` for older clients.
 #[derive(Debug, Clone, PartialEq, Serialize, Deserialize)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct ApiErrorBody {
     /// `about:blank`: the status says what kind of fault it is.
     #[serde(rename = "type", default = "about_blank")]
@@ -340,6 +350,7 @@ pub const BUNDLE_MEDIA_TYPE: &str = "application/vnd.phevlab.campaign+json";
 /// The format a spec was written in, recorded at submission (never guessed later).
 #[derive(Debug, Clone, Copy, Default, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(rename_all = "lowercase")]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub enum SpecFormat {
     #[default]
     Yaml,
@@ -361,6 +372,7 @@ impl SpecFormat {
 /// campaign is self-contained, and a file edited after submission changes nothing.
 #[derive(Debug, Clone, PartialEq, Eq, Serialize, Deserialize)]
 #[serde(deny_unknown_fields)]
+#[cfg_attr(feature = "openapi", derive(utoipa::ToSchema))]
 pub struct CampaignBundle {
     /// The spec's text.
     pub spec: String,
